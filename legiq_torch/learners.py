@@ -1,0 +1,343 @@
+"""``OriginalQLearner`` and ``LegibleQLearner``: ``B`` learning runs as one batch.
+
+A learner owns the runs' :class:`~legiq_torch.agent_state.AgentState`, their
+decision streams and the grids' static tables. It learns in two equivalent
+ways that share every rule:
+
+* :meth:`TabularLearner.run`, the fast loop: pure tensor kernels, no
+  TensorDict, one batched step per iteration (a size-9 cell needs up to
+  ``episodes * max_steps`` iterations in sequence);
+* TorchRL: :meth:`TabularLearner.policy` (a ``TensorDictSequential`` of the
+  modules in :mod:`legiq_torch.modules`) acting in :meth:`TabularLearner.make_env`,
+  an env whose :class:`~legiq_torch.modules.LearningUpdate` transform applies
+  the updates, driven by ``env.rollout`` or a ``torchrl.collectors.Collector``.
+
+For the same seed both give bitwise-identical tables (tested).
+
+Examples:
+    >>> from legiq_torch import LegibleQLearner, paper_config, paper_task
+    >>> learner = LegibleQLearner(paper_task("classic", 3), paper_config("modified", 3), runs=8, seed=0)
+    >>> result = learner.run()
+    >>> result.records.batch_size[1], learner.state.known.all(dim=1).float().mean().item() > 0.5
+    (8, True)
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import torch
+from tensordict import TensorDict
+from torchrl.envs import Compose, EnvBase, StepCounter, TransformedEnv
+
+from .agent_state import (
+    AgentState,
+    BatchIndex,
+    advance_episode,
+    choose_targets,
+    propagate_distances,
+    record_feedback,
+    relax_distances,
+    update_q_tables,
+)
+from .config import LearnerConfig
+from .env import GridWorldEnv
+from .kernels import GridParams, grid_step, tie_break_argmax
+from .policy import (
+    ShapingOptions,
+    agent_legibility,
+    epsilon,
+    exploit_scores,
+    explore_scores,
+    legibility_inputs,
+    q_values,
+)
+from .random_streams import Draws, DecisionStream
+from .tasks import NUM_ACTIONS, Task
+
+# Integer per-step record fields, in the column order of the packed buffer.
+RECORD_FIELDS = (
+    "active",  # the run took this step (False once it finished its episodes)
+    "episode",  # episode index, 0-based
+    "step",  # step within the episode, 0-based
+    "state",  # cell before the step
+    "action",
+    "explore",  # 1 if the step explored
+    "target_goal",  # the episode's target goal, -1 none (always -1 for the original)
+    "known_goals",  # number of goals known at the step (constant within an episode)
+    "next_state",  # cell after the move
+    "goal_entered",  # goal entered, -1 none (reward is 10 exactly when >= 0)
+)
+
+
+class Decision(NamedTuple):
+    """One batched action choice."""
+
+    action: torch.Tensor  # [B] int64
+    explore: torch.Tensor  # [B] bool
+    active: torch.Tensor  # [B] bool, runs still learning
+
+
+@dataclass
+class LearningResult:
+    """The outcome of :meth:`TabularLearner.run`.
+
+    Attributes:
+        state: the runs' final tables.
+        records: ``TensorDict`` ``[K, B]`` of the per-step fields in
+            ``RECORD_FIELDS`` (plus ``reward`` and ``agent_legibility`` ``[K, B, G]``),
+            ``K`` the number of batched steps taken; ``None`` without recording.
+        steps: ``K``.
+        agent_steps: steps actually taken, summed over runs.
+        wall_seconds: the loop's wall time.
+    """
+
+    state: AgentState
+    records: TensorDict | None
+    steps: int
+    agent_steps: int
+    wall_seconds: float
+
+
+class TabularLearner:
+    """``B`` independent runs of tabular Q-learning, original or legibility-shaped.
+
+    Args:
+        tasks: one :class:`~legiq_torch.tasks.Task` or several of one size.
+        config: the :class:`~legiq_torch.config.LearnerConfig`.
+        runs: ``B``, the number of learning runs (learning periods).
+        seed: the experiment seed; run ``i`` draws from stream ``(seed, run_ids[i])``.
+        run_ids: ``[B]`` run indices (default ``0 .. B-1``); a run's results
+            depend only on ``(seed, run_id, task, config)``, not on its batch.
+        task_id: ``[B]`` task of each run (default ``b % len(tasks)``).
+        device: ``"cpu"``, ``"cuda"``, ...
+    """
+
+    algorithm: str = ""
+
+    def __init__(
+        self,
+        tasks: Task | Sequence[Task],
+        config: LearnerConfig,
+        runs: int,
+        seed: int = 0,
+        run_ids: torch.Tensor | Sequence[int] | None = None,
+        task_id: torch.Tensor | Sequence[int] | None = None,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        if self.algorithm and config.algorithm != self.algorithm:
+            raise ValueError(
+                f"algorithm: {type(self).__name__} runs {self.algorithm!r}, got a config for {config.algorithm!r}"
+            )
+        if runs < 1:
+            raise ValueError(f"runs: expected an integer >= 1, got {runs}")
+        self.config = config
+        self.device = torch.device(device)
+        self.params = GridParams.build(tasks, runs, task_id, device=self.device)
+        if self.params.num_goals < 1:
+            raise ValueError("tasks: expected tasks with at least one goal, got G = 0")
+        run_ids = torch.arange(runs) if run_ids is None else torch.as_tensor(run_ids, dtype=torch.int64).flatten()
+        if run_ids.shape != (runs,):
+            raise ValueError(f"run_ids: expected {runs} entries, got shape {tuple(run_ids.shape)}")
+        self.seed = seed
+        self.run_ids = run_ids
+        self.modified = config.algorithm == "modified"
+        self.options = ShapingOptions(config.normalize, config.q_squash, config.unknown_score, config.min_goals)
+        dtype = getattr(torch, config.dtype)
+        num_tables = self.params.num_goals if self.modified else 1
+        self.state = AgentState.initial(
+            runs, num_tables, self.params.num_states, self.params.num_goals, self.params.start, dtype, self.device
+        )
+        self.index = BatchIndex.build(self.state)
+        self.stream = DecisionStream(seed, run_ids, NUM_ACTIONS, self.params.num_goals, self.device)
+        self.global_step = 0  # batched steps taken, the k of the decision streams
+
+    # -- one step, shared by the fast loop and the TorchRL modules ---------------
+
+    @property
+    def max_batched_steps(self) -> int:
+        """An upper bound on the batched steps of a whole run."""
+        return self.config.episodes * self.config.max_steps
+
+    def active(self) -> torch.Tensor:
+        """``[B]`` bool: runs that have not finished their episodes."""
+        return self.state.episode < self.config.episodes
+
+    def begin_step(self, draws: Draws) -> torch.Tensor:
+        """Picks each new episode's target goal; returns ``[B]`` bool ``explore``."""
+        state = self.state
+        starting = state.step == 0
+        choose_targets(state, draws.goal_keys, starting, pick_target=self.modified)
+        cfg = self.config
+        return draws.explore_uniform < epsilon(state.episode, cfg.epsilon_start, cfg.decay)
+
+    def decide(self, draws: Draws) -> Decision:
+        """The action of every run at the current step (DESIGN.md sections 2-3)."""
+        state = self.state
+        explore = self.begin_step(draws)
+        action_value = q_values(state.q, state.cell, state.target)
+        if self.modified:
+            inputs = legibility_inputs(
+                state.feedback,
+                state.distances,
+                state.known,
+                state.target,
+                state.cell,
+                state.step,
+                self.params.start,
+                self.options.normalize,
+            )
+            num_known = state.known.sum(dim=1)
+            scores = torch.where(
+                explore[:, None],
+                explore_scores(inputs, state.target >= 0),
+                exploit_scores(action_value, inputs, num_known, self.options),
+            )
+        else:
+            scores = torch.where(explore[:, None], 0.0, action_value)
+        return Decision(tie_break_argmax(scores, draws.action_keys), explore, self.active())
+
+    def observe(self, action: torch.Tensor, next_cell: torch.Tensor, goal_id: torch.Tensor) -> torch.Tensor:
+        """Applies every update of the step ``(cell, action) -> next_cell``; returns ``[B]`` done."""
+        state, cfg = self.state, self.config
+        active = self.active()
+        update_q_tables(state, action, next_cell, goal_id, active, cfg.alpha, cfg.gamma, self.index)
+        record_feedback(state, action, next_cell, active, self.index)
+        propagate_distances(state, next_cell, goal_id, active, self.index)
+        if cfg.distances == "relaxed":
+            relax_distances(state)
+        done = (goal_id >= 0) | (state.step + 1 >= cfg.max_steps)
+        advance_episode(state, next_cell, done, active, self.params.start)
+        self.global_step += 1
+        return done
+
+    # -- the fast loop -------------------------------------------------------------
+
+    def run(self, record: bool = True, progress: bool | None = None, sync_every: int = 64) -> LearningResult:
+        """Runs every run to the end of its episodes with the fast loop.
+
+        Args:
+            record: keep the per-step records (``[K, B]`` buffers).
+            progress: show a tqdm bar; by default only on a terminal.
+            sync_every: batched steps between checks that some run is still
+                learning (the loop's only host-device synchronisation).
+        """
+        if self.global_step:
+            raise RuntimeError("run: this learner has already stepped; make a new one")
+        limit = self.max_batched_steps
+        batch = self.state.batch_size
+        ints = floats = None
+        if record:
+            ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=torch.int32, device=self.device)
+            floats = torch.empty(limit, batch, self.params.num_goals, dtype=torch.float32, device=self.device)
+        show = sys.stderr.isatty() if progress is None else progress
+        bar = _progress_bar(limit, show, f"{self.config.algorithm} x{batch}")
+        began = time.perf_counter()
+        state = self.state
+        k = 0
+        while k < limit:
+            if k % sync_every == 0:
+                if not bool(self.active().any()):
+                    break
+                bar.update(min(sync_every, limit - k)) if k else None
+            decision = self.decide(self.stream.draws(k))
+            next_cell, goal_id = grid_step(self.params, state.cell, decision.action)
+            if record:
+                floats[k] = agent_legibility(
+                    state.distances, state.known, next_cell, state.step, self.params.start, self.options.normalize
+                )
+                ints[k] = torch.stack(
+                    [
+                        decision.active.long(),
+                        state.episode,
+                        state.step,
+                        state.cell,
+                        decision.action,
+                        decision.explore.long(),
+                        state.target,
+                        state.known.sum(dim=1),
+                        next_cell,
+                        goal_id,
+                    ],
+                    dim=1,
+                )
+            self.observe(decision.action, next_cell, goal_id)
+            k += 1
+        bar.close()
+        wall = time.perf_counter() - began
+        records = _records_tensordict(ints[:k], floats[:k]) if record else None
+        return LearningResult(state, records, k, int(state.clock.sum()), wall)
+
+    # -- TorchRL -------------------------------------------------------------------
+
+    def policy(self):
+        """The learner's policy as a ``TensorDictSequential`` of TorchRL modules."""
+        from .modules import learner_policy
+
+        return learner_policy(self)
+
+    def make_env(self) -> EnvBase:
+        """The learner's grids with a step limit and the learning-update transform."""
+        from .modules import LearningUpdate
+
+        base = GridWorldEnv(
+            self.params.tasks, self.state.batch_size, task_id=self.params.task_id, device=self.device,
+            validate_actions=False,
+        )
+        return TransformedEnv(base, Compose(StepCounter(max_steps=self.config.max_steps), LearningUpdate(self)))
+
+    def run_rollout(self) -> TensorDict:
+        """Learns through ``env.rollout(policy=...)``; returns the rollout ``[B, K]``."""
+        env = self.make_env()
+        return env.rollout(self.max_batched_steps, policy=self.policy(), break_when_any_done=False)
+
+
+class OriginalQLearner(TabularLearner):
+    """The paper's baseline: one Q-table, epsilon-greedy with random ties (DESIGN.md section 2).
+
+    The feedback and optimal-steps tables are kept beside it as bookkeeping
+    for the agent-legibility metric; they never influence its actions.
+    """
+
+    algorithm = "original"
+
+
+class LegibleQLearner(TabularLearner):
+    """The paper's modified algorithm: per-goal Q-tables, legibility-shaped
+    exploitation and least-legible exploration (DESIGN.md section 3)."""
+
+    algorithm = "modified"
+
+
+def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLearner:
+    """The learner class that matches ``config.algorithm``."""
+    cls = LegibleQLearner if config.algorithm == "modified" else OriginalQLearner
+    return cls(tasks, config, runs, **kwargs)
+
+
+def _records_tensordict(ints: torch.Tensor, floats: torch.Tensor) -> TensorDict:
+    columns = {name: ints[..., i] for i, name in enumerate(RECORD_FIELDS)}
+    columns["active"] = columns["active"].bool()
+    columns["explore"] = columns["explore"].bool()
+    columns["reward"] = (columns["goal_entered"] >= 0).float() * 10.0
+    columns["agent_legibility"] = floats
+    return TensorDict(columns, batch_size=ints.shape[:2])
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress_bar(total: int, show: bool, label: str):
+    if not show:
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=label, unit="step", leave=False)

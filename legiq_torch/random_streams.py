@@ -1,0 +1,130 @@
+"""Counter-based random decisions, one independent stream per learning run.
+
+Every random choice a learner makes (explore or exploit, which action wins a
+tie, which known goal becomes the episode's target) is read from a stream that
+depends only on ``(seed, run_id, k, slot)``: ``k`` is the run's step counter
+(its number of steps taken since the start of learning, across episodes) and
+``slot`` says which decision. A run therefore sees the same decisions whatever
+batch it sits in, so a batch of ``B`` runs equals ``B`` batches of one run, and
+the plain-Python reference can replay the exact decisions of the tensor code.
+
+Per step ``k`` a run draws ``1 + A + G`` unsigned 32-bit words:
+
+* slot ``0``: ``explore_uniform = word / 2**32`` in ``[0, 1)``; the step
+  explores when it is below epsilon;
+* slots ``1 .. A``: one key per action; a tie (or "one at random among a set")
+  goes to the candidate with the largest key, the lowest index on equal keys;
+* slots ``1 + A .. A + G``: one key per goal; an episode's target is the known
+  goal with the largest key, drawn at the episode's first step.
+
+The words come from Chris Wellons' ``lowbias32`` integer hash with multipliers
+below ``2**31``, so every product fits in a signed 64-bit integer and the hash
+runs identically on CPU and CUDA int64 tensors (and in plain Python).
+
+Examples:
+    >>> stream = DecisionStream(seed=0, run_ids=torch.arange(3), num_actions=4, num_goals=2)
+    >>> draws = stream.draws(0)
+    >>> draws.explore_uniform.shape, draws.action_keys.shape, draws.goal_keys.shape
+    (torch.Size([3]), torch.Size([3, 4]), torch.Size([3, 2]))
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+_MASK32 = 0xFFFFFFFF
+_MULT1 = 0x21F0AAAD
+_MULT2 = 0x735A2D97
+
+
+def mix32(x: torch.Tensor) -> torch.Tensor:
+    """Hashes int64 values in ``[0, 2**32)`` to well-mixed values in the same range."""
+    x = x ^ (x >> 16)
+    x = (x * _MULT1) & _MASK32
+    x = x ^ (x >> 15)
+    x = (x * _MULT2) & _MASK32
+    return x ^ (x >> 15)
+
+
+def mix32_int(x: int) -> int:
+    """The same hash as :func:`mix32` on a Python ``int`` (used by the reference)."""
+    x ^= x >> 16
+    x = (x * _MULT1) & _MASK32
+    x ^= x >> 15
+    x = (x * _MULT2) & _MASK32
+    return x ^ (x >> 15)
+
+
+def run_key(seed: int, run_id: int) -> int:
+    """The 32-bit key of one run's stream."""
+    return mix32_int(mix32_int(seed & _MASK32) ^ mix32_int((seed >> 32) & _MASK32) ^ (run_id & _MASK32))
+
+
+def draw_words(key: int, k: int, num_slots: int) -> list[int]:
+    """The ``num_slots`` words of step ``k`` for the run with ``key`` (plain Python)."""
+    return [mix32_int(mix32_int((k * num_slots + slot) & _MASK32) ^ key) for slot in range(num_slots)]
+
+
+class Draws(NamedTuple):
+    """The random decisions of one batched step."""
+
+    explore_uniform: torch.Tensor  # [B] float64 in [0, 1)
+    action_keys: torch.Tensor  # [B, A] int64 tie-break keys
+    goal_keys: torch.Tensor  # [B, G] int64 target-choice keys
+
+
+class DecisionStream:
+    """Batched decision draws for runs ``run_ids`` under ``seed``.
+
+    Words are generated a chunk of steps at a time (one hash over a
+    ``[chunk, B, 1 + A + G]`` tensor), so a step costs three slices.
+
+    Args:
+        seed: the experiment's seed.
+        run_ids: ``[B]`` integer run indices; the stream of run ``i`` is the
+            same in any batch.
+        num_actions: ``A``.
+        num_goals: ``G``.
+        device: where the words live.
+        chunk: steps generated at once; by default sized to about a million words.
+    """
+
+    def __init__(
+        self,
+        seed: int,
+        run_ids: torch.Tensor,
+        num_actions: int,
+        num_goals: int,
+        device: torch.device | str = "cpu",
+        chunk: int | None = None,
+    ) -> None:
+        self.device = torch.device(device)
+        self.num_actions = num_actions
+        self.num_goals = num_goals
+        self.num_slots = 1 + num_actions + num_goals
+        keys = [run_key(seed, int(r)) for r in run_ids.tolist()]
+        self.keys = torch.tensor(keys, dtype=torch.int64, device=self.device)  # [B]
+        batch = len(keys)
+        self.chunk = chunk or max(1, min(1024, (1 << 20) // max(1, batch * self.num_slots)))
+        self._chunk_start = -(1 << 62)  # no chunk generated yet
+        self._words = torch.empty(0, dtype=torch.int64, device=self.device)
+
+    def _fill(self, start: int) -> None:
+        k = torch.arange(start, start + self.chunk, device=self.device, dtype=torch.int64)
+        slots = torch.arange(self.num_slots, device=self.device, dtype=torch.int64)
+        counter = mix32((k[:, None] * self.num_slots + slots) & _MASK32)  # [chunk, slots]
+        self._words = mix32(counter[:, None, :] ^ self.keys[None, :, None])  # [chunk, B, slots]
+        self._chunk_start = start
+
+    def draws(self, k: int) -> Draws:
+        """The draws of step ``k`` for every run of the batch."""
+        if not self._chunk_start <= k < self._chunk_start + self.chunk:
+            self._fill(k - k % self.chunk)
+        words = self._words[k - self._chunk_start]  # [B, slots]
+        return Draws(
+            explore_uniform=words[:, 0].to(torch.float64) / 4294967296.0,
+            action_keys=words[:, 1 : 1 + self.num_actions],
+            goal_keys=words[:, 1 + self.num_actions :],
+        )

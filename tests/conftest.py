@@ -1,0 +1,38 @@
+"""Shared fixtures of the task and environment tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from legiq_torch import Task, load_task
+
+# A 4x4 layout whose wall row forces a detour: the goal (2, 0) is two rows
+# below the start (0, 0) but eight steps away (right, down round the wall's
+# end, left again).
+DETOUR_LAYOUT = """\
+# detour 4x4: a wall row between the start and the goal.
+S...
+###.
+G...
+....
+"""
+
+
+@pytest.fixture
+def write_layout(tmp_path: Path):
+    """Writes a layout text to ``tmp_path / name`` and returns the path."""
+
+    def write(text: str, name: str = "layout.txt") -> Path:
+        path = tmp_path / name
+        path.write_text(text)
+        return path
+
+    return write
+
+
+@pytest.fixture
+def detour_task(write_layout) -> Task:
+    """The :data:`DETOUR_LAYOUT` task: start 0, goal 8, walls 4, 5, 6."""
+    return load_task(write_layout(DETOUR_LAYOUT, "detour_4.txt"))

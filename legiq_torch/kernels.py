@@ -125,18 +125,26 @@ def grid_step(params: GridParams, cell: torch.Tensor, action: torch.Tensor) -> t
 GOAL_REWARD = 10.0
 
 
-def tie_break_argmax(scores: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
-    """``argmax`` over the last axis with exact ties broken by the largest key.
+# Scores within this distance of the maximum tie. Q-values and log-scores
+# that differ only by float noise (two updates that are equal in exact
+# arithmetic, a logsigmoid that saturates differently in another library) are
+# treated as equal and the random keys decide, so no choice hangs on rounding.
+TIE_TOLERANCE = 1e-9
 
-    ``scores`` and ``keys`` are ``[..., A]``; among the entries equal to the
-    maximum, the one with the largest key wins (the first on equal keys).
-    With random keys this is a uniform choice among the maximisers.
+
+def tie_break_argmax(scores: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
+    """``argmax`` over the last axis with ties broken by the largest key.
+
+    ``scores`` and ``keys`` are ``[..., A]``; among the entries within
+    ``TIE_TOLERANCE`` of the maximum, the one with the largest key wins (the
+    first on equal keys). With random keys this is a uniform choice among the
+    maximisers.
 
     Examples:
         >>> tie_break_argmax(torch.tensor([[0., 0., 1., 1.]]), torch.tensor([[9, 9, 1, 2]]))
         tensor([3])
     """
-    best = scores == scores.amax(dim=-1, keepdim=True)
+    best = scores >= scores.amax(dim=-1, keepdim=True) - TIE_TOLERANCE
     return torch.where(best, keys, -1).argmax(dim=-1)
 
 
@@ -177,9 +185,15 @@ def log_legibility_all(
         tensor([[[0.5000],
                  [0.5000]]])
     """
-    logits = dist_start.unsqueeze(-1) - steps_next[:, None, None] - dist_next  # [B, G, K]
     if normalize:
-        return logits - torch.logsumexp(torch.where(known.unsqueeze(-1), logits, -math.inf), dim=1, keepdim=True)
+        # log(L(x, g) / sum_h L(x, h)) = -logsumexp_h(gain_h - gain_g) with the
+        # whole-number gain_h = D[h, S'] - D[h, x]: computed from these exact
+        # differences so that equal ratios give equal floats (exact ties).
+        gain = dist_start.unsqueeze(-1) - dist_next  # [B, G, K]
+        diff = gain.unsqueeze(1) - gain.unsqueeze(2)  # [B, G (g), G (h), K]
+        usable = known[:, None, :, None] & torch.isfinite(dist_next).unsqueeze(1)
+        return -torch.logsumexp(torch.where(usable, diff, -math.inf), dim=2)
+    logits = dist_start.unsqueeze(-1) - steps_next[:, None, None] - dist_next  # [B, G, K]
     return logits - known.sum(dim=1).clamp(min=1).to(logits.dtype).log()[:, None, None]
 
 

@@ -17,8 +17,9 @@ tables are at that fixed point before every step).
 Rules in brief (DESIGN.md and the lead's step rules): actions ``0 up, 1 down,
 2 left, 3 right``; "by keys" among candidates means the candidate with the
 largest action key, the lowest index on equal keys; an argmax (argmin) with
-random ties takes the candidates equal (``==``) to the maximum (minimum) and
-chooses among them by keys.
+random ties takes the candidates within ``TIE_TOLERANCE`` of the maximum
+(minimum) and chooses among them by keys. Legibility-shaped scores are
+compared as logarithms (``log(L * squash(Q))``), as the tensor code does.
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ NUM_ACTIONS = 4
 GOAL_REWARD = 10.0
 _INF = math.inf
 _ALL_ACTIONS = (0, 1, 2, 3)
+# Scores within this distance of the best tie (then keys decide). Legibility
+# scores are compared as logarithms, so this is a relative 1e-9 on L * squash(Q);
+# float noise between implementations (~1e-15) never decides a choice.
+TIE_TOLERANCE = 1e-9
 
 _CHOICES = {
     "algorithm": ("original", "modified"),
@@ -239,15 +244,15 @@ def _by_keys(candidates: Iterable[int], keys: Sequence[int]) -> int:
 
 
 def _argmax_keys(scores: Sequence[float], keys: Sequence[int]) -> int:
-    """Argmax of ``scores``, ties (exact ``==``) chosen by keys."""
-    top = max(scores)
-    return _by_keys([a for a in _ALL_ACTIONS if scores[a] == top], keys)
+    """Argmax of ``scores``, ties (within ``TIE_TOLERANCE``) chosen by keys."""
+    top = max(scores) - TIE_TOLERANCE
+    return _by_keys([a for a in _ALL_ACTIONS if scores[a] >= top], keys)
 
 
 def _argmin_keys(scores: Sequence[float], keys: Sequence[int]) -> int:
-    """Argmin of ``scores``, ties (exact ``==``) chosen by keys."""
-    low = min(scores)
-    return _by_keys([a for a in _ALL_ACTIONS if scores[a] == low], keys)
+    """Argmin of ``scores``, ties (within ``TIE_TOLERANCE``) chosen by keys."""
+    low = min(scores) + TIE_TOLERANCE
+    return _by_keys([a for a in _ALL_ACTIONS if scores[a] <= low], keys)
 
 
 def _relax_from(dist: list[float], feedback: list[list[int]], preds: list[list[tuple[int, int]]], seeds: Iterable[int]) -> None:
@@ -335,16 +340,17 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
         d_x = dist[target][x]
         if d_x == _INF:
             return None
-        value = math.exp(-(t + 1) - d_x) / math.exp(-dist[target][start]) * p_goal
-        if normalize:
-            total = 0.0
-            for g in goal_range:
-                if known[g]:
-                    d_gx = dist[g][x]
-                    if d_gx != _INF:
-                        total += math.exp(-(t + 1) - d_gx) / math.exp(-dist[g][start]) * p_goal
-            value = value / total
-        return value
+        if not normalize:
+            return math.exp(-(t + 1) - d_x) / math.exp(-dist[target][start]) * p_goal
+        # L(x, E) / sum_g L(x, g) = 1 / sum_g exp(gain_g - gain_E) with the
+        # whole-number gain_g = D[g, S'] - D[g, x] (t and P cancel); written in
+        # these exact differences so equal ratios are equal floats, as ties need.
+        gain_target = dist[target][start] - d_x
+        total = 0.0
+        for g in goal_range:
+            if known[g] and dist[g][x] != _INF:
+                total += math.exp((dist[g][start] - dist[g][x]) - gain_target)
+        return 1.0 / total
 
     run = ReferenceRun(q=q, feedback=feedback, distances=dist, known=known)
     rec_states, rec_actions, rec_explore = run.states, run.actions, run.explore
@@ -386,7 +392,8 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
                         a = _by_keys(far, action_keys)
                     else:
                         p_goal = 1.0 / n_known
-                        a = _argmin_keys([legibility(row[b], target, t, p_goal) for b in _ALL_ACTIONS], action_keys)
+                        least = [math.log(legibility(row[b], target, t, p_goal)) for b in _ALL_ACTIONS]
+                        a = _argmin_keys(least, action_keys)
             elif n_known >= min_goals and target >= 0:
                 p_goal = 1.0 / n_known
                 row = feedback[s]
@@ -395,11 +402,11 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
                 for b in _ALL_ACTIONS:
                     value = legibility(row[b], target, t, p_goal)
                     if value is not None:
-                        scores.append(value * (1.0 / (1.0 + math.exp(sign * q_row[b]))))
+                        scores.append(math.log(value * (1.0 / (1.0 + math.exp(sign * q_row[b])))))
                     elif prior_only:
-                        scores.append(p_goal)
+                        scores.append(math.log(p_goal))
                     else:
-                        scores.append(p_goal * (1.0 / (1.0 + math.exp(sign * q_row[b]))))
+                        scores.append(math.log(p_goal * (1.0 / (1.0 + math.exp(sign * q_row[b])))))
                 a = _argmax_keys(scores, action_keys)
             elif target == -1:
                 a = _by_keys(_ALL_ACTIONS, action_keys)

@@ -1,0 +1,92 @@
+"""The batched tensor learners against the plain-Python reference (the oracle).
+
+Both read their random decisions from the same per-run streams, so on every
+paper task, for both algorithms and every DESIGN.md option, they must take the
+same actions and end with the same tables (float64, bit for bit).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from legiq_torch import PAPER_SIZES, PAPER_TASKS, paper_task
+from legiq_torch.config import paper_config
+from legiq_torch.learners import make_learner
+from legiq_torch.reference import run_reference_batch
+
+SEED = 11
+RUNS = 3
+# Shorter schedules at size 9 keep the test quick; learning still reaches both goals.
+EPISODES = {3: 50, 5: 60, 9: 30}
+
+OPTION_VARIANTS = [
+    {},
+    {"distances": "relaxed"},
+    {"normalize": True},
+    {"q_squash": "paper"},
+    {"unknown_score": "prior_times_q"},
+    {"min_goals": 1},
+]
+
+
+def _compare(task, cfg):
+    learner = make_learner(task, cfg, RUNS, seed=SEED)
+    result = learner.run(progress=False)
+    references = run_reference_batch(task, cfg, SEED, range(RUNS))
+    records = result.records
+    for b, ref in enumerate(references):
+        taken = records["active"][:, b]
+        assert records["action"][taken, b].tolist() == ref.actions, f"run {b}: actions differ"
+        assert records["explore"][taken, b].tolist() == ref.explore
+        assert records["target_goal"][taken, b].tolist() == ref.targets
+        assert records["state"][taken, b].tolist() == ref.states
+        assert records["goal_entered"][taken, b].tolist() == ref.goals_entered
+        state = learner.state
+        assert torch.equal(state.q[b], torch.tensor(ref.q, dtype=torch.float64)), f"run {b}: Q differs"
+        assert state.feedback[b].tolist() == ref.feedback
+        assert torch.equal(state.distances[b], torch.tensor(ref.distances, dtype=torch.float64))
+        assert state.known[b].tolist() == ref.known
+
+
+@pytest.mark.parametrize("size", PAPER_SIZES)
+@pytest.mark.parametrize("name", PAPER_TASKS)
+@pytest.mark.parametrize("algorithm", ["original", "modified"])
+def test_learner_takes_the_reference_actions_and_tables_on_every_paper_task(algorithm, name, size):
+    cfg = paper_config(algorithm, size, episodes=EPISODES[size], dtype="float64")
+    _compare(paper_task(name, size), cfg)
+
+
+@pytest.mark.parametrize("variant", OPTION_VARIANTS[1:], ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
+@pytest.mark.parametrize("name", PAPER_TASKS)
+@pytest.mark.parametrize("size", [3, 5])
+def test_modified_learner_matches_reference_for_each_option(variant, name, size):
+    cfg = paper_config("modified", size, episodes=EPISODES[size], dtype="float64", **variant)
+    _compare(paper_task(name, size), cfg)
+
+
+@pytest.mark.parametrize("variant", OPTION_VARIANTS[1:], ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
+def test_modified_learner_matches_reference_for_each_option_on_classic_9(variant):
+    cfg = paper_config("modified", 9, episodes=EPISODES[9], dtype="float64", **variant)
+    _compare(paper_task("classic", 9), cfg)
+
+
+def test_original_learner_matches_reference_with_relaxed_bookkeeping():
+    cfg = paper_config("original", 5, episodes=40, dtype="float64", distances="relaxed")
+    _compare(paper_task("between", 5), cfg)
+
+
+def test_reference_comparison_is_not_vacuous():
+    """The compared runs explore, exploit, reach both goals and shape with legibility."""
+    task = paper_task("classic", 5)
+    cfg = paper_config("modified", 5, episodes=EPISODES[5], dtype="float64")
+    result = make_learner(task, cfg, RUNS, seed=SEED).run(progress=False)
+    records = result.records
+    taken = records["active"]
+    assert records["explore"][taken].any() and (~records["explore"][taken]).any()
+    assert (records["goal_entered"][taken] == 0).any() and (records["goal_entered"][taken] == 1).any()
+    shaped = taken & ~records["explore"] & (records["known_goals"] >= 2)
+    assert shaped.sum() > 100
+    assert not math.isnan(result.records["agent_legibility"][shaped].nanmean().item())

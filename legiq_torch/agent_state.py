@@ -4,7 +4,12 @@ One :class:`AgentState` holds ``B`` independent learning runs. The update
 functions implement DESIGN.md sections 2 and 3 over the whole batch at once,
 masked by ``active`` (runs that have finished their episodes stay frozen);
 none synchronises with the host except :func:`relax_distances`, which iterates
-to a fixed point.
+to a fixed point, and backward propagation on the CPU, which works on the runs
+that entered a goal only (a compaction that costs nothing there; on other
+devices it is a masked update of every run, with the same result).
+
+Tables are read and written through flat ``take``/``put_`` with the offsets of
+a :class:`BatchIndex`, computed once per batch.
 
 The episode's path, needed for backward propagation, is kept as
 ``visit_clock[b, s]``: the run's step clock at its latest visit of ``s`` in
@@ -46,7 +51,6 @@ class AgentState:
     clock: torch.Tensor  # [B] int64 steps taken since learning began (k)
     episode_start: torch.Tensor  # [B] int64 clock at the current episode's first step
     visit_clock: torch.Tensor  # [B, S] int64 clock of the latest visit of each cell; -1 never
-    known_at_start: torch.Tensor  # [B] int64 goals known when the current episode began
 
     @classmethod
     def initial(
@@ -74,7 +78,6 @@ class AgentState:
             clock=zeros.clone(),
             episode_start=zeros.clone(),
             visit_clock=torch.full((batch, num_states), -1, **long),
-            known_at_start=zeros.clone(),
         )
 
     @property
@@ -103,46 +106,56 @@ class AgentState:
 
 @dataclass(frozen=True)
 class BatchIndex:
-    """Precomputed row offsets into the flattened tables of a batch.
+    """Precomputed offsets into the flattened tables of a batch.
 
     Attributes:
-        cell_rows: ``[B]`` ``b * S``, rows of ``[B * S, ...]`` views.
-        goal_rows: ``[B]`` ``b * G``, rows of ``distances.view(-1, S)``.
-        q_rows: ``[B, Gq]`` ``(b * Gq + g) * S``, first row of each table in ``q.view(-1, A)``.
+        cell_rows: ``[B]`` ``b * S``: row of cell 0 of run ``b`` in ``[B * S, ...]`` views.
+        goal_rows: ``[B]`` ``b * G``: row of goal 0 of run ``b`` in ``distances.view(-1, S)``.
+        goal_cells: ``[B, G]`` ``(b * G + g) * S``: offset of ``D[b, g, 0]`` in the flat D.
+        q_rows: ``[B, Gq]`` ``(b * Gq + g) * S``: row of ``Q[b, g, 0]`` in ``q.view(-1, A)``.
+        goal_range: ``[G]`` ``0 .. G-1``.
+        compact: backward propagation works on the runs that entered a goal only (CPU).
     """
 
     cell_rows: torch.Tensor
     goal_rows: torch.Tensor
+    goal_cells: torch.Tensor
     q_rows: torch.Tensor
+    goal_range: torch.Tensor
+    compact: bool
 
     @classmethod
     def build(cls, state: AgentState) -> "BatchIndex":
         batch, num_tables, num_states, _ = state.q.shape
-        runs = torch.arange(batch, device=state.q.device)
-        tables = torch.arange(num_tables, device=state.q.device)
+        num_goals = state.known.shape[1]
+        device = state.q.device
+        runs = torch.arange(batch, device=device)
+        goals = torch.arange(num_goals, device=device)
         return cls(
             cell_rows=runs * num_states,
-            goal_rows=runs * state.known.shape[1],
-            q_rows=(runs[:, None] * num_tables + tables) * num_states,
+            goal_rows=runs * num_goals,
+            goal_cells=(runs[:, None] * num_goals + goals) * num_states,
+            q_rows=(runs[:, None] * num_tables + torch.arange(num_tables, device=device)) * num_states,
+            goal_range=goals,
+            compact=device.type == "cpu",
         )
 
 
-def choose_targets(state: AgentState, goal_keys: torch.Tensor, starting: torch.Tensor, pick_target: bool) -> None:
-    """At an episode's first step (``starting`` [B]), notes the goals known and,
-    with ``pick_target``, makes the target the known goal with the largest key
-    (uniform among the known goals), or -1 while none is known."""
-    if pick_target:
-        pick = torch.where(state.known, goal_keys, -1).argmax(dim=1)
-        pick = torch.where(state.known.any(dim=1), pick, -1)
-        state.target = torch.where(starting, pick, state.target)
-    state.known_at_start = torch.where(starting, state.known.sum(dim=1), state.known_at_start)
+def choose_targets(state: AgentState, goal_keys: torch.Tensor, starting: torch.Tensor, num_known: torch.Tensor) -> None:
+    """At an episode's first step (``starting`` [B]) the target becomes the
+    known goal with the largest key (uniform among the known goals), or -1
+    while none is known."""
+    pick = torch.where(state.known, goal_keys, -1).argmax(dim=1)
+    pick = torch.where(starting & (num_known > 0), pick, -1)
+    state.target = torch.where(starting, pick, state.target)
 
 
 def update_q_tables(
     state: AgentState,
     action: torch.Tensor,
     next_cell: torch.Tensor,
-    goal_id: torch.Tensor,
+    hit: torch.Tensor,
+    entered: torch.Tensor,
     active: torch.Tensor,
     alpha: float,
     gamma: float,
@@ -150,71 +163,85 @@ def update_q_tables(
 ) -> None:
     """The Q-learning update of every table at ``(cell, action)``.
 
-    With ``Gq = G`` tables, table ``g`` is rewarded for entering goal ``g``;
-    with one table, for entering any goal. Entering any goal terminates.
+    ``hit`` is ``[B, Gq]``: table ``g`` is rewarded (``+10``) where it is set
+    (goal ``g`` entered, per-goal tables; any goal, the single table).
+    Entering any goal (``entered`` [B]) terminates.
     """
-    rows = index.q_rows
-    num_tables = state.q.shape[1]
-    flat = state.q.view(-1)
-    entered = goal_id >= 0
-    if num_tables > 1:
-        hit = goal_id[:, None] == torch.arange(num_tables, device=goal_id.device)  # [B, G]
-    else:
-        hit = entered[:, None]  # [B, 1]
-    reward = hit.to(state.q.dtype) * GOAL_REWARD
-    next_best = state.q.view(-1, NUM_ACTIONS)[rows + next_cell[:, None]].amax(dim=-1)  # [B, Gq]
-    next_best = torch.where(entered[:, None], 0.0, next_best)
-    at = (rows + state.cell[:, None]) * NUM_ACTIONS + action[:, None]  # [B, Gq]
-    current = flat[at]
+    num_actions = state.q.shape[-1]
+    next_rows = index.q_rows + next_cell[:, None]  # [B, Gq]
+    next_best = state.q.view(-1, num_actions).index_select(0, next_rows.flatten()).amax(dim=1).view_as(next_rows)
+    next_best = next_best.masked_fill(entered[:, None], 0.0)
+    at = (index.q_rows + state.cell[:, None]) * num_actions + action[:, None]  # [B, Gq] flat offsets
+    current = state.q.take(at)
+    reward = hit.to(current.dtype) * GOAL_REWARD
     updated = current + alpha * (reward + gamma * next_best - current)
-    flat[at] = torch.where(active[:, None], updated, current)
+    state.q.put_(at, torch.where(active[:, None], updated, current))
 
 
 def record_feedback(
     state: AgentState, action: torch.Tensor, next_cell: torch.Tensor, active: torch.Tensor, index: BatchIndex
 ) -> None:
     """``F[cell, action] = next_cell``."""
-    flat = state.feedback.view(-1)
     at = (index.cell_rows + state.cell) * NUM_ACTIONS + action
-    flat[at] = torch.where(active, next_cell, flat[at])
+    state.feedback.put_(at, torch.where(active, next_cell, state.feedback.take(at)))
 
 
 def propagate_distances(
     state: AgentState,
     next_cell: torch.Tensor,
-    goal_id: torch.Tensor,
+    goal_hit: torch.Tensor,
+    entered: torch.Tensor,
     active: torch.Tensor,
     index: BatchIndex,
 ) -> None:
     """Forward then backward propagation of the optimal-steps table, and ``known``.
 
-    The current cell first joins the episode's path (``visit_clock``). Forward: for each goal known before this step with ``D[g, cell]`` known
-    and ``D[g, next]`` unknown, ``D[g, next] = D[g, cell] + 1``. Then, on
-    entering goal ``g``, it becomes known and backward propagation runs over
+    The current cell joins the episode's path (``visit_clock``). Forward: for
+    each goal known before this step with ``D[g, cell]`` known and
+    ``D[g, next]`` unknown, ``D[g, next] = D[g, cell] + 1``. Then a goal entered
+    (``goal_hit`` ``[B, G]``) becomes known and backward propagation runs over
     the episode's path (see the module's note).
     """
-    path = state.visit_clock.view(-1)
-    path_at = index.cell_rows + state.cell
-    path[path_at] = torch.where(active, state.clock, path[path_at])
-    goal_rows = index.goal_rows
-    dist = state.distances
-    here = dist.gather(2, state.cell[:, None, None].expand(-1, dist.shape[1], 1))  # [B, G, 1]
-    there_index = next_cell[:, None, None].expand(-1, dist.shape[1], 1)
-    there = dist.gather(2, there_index)
-    grow = state.known[:, :, None] & torch.isfinite(here) & torch.isinf(there) & active[:, None, None]
-    dist.scatter_(2, there_index, torch.where(grow, here + 1.0, there))
+    state.visit_clock.put_(index.cell_rows + state.cell, state.clock)
+    here_at = index.goal_cells + state.cell[:, None]  # [B, G]
+    there_at = index.goal_cells + next_cell[:, None]
+    here = state.distances.take(here_at)
+    there = state.distances.take(there_at)
+    grow = state.known & torch.isfinite(here) & torch.isinf(there) & active[:, None]
+    state.distances.put_(there_at, torch.where(grow, here + 1.0, there))
+    arrived = entered & active
+    state.known |= goal_hit & arrived[:, None]
+    if index.compact:
+        runs = arrived.nonzero().squeeze(1)
+        if runs.numel():
+            _propagate_backward(state, next_cell, goal_hit, runs, None, index)
+    else:
+        _propagate_backward(state, next_cell, goal_hit, torch.arange(arrived.shape[0], device=arrived.device), arrived, index)
 
-    entered = (goal_id >= 0) & active
-    goal = goal_id.clamp(min=0)
-    known_flat = state.known.view(-1)
-    known_flat[goal_rows + goal] = known_flat[goal_rows + goal] | entered
-    arrival = state.clock + 1  # the clock at which the agent stands on next_cell
-    visited = state.visit_clock >= state.episode_start[:, None]  # [B, S] cells on this episode's path
-    steps_left = torch.where(visited, (arrival[:, None] - state.visit_clock).to(dist.dtype), math.inf)
-    steps_left.scatter_(1, next_cell[:, None], 0.0)
-    rows = dist.view(-1, dist.shape[2])
-    old = rows[goal_rows + goal]  # [B, S]
-    rows[goal_rows + goal] = torch.where(entered[:, None], torch.minimum(old, steps_left), old)
+
+def _propagate_backward(
+    state: AgentState,
+    next_cell: torch.Tensor,
+    goal_hit: torch.Tensor,
+    runs: torch.Tensor,
+    arrived: torch.Tensor | None,
+    index: BatchIndex,
+) -> None:
+    """``D[g, s] = min(D[g, s], T - tau)`` along the path, for the ``[n]`` ``runs``
+    (only those where ``arrived`` when it is given)."""
+    visit = state.visit_clock.index_select(0, runs)  # [n, S]
+    arrival = state.clock.index_select(0, runs) + 1  # the clock on the goal cell
+    on_path = visit >= state.episode_start.index_select(0, runs)[:, None]
+    steps_left = torch.where(on_path, (arrival[:, None] - visit).to(state.distances.dtype), math.inf)
+    steps_left.scatter_(1, next_cell.index_select(0, runs)[:, None], 0.0)
+    goal = goal_hit.index_select(0, runs).to(torch.int64).argmax(dim=1)
+    rows = state.distances.view(-1, state.distances.shape[2])
+    row_at = index.goal_rows.index_select(0, runs) + goal
+    old = rows.index_select(0, row_at)
+    new = torch.minimum(old, steps_left)
+    if arrived is not None:
+        new = torch.where(arrived[:, None], new, old)
+    rows.index_copy_(0, row_at, new)
 
 
 def relax_distances(state: AgentState) -> None:
@@ -241,10 +268,9 @@ def advance_episode(
     start: torch.Tensor,
 ) -> None:
     """Moves every active run to ``next_cell`` and starts a new episode where ``done``."""
-    tick = active.to(torch.int64)
     ended = done & active
-    state.clock = state.clock + tick
-    state.episode = state.episode + ended.to(torch.int64)
-    state.step = torch.where(ended, 0, state.step + tick)
+    state.clock = state.clock + active
+    state.episode = state.episode + ended
+    state.step = torch.where(ended, 0, state.step + active)
     state.episode_start = torch.where(ended, state.clock, state.episode_start)
     state.cell = torch.where(ended, start, torch.where(active, next_cell, state.cell))

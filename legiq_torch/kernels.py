@@ -118,8 +118,8 @@ def grid_step(params: GridParams, cell: torch.Tensor, action: torch.Tensor) -> t
     ``goal_id`` is the goal entered, ``-1`` for none. Reward and termination
     follow from it: ``+10`` and terminated exactly when ``goal_id >= 0``.
     """
-    next_cell = params.transitions[(params.row_offset + cell) * NUM_ACTIONS + action]
-    return next_cell, params.goal_index[params.row_offset + next_cell]
+    next_cell = params.transitions.take((params.row_offset + cell) * NUM_ACTIONS + action)
+    return next_cell, params.goal_index.take(params.row_offset + next_cell)
 
 
 GOAL_REWARD = 10.0
@@ -153,56 +153,37 @@ def log_squash(q: torch.Tensor, mode: str) -> torch.Tensor:
     return torch.nn.functional.logsigmoid(q if mode == "logistic" else -q)
 
 
-def log_legibility_all(
-    steps_next: torch.Tensor,
-    dist_next: torch.Tensor,
-    dist_start: torch.Tensor,
-    known: torch.Tensor,
-    normalize: bool,
-) -> torch.Tensor:
-    """``log L(x, g)`` of candidate next states for every goal, DESIGN.md section 3.
+def log_legibility(gain_target: torch.Tensor, steps_next: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
+    """``log L(x, E)`` of candidate next states ``x`` (DESIGN.md section 3).
 
-    ``L(x, E) = exp(-(t+1) - D[E, x]) / exp(-D[E, S']) * P(E)`` with
-    ``P(E) = 1 / |known|``; ``normalize`` divides by the same expression summed
-    over the known goals (Dragan et al.), where the prior cancels. Computed in
-    log space so that late steps of long episodes do not underflow.
+    ``L(x, E) = exp(-(t+1) - D[E, x]) / exp(-D[E, S']) * P(E)``, written with
+    the whole-number ``gain = D[E, S'] - D[E, x]`` as ``exp(gain - (t+1)) * P(E)``
+    and computed in log space, so late steps of long episodes do not underflow.
 
     Args:
-        steps_next: ``[B]`` the step index ``t + 1`` at which ``x`` is reached.
-        dist_next: ``[B, G, K]`` ``D[g, x_k]`` for ``K`` candidates (``inf`` unknown).
-        dist_start: ``[B, G]`` ``D[g, S']``.
-        known: ``[B, G]`` bool, the goals visited so far.
-        normalize: the ``normalize`` option.
-
-    Returns:
-        ``[B, G, K]``; ``-inf`` (or ``nan`` when normalising) where ``D[g, x]`` is unknown.
+        gain_target: ``[B, K]`` ``D[E, S'] - D[E, x_k]`` (``-inf`` where ``D[E, x]`` is unknown).
+        steps_next: ``[B]`` the step ``t + 1`` at which ``x`` is reached.
+        log_prior: ``[B]`` ``log P(E) = -log |known goals|``.
 
     Examples:
-        >>> # classic 5, both goals known at distance 8 from the start; after one
-        >>> # step down, x is 7 from both: log L = 8 - 1 - 7 - log 2
-        >>> d_next = torch.tensor([[[7.0], [7.0]]]); d_start = torch.tensor([[8.0, 8.0]])
-        >>> log_legibility_all(torch.tensor([1]), d_next, d_start, torch.tensor([[True, True]]), False).exp()
-        tensor([[[0.5000],
-                 [0.5000]]])
+        >>> # classic 5: both goals known, 6 steps from the start; one step down
+        >>> # (t + 1 = 1) reaches a cell 5 from goal 0: L = exp(6 - 5 - 1) / 2
+        >>> log_legibility(torch.tensor([[1.0]]), torch.tensor([1]), torch.tensor([-math.log(2)])).exp()
+        tensor([[0.5000]])
     """
-    if normalize:
-        # log(L(x, g) / sum_h L(x, h)) = -logsumexp_h(gain_h - gain_g) with the
-        # whole-number gain_h = D[h, S'] - D[h, x]: computed from these exact
-        # differences so that equal ratios give equal floats (exact ties).
-        gain = dist_start.unsqueeze(-1) - dist_next  # [B, G, K]
-        diff = gain.unsqueeze(1) - gain.unsqueeze(2)  # [B, G (g), G (h), K]
-        usable = known[:, None, :, None] & torch.isfinite(dist_next).unsqueeze(1)
-        return -torch.logsumexp(torch.where(usable, diff, -math.inf), dim=2)
-    logits = dist_start.unsqueeze(-1) - steps_next[:, None, None] - dist_next  # [B, G, K]
-    return logits - known.sum(dim=1).clamp(min=1).to(logits.dtype).log()[:, None, None]
+    return gain_target - steps_next[:, None] + log_prior[:, None]
 
 
-def select_goal(per_goal: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-    """``[B, K]`` row ``goal[b]`` of ``per_goal`` ``[B, G, K]`` (row 0 where ``goal < 0``)."""
-    index = goal.clamp(min=0)[:, None, None].expand(-1, 1, per_goal.shape[2])
-    return per_goal.gather(1, index).squeeze(1)
+def log_legibility_normalized(gain: torch.Tensor, gain_target: torch.Tensor, usable: torch.Tensor) -> torch.Tensor:
+    """``log(L(x, E) / sum_g L(x, g))``, the Dragan-normalised score (option ``normalize``).
 
+    With ``gain_g = D[g, S'] - D[g, x]`` the ratio is
+    ``1 / sum_g exp(gain_g - gain_E)`` (``t`` and ``P`` cancel); computed from
+    these exact whole-number differences, so equal ratios are equal floats.
 
-def legibility_known(dist_next_target: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """``[B, K]`` bool: where ``L(x, E)`` is computable (a target, and ``D[E, x]`` known)."""
-    return torch.isfinite(dist_next_target) & (target >= 0).unsqueeze(-1)
+    Args:
+        gain: ``[B, G, K]`` ``gain_g`` for every goal.
+        gain_target: ``[B, K]`` ``gain_E``.
+        usable: ``[B, G, K]`` bool, goals known with ``D[g, x]`` known (the sum's terms).
+    """
+    return -torch.logsumexp(torch.where(usable, gain - gain_target[:, None, :], -math.inf), dim=1)

@@ -45,14 +45,15 @@ from .agent_state import (
 )
 from .config import LearnerConfig
 from .env import GridWorldEnv
-from .kernels import GridParams, grid_step, tie_break_argmax
+from .kernels import GOAL_REWARD, GridParams, grid_step, tie_break_argmax
 from .policy import (
     ShapingOptions,
-    agent_legibility,
-    epsilon,
+    epsilon_table,
     exploit_scores,
     explore_scores,
+    legibility_gains,
     legibility_inputs,
+    log_prior_table,
     q_values,
 )
 from .random_streams import Draws, DecisionStream
@@ -88,8 +89,10 @@ class LearningResult:
     Attributes:
         state: the runs' final tables.
         records: ``TensorDict`` ``[K, B]`` of the per-step fields in
-            ``RECORD_FIELDS`` (plus ``reward`` and ``agent_legibility`` ``[K, B, G]``),
-            ``K`` the number of batched steps taken; ``None`` without recording.
+            ``RECORD_FIELDS`` (plus ``reward`` and ``legibility_gain`` ``[K, B, G]``,
+            see :func:`~legiq_torch.policy.legibility_gains`, and ``run``, the run's
+            index), ``K`` the number of batched steps taken; ``None`` without recording.
+        episode_returns: ``[B, E]`` return of each episode (``None`` without recording).
         steps: ``K``.
         agent_steps: steps actually taken, summed over runs.
         wall_seconds: the loop's wall time.
@@ -97,6 +100,7 @@ class LearningResult:
 
     state: AgentState
     records: TensorDict | None
+    episode_returns: torch.Tensor | None
     steps: int
     agent_steps: int
     wall_seconds: float
@@ -153,6 +157,8 @@ class TabularLearner:
         )
         self.index = BatchIndex.build(self.state)
         self.stream = DecisionStream(seed, run_ids, NUM_ACTIONS, self.params.num_goals, self.device)
+        self.epsilon = epsilon_table(config.episodes, config.epsilon_start, config.decay, self.device)  # [E + 1]
+        self.log_prior = log_prior_table(self.params.num_goals, dtype, self.device)  # [G + 1]
         self.global_step = 0  # batched steps taken, the k of the decision streams
 
     # -- one step, shared by the fast loop and the TorchRL modules ---------------
@@ -166,20 +172,25 @@ class TabularLearner:
         """``[B]`` bool: runs that have not finished their episodes."""
         return self.state.episode < self.config.episodes
 
-    def begin_step(self, draws: Draws) -> torch.Tensor:
-        """Picks each new episode's target goal; returns ``[B]`` bool ``explore``."""
+    def begin_step(self, draws: Draws) -> tuple[torch.Tensor, torch.Tensor]:
+        """Picks each new episode's target goal (modified algorithm).
+
+        Returns:
+            ``explore`` ``[B]`` bool and ``num_known`` ``[B]`` (goals known).
+        """
         state = self.state
-        starting = state.step == 0
-        choose_targets(state, draws.goal_keys, starting, pick_target=self.modified)
-        cfg = self.config
-        return draws.explore_uniform < epsilon(state.episode, cfg.epsilon_start, cfg.decay)
+        num_known = state.known.sum(dim=1)
+        if self.modified:
+            choose_targets(state, draws.goal_keys, state.step == 0, num_known)
+        return draws.explore_uniform < self.epsilon.index_select(0, state.episode), num_known
 
     def decide(self, draws: Draws) -> Decision:
         """The action of every run at the current step (DESIGN.md sections 2-3)."""
         state = self.state
-        explore = self.begin_step(draws)
-        action_value = q_values(state.q, state.cell, state.target)
+        explore, num_known = self.begin_step(draws)
+        action_value = q_values(state.q, state.cell, state.target, self.index)
         if self.modified:
+            log_prior = self.log_prior.index_select(0, num_known)
             inputs = legibility_inputs(
                 state.feedback,
                 state.distances,
@@ -188,13 +199,14 @@ class TabularLearner:
                 state.cell,
                 state.step,
                 self.params.start,
+                log_prior,
                 self.options.normalize,
+                self.index,
             )
-            num_known = state.known.sum(dim=1)
             scores = torch.where(
                 explore[:, None],
                 explore_scores(inputs, state.target >= 0),
-                exploit_scores(action_value, inputs, num_known, self.options),
+                exploit_scores(action_value, inputs, num_known, log_prior, self.options),
             )
         else:
             scores = torch.where(explore[:, None], 0.0, action_value)
@@ -202,21 +214,31 @@ class TabularLearner:
 
     def observe(self, action: torch.Tensor, next_cell: torch.Tensor, goal_id: torch.Tensor) -> torch.Tensor:
         """Applies every update of the step ``(cell, action) -> next_cell``; returns ``[B]`` done."""
-        state, cfg = self.state, self.config
+        state, cfg, index = self.state, self.config, self.index
         active = self.active()
-        update_q_tables(state, action, next_cell, goal_id, active, cfg.alpha, cfg.gamma, self.index)
-        record_feedback(state, action, next_cell, active, self.index)
-        propagate_distances(state, next_cell, goal_id, active, self.index)
+        entered = goal_id >= 0
+        goal_hit = goal_id[:, None] == index.goal_range  # [B, G]
+        q_hit = goal_hit if self.modified else entered[:, None]
+        update_q_tables(state, action, next_cell, q_hit, entered, active, cfg.alpha, cfg.gamma, index)
+        record_feedback(state, action, next_cell, active, index)
+        propagate_distances(state, next_cell, goal_hit, entered, active, index)
         if cfg.distances == "relaxed":
             relax_distances(state)
-        done = (goal_id >= 0) | (state.step + 1 >= cfg.max_steps)
+        done = entered | (state.step + 1 >= cfg.max_steps)
         advance_episode(state, next_cell, done, active, self.params.start)
         self.global_step += 1
         return done
 
     # -- the fast loop -------------------------------------------------------------
 
-    def run(self, record: bool = True, progress: bool | None = None, sync_every: int = 64) -> LearningResult:
+    def run(
+        self,
+        record: bool = True,
+        progress: bool | None = None,
+        sync_every: int = 64,
+        label: str | None = None,
+        max_batched_steps: int | None = None,
+    ) -> LearningResult:
         """Runs every run to the end of its episodes with the fast loop.
 
         Args:
@@ -224,17 +246,20 @@ class TabularLearner:
             progress: show a tqdm bar; by default only on a terminal.
             sync_every: batched steps between checks that some run is still
                 learning (the loop's only host-device synchronisation).
+            label: the progress bar's label.
+            max_batched_steps: stop after this many batched steps (benchmarks);
+                by default the runs learn to the end of their episodes.
         """
         if self.global_step:
             raise RuntimeError("run: this learner has already stepped; make a new one")
-        limit = self.max_batched_steps
+        limit = self.max_batched_steps if max_batched_steps is None else min(max_batched_steps, self.max_batched_steps)
         batch = self.state.batch_size
-        ints = floats = None
+        ints = gains = None
         if record:
             ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=torch.int32, device=self.device)
-            floats = torch.empty(limit, batch, self.params.num_goals, dtype=torch.float32, device=self.device)
+            gains = torch.empty(limit, batch, self.params.num_goals, dtype=torch.float32, device=self.device)
         show = sys.stderr.isatty() if progress is None else progress
-        bar = _progress_bar(limit, show, f"{self.config.algorithm} x{batch}")
+        bar = _progress_bar(limit, show, label or f"{self.config.algorithm} x{batch}")
         began = time.perf_counter()
         state = self.state
         k = 0
@@ -246,9 +271,7 @@ class TabularLearner:
             decision = self.decide(self.stream.draws(k))
             next_cell, goal_id = grid_step(self.params, state.cell, decision.action)
             if record:
-                floats[k] = agent_legibility(
-                    state.distances, state.known, next_cell, state.step, self.params.start, self.options.normalize
-                )
+                gains[k] = legibility_gains(state.distances, next_cell, self.params.start, self.index)
                 ints[k] = torch.stack(
                     [
                         decision.active.long(),
@@ -268,8 +291,9 @@ class TabularLearner:
             k += 1
         bar.close()
         wall = time.perf_counter() - began
-        records = _records_tensordict(ints[:k], floats[:k]) if record else None
-        return LearningResult(state, records, k, int(state.clock.sum()), wall)
+        records = _records_tensordict(ints[:k], gains[:k]) if record else None
+        returns = episode_returns(records, self.config.episodes) if record else None
+        return LearningResult(state, records, returns, k, int(state.clock.sum()), wall)
 
     # -- TorchRL -------------------------------------------------------------------
 
@@ -318,12 +342,20 @@ def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLe
     return cls(tasks, config, runs, **kwargs)
 
 
-def _records_tensordict(ints: torch.Tensor, floats: torch.Tensor) -> TensorDict:
+def episode_returns(records: TensorDict, episodes: int) -> torch.Tensor:
+    """``[B, E]`` the return of each episode (``+10`` for a goal, else 0) from step records."""
+    from .metrics import episode_outcomes
+
+    return (episode_outcomes(records.cpu(), episodes)["goal"] >= 0).to(torch.float32) * GOAL_REWARD
+
+
+def _records_tensordict(ints: torch.Tensor, gains: torch.Tensor) -> TensorDict:
     columns = {name: ints[..., i] for i, name in enumerate(RECORD_FIELDS)}
     columns["active"] = columns["active"].bool()
     columns["explore"] = columns["explore"].bool()
-    columns["reward"] = (columns["goal_entered"] >= 0).float() * 10.0
-    columns["agent_legibility"] = floats
+    columns["reward"] = (columns["goal_entered"] >= 0).float() * GOAL_REWARD
+    columns["legibility_gain"] = gains
+    columns["run"] = torch.arange(ints.shape[1], device=ints.device).expand(ints.shape[:2])
     return TensorDict(columns, batch_size=ints.shape[:2])
 
 

@@ -17,7 +17,8 @@ from typing import NamedTuple
 
 import torch
 
-from .kernels import legibility_known, log_legibility_all, log_squash, select_goal
+from .agent_state import BatchIndex
+from .kernels import log_legibility, log_legibility_normalized, log_squash
 
 # Explore priorities (DESIGN.md section 3): unknown feedback first, then an
 # unknown distance, then the least legible action. Legibility log-scores are
@@ -52,39 +53,16 @@ class LegibilityInputs(NamedTuple):
     legibility_known: torch.Tensor  # [B, A] bool, F[s, a] and D[E, F[s, a]] known and a target set
 
 
-def q_values(q: torch.Tensor, cell: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+def log_prior_table(num_goals: int, dtype: torch.dtype, device: torch.device | str = "cpu") -> torch.Tensor:
+    """``[G + 1]`` ``log P(E) = -log max(n, 1)`` for ``n`` known goals."""
+    return -torch.arange(num_goals + 1, device=device).clamp(min=1).to(dtype).log()
+
+
+def q_values(q: torch.Tensor, cell: torch.Tensor, goal: torch.Tensor, index: BatchIndex) -> torch.Tensor:
     """``[B, A]`` ``Q[goal, cell, :]`` of each run (table 0 when ``Gq == 1`` or no goal)."""
-    batch, num_tables, num_states, num_actions = q.shape
-    table = goal.clamp(min=0) if num_tables > 1 else torch.zeros_like(goal)
-    rows = (torch.arange(batch, device=q.device) * num_tables + table) * num_states + cell
-    return q.view(-1, num_actions)[rows]
-
-
-def distances_at(distances: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
-    """``[B, G, K]`` ``D[g, cells[b, k]]`` from ``distances`` ``[B, G, S]`` and ``cells`` ``[B, K]``."""
-    return distances.gather(2, cells[:, None, :].expand(-1, distances.shape[1], -1))
-
-
-def agent_legibility(
-    distances: torch.Tensor,
-    known: torch.Tensor,
-    next_cell: torch.Tensor,
-    steps_taken: torch.Tensor,
-    start: torch.Tensor,
-    normalize: bool,
-) -> torch.Tensor:
-    """``[B, G]`` the agent's own legibility ``L(x, g)`` of the cell ``x`` it entered.
-
-    The section 3 score with the agent's tables at decision time, for each
-    goal ``g``: ``P(g) = 1 / |known|`` where ``D[g, x]`` is unknown (the
-    Algorithm 1 default), ``nan`` for goals the agent does not know.
-    """
-    dist_next = distances_at(distances, next_cell[:, None])  # [B, G, 1]
-    dist_start = distances_at(distances, start[:, None]).squeeze(2)
-    score = log_legibility_all(steps_taken + 1, dist_next, dist_start, known, normalize).squeeze(2).exp()
-    prior = 1.0 / known.sum(dim=1, keepdim=True).clamp(min=1).to(score.dtype)
-    score = torch.where(torch.isfinite(dist_next.squeeze(2)), score, prior)
-    return torch.where(known, score, math.nan)
+    num_states = q.shape[2]
+    table_row = index.q_rows[:, 0] + (goal.clamp(min=0) * num_states if q.shape[1] > 1 else 0)
+    return q.view(-1, q.shape[3]).index_select(0, table_row + cell)
 
 
 def legibility_inputs(
@@ -95,7 +73,9 @@ def legibility_inputs(
     cell: torch.Tensor,
     steps_taken: torch.Tensor,
     start: torch.Tensor,
+    log_prior: torch.Tensor,
     normalize: bool,
+    index: BatchIndex,
 ) -> LegibilityInputs:
     """Legibility of each action's known next state, from the agent's own tables.
 
@@ -107,22 +87,65 @@ def legibility_inputs(
         cell: ``[B]`` the current cell s.
         steps_taken: ``[B]`` t, so the candidate is reached at step ``t + 1``.
         start: ``[B]`` the start cell S'.
+        log_prior: ``[B]`` ``log P(E)``.
         normalize: the ``normalize`` option.
+        index: the batch's :class:`~legiq_torch.agent_state.BatchIndex`.
     """
-    batch, num_goals, num_states = distances.shape
-    next_cells = feedback.view(batch * num_states, -1)[torch.arange(batch, device=cell.device) * num_states + cell]
+    num_goals, num_states = distances.shape[1:]
+    next_cells = feedback.view(-1, feedback.shape[2]).index_select(0, index.cell_rows + cell)  # [B, A]
     feedback_known = next_cells >= 0
-    dist_next = torch.where(feedback_known[:, None, :], distances_at(distances, next_cells.clamp(min=0)), math.inf)
-    dist_start = distances_at(distances, start[:, None]).squeeze(2)  # [B, G]
-    log_leg = select_goal(log_legibility_all(steps_taken + 1, dist_next, dist_start, known, normalize), target)
-    own = select_goal(dist_next, target)
-    return LegibilityInputs(next_cells, feedback_known, log_leg, legibility_known(own, target))
+    cells = next_cells.clamp(min=0)
+    target_row = distances.view(-1, num_states).index_select(0, index.goal_rows + target.clamp(min=0))  # [B, S]
+    dist_next = target_row.gather(1, cells)  # [B, A] D[E, x]
+    gain_target = target_row.gather(1, start[:, None]) - dist_next
+    computable = feedback_known & torch.isfinite(dist_next) & (target >= 0)[:, None]
+    if normalize:
+        all_next = distances.gather(2, cells[:, None, :].expand(-1, num_goals, -1))  # [B, G, A]
+        gain = distances.gather(2, start[:, None, None].expand(-1, num_goals, 1)) - all_next
+        usable = known[:, :, None] & torch.isfinite(all_next)
+        log_leg = log_legibility_normalized(gain, gain_target, usable)
+    else:
+        log_leg = log_legibility(gain_target, steps_taken + 1, log_prior)
+    return LegibilityInputs(next_cells, feedback_known, log_leg, computable)
+
+
+def legibility_gains(distances: torch.Tensor, next_cell: torch.Tensor, start: torch.Tensor, index: BatchIndex) -> torch.Tensor:
+    """``[B, G]`` ``D[g, S'] - D[g, x]`` for the cell ``x`` a run entered (before the
+    step's updates): the record from which :func:`agent_legibility` is scored later
+    (``nan`` or ``+inf`` for goals not yet known, ``-inf`` where ``D[g, x]`` is unknown)."""
+    return distances.take(index.goal_cells + start[:, None]) - distances.take(index.goal_cells + next_cell[:, None])
+
+
+def agent_legibility(gains: torch.Tensor, steps_next: torch.Tensor, normalize: bool) -> torch.Tensor:
+    """The agent's own legibility ``L(x, g)`` ``[..., G]`` of recorded steps.
+
+    Args:
+        gains: ``[N, G]`` records of :func:`legibility_gains`.
+        steps_next: ``[N]`` the step ``t + 1`` at which ``x`` was entered.
+        normalize: the ``normalize`` option of the run.
+
+    Returns:
+        ``[N, G]``: the section 3 score for each goal, the Algorithm 1 default
+        ``P(g) = 1 / |known|`` where ``D[g, x]`` was unknown, ``nan`` for goals
+        the agent did not know.
+    """
+    known = ~torch.isnan(gains) & (gains != math.inf)  # [N, G]
+    num_known = known.sum(dim=1)
+    log_prior = -num_known.clamp(min=1).to(gains.dtype).log()
+    if normalize:
+        usable = (known & (gains != -math.inf)).unsqueeze(-1).expand(-1, -1, gains.shape[1])  # [N, G(h), G(g)]
+        log_leg = log_legibility_normalized(gains.unsqueeze(-1).expand_as(usable), gains, usable)
+    else:
+        log_leg = log_legibility(gains, steps_next, log_prior)
+    score = torch.where(gains == -math.inf, log_prior[:, None].exp(), log_leg.exp())
+    return torch.where(known, score, math.nan)
 
 
 def exploit_scores(
     action_value: torch.Tensor,
     inputs: LegibilityInputs,
     num_known: torch.Tensor,
+    log_prior: torch.Tensor,
     options: ShapingOptions,
 ) -> torch.Tensor:
     """``[B, A]`` exploit scores of the modified algorithm (higher is better).
@@ -133,7 +156,7 @@ def exploit_scores(
     greedy), and all zeros while no goal is known (a uniform random action).
     """
     log_squashed = log_squash(action_value, options.q_squash)
-    log_prior = -num_known.clamp(min=1).to(action_value.dtype).log()[:, None]  # [B, 1]
+    log_prior = log_prior[:, None]
     default = log_prior + log_squashed if options.unknown_score == "prior_times_q" else log_prior.expand_as(action_value)
     shaped = torch.where(inputs.legibility_known, inputs.log_legibility + log_squashed, default)
     greedy = torch.where((num_known > 0)[:, None], action_value, 0.0)
@@ -151,6 +174,7 @@ def explore_scores(inputs: LegibilityInputs, has_target: torch.Tensor) -> torch.
     return torch.where(inputs.feedback_known, ranked, _UNKNOWN_FEEDBACK)
 
 
-def epsilon(episode: torch.Tensor, epsilon_start: float, decay: float) -> torch.Tensor:
-    """``[B]`` float64 ``epsilon_start * exp(-decay * episode)`` (episode 0-based)."""
-    return epsilon_start * torch.exp(-decay * episode.to(torch.float64))
+def epsilon_table(episodes: int, epsilon_start: float, decay: float, device: torch.device | str = "cpu") -> torch.Tensor:
+    """``[E + 1]`` float64 ``epsilon_start * exp(-decay * e)`` for episodes ``e = 0 .. E``
+    (entry ``E`` serves the runs that have finished)."""
+    return epsilon_start * torch.exp(-decay * torch.arange(episodes + 1, device=device, dtype=torch.float64))

@@ -89,4 +89,5 @@ def test_reference_comparison_is_not_vacuous():
     assert (records["goal_entered"][taken] == 0).any() and (records["goal_entered"][taken] == 1).any()
     shaped = taken & ~records["explore"] & (records["known_goals"] >= 2)
     assert shaped.sum() > 100
-    assert not math.isnan(result.records["agent_legibility"][shaped].nanmean().item())
+    gains = result.records["legibility_gain"][shaped]
+    assert torch.isfinite(gains).all(dim=1).any()  # steps with both distances known

@@ -193,22 +193,25 @@ def propagate_distances(
     entered: torch.Tensor,
     active: torch.Tensor,
     index: BatchIndex,
+    forward: bool = True,
 ) -> None:
     """Forward then backward propagation of the optimal-steps table, and ``known``.
 
-    The current cell joins the episode's path (``visit_clock``). Forward: for
-    each goal known before this step with ``D[g, cell]`` known and
-    ``D[g, next]`` unknown, ``D[g, next] = D[g, cell] + 1``. Then a goal entered
-    (``goal_hit`` ``[B, G]``) becomes known and backward propagation runs over
-    the episode's path (see the module's note).
+    The current cell joins the episode's path (``visit_clock``). Forward (with
+    ``forward``): for each goal known before this step with ``D[g, cell]``
+    known and ``D[g, next]`` unknown, ``D[g, next] = D[g, cell] + 1``. Then a
+    goal entered (``goal_hit`` ``[B, G]``) becomes known and backward
+    propagation runs over the episode's path (see the module's note).
     """
-    state.visit_clock.put_(index.cell_rows + state.cell, state.clock)
-    here_at = index.goal_cells + state.cell[:, None]  # [B, G]
-    there_at = index.goal_cells + next_cell[:, None]
-    here = state.distances.take(here_at)
-    there = state.distances.take(there_at)
-    grow = state.known & torch.isfinite(here) & torch.isinf(there) & active[:, None]
-    state.distances.put_(there_at, torch.where(grow, here + 1.0, there))
+    path_at = index.cell_rows + state.cell
+    state.visit_clock.put_(path_at, torch.where(active, state.clock, state.visit_clock.take(path_at)))
+    if forward:
+        here_at = index.goal_cells + state.cell[:, None]  # [B, G]
+        there_at = index.goal_cells + next_cell[:, None]
+        here = state.distances.take(here_at)
+        there = state.distances.take(there_at)
+        grow = state.known & torch.isfinite(here) & torch.isinf(there) & active[:, None]
+        state.distances.put_(there_at, torch.where(grow, here + 1.0, there))
     arrived = entered & active
     state.known |= goal_hit & arrived[:, None]
     if index.compact:

@@ -1,5 +1,18 @@
 """The learners' configuration: the paper's hyperparameters and DESIGN.md's options.
 
+Readings of DESIGN.md made here (see also the issue notes):
+
+* ``distances="relaxed"`` makes ``D`` the exact shortest-path steps on the
+  graph of transitions the agent has seen (``F``), as DESIGN.md states its
+  intent: backward propagation (observed path lengths, upper bounds) and
+  relaxation ``D[g,s] = min(D[g,s], 1 + min_a D[g, F[s,a]])`` to the fixed
+  point. Forward propagation is not applied there: it assumes the reverse
+  move ``s' -> s``, which the agent has not seen, and mixing it in would make
+  the result neither the paper's table nor the seen graph's distances.
+* With ``distances="paper"`` forward propagation runs as DESIGN.md writes it,
+  into any cell, another goal's cell included (that goal ends the episode,
+  so the value there is never a real path; it is what the paper's table holds).
+
 Examples:
     >>> cfg = paper_config("modified", size=9)
     >>> cfg.episodes, cfg.max_steps, cfg.decay
@@ -37,7 +50,7 @@ class LearnerConfig:
     gamma: float = 0.85  # discount factor, in [0, 1]
     epsilon_start: float = 0.7  # exploration rate of episode 0, in [0, 1]
     decay: float = 0.0  # epsilon_e = epsilon_start * exp(-decay * e), decay >= 0
-    distances: str = "paper"  # "paper" propagation only, or "relaxed" (also shortest-path relaxation over F)
+    distances: str = "paper"  # "paper" propagation, or "relaxed": exact shortest paths on the seen graph F
     normalize: bool = False  # divide legibility by its sum over known goals (Dragan et al.)
     q_squash: str = "logistic"  # "logistic" 1/(1+e^-q), or the literal "paper" 1/(1+e^q) of Algorithm 1
     unknown_score: str = "prior"  # score of an action without legibility: "prior" P(E) or "prior_times_q"

@@ -181,7 +181,7 @@ class TabularLearner:
         state = self.state
         num_known = state.known.sum(dim=1)
         if self.modified:
-            choose_targets(state, draws.goal_keys, state.step == 0, num_known)
+            choose_targets(state, draws.goal_keys, (state.step == 0) & self.active(), num_known)
         return draws.explore_uniform < self.epsilon.index_select(0, state.episode), num_known
 
     def decide(self, draws: Draws) -> Decision:
@@ -221,8 +221,9 @@ class TabularLearner:
         q_hit = goal_hit if self.modified else entered[:, None]
         update_q_tables(state, action, next_cell, q_hit, entered, active, cfg.alpha, cfg.gamma, index)
         record_feedback(state, action, next_cell, active, index)
-        propagate_distances(state, next_cell, goal_hit, entered, active, index)
-        if cfg.distances == "relaxed":
+        relaxed = cfg.distances == "relaxed"
+        propagate_distances(state, next_cell, goal_hit, entered, active, index, forward=not relaxed)
+        if relaxed:
             relax_distances(state)
         done = entered | (state.step + 1 >= cfg.max_steps)
         advance_episode(state, next_cell, done, active, self.params.start)

@@ -91,13 +91,13 @@ def legibility_inputs(
         normalize: the ``normalize`` option.
         index: the batch's :class:`~legiq_torch.agent_state.BatchIndex`.
     """
-    num_goals, num_states = distances.shape[1:]
+    num_goals = distances.shape[1]
     next_cells = feedback.view(-1, feedback.shape[2]).index_select(0, index.cell_rows + cell)  # [B, A]
     feedback_known = next_cells >= 0
     cells = next_cells.clamp(min=0)
-    target_row = distances.view(-1, num_states).index_select(0, index.goal_rows + target.clamp(min=0))  # [B, S]
-    dist_next = target_row.gather(1, cells)  # [B, A] D[E, x]
-    gain_target = target_row.gather(1, start[:, None]) - dist_next
+    target_base = index.goal_cells.gather(1, target.clamp(min=0)[:, None])  # [B, 1] flat offset of D[E, 0]
+    dist_next = distances.take(target_base + cells)  # [B, A] D[E, x]
+    gain_target = distances.take(target_base + start[:, None]) - dist_next
     computable = feedback_known & torch.isfinite(dist_next) & (target >= 0)[:, None]
     if normalize:
         all_next = distances.gather(2, cells[:, None, :].expand(-1, num_goals, -1))  # [B, G, A]

@@ -439,8 +439,10 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
                 if relaxed:
                     preds[s2].append((s, a))
 
-            # 5c. Forward propagation for the goals known before this step.
-            if n_known:
+            # 5c. Forward propagation for the goals known before this step
+            # (not with relaxed distances: those are exact on the seen graph,
+            # and forward propagation assumes a reverse move never seen).
+            if n_known and not relaxed:
                 for g in goal_range:
                     if known[g]:
                         d_g = dist[g]

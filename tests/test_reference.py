@@ -340,8 +340,26 @@ def test_incremental_relaxation_matches_sweeping_until_nothing_changes():
         assert dist == expected
 
 
+def _seen_graph_bfs(feedback, goal):
+    """Steps from each cell to ``goal`` over the seen moves ``s -> F[s][a]`` (plain BFS)."""
+    into = [[] for _ in feedback]
+    for s, row in enumerate(feedback):
+        for x in row:
+            if x != -1:
+                into[x].append(s)
+    dist = [INF] * len(feedback)
+    dist[goal] = 0.0
+    queue = [goal]
+    for y in queue:
+        for s in into[y]:
+            if dist[s] == INF:
+                dist[s] = dist[y] + 1.0
+                queue.append(s)
+    return dist
+
+
 @pytest.mark.parametrize("make_task", [classic, behind, between])
-def test_distance_tables_bound_true_distances_and_relaxed_is_a_fixed_point(make_task):
+def test_distance_tables_bound_true_distances_and_relaxed_equals_seen_graph_bfs(make_task):
     task = make_task(5)
     true = bfs_distances(task)
     for run_id in range(4):
@@ -353,11 +371,13 @@ def test_distance_tables_bound_true_distances_and_relaxed_is_a_fixed_point(make_
             if paper.known[g]:
                 assert paper.distances[g][task.goals[g]] == 0.0
                 assert relaxed.distances[g][task.start] <= paper.distances[g][task.start] < INF
+            seen = _seen_graph_bfs(relaxed.feedback, task.goals[g]) if relaxed.known[g] else [INF] * 25
             for s in range(25):
-                assert true[g][s] <= relaxed.distances[g][s] <= paper.distances[g][s]
-                for x in relaxed.feedback[s]:
-                    if x != -1:
-                        assert relaxed.distances[g][s] <= 1.0 + relaxed.distances[g][x]
+                # relaxed distances are the exact shortest paths over the moves seen
+                assert relaxed.distances[g][s] == seen[s]
+                assert true[g][s] <= relaxed.distances[g][s]
+                if s not in task.goals:  # forward values assume a reverse move: still >= the truth
+                    assert true[g][s] <= paper.distances[g][s]
         mod = run_reference(task, ReferenceConfig("modified", 30, 50, distances="relaxed"), reference_decisions(3, run_id, 2))
         for g in range(2):
             for s in range(25):

@@ -1,0 +1,396 @@
+"""The learners as black boxes: ties, convergence to Q*, distances, determinism,
+batch independence, records and the epsilon schedule (DESIGN.md sections 2-3).
+
+Equivalence with the plain-Python reference is tests/test_learner_matches_reference.py.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import fields
+
+import pytest
+import torch
+
+from legiq_torch import paper_task
+from legiq_torch.agent_state import AgentState
+from legiq_torch.config import LearnerConfig, paper_config
+from legiq_torch.learners import RECORD_FIELDS, LegibleQLearner, OriginalQLearner, make_learner
+
+INF = math.inf
+ALGORITHMS = ["original", "modified"]
+STATE_FIELDS = [f.name for f in fields(AgentState)]
+# What a run learns; `target` and `visit_clock` are checked separately (see test_finished_runs_...).
+LEARNED_FIELDS = ["q", "feedback", "distances", "known", "cell", "step", "episode", "clock", "episode_start"]
+
+
+def _cfg(algorithm, size=3, **overrides):
+    return paper_config(algorithm, size, dtype="float64", **overrides)
+
+
+def _non_goal(task):
+    mask = torch.ones(task.num_states, dtype=torch.bool)
+    mask[list(task.goals)] = False
+    return mask
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _single_thread():
+    # The learners step tiny [B, A] tensors; on a loaded 2-core machine an op that fans out to a second
+    # intra-op thread (logsigmoid does, even on 16 elements) can wait milliseconds for it. One thread
+    # keeps these tests fast and changes no result.
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+# --------------------------------------------------------------------------- ties at random
+
+
+def test_original_greedy_choice_on_an_all_zero_table_is_uniform_over_actions():
+    # epsilon 0: every first step is greedy on Q = 0, a four-way tie. 400 runs: about 100 per action
+    # (binomial sd = sqrt(400 * 1/4 * 3/4) = 8.7; 70..130 is beyond 3 sd). "Always up" would give [400, 0, 0, 0].
+    cfg = LearnerConfig(algorithm="original", episodes=1, max_steps=1, epsilon_start=0.0)
+    result = OriginalQLearner(paper_task("classic", 3), cfg, runs=400, seed=0).run(progress=False)
+    assert not result.records["explore"][0].any()
+    counts = torch.bincount(result.records["action"][0].long(), minlength=4).tolist()
+    assert all(70 <= c <= 130 for c in counts), counts
+
+
+def test_modified_exploit_with_no_goal_known_is_uniform_over_actions():
+    # No goal known: the exploit score is all zeros, so the action is uniformly random too.
+    cfg = LearnerConfig(algorithm="modified", episodes=1, max_steps=1, epsilon_start=0.0)
+    result = LegibleQLearner(paper_task("classic", 3), cfg, runs=400, seed=1).run(progress=False)
+    assert (result.records["target_goal"][0] == -1).all()
+    counts = torch.bincount(result.records["action"][0].long(), minlength=4).tolist()
+    assert all(70 <= c <= 130 for c in counts), counts
+
+
+def test_greedy_ties_break_differently_across_runs_and_steps():
+    # Over a run's first few greedy steps on a still-zero table, several different actions occur.
+    cfg = LearnerConfig(algorithm="original", episodes=1, max_steps=8, epsilon_start=0.0)
+    result = OriginalQLearner(paper_task("between", 5), cfg, runs=4, seed=3).run(progress=False)
+    for b in range(4):
+        taken = result.records["active"][:, b]
+        assert len(set(result.records["action"][taken, b].tolist())) >= 2
+
+
+# --------------------------------------------------------------------------- convergence to Q*
+
+
+def optimal_q(task, gamma=0.85, reward=10.0, sweeps=100):
+    """Q* by value iteration: Q*(s, a) = 10 if s' = T(s, a) is a goal, else gamma * max_a' Q*(s', a')."""
+    q = [[0.0] * 4 for _ in range(task.num_states)]
+    for _ in range(sweeps):
+        new = [[0.0] * 4 for _ in range(task.num_states)]
+        for s in range(task.num_states):
+            if s in task.goals:
+                continue  # terminal: never acted from
+            for a in range(4):
+                x = task.next_cell(s, a)
+                new[s][a] = reward if x in task.goals else gamma * max(q[x])
+        q = new
+    return torch.tensor(q, dtype=torch.float64)
+
+
+def test_value_iteration_hand_values_on_classic_3():
+    # One step from a goal: 10; two: 0.85 * 10 = 8.5; three: 0.85 * 8.5 = 7.225; four: 6.14125.
+    q = optimal_q(paper_task("classic", 3))
+    assert q[7].tolist() == [7.225, 8.5, 10.0, 10.0]  # 7 = (2,1): up -> 4, down -> stays, left/right -> goals
+    assert q[1].tolist() == [pytest.approx(6.14125), 7.225, 7.225, 7.225]  # up stays at 1 (3 steps), 0.85 * 7.225
+    assert q[3].tolist() == [7.225, 10.0, 8.5, 7.225]
+
+
+def test_original_learner_with_full_exploration_converges_to_optimal_q():
+    # epsilon = 1 throughout: every (s, a) is tried over and over; constant alpha on a deterministic
+    # grid converges to the fixed point Q*, truncation (25 steps) bootstraps as if the episode went on.
+    task = paper_task("classic", 3)
+    cfg = LearnerConfig(algorithm="original", episodes=600, max_steps=25, epsilon_start=1.0, decay=0.0,
+                        dtype="float64")
+    learner = OriginalQLearner(task, cfg, runs=3, seed=2)
+    learner.run(record=False, progress=False)
+    want = optimal_q(task)
+    free = _non_goal(task)
+    for b in range(3):
+        error = (learner.state.q[b, 0, free] - want[free]).abs().max().item()
+        assert error < 1e-4, (b, error)
+    assert not learner.state.q[:, 0, ~free].any()  # goal rows are never updated
+
+
+# --------------------------------------------------------------------------- optimal-steps tables
+
+
+def bfs_over_known(feedback, goal_cell, num_states):
+    """Steps to ``goal_cell`` over the observed moves s -> F[s, a] (plain Python, backwards from the goal)."""
+    preds = [[] for _ in range(num_states)]
+    for s in range(num_states):
+        for x in feedback[s]:
+            if x >= 0:
+                preds[x].append(s)
+    dist = [INF] * num_states
+    dist[goal_cell] = 0.0
+    queue = deque([goal_cell])
+    while queue:
+        c = queue.popleft()
+        for p in preds[c]:
+            if dist[p] == INF:
+                dist[p] = dist[c] + 1.0
+                queue.append(p)
+    return dist
+
+
+@pytest.mark.parametrize("name, size", [("classic", 3), ("classic", 5), ("between", 5)])
+def test_relaxed_distances_are_a_fixed_point_no_longer_than_the_known_graphs_paths(name, size):
+    # The original learner never acts on D, so both distance options see the same trajectories.
+    task = paper_task(name, size)
+    learners = {}
+    for mode in ("paper", "relaxed"):
+        learners[mode] = OriginalQLearner(task, _cfg("original", size, distances=mode), runs=6, seed=3)
+        learners[mode].run(record=False, progress=False)
+    relaxed, paper = learners["relaxed"].state, learners["paper"].state
+    assert torch.equal(relaxed.feedback, paper.feedback) and torch.equal(relaxed.known, paper.known)
+    free = _non_goal(task)
+    for b in range(6):
+        feedback = relaxed.feedback[b].tolist()
+        for g, goal_cell in enumerate(task.goals):
+            if not relaxed.known[b, g]:
+                assert torch.isinf(relaxed.distances[b, g]).all()
+                continue
+            d = relaxed.distances[b, g]
+            bfs = torch.tensor(bfs_over_known(feedback, goal_cell, task.num_states), dtype=torch.float64)
+            assert d[goal_cell].item() == 0.0
+            # Relaxation found every observed path: D <= BFS over F everywhere.
+            assert (d <= bfs).all(), (b, g)
+            # Fixed point: D[g, s] <= 1 + D[g, F[s, a]] for every observed move.
+            for s in range(task.num_states):
+                for x in feedback[s]:
+                    if x >= 0:
+                        assert d[s] <= 1 + d[x], (b, g, s, x)
+            # Both options only ever hold lengths of real paths: never below the true steps.
+            true = task.distances[g]
+            assert (d[free] >= true[free]).all() and (paper.distances[b, g, free] >= true[free]).all(), (b, g)
+
+
+def test_relaxed_distances_equal_the_true_distances_once_every_move_is_known():
+    # With epsilon 1 for 150 episodes every move from every non-goal cell of classic 3 is observed, so
+    # the BFS over F is the true BFS, and relaxation must reach it exactly on every non-goal cell.
+    task = paper_task("classic", 3)
+    cfg = LearnerConfig(algorithm="original", episodes=150, max_steps=25, epsilon_start=1.0, decay=0.0,
+                        dtype="float64", distances="relaxed")
+    learner = OriginalQLearner(task, cfg, runs=6, seed=4)
+    learner.run(record=False, progress=False)
+    free = _non_goal(task)
+    assert (learner.state.feedback[:, free] >= 0).all()
+    assert learner.state.known.all()
+    for b in range(6):
+        feedback = learner.state.feedback[b].tolist()
+        for g, goal_cell in enumerate(task.goals):
+            bfs = torch.tensor(bfs_over_known(feedback, goal_cell, 9), dtype=torch.float64)
+            assert torch.equal(bfs[free], task.distances[g, free])
+            assert torch.equal(learner.state.distances[b, g, free], task.distances[g, free]), (b, g)
+
+
+def test_paper_distances_are_upper_bounds_that_relaxation_tightens():
+    # Early in learning the propagated estimates overshoot the truth somewhere; relaxed ones over the
+    # same trajectories (original learner) are strictly closer to it in total.
+    task = paper_task("classic", 5)
+    states = {}
+    for mode in ("paper", "relaxed"):
+        learner = OriginalQLearner(task, _cfg("original", 5, episodes=30, distances=mode), runs=8, seed=6)
+        learner.run(record=False, progress=False)
+        states[mode] = learner.state
+    free = _non_goal(task)
+    both = torch.isfinite(states["paper"].distances) & torch.isfinite(states["relaxed"].distances) & free
+    true = task.distances[None].expand_as(both)
+    excess = {m: (states[m].distances - true)[both].sum().item() for m in states}
+    assert excess["paper"] > 0
+    assert excess["relaxed"] < excess["paper"]
+
+
+# --------------------------------------------------------------------------- determinism
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_same_seed_gives_bitwise_identical_tables_and_records(algorithm):
+    task = paper_task("classic", 5)
+    results = [make_learner(task, _cfg(algorithm, 5, episodes=20), 4, seed=7).run(progress=False) for _ in range(2)]
+    for name in STATE_FIELDS:
+        assert torch.equal(getattr(results[0].state, name), getattr(results[1].state, name)), name
+    for key in RECORD_FIELDS:
+        assert torch.equal(results[0].records[key], results[1].records[key]), key
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_different_seed_gives_different_tables(algorithm):
+    task = paper_task("classic", 5)
+    a = make_learner(task, _cfg(algorithm, 5, episodes=20), 4, seed=7)
+    b = make_learner(task, _cfg(algorithm, 5, episodes=20), 4, seed=8)
+    a.run(record=False, progress=False)
+    b.run(record=False, progress=False)
+    for run in range(4):
+        assert not torch.equal(a.state.q[run], b.state.q[run]), run
+
+
+def test_runs_of_one_batch_differ_from_each_other():
+    learner = make_learner(paper_task("classic", 5), _cfg("modified", 5, episodes=20), 4, seed=7)
+    learner.run(record=False, progress=False)
+    q = learner.state.q
+    assert all(not torch.equal(q[i], q[j]) for i in range(4) for j in range(i + 1, 4))
+
+
+# --------------------------------------------------------------------------- batch independence
+
+
+def _assert_batch_equals_singles(tasks, cfg, runs, seed, task_id=None, fields_to_check=LEARNED_FIELDS):
+    batch = make_learner(tasks, cfg, runs, seed=seed, task_id=task_id)
+    result = batch.run(progress=False)
+    for i in range(runs):
+        task = tasks if task_id is None else tasks[task_id[i]]
+        single = make_learner(task, cfg, 1, seed=seed, run_ids=[i])
+        single_result = single.run(progress=False)
+        for name in fields_to_check:
+            assert torch.equal(getattr(batch.state, name)[i : i + 1], getattr(single.state, name)), (i, name)
+        taken = result.records["active"][:, i]
+        single_taken = single_result.records["active"][:, 0]
+        for key in ("action", "explore", "state", "target_goal", "goal_entered"):
+            assert torch.equal(result.records[key][taken, i], single_result.records[key][single_taken, 0]), (i, key)
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_batch_of_runs_equals_batches_of_one_run(algorithm):
+    _assert_batch_equals_singles(paper_task("classic", 5), _cfg(algorithm, 5, episodes=15), 4, seed=9)
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_mixed_task_batch_equals_single_task_batches_of_one(algorithm):
+    tasks = [paper_task(name, 3) for name in ("classic", "behind", "between")]
+    _assert_batch_equals_singles(tasks, _cfg(algorithm, 3, episodes=20), 6, seed=10, task_id=[2, 0, 1, 1, 0, 2])
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_finished_runs_state_does_not_depend_on_their_batch(algorithm):
+    # After its last episode a run is frozen, whatever its batch-mates still do: its whole saved
+    # state (target goal and path clock included) equals that of the same run learning alone.
+    cfg = _cfg(algorithm, 3, episodes=10)
+    task = paper_task("classic", 3)
+    batch = make_learner(task, cfg, 16, seed=1)
+    batch.run(record=False, progress=False)
+    for i in range(16):
+        single = make_learner(task, cfg, 1, seed=1, run_ids=[i])
+        single.run(record=False, progress=False)
+        for name in STATE_FIELDS:
+            assert torch.equal(getattr(batch.state, name)[i : i + 1], getattr(single.state, name)), (i, name)
+
+
+# --------------------------------------------------------------------------- records
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+@pytest.mark.parametrize("max_steps", [25, 4])
+def test_records_are_consistent_step_by_step(algorithm, max_steps):
+    task = paper_task("classic", 3)
+    cfg = _cfg(algorithm, 3, episodes=30, max_steps=max_steps)
+    runs = 6
+    result = make_learner(task, cfg, runs, seed=12).run(progress=False)
+    records = result.records
+    k = result.steps
+    for key in RECORD_FIELDS + ("reward",):
+        assert key in records.keys() and records[key].shape == (k, runs), key
+    assert records["legibility_gain"].shape == (k, runs, task.num_goals)
+    assert records["active"].dtype == torch.bool and records["explore"].dtype == torch.bool
+    reasons = set()
+    for b in range(runs):
+        rec = {key: records[key][:, b].tolist() for key in RECORD_FIELDS + ("reward",)}
+        active = rec["active"]
+        n = sum(active)
+        assert active == [True] * n + [False] * (k - n)  # active is a prefix: frozen once finished
+        assert n == result.state.clock[b].item()
+        entered, episodes_done = set(), 0
+        for t in range(n):
+            state, action, nxt, goal = rec["state"][t], rec["action"][t], rec["next_state"][t], rec["goal_entered"][t]
+            assert nxt == task.next_cell(state, action)
+            assert goal == (task.goals.index(nxt) if nxt in task.goals else -1)
+            assert rec["reward"][t] == (10.0 if goal >= 0 else 0.0)
+            assert rec["known_goals"][t] == len(entered)  # goals entered so far, non-decreasing
+            if t == 0:
+                assert (rec["episode"][t], rec["step"][t], state) == (0, 0, task.start)
+            else:
+                ended = rec["goal_entered"][t - 1] >= 0 or rec["step"][t - 1] == max_steps - 1
+                if ended:
+                    reasons.add("goal" if rec["goal_entered"][t - 1] >= 0 else "limit")
+                    assert (rec["episode"][t], rec["step"][t], state) == (rec["episode"][t - 1] + 1, 0, task.start)
+                else:
+                    assert rec["episode"][t] == rec["episode"][t - 1]
+                    assert rec["step"][t] == rec["step"][t - 1] + 1 and state == rec["next_state"][t - 1]
+                    assert rec["target_goal"][t] == rec["target_goal"][t - 1]  # fixed within an episode
+            target = rec["target_goal"][t]
+            if algorithm == "original":
+                assert target == -1
+            elif rec["step"][t] == 0:
+                # A known goal at the episode's start, or -1 while none is known.
+                assert (target == -1) if not entered else (target in entered)
+            assert rec["step"][t] < max_steps
+            if goal >= 0:
+                entered.add(goal)
+            if goal >= 0 or rec["step"][t] == max_steps - 1:
+                episodes_done += 1
+        assert episodes_done == cfg.episodes
+        assert rec["episode"][n - 1] == cfg.episodes - 1
+        assert all(e == cfg.episodes for e in rec["episode"][n:])  # frozen after the last episode
+    if max_steps == 4:
+        assert reasons == {"goal", "limit"}  # both ways of ending an episode were exercised
+
+
+def test_modified_records_pick_both_goals_as_targets():
+    result = make_learner(paper_task("classic", 3), _cfg("modified", 3), 8, seed=13).run(progress=False)
+    taken = result.records["active"]
+    targets = result.records["target_goal"][taken]
+    assert (targets == 0).any() and (targets == 1).any() and (targets == -1).any()
+
+
+def test_result_counts_steps():
+    result = make_learner(paper_task("classic", 3), _cfg("original", 3, episodes=5), 3, seed=1).run(progress=False)
+    assert result.agent_steps == int(result.records["active"].sum())
+    assert result.steps == result.records.batch_size[0]
+
+
+def test_run_twice_on_one_learner_raises():
+    learner = make_learner(paper_task("classic", 3), _cfg("original", 3, episodes=2), 1)
+    learner.run(record=False, progress=False)
+    with pytest.raises(RuntimeError, match="already stepped"):
+        learner.run(progress=False)
+
+
+# --------------------------------------------------------------------------- epsilon schedule
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_explore_fraction_per_episode_follows_the_epsilon_schedule(algorithm):
+    # epsilon_e = 0.7 exp(-0.05 e): 0.7 at e = 0, 0.4246 at e = 10, 0.0996 at e = 39. Each step explores
+    # with probability epsilon_e independently of the past, so the pooled fraction of explore steps in
+    # episode e estimates it; >= 1000 steps per episode give sd <= 0.016, the tolerance is 0.07.
+    episodes, decay = 40, 0.05
+    cfg = _cfg(algorithm, 3, episodes=episodes, decay=decay)
+    result = make_learner(paper_task("classic", 3), cfg, 300, seed=14).run(progress=False)
+    records = result.records
+    taken = records["active"]
+    episode = records["episode"][taken].long()
+    explore = records["explore"][taken].double()
+    steps = torch.bincount(episode, minlength=episodes)
+    fraction = torch.bincount(episode, weights=explore, minlength=episodes) / steps
+    want = 0.7 * torch.exp(-decay * torch.arange(episodes, dtype=torch.float64))
+    assert (steps >= 900).all()
+    assert (fraction - want).abs().max().item() < 0.07
+    # The decay is visible: the first five episodes explore far more than the last five.
+    assert fraction[:5].mean() - fraction[-5:].mean() > 0.4
+
+
+def test_epsilon_zero_never_explores_and_one_always_does():
+    task = paper_task("classic", 3)
+    never = make_learner(task, LearnerConfig(algorithm="original", episodes=5, max_steps=10, epsilon_start=0.0), 4)
+    always = make_learner(task, LearnerConfig(algorithm="modified", episodes=5, max_steps=10, epsilon_start=1.0), 4)
+    r0, r1 = never.run(progress=False), always.run(progress=False)
+    assert not r0.records["explore"][r0.records["active"]].any()
+    assert r1.records["explore"][r1.records["active"]].all()

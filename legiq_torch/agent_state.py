@@ -180,10 +180,12 @@ def update_q_tables(
 
 def record_feedback(
     state: AgentState, action: torch.Tensor, next_cell: torch.Tensor, active: torch.Tensor, index: BatchIndex
-) -> None:
-    """``F[cell, action] = next_cell``."""
+) -> torch.Tensor:
+    """``F[cell, action] = next_cell``; returns ``[B]`` bool, where the transition is new."""
     at = (index.cell_rows + state.cell) * NUM_ACTIONS + action
-    state.feedback.put_(at, torch.where(active, next_cell, state.feedback.take(at)))
+    old = state.feedback.take(at)
+    state.feedback.put_(at, torch.where(active, next_cell, old))
+    return (old < 0) & active
 
 
 def propagate_distances(
@@ -247,20 +249,36 @@ def _propagate_backward(
     rows.index_copy_(0, row_at, new)
 
 
-def relax_distances(state: AgentState) -> None:
+def relax_distances(state: AgentState, changed: torch.Tensor, index: BatchIndex) -> None:
     """``D[g, s] = min(D[g, s], 1 + min_a D[g, F[s, a]])`` over the known
-    transitions until nothing changes (the ``relaxed`` distances option)."""
-    dist = state.distances  # [B, G, S]
-    batch, num_goals, num_states = dist.shape
-    seen = state.feedback >= 0  # [B, S, A]
-    index = state.feedback.clamp(min=0).view(batch, 1, num_states * NUM_ACTIONS).expand(-1, num_goals, -1)
-    while True:
-        via = dist.gather(2, index).view(batch, num_goals, num_states, NUM_ACTIONS)
-        via = torch.where(seen[:, None], via, math.inf).amin(dim=-1) + 1.0
-        relaxed = torch.minimum(dist, via)
-        if torch.equal(relaxed, dist):
+    transitions until nothing changes (the ``relaxed`` distances option).
+
+    Only the runs whose tables ``changed`` (``[B]`` bool: a new transition in
+    ``F`` or a backward propagation) can have left the fixed point of their
+    previous step, so only those are relaxed (compacted on the CPU, masked
+    elsewhere).
+    """
+    if index.compact:
+        runs = changed.nonzero().squeeze(1)
+        if not runs.numel():
             return
-        dist.copy_(relaxed)
+        dist = state.distances.index_select(0, runs)  # [n, G, S]
+        feedback = state.feedback.index_select(0, runs)
+    else:
+        dist, feedback = state.distances.clone(), state.feedback
+    count, num_goals, num_states = dist.shape
+    seen = (feedback >= 0)[:, None]  # [n, 1, S, A]
+    via_index = feedback.clamp(min=0).view(count, 1, -1).expand(-1, num_goals, -1)
+    while True:
+        via = dist.gather(2, via_index).view(count, num_goals, num_states, NUM_ACTIONS)
+        relaxed = torch.minimum(dist, torch.where(seen, via, math.inf).amin(dim=-1) + 1.0)
+        if torch.equal(relaxed, dist):
+            break
+        dist = relaxed
+    if index.compact:
+        state.distances.index_copy_(0, runs, dist)
+    else:
+        state.distances.copy_(torch.where(changed[:, None, None], dist, state.distances))
 
 
 def advance_episode(

@@ -52,6 +52,7 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core, at most 4)")
     parser.add_argument("--no-ablation", dest="ablation", action="store_false", help="skip the option ablation")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
     parser.add_argument("--distances", choices=CHOICES["distances"], help="DESIGN option (default: paper)")
@@ -86,10 +87,14 @@ def reproduce(argv: list[str] | None = None) -> int:
             device=args.device,
             options=options,
             ablation=args.ablation,
+            workers=args.workers,
         )
         _check_device(args.device)
     except (LayoutError, ValueError) as error:
         parser.error(str(error))
+    import torch
+
+    torch.set_num_threads(1)  # the batched step is overhead-bound; threads only contend
     began = time.perf_counter()
     progress = False if args.quiet else None
     results = run_experiment(spec, progress=progress)

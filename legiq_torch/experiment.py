@@ -22,6 +22,7 @@ import json
 import math
 import os
 import platform
+import sys
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
@@ -58,12 +59,15 @@ class ExperimentSpec:
     device: str = "cpu"  # torch device of the learners
     options: dict = field(default_factory=dict)  # LearnerConfig overrides for both algorithms (DESIGN options)
     ablation: bool = True  # also run the option ablation at the largest size
+    workers: int = 0  # worker processes for the batched loops; 0: one per CPU core (at most 4)
 
     def __post_init__(self) -> None:
         if self.runs < 1:
             raise ValueError(f"runs: expected an integer >= 1, got {self.runs}")
         if not self.tasks or not self.sizes:
             raise ValueError("tasks, sizes: expected at least one of each")
+        if self.workers < 0:
+            raise ValueError(f"workers: expected an integer >= 0, got {self.workers}")
         for name in self.tasks:
             for size in self.sizes:
                 paper_task(name, size)  # raises LayoutError naming the missing layout
@@ -150,55 +154,109 @@ def versions() -> dict:
     }
 
 
+def _jobs(spec: ExperimentSpec) -> list[tuple[int, LearnerConfig, tuple | None]]:
+    """Every batched loop of the experiment: ``(size, config, ablation)``, costliest first."""
+    jobs = [(size, spec.config(algorithm, size), None) for size in spec.sizes for algorithm in ALGORITHMS]
+    if spec.ablation:
+        size = max(spec.sizes)
+        for option, value in ABLATIONS:
+            if spec.options.get(option, getattr(LearnerConfig, option)) != value:
+                jobs.append((size, spec.config("modified", size, **{option: value}), (option, value)))
+    # Longest first keeps the workers busy to the end (steps grow with size; the modified is slower).
+    return sorted(jobs, key=lambda job: (-job[0], job[1].algorithm != "modified", job[2] is not None))
+
+
+def _init_worker() -> None:
+    torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
+
+
+def _run_job(spec: ExperimentSpec, job: tuple, progress: bool | None) -> tuple[list[dict], float]:
+    size, config, _ = job
+    return run_size(spec, size, config, progress)
+
+
+def _worker_count(spec: ExperimentSpec, jobs: int) -> int:
+    wanted = spec.workers or min(4, os.cpu_count() or 1)
+    return max(1, min(wanted, jobs))
+
+
 def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
-    """Runs the experiment of ``spec``; returns the ``results.json`` document."""
+    """Runs the experiment of ``spec``; returns the ``results.json`` document.
+
+    The batched loops run in ``spec.workers`` processes (each single-threaded);
+    every loop is a deterministic function of its inputs, so the results do
+    not depend on the number of workers.
+    """
     began = time.perf_counter()
-    cells: list[dict] = []
-    loops = []
-    for size in spec.sizes:
-        for algorithm in ALGORITHMS:
-            batch_cells, wall = run_size(spec, size, spec.config(algorithm, size), progress)
-            cells.extend(batch_cells)
-            loops.append({"size": size, "algorithm": algorithm, "wall_seconds": wall})
+    jobs = _jobs(spec)
+    workers = _worker_count(spec, len(jobs))
+    if workers == 1:
+        outputs = [_run_job(spec, job, progress) for job in jobs]
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        show = sys.stderr.isatty() if progress is None else progress
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+            futures = [pool.submit(_run_job, spec, job, False) for job in jobs]
+            bar = _job_bar(len(jobs), show)
+            outputs = []
+            for future in futures:
+                outputs.append(future.result())
+                bar.update(1)
+            bar.close()
+    cells, ablation, loops = [], [], []
+    for (size, config, variant), (job_cells, wall) in zip(jobs, outputs):
+        loops.append({"size": size, "algorithm": config.algorithm, "ablation": list(variant) if variant else None,
+                      "wall_seconds": wall})
+        if variant is None:
+            cells.extend(job_cells)
+        else:
+            for cell in job_cells:
+                cell["ablation"] = {"option": variant[0], "value": variant[1]}
+            ablation.extend(job_cells)
+    order = {(t, s, a): i for i, (s, t, a) in enumerate(
+        (s, t, a) for s in spec.sizes for t in spec.tasks for a in ALGORITHMS)}
+    cells.sort(key=lambda c: order[(c["task"], c["size"], c["algorithm"])])
     by_key = {(c["task"], c["size"], c["algorithm"]): c for c in cells}
     comparisons = [
         compare(by_key[(t, s, "modified")], by_key[(t, s, "original")]) for s in spec.sizes for t in spec.tasks
     ]
-    main_seconds = time.perf_counter() - began
-    ablation = []
-    if spec.ablation:
-        size = max(spec.sizes)
-        for option, value in ABLATIONS:
-            if spec.options.get(option, getattr(LearnerConfig, option)) == value:
-                continue
-            variant, _ = run_size(spec, size, spec.config("modified", size, **{option: value}), progress)
-            for cell in variant:
-                cell["ablation"] = {"option": option, "value": value}
-                base = by_key[(cell["task"], size, "modified")]
-                cell["versus_default"] = {
-                    m: welch(cell["metrics"][m]["values"], base["metrics"][m]["values"]) for m in LEGIBILITY_METRICS
-                }
-                cell["versus_default"]["episode_all_goals_found"] = welch(
-                    cell["metrics"]["episode_all_goals_found"]["values"],
-                    base["metrics"]["episode_all_goals_found"]["values"],
-                )
-                cell["versus_default"]["final_reward"] = welch(
-                    cell["metrics"]["reward_over_time"][-1]["values"], base["metrics"]["reward_over_time"][-1]["values"]
-                )
-            ablation.extend(variant)
+    for cell in ablation:
+        base = by_key[(cell["task"], cell["size"], "modified")]
+        cell["versus_default"] = {
+            m: welch(cell["metrics"][m]["values"], base["metrics"][m]["values"]) for m in LEGIBILITY_METRICS
+        }
+        cell["versus_default"]["episode_all_goals_found"] = welch(
+            cell["metrics"]["episode_all_goals_found"]["values"], base["metrics"]["episode_all_goals_found"]["values"]
+        )
+        cell["versus_default"]["final_reward"] = welch(
+            cell["metrics"]["reward_over_time"][-1]["values"], base["metrics"]["reward_over_time"][-1]["values"]
+        )
     return {
         "schema": SCHEMA,
         "wall_seconds": time.perf_counter() - began,
-        "main_wall_seconds": main_seconds,
         "versions": versions(),
         "seed": spec.seed,
         "spec": {**asdict(spec), "tasks": list(spec.tasks), "sizes": list(spec.sizes)},
         "device": spec.device,
+        "workers": workers,
         "loops": loops,
         "cells": cells,
         "comparisons": comparisons,
         "ablation": ablation,
     }
+
+
+def _job_bar(total: int, show: bool):
+    if not show:
+        from .learners import _NoBar
+
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="batched loops", unit="loop")
 
 
 def write_json_atomic(document: dict, path: str | os.PathLike) -> None:

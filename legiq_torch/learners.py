@@ -92,7 +92,7 @@ class LearningResult:
             ``RECORD_FIELDS`` (plus ``reward`` and ``legibility_gain`` ``[K, B, G]``,
             see :func:`~legiq_torch.policy.legibility_gains`, and ``run``, the run's
             index), ``K`` the number of batched steps taken; ``None`` without recording.
-        episode_returns: ``[B, E]`` return of each episode (``None`` without recording).
+        episodes: ``E``, the episodes of each run.
         steps: ``K``.
         agent_steps: steps actually taken, summed over runs.
         wall_seconds: the loop's wall time.
@@ -100,10 +100,19 @@ class LearningResult:
 
     state: AgentState
     records: TensorDict | None
-    episode_returns: torch.Tensor | None
+    episodes: int
     steps: int
     agent_steps: int
     wall_seconds: float
+
+    def episode_returns(self) -> torch.Tensor:
+        """``[B, E]`` the return of each episode (``+10`` for a goal, else 0); needs records."""
+        if self.records is None:
+            raise ValueError("episode_returns: this result has no records; run with record=True")
+        from .metrics import episode_goals, taken_steps
+
+        goals = episode_goals(taken_steps(self.records), self.records.batch_size[1], self.episodes)
+        return (goals >= 0).to(torch.float32) * GOAL_REWARD
 
 
 class TabularLearner:
@@ -220,11 +229,11 @@ class TabularLearner:
         goal_hit = goal_id[:, None] == index.goal_range  # [B, G]
         q_hit = goal_hit if self.modified else entered[:, None]
         update_q_tables(state, action, next_cell, q_hit, entered, active, cfg.alpha, cfg.gamma, index)
-        record_feedback(state, action, next_cell, active, index)
+        new_transition = record_feedback(state, action, next_cell, active, index)
         relaxed = cfg.distances == "relaxed"
         propagate_distances(state, next_cell, goal_hit, entered, active, index, forward=not relaxed)
         if relaxed:
-            relax_distances(state)
+            relax_distances(state, new_transition | (entered & active), index)
         done = entered | (state.step + 1 >= cfg.max_steps)
         advance_episode(state, next_cell, done, active, self.params.start)
         self.global_step += 1
@@ -293,8 +302,7 @@ class TabularLearner:
         bar.close()
         wall = time.perf_counter() - began
         records = _records_tensordict(ints[:k], gains[:k]) if record else None
-        returns = episode_returns(records, self.config.episodes) if record else None
-        return LearningResult(state, records, returns, k, int(state.clock.sum()), wall)
+        return LearningResult(state, records, self.config.episodes, k, int(state.clock.sum()), wall)
 
     # -- TorchRL -------------------------------------------------------------------
 
@@ -341,13 +349,6 @@ def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLe
     """The learner class that matches ``config.algorithm``."""
     cls = LegibleQLearner if config.algorithm == "modified" else OriginalQLearner
     return cls(tasks, config, runs, **kwargs)
-
-
-def episode_returns(records: TensorDict, episodes: int) -> torch.Tensor:
-    """``[B, E]`` the return of each episode (``+10`` for a goal, else 0) from step records."""
-    from .metrics import episode_outcomes
-
-    return (episode_outcomes(records.cpu(), episodes)["goal"] >= 0).to(torch.float32) * GOAL_REWARD
 
 
 def _records_tensordict(ints: torch.Tensor, gains: torch.Tensor) -> TensorDict:

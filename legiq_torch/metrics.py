@@ -35,45 +35,51 @@ from .policy import agent_legibility
 SLICES = 5  # reward over time: 20% slices of the episodes
 
 
-def episode_outcomes(records: TensorDict, episodes: int) -> dict[str, torch.Tensor]:
-    """Per-episode ``goal`` (``[B, E]``, -1 none) and each step's episode slot ``group`` ``[K, B]``."""
-    batch = records.batch_size[1]
-    active = records["active"]
-    group = (torch.arange(batch)[None, :] * episodes + records["episode"].long()).clamp(max=batch * episodes - 1)
-    group = torch.where(active, group, batch * episodes)  # inactive steps into a spill slot
-    goal = torch.full((batch * episodes + 1,), -1, dtype=torch.int64)
-    goal.scatter_reduce_(0, group.flatten(), records["goal_entered"].long().flatten(), "amax")
-    return {"goal": goal[:-1].view(batch, episodes), "group": group}
+# The record fields the metrics read.
+_FIELDS = ("run", "episode", "step", "explore", "known_goals", "next_state", "goal_entered", "legibility_gain")
 
 
-def _masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """``[B]`` mean over axis 0 of ``values[K, B]`` where ``mask``; nan where empty."""
+def taken_steps(records: TensorDict) -> TensorDict:
+    """The ``[N]`` steps actually taken (``records["active"]``), flattened across runs."""
+    records = records.cpu()
+    taken = records["active"].flatten().nonzero().squeeze(1)
+    return TensorDict(
+        {key: records[key].flatten(0, 1).index_select(0, taken) for key in _FIELDS}, batch_size=[taken.numel()]
+    )
+
+
+def episode_goals(steps: TensorDict, runs: int, episodes: int) -> torch.Tensor:
+    """``[B, E]`` the goal each episode ended in (-1 none), from taken steps."""
+    slot = steps["run"].long() * episodes + steps["episode"].long()
+    goal = torch.full((runs * episodes,), -1, dtype=torch.int64)
+    goal.scatter_reduce_(0, slot, steps["goal_entered"].long(), "amax")
+    return goal.view(runs, episodes)
+
+
+def _per_run_mean(values: torch.Tensor, mask: torch.Tensor, run: torch.Tensor, runs: int) -> torch.Tensor:
+    """``[B]`` mean of ``values[N]`` where ``mask`` per run; nan where a run has none."""
     mask = mask & ~torch.isnan(values)
-    total = torch.where(mask, values, 0.0).sum(dim=0)
-    count = mask.sum(dim=0)
+    total = torch.zeros(runs, dtype=torch.float64).index_add_(0, run, torch.where(mask, values, 0.0).to(torch.float64))
+    count = torch.zeros(runs, dtype=torch.float64).index_add_(0, run, mask.to(torch.float64))
     return torch.where(count > 0, total / count.clamp(min=1), math.nan)
 
 
 def step_legibility(
-    records: TensorDict, params: GridParams, outcomes: dict[str, torch.Tensor], normalize: bool
+    steps: TensorDict, params: GridParams, goals: torch.Tensor, normalize: bool
 ) -> dict[str, torch.Tensor]:
-    """``[K, B]`` observer and agent legibility of each step (nan where excluded);
-    ``normalize`` is the agent's option, used for its own score."""
-    goal_of_step = torch.cat([outcomes["goal"].flatten(), torch.tensor([-1])])[outcomes["group"]]  # [K, B]
-    counted = records["active"] & (goal_of_step >= 0)
-    gstar = goal_of_step.clamp(min=0)
-    cells = params.row_offset.cpu()[None, :] + records["next_state"].long()
+    """``[N]`` observer and agent legibility of each taken step (nan where its
+    episode ended in no goal); ``normalize`` is the agent's option, used for its own score."""
+    run = steps["run"].long()
+    gstar = goals.view(-1)[run * goals.shape[1] + steps["episode"].long()]  # [N]
+    counted = gstar >= 0
+    gstar = gstar.clamp(min=0)
+    cells = params.row_offset.cpu()[run] + steps["next_state"].long()
     observer = params.observer_posterior.cpu().to(torch.float64)[cells, gstar]
-    gains = records["legibility_gain"].to(torch.float64)  # [K, B, G]
-    steps_next = (records["step"].long() + 1).flatten()
-    scores = agent_legibility(gains.flatten(0, 1), steps_next, normalize).view_as(gains)
-    agent = scores.gather(2, gstar.unsqueeze(-1)).squeeze(-1)
+    gains = steps["legibility_gain"].to(torch.float64)  # [N, G]
+    scores = agent_legibility(gains, steps["step"].long() + 1, normalize)
+    agent = scores.gather(1, gstar[:, None]).squeeze(1)
     nan = torch.tensor(math.nan, dtype=torch.float64)
-    return {
-        "observer": torch.where(counted, observer, nan),
-        "agent": torch.where(counted, agent, nan),
-        "counted": counted,
-    }
+    return {"observer": torch.where(counted, observer, nan), "agent": torch.where(counted, agent, nan), "counted": counted}
 
 
 def run_metrics(
@@ -90,39 +96,40 @@ def run_metrics(
         ``episode_all_goals_found`` ``[B]``, ``censored`` ``[B]`` bool,
         ``reward_over_time`` ``[B, 5]`` and ``no_goal_episode_fraction`` ``[B]``.
     """
-    records = records.cpu()
-    outcomes = episode_outcomes(records, episodes)
-    legibility = step_legibility(records, params, outcomes, normalize)
+    runs = records.batch_size[1]
+    steps = taken_steps(records)
+    goals = episode_goals(steps, runs, episodes)  # [B, E]
+    legibility = step_legibility(steps, params, goals, normalize)
     num_goals = params.num_goals
-    explore = records["explore"]
-    known = records["known_goals"].long()
+    run = steps["run"].long()
+    explore = steps["explore"]
     exploit = ~explore
+    known = steps["known_goals"].long()
     scored = {}
     for name in ("observer", "agent"):
         values = legibility[name]
-        both = _masked_mean(values, exploit & (known == num_goals))
-        one = _masked_mean(values, exploit & (known == 1))
+
+        def mean(mask: torch.Tensor) -> torch.Tensor:
+            return _per_run_mean(values, mask, run, runs)
+
         scored[name] = {
-            "exploit_legibility_both_minus_one": (both - one).numpy(),
-            "exploit_minus_explore_legibility": (_masked_mean(values, exploit) - _masked_mean(values, explore)).numpy(),
-            "mean_step_legibility": _masked_mean(values, legibility["counted"]).numpy(),
+            "exploit_legibility_both_minus_one": (mean(exploit & (known == num_goals)) - mean(exploit & (known == 1))).numpy(),
+            "exploit_minus_explore_legibility": (mean(exploit) - mean(explore)).numpy(),
+            "mean_step_legibility": mean(legibility["counted"]).numpy(),
         }
-    goal = outcomes["goal"]  # [B, E]
-    found_at = torch.full((goal.shape[0], num_goals), episodes, dtype=torch.int64)  # first episode index per goal
-    episode_index = torch.arange(episodes).expand_as(goal)
-    for g in range(num_goals):
-        found_at[:, g] = torch.where(goal == g, episode_index, episodes).amin(dim=1)
-    last_found = found_at.amax(dim=1)
+    episode_index = torch.arange(episodes).expand_as(goals)
+    found_at = torch.stack([torch.where(goals == g, episode_index, episodes).amin(dim=1) for g in range(num_goals)], 1)
+    last_found = found_at.amax(dim=1)  # the first episode index by whose end every goal was visited
     censored = last_found >= episodes
     all_found = torch.where(censored, episodes, last_found + 1)  # counted from 1
-    returns = (goal >= 0).to(torch.float64) * 10.0
+    returns = (goals >= 0).to(torch.float64) * 10.0
     bounds = [episodes * i // SLICES for i in range(SLICES + 1)]
     reward_over_time = torch.stack([returns[:, lo:hi].mean(dim=1) for lo, hi in zip(bounds, bounds[1:])], dim=1)
     scored["learning"] = {
         "episode_all_goals_found": all_found.to(torch.float64).numpy(),
         "censored": censored.numpy(),
         "reward_over_time": reward_over_time.numpy(),
-        "no_goal_episode_fraction": (goal < 0).to(torch.float64).mean(dim=1).numpy(),
+        "no_goal_episode_fraction": (goals < 0).to(torch.float64).mean(dim=1).numpy(),
     }
     return scored
 

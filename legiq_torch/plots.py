@@ -518,8 +518,14 @@ def plot_trajectories(out_dir, task_name: str = "classic", size: int = 9, seed: 
 
 
 def make_figures(results: dict, out_dir, *, trajectory_task: tuple[str, int] = ("classic", 9),
-                 trajectory_engine: str = "learner", path_goal: int = 0) -> list[Path]:
-    """Draws every figure of ``results`` into ``out_dir``; returns the written paths."""
+                 trajectory_engine: str = "reference", path_goal: int = 0) -> list[Path]:
+    """Draws every figure of ``results`` into ``out_dir``; returns the written paths.
+
+    The trajectory picture replays one learning run per algorithm. By default
+    it uses the plain-Python reference, which follows the same rules (tested
+    step for step against the tensor learner in float64) and runs one run
+    about a hundred times faster than a batch of one.
+    """
     out_dir = Path(out_dir)
     paths: list[Path] = []
     paths += plot_exploit_both_minus_one(results, out_dir)

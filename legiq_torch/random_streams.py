@@ -17,9 +17,11 @@ Per step ``k`` a run draws ``1 + A + G`` unsigned 32-bit words:
 * slots ``1 + A .. A + G``: one key per goal; an episode's target is the known
   goal with the largest key, drawn at the episode's first step.
 
-The words come from Chris Wellons' ``lowbias32`` integer hash with multipliers
-below ``2**31``, so every product fits in a signed 64-bit integer and the hash
-runs identically on CPU and CUDA int64 tensors (and in plain Python).
+The words come from Chris Wellons' ``lowbias32`` integer hash (multipliers
+below ``2**31``). The tensor version works on int32 lanes holding the words'
+bit patterns: products wrap modulo ``2**32`` and shifts are masked to be
+logical, so it gives the same bits as the plain-Python :func:`mix32_int`
+(tested), at 8 lanes per AVX2 instruction where int64 products are emulated.
 
 Examples:
     >>> stream = DecisionStream(seed=0, run_ids=torch.arange(3), num_actions=4, num_goals=2)
@@ -40,12 +42,22 @@ _MULT2 = 0x735A2D97
 
 
 def mix32(x: torch.Tensor) -> torch.Tensor:
-    """Hashes int64 values in ``[0, 2**32)`` to well-mixed values in the same range."""
-    x = x ^ (x >> 16)
-    x = (x * _MULT1) & _MASK32
-    x = x ^ (x >> 15)
-    x = (x * _MULT2) & _MASK32
-    return x ^ (x >> 15)
+    """Hashes int32 bit patterns of unsigned 32-bit words to well-mixed words (int32)."""
+    x = x ^ ((x >> 16) & 0xFFFF)
+    x = x * _MULT1
+    x = x ^ ((x >> 15) & 0x1FFFF)
+    x = x * _MULT2
+    return x ^ ((x >> 15) & 0x1FFFF)
+
+
+def _as_int32(words: torch.Tensor) -> torch.Tensor:
+    """int64 values in ``[0, 2**32)`` to int32 with the same bits."""
+    return torch.where(words >= 1 << 31, words - (1 << 32), words).to(torch.int32)
+
+
+def _as_unsigned(words: torch.Tensor) -> torch.Tensor:
+    """int32 bit patterns back to int64 values in ``[0, 2**32)``."""
+    return words.to(torch.int64) & _MASK32
 
 
 def mix32_int(x: int) -> int:
@@ -105,17 +117,19 @@ class DecisionStream:
         self.num_goals = num_goals
         self.num_slots = 1 + num_actions + num_goals
         keys = [run_key(seed, int(r)) for r in run_ids.tolist()]
-        self.keys = torch.tensor(keys, dtype=torch.int64, device=self.device)  # [B]
+        self.keys = _as_int32(torch.tensor(keys, dtype=torch.int64, device=self.device))  # [B]
         batch = len(keys)
-        self.chunk = chunk or max(1, min(1024, (1 << 20) // max(1, batch * self.num_slots)))
+        # About 32 Ki words a chunk: large enough to amortise the call overhead,
+        # small enough to stay in cache (measured best on CPU).
+        self.chunk = chunk or max(1, min(1024, (1 << 15) // max(1, batch * self.num_slots)))
         self._chunk_start = -(1 << 62)  # no chunk generated yet
         self._words = torch.empty(0, dtype=torch.int64, device=self.device)
 
     def _fill(self, start: int) -> None:
         k = torch.arange(start, start + self.chunk, device=self.device, dtype=torch.int64)
         slots = torch.arange(self.num_slots, device=self.device, dtype=torch.int64)
-        counter = mix32((k[:, None] * self.num_slots + slots) & _MASK32)  # [chunk, slots]
-        self._words = mix32(counter[:, None, :] ^ self.keys[None, :, None])  # [chunk, B, slots]
+        counter = mix32(_as_int32((k[:, None] * self.num_slots + slots) & _MASK32))  # [chunk, slots]
+        self._words = _as_unsigned(mix32(counter[:, None, :] ^ self.keys[None, :, None]))  # [chunk, B, slots]
         self._chunk_start = start
 
     def draws(self, k: int) -> Draws:

@@ -25,7 +25,7 @@ fi
 cmd="${1:-reproduce}"
 shift || true
 case "$cmd" in
-    test) exec "$venv/bin/python" -m pytest "$@" ;;
+    test) exec "$venv/bin/python" -m pytest -q "$@" ;;
     reproduce) exec "$venv/bin/python" scripts/reproduce.py "$@" ;;
     bench) exec "$venv/bin/python" scripts/bench.py "$@" ;;
     *) echo "usage: bash scripts/run.sh {reproduce|test|bench} [args]" >&2; exit 2 ;;

@@ -19,7 +19,7 @@ import torch
 from tensordict import TensorDict
 
 from legiq_torch import paper_task
-from legiq_torch.agent_state import AgentState, advance_episode, choose_targets, relax_distances
+from legiq_torch.agent_state import AgentState, BatchIndex, advance_episode, choose_targets, relax_distances
 from legiq_torch.config import LearnerConfig, paper_config
 from legiq_torch.learners import make_learner
 
@@ -317,6 +317,16 @@ def bfs_over_known(feedback, goal_cell, num_states):
     return dist
 
 
+def relax_everything(state):
+    """Relaxes every run, through the compacted (CPU) and the masked (other devices) paths alike."""
+    dense = AgentState.from_tensordict(state.to_tensordict())
+    changed = torch.ones(state.batch_size, dtype=torch.bool)
+    relax_distances(state, changed, BatchIndex.build(state))
+    index = BatchIndex.build(dense)
+    relax_distances(dense, changed, BatchIndex(**{**index.__dict__, "compact": False}))
+    assert torch.equal(state.distances, dense.distances)
+
+
 def test_relax_distances_on_a_hand_built_graph_gives_its_bfs_distances():
     # Observed moves: 0->1, 1->4, 4->7, 7->6, 3->6, 2->5, 5->8, 4->5, 7->8.
     # To 6: 7, 3 -> 1; 4 -> 2; 1 -> 3; 0 -> 4; 2, 5 only lead to 8: inf; 8 has no moves: inf.
@@ -327,7 +337,7 @@ def test_relax_distances_on_a_hand_built_graph_gives_its_bfs_distances():
         state.feedback[0, s, a] = x
     state.distances[0, 0, 6] = 0.0
     state.distances[0, 1, 8] = 0.0
-    relax_distances(state)
+    relax_everything(state)
     assert state.distances[0, 0].tolist() == [4, 3, INF, 1, 2, INF, 0, 1, INF]
     assert state.distances[0, 1].tolist() == [4, 3, 2, INF, 2, 1, INF, 1, 0]
 
@@ -338,7 +348,7 @@ def test_relax_distances_never_raises_an_estimate():
     state.feedback[0, 1, DOWN] = 4
     state.distances[0, 0] = torch.tensor([1.0, INF, INF, INF, 9.0, INF, 0.0, INF, INF], dtype=torch.float64)
     # 1 -> 4 gives D[0, 1] = 10, then 0 -> 1 would give 11 > 1: D[0, 0] keeps its propagated 1.
-    relax_distances(state)
+    relax_everything(state)
     assert state.distances[0, 0].tolist() == [1, 10, INF, INF, 9, INF, 0, INF, INF]
 
 
@@ -358,7 +368,7 @@ def test_relax_distances_matches_bfs_on_random_partial_graphs_of_classic_5(seed)
                     state.feedback[b, s, a] = task.next_cell(s, a)
         for g, cell in enumerate(task.goals):
             state.distances[b, g, cell] = 0.0
-    relax_distances(state)
+    relax_everything(state)
     for b in range(batch):
         feedback = state.feedback[b].tolist()
         for g, cell in enumerate(task.goals):

@@ -265,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("reports"), help="folder of BENCH.md")
     parser.add_argument("--device", default="cpu", help="torch device")
     args = parser.parse_args(argv)
+    torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound
     spec = QUICK if args.quick else BenchSpec()
     spec = BenchSpec(**{**spec.__dict__, "device": args.device})
     out = run_bench(spec)

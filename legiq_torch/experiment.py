@@ -34,6 +34,7 @@ import torch
 from .config import ALGORITHMS, LearnerConfig, paper_config
 from .learners import make_learner
 from .metrics import SLICES, mean_ci, run_metrics, welch
+from .policy import ShapingOptions
 from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
 
 SCHEMA = 1
@@ -82,42 +83,63 @@ def run_id(task_index: int, size: int, run: int) -> int:
     return ((size & 0xFF) << 24) | ((task_index & 0xF) << 20) | (run & 0xFFFFF)
 
 
-def run_size(spec: ExperimentSpec, size: int, config: LearnerConfig, progress: bool | None) -> tuple[list[dict], float]:
-    """One batched learner over every selected task at ``size``; one cell dict per task."""
+Variant = tuple  # (option, value) of an ablation cell, or () for the experiment's own cells
+
+
+def run_size(
+    spec: ExperimentSpec, size: int, variants: list[tuple[LearnerConfig, Variant]], progress: bool | None
+) -> tuple[list[dict], float]:
+    """One batched learner over every selected task at ``size`` and every
+    configuration of ``variants`` (configurations that differ only in the
+    shaping options share a batch); one cell dict per task and configuration.
+
+    Run ``r`` of a task has the same stream under every configuration.
+    """
     tasks = [paper_task(name, size) for name in spec.tasks]
-    runs = spec.runs
-    task_id = torch.arange(len(tasks)).repeat_interleave(runs)
+    runs, blocks = spec.runs, len(tasks) * len(variants)
+    config = variants[0][0]
+    task_id = torch.arange(len(tasks)).repeat_interleave(runs).repeat(len(variants))
     run_ids = [run_id(PAPER_TASKS.index(name) if name in PAPER_TASKS else i, size, r)
-               for i, name in enumerate(spec.tasks) for r in range(runs)]
-    learner = make_learner(tasks, config, runs * len(tasks), seed=spec.seed, run_ids=run_ids, task_id=task_id,
-                           device=spec.device)
-    result = learner.run(progress=progress, label=f"{config.algorithm} N={size}")
-    per_run = run_metrics(result.records, learner.params, config.episodes, config.normalize)
+               for i, name in enumerate(spec.tasks) for r in range(runs)] * len(variants)
+    shaping = None
+    if len(variants) > 1:
+        per_config = [ShapingOptions(c.normalize, c.q_squash, c.unknown_score, c.min_goals) for c, _ in variants]
+        shaping = ShapingOptions.per_run([o for o in per_config for _ in range(runs * len(tasks))], spec.device)
+    learner = make_learner(tasks, config, runs * blocks, seed=spec.seed, run_ids=run_ids, task_id=task_id,
+                           device=spec.device, shaping=shaping)
+    result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(variants)}")
+    normalize = shaping.normalize if shaping is not None else config.normalize
+    per_run = run_metrics(result.records, learner.params, config.episodes, normalize)
+    observer, agent, learning = per_run["observer"], per_run["agent"], per_run["learning"]
     cells = []
-    for i, name in enumerate(spec.tasks):
-        cols = slice(i * runs, (i + 1) * runs)
-        observer, agent, learning = per_run["observer"], per_run["agent"], per_run["learning"]
-        found = mean_ci(learning["episode_all_goals_found"][cols])
-        found["censored_fraction"] = float(learning["censored"][cols].mean())
-        cells.append({
-            "task": name,
-            "size": size,
-            "algorithm": config.algorithm,
-            "runs": runs,
-            "episodes": config.episodes,
-            "max_steps": config.max_steps,
-            "decay": config.decay,
-            "options": config.options(),
-            "config": config.to_dict(),
-            "metrics": {
-                **{m: mean_ci(observer[m][cols]) for m in LEGIBILITY_METRICS},
-                "episode_all_goals_found": found,
-                "reward_over_time": [mean_ci(learning["reward_over_time"][cols, j]) for j in range(SLICES)],
-            },
-            "agent_metrics": {m: mean_ci(agent[m][cols]) for m in LEGIBILITY_METRICS},
-            "no_goal_episode_fraction": mean_ci(learning["no_goal_episode_fraction"][cols]),
-            "agent_steps": int(learner.state.clock[cols].sum()),
-        })
+    for v, (cfg, variant) in enumerate(variants):
+        for i, name in enumerate(spec.tasks):
+            first = (v * len(tasks) + i) * runs
+            cols = slice(first, first + runs)
+            found = mean_ci(learning["episode_all_goals_found"][cols])
+            found["censored_fraction"] = float(learning["censored"][cols].mean())
+            cell = {
+                "task": name,
+                "size": size,
+                "algorithm": cfg.algorithm,
+                "runs": runs,
+                "episodes": cfg.episodes,
+                "max_steps": cfg.max_steps,
+                "decay": cfg.decay,
+                "options": cfg.options(),
+                "config": cfg.to_dict(),
+                "metrics": {
+                    **{m: mean_ci(observer[m][cols]) for m in LEGIBILITY_METRICS},
+                    "episode_all_goals_found": found,
+                    "reward_over_time": [mean_ci(learning["reward_over_time"][cols, j]) for j in range(SLICES)],
+                },
+                "agent_metrics": {m: mean_ci(agent[m][cols]) for m in LEGIBILITY_METRICS},
+                "no_goal_episode_fraction": mean_ci(learning["no_goal_episode_fraction"][cols]),
+                "agent_steps": int(learner.state.clock[cols].sum()),
+            }
+            if variant:
+                cell["ablation"] = {"option": variant[0], "value": variant[1]}
+            cells.append(cell)
     return cells, result.wall_seconds
 
 
@@ -154,25 +176,49 @@ def versions() -> dict:
     }
 
 
-def _jobs(spec: ExperimentSpec) -> list[tuple[int, LearnerConfig, tuple | None]]:
-    """Every batched loop of the experiment: ``(size, config, ablation)``, costliest first."""
-    jobs = [(size, spec.config(algorithm, size), None) for size in spec.sizes for algorithm in ALGORITHMS]
-    if spec.ablation:
-        size = max(spec.sizes)
-        for option, value in ABLATIONS:
-            if spec.options.get(option, getattr(LearnerConfig, option)) != value:
-                jobs.append((size, spec.config("modified", size, **{option: value}), (option, value)))
-    # Longest first keeps the workers busy to the end (steps grow with size; the modified is slower).
-    return sorted(jobs, key=lambda job: (-job[0], job[1].algorithm != "modified", job[2] is not None))
+# A job: one batched loop, (size, [(config, variant), ...]).
+# Configurations sharing a batch: a larger batch costs less per run, but the
+# experiment's loops must also spread evenly over the workers (3 measured best
+# on 2 cores for the paper's ablation: 5 modified configurations in 2 loops).
+CONFIGS_PER_BATCH = 3
+Job = tuple
+
+
+def _jobs(spec: ExperimentSpec) -> list[Job]:
+    """Every batched loop of the experiment, costliest first.
+
+    At the ablation size the modified algorithm's own cells and its variants
+    that differ only in shaping options share one batch; ``distances`` changes
+    the learner's updates and gets a loop of its own.
+    """
+    ablation_size = max(spec.sizes) if spec.ablation else None
+    jobs = []
+    for size in spec.sizes:
+        jobs.append((size, [(spec.config("original", size), ())]))
+        modified = [(spec.config("modified", size), ())]
+        if size == ablation_size:
+            for option, value in ABLATIONS:
+                if spec.options.get(option, getattr(LearnerConfig, option)) == value:
+                    continue
+                variant = (spec.config("modified", size, **{option: value}), (option, value))
+                if option == "distances":
+                    jobs.append((size, [variant]))
+                else:
+                    modified.append(variant)
+        for first in range(0, len(modified), CONFIGS_PER_BATCH):
+            jobs.append((size, modified[first : first + CONFIGS_PER_BATCH]))
+    # Longest first keeps the workers busy to the end: steps grow with the size,
+    # cost with the batch, and the modified algorithm is the slower.
+    return sorted(jobs, key=lambda job: (-job[0], -len(job[1]), job[1][0][0].algorithm != "modified"))
 
 
 def _init_worker() -> None:
     torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
 
 
-def _run_job(spec: ExperimentSpec, job: tuple, progress: bool | None) -> tuple[list[dict], float]:
-    size, config, _ = job
-    return run_size(spec, size, config, progress)
+def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None) -> tuple[list[dict], float]:
+    size, variants = job
+    return run_size(spec, size, variants, progress)
 
 
 def _worker_count(spec: ExperimentSpec, jobs: int) -> int:
@@ -207,15 +253,12 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
                 bar.update(1)
             bar.close()
     cells, ablation, loops = [], [], []
-    for (size, config, variant), (job_cells, wall) in zip(jobs, outputs):
-        loops.append({"size": size, "algorithm": config.algorithm, "ablation": list(variant) if variant else None,
-                      "wall_seconds": wall})
-        if variant is None:
-            cells.extend(job_cells)
-        else:
-            for cell in job_cells:
-                cell["ablation"] = {"option": variant[0], "value": variant[1]}
-            ablation.extend(job_cells)
+    for (size, variants), (job_cells, wall) in zip(jobs, outputs):
+        loops.append({"size": size, "algorithm": variants[0][0].algorithm, "configurations": len(variants),
+                      "ablation": [list(v) for _, v in variants if v], "wall_seconds": wall})
+        for cell in job_cells:
+            (ablation if "ablation" in cell else cells).append(cell)
+    ablation.sort(key=lambda c: ([o for o, _ in ABLATIONS].index(c["ablation"]["option"]), spec.tasks.index(c["task"])))
     order = {(t, s, a): i for i, (s, t, a) in enumerate(
         (s, t, a) for s in spec.sizes for t in spec.tasks for a in ALGORITHMS)}
     cells.sort(key=lambda c: order[(c["task"], c["size"], c["algorithm"])])

@@ -149,8 +149,19 @@ def tie_break_argmax(scores: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
 
 
 def log_squash(q: torch.Tensor, mode: str) -> torch.Tensor:
-    """``log`` of the policy-shaping squash of Q: ``logistic`` ``1/(1+e^-q)``, ``paper`` ``1/(1+e^q)``."""
-    return torch.nn.functional.logsigmoid(q if mode == "logistic" else -q)
+    """``log`` of the policy-shaping squash of Q: ``logistic`` ``1/(1+e^-q)``, ``paper`` ``1/(1+e^q)``.
+
+    Written as ``-softplus(-q)`` (``-softplus(q)``), the same function as
+    ``logsigmoid``: torch 2.13's CPU ``logsigmoid`` takes about a millisecond on
+    a ``[150, 4]`` tensor with two intra-op threads (2 us with one), which would
+    dominate the step.
+    """
+    return -torch.nn.functional.softplus(-q if mode == "logistic" else q)
+
+
+def log_squash_per_run(q: torch.Tensor, paper: torch.Tensor) -> torch.Tensor:
+    """:func:`log_squash` of ``q`` ``[B, A]`` with the mode of each run: ``paper`` ``[B]`` bool."""
+    return -torch.nn.functional.softplus(torch.where(paper[:, None], q, -q))
 
 
 def log_legibility(gain_target: torch.Tensor, steps_next: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:

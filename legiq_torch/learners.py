@@ -127,6 +127,9 @@ class TabularLearner:
             depend only on ``(seed, run_id, task, config)``, not on its batch.
         task_id: ``[B]`` task of each run (default ``b % len(tasks)``).
         device: ``"cpu"``, ``"cuda"``, ...
+        shaping: per-run shaping options (:meth:`~legiq_torch.policy.ShapingOptions.per_run`)
+            replacing ``config``'s, so that one batch holds several configurations
+            that differ only in ``normalize``, ``q_squash``, ``unknown_score`` and ``min_goals``.
     """
 
     algorithm: str = ""
@@ -140,6 +143,7 @@ class TabularLearner:
         run_ids: torch.Tensor | Sequence[int] | None = None,
         task_id: torch.Tensor | Sequence[int] | None = None,
         device: torch.device | str = "cpu",
+        shaping: ShapingOptions | None = None,
     ) -> None:
         if self.algorithm and config.algorithm != self.algorithm:
             raise ValueError(
@@ -158,7 +162,9 @@ class TabularLearner:
         self.seed = seed
         self.run_ids = run_ids
         self.modified = config.algorithm == "modified"
-        self.options = ShapingOptions(config.normalize, config.q_squash, config.unknown_score, config.min_goals)
+        self.options = shaping or ShapingOptions(config.normalize, config.q_squash, config.unknown_score, config.min_goals)
+        if shaping is not None and shaping.min_goals.shape != (runs,):
+            raise ValueError(f"shaping: expected per-run options of {runs} runs, got {tuple(shaping.min_goals.shape)}")
         dtype = getattr(torch, config.dtype)
         num_tables = self.params.num_goals if self.modified else 1
         self.state = AgentState.initial(
@@ -266,7 +272,10 @@ class TabularLearner:
         batch = self.state.batch_size
         ints = gains = None
         if record:
-            ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=torch.int32, device=self.device)
+            # Every field fits 16 bits while cells, episodes and steps stay below 2**15.
+            small = max(self.params.num_states, self.config.episodes, self.config.max_steps) < 1 << 15
+            dtype = torch.int16 if small else torch.int32
+            ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=dtype, device=self.device)
             gains = torch.empty(limit, batch, self.params.num_goals, dtype=torch.float32, device=self.device)
         show = sys.stderr.isatty() if progress is None else progress
         bar = _progress_bar(limit, show, label or f"{self.config.algorithm} x{batch}")

@@ -65,28 +65,28 @@ def _per_run_mean(values: torch.Tensor, mask: torch.Tensor, run: torch.Tensor, r
 
 
 def step_legibility(
-    steps: TensorDict, params: GridParams, goals: torch.Tensor, normalize: bool
+    steps: TensorDict, params: GridParams, goals: torch.Tensor, normalize: bool | torch.Tensor
 ) -> dict[str, torch.Tensor]:
-    """``[N]`` observer and agent legibility of each taken step (nan where its
-    episode ended in no goal); ``normalize`` is the agent's option, used for its own score."""
+    """Observer and agent legibility of the ``[M]`` taken steps whose episode
+    ended in a goal (``"index"``: their positions among ``steps``);
+    ``normalize`` is the agent's option (or ``[B]``, each run's), used for its own score."""
     run = steps["run"].long()
     gstar = goals.view(-1)[run * goals.shape[1] + steps["episode"].long()]  # [N]
-    counted = gstar >= 0
-    gstar = gstar.clamp(min=0)
-    cells = params.row_offset.cpu()[run] + steps["next_state"].long()
+    index = (gstar >= 0).nonzero().squeeze(1)
+    run, gstar = run[index], gstar[index]
+    cells = params.row_offset.cpu()[run] + steps["next_state"][index].long()
     observer = params.observer_posterior.cpu().to(torch.float64)[cells, gstar]
-    gains = steps["legibility_gain"].to(torch.float64)  # [N, G]
-    scores = agent_legibility(gains, steps["step"].long() + 1, normalize)
-    agent = scores.gather(1, gstar[:, None]).squeeze(1)
-    nan = torch.tensor(math.nan, dtype=torch.float64)
-    return {"observer": torch.where(counted, observer, nan), "agent": torch.where(counted, agent, nan), "counted": counted}
+    normalize = normalize.cpu()[run] if isinstance(normalize, torch.Tensor) else normalize
+    steps_next = steps["step"][index].long() + 1
+    agent = agent_legibility(steps["legibility_gain"][index], steps_next, normalize, goal=gstar)
+    return {"observer": observer, "agent": agent, "index": index}
 
 
 def run_metrics(
-    records: TensorDict, params: GridParams, episodes: int, normalize: bool = False
+    records: TensorDict, params: GridParams, episodes: int, normalize: bool | torch.Tensor = False
 ) -> dict[str, dict[str, np.ndarray]]:
     """Per-run metrics of one cell (``records`` ``[K, B]`` from a learner with
-    ``episodes`` episodes and the ``normalize`` option).
+    ``episodes`` episodes and the ``normalize`` option, or ``[B]`` per run).
 
     Returns:
         ``{"observer": {...}, "agent": {...}, "learning": {...}}``; the first
@@ -101,10 +101,12 @@ def run_metrics(
     goals = episode_goals(steps, runs, episodes)  # [B, E]
     legibility = step_legibility(steps, params, goals, normalize)
     num_goals = params.num_goals
-    run = steps["run"].long()
-    explore = steps["explore"]
+    index = legibility["index"]  # the steps of episodes that ended in a goal
+    run = steps["run"][index].long()
+    explore = steps["explore"][index]
     exploit = ~explore
-    known = steps["known_goals"].long()
+    known = steps["known_goals"][index].long()
+    everything = torch.ones_like(explore)
     scored = {}
     for name in ("observer", "agent"):
         values = legibility[name]
@@ -115,7 +117,7 @@ def run_metrics(
         scored[name] = {
             "exploit_legibility_both_minus_one": (mean(exploit & (known == num_goals)) - mean(exploit & (known == 1))).numpy(),
             "exploit_minus_explore_legibility": (mean(exploit) - mean(explore)).numpy(),
-            "mean_step_legibility": mean(legibility["counted"]).numpy(),
+            "mean_step_legibility": mean(everything).numpy(),
         }
     episode_index = torch.arange(episodes).expand_as(goals)
     found_at = torch.stack([torch.where(goals == g, episode_index, episodes).amin(dim=1) for g in range(num_goals)], 1)

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import torch
 
 from .agent_state import BatchIndex
-from .kernels import log_legibility, log_legibility_normalized, log_squash
+from .kernels import log_legibility, log_legibility_normalized, log_squash, log_squash_per_run
 
 # Explore priorities (DESIGN.md section 3): unknown feedback first, then an
 # unknown distance, then the least legible action. Legibility log-scores are
@@ -31,17 +31,39 @@ _UNKNOWN_DISTANCE = 1.0e30
 class ShapingOptions:
     """The legibility shaper's options (DESIGN.md section 3).
 
+    Each field holds one value for the whole batch, or (from :meth:`per_run`)
+    a ``[B]`` tensor with a value per run, so that one batch can hold several
+    configurations (the experiment's ablation does).
+
     Attributes:
         normalize: divide the score by its sum over the known goals (Dragan et al.).
+            Per run: ``[B]`` bool.
         q_squash: ``"logistic"`` ``1/(1+e^-q)`` or ``"paper"`` ``1/(1+e^q)``.
+            Per run: ``[B]`` bool, True for ``"paper"``.
         unknown_score: ``"prior"`` (Algorithm 1) or ``"prior_times_q"``.
+            Per run: ``[B]`` bool, True for ``"prior_times_q"``.
         min_goals: known goals from which legibility shapes the exploit choice.
+            Per run: ``[B]`` int64.
     """
 
-    normalize: bool = False
-    q_squash: str = "logistic"
-    unknown_score: str = "prior"
-    min_goals: int = 2
+    normalize: bool | torch.Tensor = False
+    q_squash: str | torch.Tensor = "logistic"
+    unknown_score: str | torch.Tensor = "prior"
+    min_goals: int | torch.Tensor = 2
+
+    @classmethod
+    def per_run(cls, options: list["ShapingOptions"], device: torch.device | str = "cpu") -> "ShapingOptions":
+        """The options of a batch whose run ``b`` uses ``options[b]``."""
+
+        def column(values, dtype):
+            return torch.tensor(values, dtype=dtype, device=device)
+
+        return cls(
+            normalize=column([o.normalize for o in options], torch.bool),
+            q_squash=column([o.q_squash == "paper" for o in options], torch.bool),
+            unknown_score=column([o.unknown_score == "prior_times_q" for o in options], torch.bool),
+            min_goals=column([o.min_goals for o in options], torch.int64),
+        )
 
 
 class LegibilityInputs(NamedTuple):
@@ -99,13 +121,15 @@ def legibility_inputs(
     dist_next = distances.take(target_base + cells)  # [B, A] D[E, x]
     gain_target = distances.take(target_base + start[:, None]) - dist_next
     computable = feedback_known & torch.isfinite(dist_next) & (target >= 0)[:, None]
-    if normalize:
+    per_run = isinstance(normalize, torch.Tensor)
+    if per_run or not normalize:
+        log_leg = log_legibility(gain_target, steps_taken + 1, log_prior)
+    if per_run or normalize:
         all_next = distances.gather(2, cells[:, None, :].expand(-1, num_goals, -1))  # [B, G, A]
         gain = distances.gather(2, start[:, None, None].expand(-1, num_goals, 1)) - all_next
         usable = known[:, :, None] & torch.isfinite(all_next)
-        log_leg = log_legibility_normalized(gain, gain_target, usable)
-    else:
-        log_leg = log_legibility(gain_target, steps_taken + 1, log_prior)
+        normalized = log_legibility_normalized(gain, gain_target, usable)
+        log_leg = torch.where(normalize[:, None], normalized, log_leg) if per_run else normalized
     return LegibilityInputs(next_cells, feedback_known, log_leg, computable)
 
 
@@ -116,29 +140,41 @@ def legibility_gains(distances: torch.Tensor, next_cell: torch.Tensor, start: to
     return distances.take(index.goal_cells + start[:, None]) - distances.take(index.goal_cells + next_cell[:, None])
 
 
-def agent_legibility(gains: torch.Tensor, steps_next: torch.Tensor, normalize: bool) -> torch.Tensor:
-    """The agent's own legibility ``L(x, g)`` ``[..., G]`` of recorded steps.
+def agent_legibility(
+    gains: torch.Tensor,
+    steps_next: torch.Tensor,
+    normalize: bool | torch.Tensor,
+    goal: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """The agent's own legibility ``L(x, g)`` of recorded steps.
 
     Args:
         gains: ``[N, G]`` records of :func:`legibility_gains`.
         steps_next: ``[N]`` the step ``t + 1`` at which ``x`` was entered.
-        normalize: the ``normalize`` option of the run.
+        normalize: the ``normalize`` option of the run (or ``[N]`` bool, of each step's run).
+        goal: ``[N]`` one goal per step to score; by default every goal.
 
     Returns:
-        ``[N, G]``: the section 3 score for each goal, the Algorithm 1 default
-        ``P(g) = 1 / |known|`` where ``D[g, x]`` was unknown, ``nan`` for goals
-        the agent did not know.
+        ``[N, G]`` (or ``[N]`` for ``goal``), float64: the section 3 score, the
+        Algorithm 1 default ``P(g) = 1 / |known|`` where ``D[g, x]`` was
+        unknown, ``nan`` for goals the agent did not know.
     """
-    known = ~torch.isnan(gains) & (gains != math.inf)  # [N, G]
-    num_known = known.sum(dim=1)
-    log_prior = -num_known.clamp(min=1).to(gains.dtype).log()
-    if normalize:
-        usable = (known & (gains != -math.inf)).unsqueeze(-1).expand(-1, -1, gains.shape[1])  # [N, G(h), G(g)]
-        log_leg = log_legibility_normalized(gains.unsqueeze(-1).expand_as(usable), gains, usable)
-    else:
-        log_leg = log_legibility(gains, steps_next, log_prior)
-    score = torch.where(gains == -math.inf, log_prior[:, None].exp(), log_leg.exp())
-    return torch.where(known, score, math.nan)
+    if goal is None:
+        columns = [torch.full_like(steps_next, g) for g in range(gains.shape[1])]
+        return torch.stack([agent_legibility(gains, steps_next, normalize, g) for g in columns], dim=1)
+    gains = gains.to(torch.float64)
+    known = ~torch.isnan(gains) & (gains != math.inf)  # [N, G]: D[g, S'] finite
+    own = gains.gather(1, goal[:, None]).squeeze(1)  # [N]
+    log_prior = -known.sum(dim=1).clamp(min=1).to(gains.dtype).log()
+    per_run = isinstance(normalize, torch.Tensor)
+    if per_run or not normalize:
+        log_leg = log_legibility(own[:, None], steps_next, log_prior).squeeze(1)
+    if per_run or normalize:
+        usable = (known & (gains != -math.inf)).unsqueeze(-1)  # [N, G, 1]
+        normalized = log_legibility_normalized(gains.unsqueeze(-1), own[:, None], usable).squeeze(1)
+        log_leg = torch.where(normalize, normalized, log_leg) if per_run else normalized
+    score = torch.where(own == -math.inf, log_prior.exp(), log_leg.exp())
+    return torch.where(known.gather(1, goal[:, None]).squeeze(1), score, math.nan)
 
 
 def exploit_scores(
@@ -155,9 +191,17 @@ def exploit_scores(
     Algorithm 1, in log space. With fewer known goals: ``Q`` itself (plain
     greedy), and all zeros while no goal is known (a uniform random action).
     """
-    log_squashed = log_squash(action_value, options.q_squash)
+    if isinstance(options.q_squash, torch.Tensor):
+        log_squashed = log_squash_per_run(action_value, options.q_squash)
+    else:
+        log_squashed = log_squash(action_value, options.q_squash)
     log_prior = log_prior[:, None]
-    default = log_prior + log_squashed if options.unknown_score == "prior_times_q" else log_prior.expand_as(action_value)
+    if isinstance(options.unknown_score, torch.Tensor):
+        default = log_prior + torch.where(options.unknown_score[:, None], log_squashed, 0.0)
+    elif options.unknown_score == "prior_times_q":
+        default = log_prior + log_squashed
+    else:
+        default = log_prior.expand_as(action_value)
     shaped = torch.where(inputs.legibility_known, inputs.log_legibility + log_squashed, default)
     greedy = torch.where((num_known > 0)[:, None], action_value, 0.0)
     return torch.where((num_known >= options.min_goals)[:, None], shaped, greedy)

@@ -1,0 +1,23 @@
+"""The benchmark script in its quick mode (figures only; no timed assertions)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_bench_quick_prints_every_section_and_writes_bench_md(tmp_path):
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench.py"), "--quick", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    for needle in ("fast loop  original", "fast loop  modified", "rollout", "reference", "reproduction",
+                   "modified fast loop / plain Python", "fast loop / env.rollout", "plain Python / batched"):
+        assert needle in done.stdout, needle
+    report = (tmp_path / "BENCH.md").read_text()
+    for heading in ("## Fast loop, classic 9", "## Fast loop vs grid size", "## TorchRL", "## Plain-Python reference",
+                    "## Reproduction", "## Ratios"):
+        assert heading in report
+    assert (tmp_path / "figures" / "bench_throughput.png").stat().st_size > 1000

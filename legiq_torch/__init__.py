@@ -1,7 +1,16 @@
-"""legiq_torch: legible tabular Q-learning (policy shaping with legibility scores) on TorchRL."""
+"""legiq_torch: legible tabular Q-learning (policy shaping with legibility scores) on TorchRL.
 
+Examples:
+    >>> from legiq_torch import LegibleQLearner, paper_config, paper_task
+    >>> learner = LegibleQLearner(paper_task("classic", 3), paper_config("modified", 3), runs=4, seed=0)
+    >>> learner.run(progress=False).records.batch_size[1]
+    4
+"""
+
+from .config import LearnerConfig, paper_config
 from .env import GridWorldEnv, make_grid_env
 from .kernels import GridParams, grid_step
+from .learners import LegibleQLearner, OriginalQLearner, make_learner
 from .tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, Task, load_task, paper_task, parse_layout
 
 __version__ = "0.1.0"
@@ -10,12 +19,17 @@ __all__ = [
     "GridParams",
     "GridWorldEnv",
     "LayoutError",
+    "LearnerConfig",
+    "LegibleQLearner",
+    "OriginalQLearner",
     "PAPER_SIZES",
     "PAPER_TASKS",
     "Task",
     "grid_step",
     "load_task",
     "make_grid_env",
+    "make_learner",
+    "paper_config",
     "paper_task",
     "parse_layout",
 ]

@@ -46,6 +46,7 @@ class GridWorldEnv(EnvBase):
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
+        >>> from legiq_torch import paper_task
         >>> env = GridWorldEnv(paper_task("between", 5), batch_size=7)
         >>> check_env_specs(env)
     """

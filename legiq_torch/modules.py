@@ -34,7 +34,7 @@ Examples:
     >>> env, policy = learner.make_env(), learner.policy()
     >>> rollout = env.rollout(100, policy=policy, break_when_any_done=False)
     >>> sorted(k for k in ("action_value", "exploit_score", "explore") if k in rollout.keys())
-    ['action_value', 'explore', 'exploit_score']
+    ['action_value', 'exploit_score', 'explore']
 """
 
 from __future__ import annotations

@@ -1,10 +1,11 @@
-"""Shared fixtures of the task and environment tests."""
+"""Shared fixtures of the tests."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
+import torch
 
 from legiq_torch import Task, load_task
 
@@ -36,3 +37,14 @@ def write_layout(tmp_path: Path):
 def detour_task(write_layout) -> Task:
     """The :data:`DETOUR_LAYOUT` task: start 0, goal 8, walls 4, 5, 6."""
     return load_task(write_layout(DETOUR_LAYOUT, "detour_4.txt"))
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _single_thread():
+    """Runs the suite with one intra-op thread, as the CLI does: the learners step tiny
+    tensors, where a second thread only waits (on a loaded 2-core machine, milliseconds
+    per op for some kernels). It changes no result."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import random
-from collections import deque
 from dataclasses import fields
 
 import pytest
@@ -19,6 +18,7 @@ import torch
 from tensordict import TensorDict
 
 from legiq_torch import paper_task
+from support import bfs_over_known
 from legiq_torch.agent_state import AgentState, BatchIndex, advance_episode, choose_targets, relax_distances
 from legiq_torch.config import LearnerConfig, paper_config
 from legiq_torch.learners import make_learner
@@ -40,17 +40,6 @@ def _assert_states_identical(a: AgentState, b: AgentState):
         assert x.dtype == y.dtype, name
         assert x.shape == y.shape, name
         assert torch.equal(x, y), name
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _single_thread():
-    # The learners step tiny [B, A] tensors; on a loaded 2-core machine an op that fans out to a second
-    # intra-op thread (logsigmoid does, even on 16 elements) can wait milliseconds for it. One thread
-    # keeps these tests fast and changes no result.
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 # --------------------------------------------------------------------------- save / load
@@ -296,25 +285,6 @@ def test_choose_targets_takes_the_known_goal_with_the_largest_key_at_episode_sta
 
 
 # --------------------------------------------------------------------------- relax_distances = BFS
-
-
-def bfs_over_known(feedback, goal_cell, num_states):
-    """Steps to ``goal_cell`` over observed moves s -> F[s, a] (plain Python, backwards from the goal)."""
-    preds = [[] for _ in range(num_states)]
-    for s in range(num_states):
-        for x in feedback[s]:
-            if x >= 0:
-                preds[x].append(s)
-    dist = [INF] * num_states
-    dist[goal_cell] = 0.0
-    queue = deque([goal_cell])
-    while queue:
-        c = queue.popleft()
-        for p in preds[c]:
-            if dist[p] == INF:
-                dist[p] = dist[c] + 1.0
-                queue.append(p)
-    return dist
 
 
 def relax_everything(state):

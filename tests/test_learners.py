@@ -7,13 +7,13 @@ Equivalence with the plain-Python reference is tests/test_learner_matches_refere
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import fields
 
 import pytest
 import torch
 
 from legiq_torch import paper_task
+from support import bfs_over_known
 from legiq_torch.agent_state import AgentState
 from legiq_torch.config import LearnerConfig, paper_config
 from legiq_torch.learners import RECORD_FIELDS, LegibleQLearner, OriginalQLearner, make_learner
@@ -33,17 +33,6 @@ def _non_goal(task):
     mask = torch.ones(task.num_states, dtype=torch.bool)
     mask[list(task.goals)] = False
     return mask
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _single_thread():
-    # The learners step tiny [B, A] tensors; on a loaded 2-core machine an op that fans out to a second
-    # intra-op thread (logsigmoid does, even on 16 elements) can wait milliseconds for it. One thread
-    # keeps these tests fast and changes no result.
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 # --------------------------------------------------------------------------- ties at random
@@ -120,25 +109,6 @@ def test_original_learner_with_full_exploration_converges_to_optimal_q():
 
 
 # --------------------------------------------------------------------------- optimal-steps tables
-
-
-def bfs_over_known(feedback, goal_cell, num_states):
-    """Steps to ``goal_cell`` over the observed moves s -> F[s, a] (plain Python, backwards from the goal)."""
-    preds = [[] for _ in range(num_states)]
-    for s in range(num_states):
-        for x in feedback[s]:
-            if x >= 0:
-                preds[x].append(s)
-    dist = [INF] * num_states
-    dist[goal_cell] = 0.0
-    queue = deque([goal_cell])
-    while queue:
-        c = queue.popleft()
-        for p in preds[c]:
-            if dist[p] == INF:
-                dist[p] = dist[c] + 1.0
-                queue.append(p)
-    return dist
 
 
 @pytest.mark.parametrize("name, size", [("classic", 3), ("classic", 5), ("between", 5)])

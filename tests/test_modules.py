@@ -43,17 +43,6 @@ def _assert_same_tables(a, b):
         assert torch.equal(getattr(a.state, name), getattr(b.state, name)), name
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _single_thread():
-    # The learners step tiny [B, A] tensors; on a loaded 2-core machine an op that fans out to a second
-    # intra-op thread (logsigmoid does, even on 16 elements) can wait milliseconds for it. One thread
-    # keeps these tests fast and changes no result.
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
-
-
 # --------------------------------------------------------------------------- policy structure
 
 

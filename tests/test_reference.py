@@ -22,6 +22,7 @@ from types import SimpleNamespace
 import pytest
 
 from legiq_torch import reference
+from support import bfs_over_known
 from legiq_torch.random_streams import draw_words, run_key
 from legiq_torch.reference import ReferenceConfig, reference_decisions, run_reference, run_reference_batch
 
@@ -340,24 +341,6 @@ def test_incremental_relaxation_matches_sweeping_until_nothing_changes():
         assert dist == expected
 
 
-def _seen_graph_bfs(feedback, goal):
-    """Steps from each cell to ``goal`` over the seen moves ``s -> F[s][a]`` (plain BFS)."""
-    into = [[] for _ in feedback]
-    for s, row in enumerate(feedback):
-        for x in row:
-            if x != -1:
-                into[x].append(s)
-    dist = [INF] * len(feedback)
-    dist[goal] = 0.0
-    queue = [goal]
-    for y in queue:
-        for s in into[y]:
-            if dist[s] == INF:
-                dist[s] = dist[y] + 1.0
-                queue.append(s)
-    return dist
-
-
 @pytest.mark.parametrize("make_task", [classic, behind, between])
 def test_distance_tables_bound_true_distances_and_relaxed_equals_seen_graph_bfs(make_task):
     task = make_task(5)
@@ -371,7 +354,7 @@ def test_distance_tables_bound_true_distances_and_relaxed_equals_seen_graph_bfs(
             if paper.known[g]:
                 assert paper.distances[g][task.goals[g]] == 0.0
                 assert relaxed.distances[g][task.start] <= paper.distances[g][task.start] < INF
-            seen = _seen_graph_bfs(relaxed.feedback, task.goals[g]) if relaxed.known[g] else [INF] * 25
+            seen = bfs_over_known(relaxed.feedback, task.goals[g], 25) if relaxed.known[g] else [INF] * 25
             for s in range(25):
                 # relaxed distances are the exact shortest paths over the moves seen
                 assert relaxed.distances[g][s] == seen[s]

@@ -113,6 +113,7 @@ class BatchIndex:
         goal_rows: ``[B]`` ``b * G``: row of goal 0 of run ``b`` in ``distances.view(-1, S)``.
         goal_cells: ``[B, G]`` ``(b * G + g) * S``: offset of ``D[b, g, 0]`` in the flat D.
         q_rows: ``[B, Gq]`` ``(b * Gq + g) * S``: row of ``Q[b, g, 0]`` in ``q.view(-1, A)``.
+        start_cells: ``[B, G]`` flat offset of ``D[b, g, start_b]`` (``goal_cells + start``).
         goal_range: ``[G]`` ``0 .. G-1``.
         compact: backward propagation works on the runs that entered a goal only (CPU).
     """
@@ -121,21 +122,26 @@ class BatchIndex:
     goal_rows: torch.Tensor
     goal_cells: torch.Tensor
     q_rows: torch.Tensor
+    start_cells: torch.Tensor
     goal_range: torch.Tensor
     compact: bool
 
     @classmethod
-    def build(cls, state: AgentState) -> "BatchIndex":
+    def build(cls, state: AgentState, start: torch.Tensor | None = None) -> "BatchIndex":
+        """The offsets of ``state``'s batch; ``start`` ``[B]`` defaults to the current cells."""
         batch, num_tables, num_states, _ = state.q.shape
         num_goals = state.known.shape[1]
         device = state.q.device
         runs = torch.arange(batch, device=device)
         goals = torch.arange(num_goals, device=device)
+        goal_cells = (runs[:, None] * num_goals + goals) * num_states
+        start = state.cell if start is None else start.to(device)
         return cls(
             cell_rows=runs * num_states,
             goal_rows=runs * num_goals,
-            goal_cells=(runs[:, None] * num_goals + goals) * num_states,
+            goal_cells=goal_cells,
             q_rows=(runs[:, None] * num_tables + torch.arange(num_tables, device=device)) * num_states,
+            start_cells=goal_cells + start[:, None],
             goal_range=goals,
             compact=device.type == "cpu",
         )
@@ -173,7 +179,7 @@ def update_q_tables(
     next_best = next_best.masked_fill(entered[:, None], 0.0)
     at = (index.q_rows + state.cell[:, None]) * num_actions + action[:, None]  # [B, Gq] flat offsets
     current = state.q.take(at)
-    reward = hit.to(current.dtype) * GOAL_REWARD
+    reward = torch.where(hit, GOAL_REWARD, 0.0)
     updated = current + alpha * (reward + gamma * next_best - current)
     state.q.put_(at, torch.where(active[:, None], updated, current))
 

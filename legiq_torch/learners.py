@@ -80,6 +80,7 @@ class Decision(NamedTuple):
     action: torch.Tensor  # [B] int64
     explore: torch.Tensor  # [B] bool
     active: torch.Tensor  # [B] bool, runs still learning
+    num_known: torch.Tensor  # [B] goals known at the step
 
 
 @dataclass
@@ -170,7 +171,7 @@ class TabularLearner:
         self.state = AgentState.initial(
             runs, num_tables, self.params.num_states, self.params.num_goals, self.params.start, dtype, self.device
         )
-        self.index = BatchIndex.build(self.state)
+        self.index = BatchIndex.build(self.state, self.params.start)
         self.stream = DecisionStream(seed, run_ids, NUM_ACTIONS, self.params.num_goals, self.device)
         self.epsilon = epsilon_table(config.episodes, config.epsilon_start, config.decay, self.device)  # [E + 1]
         self.log_prior = log_prior_table(self.params.num_goals, dtype, self.device)  # [G + 1]
@@ -187,7 +188,7 @@ class TabularLearner:
         """``[B]`` bool: runs that have not finished their episodes."""
         return self.state.episode < self.config.episodes
 
-    def begin_step(self, draws: Draws) -> tuple[torch.Tensor, torch.Tensor]:
+    def begin_step(self, draws: Draws, active: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Picks each new episode's target goal (modified algorithm).
 
         Returns:
@@ -196,13 +197,15 @@ class TabularLearner:
         state = self.state
         num_known = state.known.sum(dim=1)
         if self.modified:
-            choose_targets(state, draws.goal_keys, (state.step == 0) & self.active(), num_known)
+            active = self.active() if active is None else active
+            choose_targets(state, draws.goal_keys, (state.step == 0) & active, num_known)
         return draws.explore_uniform < self.epsilon.index_select(0, state.episode), num_known
 
     def decide(self, draws: Draws) -> Decision:
         """The action of every run at the current step (DESIGN.md sections 2-3)."""
         state = self.state
-        explore, num_known = self.begin_step(draws)
+        active = self.active()
+        explore, num_known = self.begin_step(draws, active)
         action_value = q_values(state.q, state.cell, state.target, self.index)
         if self.modified:
             log_prior = self.log_prior.index_select(0, num_known)
@@ -225,12 +228,17 @@ class TabularLearner:
             )
         else:
             scores = torch.where(explore[:, None], 0.0, action_value)
-        return Decision(tie_break_argmax(scores, draws.action_keys), explore, self.active())
+        return Decision(tie_break_argmax(scores, draws.action_keys), explore, active, num_known)
 
-    def observe(self, action: torch.Tensor, next_cell: torch.Tensor, goal_id: torch.Tensor) -> torch.Tensor:
-        """Applies every update of the step ``(cell, action) -> next_cell``; returns ``[B]`` done."""
+    def observe(
+        self, action: torch.Tensor, next_cell: torch.Tensor, goal_id: torch.Tensor, active: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Applies every update of the step ``(cell, action) -> next_cell``; returns ``[B]`` done.
+
+        ``active`` (``[B]`` bool, the runs still learning) is recomputed when not given.
+        """
         state, cfg, index = self.state, self.config, self.index
-        active = self.active()
+        active = self.active() if active is None else active
         entered = goal_id >= 0
         goal_hit = goal_id[:, None] == index.goal_range  # [B, G]
         q_hit = goal_hit if self.modified else entered[:, None]
@@ -290,7 +298,7 @@ class TabularLearner:
             decision = self.decide(self.stream.draws(k))
             next_cell, goal_id = grid_step(self.params, state.cell, decision.action)
             if record:
-                gains[k] = legibility_gains(state.distances, next_cell, self.params.start, self.index)
+                gains[k] = legibility_gains(state.distances, next_cell, self.index)
                 ints[k] = torch.stack(
                     [
                         decision.active.long(),
@@ -300,13 +308,13 @@ class TabularLearner:
                         decision.action,
                         decision.explore.long(),
                         state.target,
-                        state.known.sum(dim=1),
+                        decision.num_known,
                         next_cell,
                         goal_id,
                     ],
                     dim=1,
                 )
-            self.observe(decision.action, next_cell, goal_id)
+            self.observe(decision.action, next_cell, goal_id, decision.active)
             k += 1
         bar.close()
         wall = time.perf_counter() - began

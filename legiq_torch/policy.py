@@ -133,11 +133,11 @@ def legibility_inputs(
     return LegibilityInputs(next_cells, feedback_known, log_leg, computable)
 
 
-def legibility_gains(distances: torch.Tensor, next_cell: torch.Tensor, start: torch.Tensor, index: BatchIndex) -> torch.Tensor:
+def legibility_gains(distances: torch.Tensor, next_cell: torch.Tensor, index: BatchIndex) -> torch.Tensor:
     """``[B, G]`` ``D[g, S'] - D[g, x]`` for the cell ``x`` a run entered (before the
     step's updates): the record from which :func:`agent_legibility` is scored later
     (``nan`` or ``+inf`` for goals not yet known, ``-inf`` where ``D[g, x]`` is unknown)."""
-    return distances.take(index.goal_cells + start[:, None]) - distances.take(index.goal_cells + next_cell[:, None])
+    return distances.take(index.start_cells) - distances.take(index.goal_cells + next_cell[:, None])
 
 
 def agent_legibility(

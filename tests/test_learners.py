@@ -179,6 +179,26 @@ def test_paper_distances_are_upper_bounds_that_relaxation_tightens():
     assert excess["relaxed"] < excess["paper"]
 
 
+@pytest.mark.parametrize("distances", ["paper", "relaxed"])
+def test_masked_updates_for_other_devices_equal_the_cpu_compaction(distances):
+    # On the CPU backward propagation and relaxation work on the runs that changed only; on other
+    # devices the same rules run as masked updates of every run. Forcing the masked path on the CPU
+    # must give the same tables.
+    from dataclasses import replace
+
+    task = paper_task("between", 5)
+    cfg = _cfg("modified", 5, episodes=30, distances=distances)
+    compact = make_learner(task, cfg, 6, seed=2)
+    masked = make_learner(task, cfg, 6, seed=2)
+    assert compact.index.compact
+    masked.index = replace(masked.index, compact=False)
+    compact.run(record=False, progress=False)
+    masked.run(record=False, progress=False)
+    for name in STATE_FIELDS:
+        assert torch.equal(getattr(compact.state, name), getattr(masked.state, name)), name
+    assert compact.state.known.all()  # backward propagation really ran
+
+
 # --------------------------------------------------------------------------- determinism
 
 

@@ -44,9 +44,9 @@ def classic5():
     return paper_task("classic", 5)
 
 
-def _index(batch, num_states, num_goals, num_tables=None):
-    start = torch.zeros(batch, dtype=torch.long)
-    state = AgentState.initial(batch, num_tables or num_goals, num_states, num_goals, start)
+def _index(batch, num_states, num_goals, num_tables=None, start=0):
+    starts = torch.full((batch,), start, dtype=torch.long)
+    state = AgentState.initial(batch, num_tables or num_goals, num_states, num_goals, starts)
     return BatchIndex.build(state)
 
 
@@ -214,8 +214,8 @@ def test_legibility_inputs_without_target_know_no_legibility(classic5):
 
 
 def _agent_legibility(dist, next_cell, steps_taken, normalize):
-    index = _index(1, 25, 2)
-    gains = legibility_gains(dist, torch.tensor([next_cell]), torch.tensor([2]), index)  # [1, G]
+    index = _index(1, 25, 2, start=2)  # classic 5 starts at cell 2
+    gains = legibility_gains(dist, torch.tensor([next_cell]), index)  # [1, G]
     return gains, agent_legibility(gains, torch.tensor([steps_taken + 1]), normalize)
 
 

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from .config import ALGORITHMS, LearnerConfig, paper_config
-from .learners import make_learner
+from .learners import make_learner, progress_bar
 from .metrics import SLICES, mean_ci, run_metrics, welch
 from .policy import ShapingOptions
 from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
@@ -246,7 +246,7 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
             futures = [pool.submit(_run_job, spec, job, False) for job in jobs]
-            bar = _job_bar(len(jobs), show)
+            bar = progress_bar(len(jobs), show, "batched loops", unit="loop", leave=True)
             outputs = []
             for future in futures:
                 outputs.append(future.result())
@@ -290,16 +290,6 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
         "comparisons": comparisons,
         "ablation": ablation,
     }
-
-
-def _job_bar(total: int, show: bool):
-    if not show:
-        from .learners import _NoBar
-
-        return _NoBar()
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc="batched loops", unit="loop")
 
 
 def write_json_atomic(document: dict, path: str | os.PathLike) -> None:

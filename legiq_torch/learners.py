@@ -286,7 +286,7 @@ class TabularLearner:
             ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=dtype, device=self.device)
             gains = torch.empty(limit, batch, self.params.num_goals, dtype=torch.float32, device=self.device)
         show = sys.stderr.isatty() if progress is None else progress
-        bar = _progress_bar(limit, show, label or f"{self.config.algorithm} x{batch}")
+        bar = progress_bar(limit, show, label or f"{self.config.algorithm} x{batch}")
         began = time.perf_counter()
         state = self.state
         k = 0
@@ -386,9 +386,10 @@ class _NoBar:
         pass
 
 
-def _progress_bar(total: int, show: bool, label: str):
+def progress_bar(total: int, show: bool, label: str, unit: str = "step", leave: bool = False):
+    """A tqdm bar of ``total`` ``unit``, or one that does nothing when not ``show``."""
     if not show:
         return _NoBar()
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc=label, unit="step", leave=False)
+    return tqdm(total=total, desc=label, unit=unit, leave=leave)

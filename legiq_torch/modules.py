@@ -45,7 +45,15 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.envs import Transform
 
 from .kernels import tie_break_argmax
-from .policy import LegibilityInputs, ShapingOptions, exploit_scores, explore_scores, legibility_inputs, q_values
+from .policy import (
+    LegibilityInputs,
+    ShapingOptions,
+    exploit_scores,
+    explore_scores,
+    legibility_inputs,
+    log_uniform_prior,
+    q_values,
+)
 
 
 class EpisodeContext(TensorDictModuleBase):
@@ -153,8 +161,8 @@ class LegibilityShaper(TensorDictModuleBase):
             legibility_known=tensordict.get("legibility_known"),
         )
         num_known = tensordict.get("known_goals").sum(dim=-1)
-        log_prior = -num_known.clamp(min=1).to(action_value.dtype).log()
-        score = exploit_scores(action_value, inputs, num_known, log_prior, self.options)
+        prior = log_uniform_prior(num_known, action_value.dtype)
+        score = exploit_scores(action_value, inputs, num_known, prior, self.options)
         tensordict.set("exploit_score", score)
         tensordict.set("exploit_action", tie_break_argmax(score, tensordict.get("action_keys")))
         return tensordict

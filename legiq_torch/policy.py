@@ -75,9 +75,14 @@ class LegibilityInputs(NamedTuple):
     legibility_known: torch.Tensor  # [B, A] bool, F[s, a] and D[E, F[s, a]] known and a target set
 
 
+def log_uniform_prior(num_known: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """``log P(E) = -log max(n, 1)`` for ``n`` known goals (uniform prior over them)."""
+    return -num_known.clamp(min=1).to(dtype).log()
+
+
 def log_prior_table(num_goals: int, dtype: torch.dtype, device: torch.device | str = "cpu") -> torch.Tensor:
-    """``[G + 1]`` ``log P(E) = -log max(n, 1)`` for ``n`` known goals."""
-    return -torch.arange(num_goals + 1, device=device).clamp(min=1).to(dtype).log()
+    """``[G + 1]`` :func:`log_uniform_prior` of ``0 .. G`` known goals (looked up in the hot loop)."""
+    return log_uniform_prior(torch.arange(num_goals + 1, device=device), dtype)
 
 
 def q_values(q: torch.Tensor, cell: torch.Tensor, goal: torch.Tensor, index: BatchIndex) -> torch.Tensor:
@@ -165,15 +170,15 @@ def agent_legibility(
     gains = gains.to(torch.float64)
     known = ~torch.isnan(gains) & (gains != math.inf)  # [N, G]: D[g, S'] finite
     own = gains.gather(1, goal[:, None]).squeeze(1)  # [N]
-    log_prior = -known.sum(dim=1).clamp(min=1).to(gains.dtype).log()
+    prior = log_uniform_prior(known.sum(dim=1), gains.dtype)
     per_run = isinstance(normalize, torch.Tensor)
     if per_run or not normalize:
-        log_leg = log_legibility(own[:, None], steps_next, log_prior).squeeze(1)
+        log_leg = log_legibility(own[:, None], steps_next, prior).squeeze(1)
     if per_run or normalize:
         usable = (known & (gains != -math.inf)).unsqueeze(-1)  # [N, G, 1]
         normalized = log_legibility_normalized(gains.unsqueeze(-1), own[:, None], usable).squeeze(1)
         log_leg = torch.where(normalize, normalized, log_leg) if per_run else normalized
-    score = torch.where(own == -math.inf, log_prior.exp(), log_leg.exp())
+    score = torch.where(own == -math.inf, prior.exp(), log_leg.exp())
     return torch.where(known.gather(1, goal[:, None]).squeeze(1), score, math.nan)
 
 

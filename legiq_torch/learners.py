@@ -131,6 +131,8 @@ class TabularLearner:
         shaping: per-run shaping options (:meth:`~legiq_torch.policy.ShapingOptions.per_run`)
             replacing ``config``'s, so that one batch holds several configurations
             that differ only in ``normalize``, ``q_squash``, ``unknown_score`` and ``min_goals``.
+        decays: ``[B]`` per-run epsilon decay rates replacing ``config.decay``
+            (so that one batch sweeps the exploration schedule).
     """
 
     algorithm: str = ""
@@ -145,6 +147,7 @@ class TabularLearner:
         task_id: torch.Tensor | Sequence[int] | None = None,
         device: torch.device | str = "cpu",
         shaping: ShapingOptions | None = None,
+        decays: torch.Tensor | Sequence[float] | None = None,
     ) -> None:
         if self.algorithm and config.algorithm != self.algorithm:
             raise ValueError(
@@ -173,7 +176,7 @@ class TabularLearner:
         )
         self.index = BatchIndex.build(self.state, self.params.start)
         self.stream = DecisionStream(seed, run_ids, NUM_ACTIONS, self.params.num_goals, self.device)
-        self.epsilon = epsilon_table(config.episodes, config.epsilon_start, config.decay, self.device)  # [E + 1]
+        self.epsilon, self.epsilon_rows = _epsilon_rows(config, runs, decays, self.device)
         self.log_prior = log_prior_table(self.params.num_goals, dtype, self.device)  # [G + 1]
         self.global_step = 0  # batched steps taken, the k of the decision streams
 
@@ -199,7 +202,7 @@ class TabularLearner:
         if self.modified:
             active = self.active() if active is None else active
             choose_targets(state, draws.goal_keys, (state.step == 0) & active, num_known)
-        return draws.explore_uniform < self.epsilon.index_select(0, state.episode), num_known
+        return draws.explore_uniform < self.epsilon.take(self.epsilon_rows + state.episode), num_known
 
     def decide(self, draws: Draws) -> Decision:
         """The action of every run at the current step (DESIGN.md sections 2-3)."""
@@ -366,6 +369,23 @@ def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLe
     """The learner class that matches ``config.algorithm``."""
     cls = LegibleQLearner if config.algorithm == "modified" else OriginalQLearner
     return cls(tasks, config, runs, **kwargs)
+
+
+def _epsilon_rows(
+    config: LearnerConfig, runs: int, decays, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The epsilon schedules of a batch: ``[V, E + 1]`` one row per distinct decay
+    rate, and ``[B]`` the flat offset of each run's row."""
+    if decays is None:
+        decays = torch.full((runs,), float(config.decay), dtype=torch.float64)
+    decays = torch.as_tensor(decays, dtype=torch.float64).flatten().cpu()
+    if decays.shape != (runs,):
+        raise ValueError(f"decays: expected {runs} per-run decay rates, got shape {tuple(decays.shape)}")
+    if not bool(torch.isfinite(decays).all()) or bool((decays < 0).any()):
+        raise ValueError(f"decays: expected finite rates >= 0, got {decays.unique().tolist()}")
+    distinct, row = torch.unique(decays, return_inverse=True)
+    table = torch.stack([epsilon_table(config.episodes, config.epsilon_start, float(d), device) for d in distinct])
+    return table, (row * (config.episodes + 1)).to(device)
 
 
 def _records_tensordict(ints: torch.Tensor, gains: torch.Tensor) -> TensorDict:

@@ -384,3 +384,25 @@ def test_epsilon_zero_never_explores_and_one_always_does():
     r0, r1 = never.run(progress=False), always.run(progress=False)
     assert not r0.records["explore"][r0.records["active"]].any()
     assert r1.records["explore"][r1.records["active"]].all()
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_per_run_decays_equal_separate_batches_with_each_decay(algorithm):
+    # One batch of 4 runs with decays (0, 0.3, 0, 0.3) equals, run for run, two
+    # batches that each use one decay in their config (run ids kept).
+    task, decays = paper_task("classic", 3), [0.0, 0.3, 0.0, 0.3]
+    cfg = _cfg(algorithm, 3, episodes=12)
+    mixed = make_learner(task, cfg, 4, seed=3, decays=decays)
+    mixed.run(record=False, progress=False)
+    for decay in (0.0, 0.3):
+        ids = [i for i, d in enumerate(decays) if d == decay]
+        alone = make_learner(task, cfg.replace(decay=decay), len(ids), seed=3, run_ids=ids)
+        alone.run(record=False, progress=False)
+        for name in LEARNED_FIELDS:
+            assert torch.equal(getattr(mixed.state, name)[ids], getattr(alone.state, name)), (decay, name)
+
+
+@pytest.mark.parametrize("decays", [[0.1], [0.1, -0.5], [0.1, math.inf]])
+def test_bad_per_run_decays_are_rejected_by_name(decays):
+    with pytest.raises(ValueError, match="decays"):
+        make_learner(paper_task("classic", 3), _cfg("original"), 2, decays=decays)

@@ -32,7 +32,8 @@ import numpy as np
 import torch
 
 from .config import ALGORITHMS, LearnerConfig, paper_config
-from .learners import make_learner, progress_bar
+from .learners import make_learner
+from .progress import progress_bar
 from .metrics import SLICES, mean_ci, run_metrics, welch
 from .policy import ShapingOptions
 from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task

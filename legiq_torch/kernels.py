@@ -11,7 +11,7 @@ Shapes: ``B`` runs, ``T`` tasks, ``S`` cells, ``A`` actions, ``G`` goals.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from typing import Sequence
 
 import torch
@@ -44,6 +44,11 @@ class GridParams:
     @property
     def batch_size(self) -> int:
         return self.task_id.shape[0]
+
+    def to(self, device: torch.device | str) -> "GridParams":
+        """The same tables on ``device``."""
+        moved = {f.name: getattr(self, f.name).to(device) for f in fields(self) if f.name != "tasks"}
+        return replace(self, **moved)
 
     @property
     def size(self) -> int:
@@ -123,6 +128,41 @@ def grid_step(params: GridParams, cell: torch.Tensor, action: torch.Tensor) -> t
 
 
 GOAL_REWARD = 10.0
+
+
+def goal_rewards(goal_id: torch.Tensor, num_goals: int) -> torch.Tensor:
+    """``[B, G]`` the reward of each goal's task for entering ``goal_id`` ``[B]``:
+    ``+10`` in the column of the goal entered, 0 elsewhere (all 0 for ``-1``).
+    The plain reward, from any goal, is their sum over ``G``.
+
+    Examples:
+        >>> goal_rewards(torch.tensor([1, -1]), 2)
+        tensor([[ 0., 10.],
+                [ 0.,  0.]])
+    """
+    hit = goal_id[:, None] == torch.arange(num_goals, device=goal_id.device)
+    return torch.where(hit, GOAL_REWARD, 0.0)
+
+
+def episode_end(
+    goal_id: torch.Tensor, steps_taken: torch.Tensor, max_steps: int | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The episode-end rule: ``(terminated, truncated)`` ``[B]`` bool after a move.
+
+    An episode terminates when it enters a goal (``goal_id >= 0``) and is
+    truncated when it has taken ``max_steps`` steps (``steps_taken``, counted
+    after the move) without entering one; a goal entered on the last allowed
+    step terminates and is not truncated. ``max_steps=None``: no limit. The
+    TorchRL env and the learners' fast loop both end episodes here.
+
+    Examples:
+        >>> episode_end(torch.tensor([-1, 0, -1]), torch.tensor([25, 25, 3]), 25)
+        (tensor([False,  True, False]), tensor([ True, False, False]))
+    """
+    terminated = goal_id >= 0
+    if max_steps is None:
+        return terminated, torch.zeros_like(terminated)
+    return terminated, (steps_taken >= max_steps) & ~terminated
 
 
 # Scores within this distance of the maximum tie. Q-values and log-scores

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import torch
 
 from .agent_state import BatchIndex
-from .kernels import log_legibility, log_legibility_normalized, log_squash, log_squash_per_run
+from .kernels import log_legibility, log_legibility_normalized, log_squash, log_squash_per_run, tie_break_argmax
 
 # Explore priorities (DESIGN.md section 3): unknown feedback first, then an
 # unknown distance, then the least legible action. Legibility log-scores are
@@ -138,11 +138,14 @@ def legibility_inputs(
     return LegibilityInputs(next_cells, feedback_known, log_leg, computable)
 
 
-def legibility_gains(distances: torch.Tensor, next_cell: torch.Tensor, index: BatchIndex) -> torch.Tensor:
-    """``[B, G]`` ``D[g, S'] - D[g, x]`` for the cell ``x`` a run entered (before the
-    step's updates): the record from which :func:`agent_legibility` is scored later
-    (``nan`` or ``+inf`` for goals not yet known, ``-inf`` where ``D[g, x]`` is unknown)."""
-    return distances.take(index.start_cells) - distances.take(index.goal_cells + next_cell[:, None])
+def legibility_gains(
+    distances: torch.Tensor, start: torch.Tensor, next_cell: torch.Tensor, index: BatchIndex
+) -> torch.Tensor:
+    """``[B, G]`` ``D[g, S'] - D[g, x]`` for the cell ``x`` a run entered from the
+    start ``S'`` (before the step's updates): the record from which
+    :func:`agent_legibility` is scored later (``nan`` or ``+inf`` for goals not
+    yet known, ``-inf`` where ``D[g, x]`` is unknown)."""
+    return distances.take(index.goal_cells + start[:, None]) - distances.take(index.goal_cells + next_cell[:, None])
 
 
 def agent_legibility(
@@ -227,3 +230,16 @@ def epsilon_table(episodes: int, epsilon_start: float, decay: float, device: tor
     """``[E + 1]`` float64 ``epsilon_start * exp(-decay * e)`` for episodes ``e = 0 .. E``
     (entry ``E`` serves the runs that have finished)."""
     return epsilon_start * torch.exp(-decay * torch.arange(episodes + 1, device=device, dtype=torch.float64))
+
+
+def uniform_explore_scores(action_value: torch.Tensor) -> torch.Tensor:
+    """``[B, A]`` the original algorithm's explore scores: all equal, so the random keys pick uniformly."""
+    return torch.zeros_like(action_value)
+
+
+def explore_or_exploit(
+    explore: torch.Tensor, explore_score: torch.Tensor, exploit_score: torch.Tensor, action_keys: torch.Tensor
+) -> torch.Tensor:
+    """``[B]`` the action: the best explore score where ``explore`` ``[B]``, else the
+    best exploit score, ties to the largest of ``action_keys`` ``[B, A]``."""
+    return tie_break_argmax(torch.where(explore[:, None], explore_score, exploit_score), action_keys)

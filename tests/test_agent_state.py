@@ -1,4 +1,4 @@
-"""AgentState: save/load, and the update rules of DESIGN.md sections 2-3 by hand.
+"""The update rules of docs/algorithms.md sections 2-3 by hand, through the learner's one step rule.
 
 Hand scenarios use classic 3 (start 1, goal 0 at 6, goal 1 at 8):
 
@@ -11,38 +11,21 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import fields
 
 import pytest
 import torch
-from tensordict import TensorDict
 
 from legiq_torch import paper_task
 from support import bfs_over_known
-from legiq_torch.agent_state import AgentState, BatchIndex, advance_episode, choose_targets, relax_distances
-from legiq_torch.config import LearnerConfig, paper_config
+from legiq_torch.agent_state import AgentState, BatchIndex, choose_targets, relax_distances
+from legiq_torch.config import LearnerConfig
 from legiq_torch.learners import make_learner
 
 INF = math.inf
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
-FIELDS = [f.name for f in fields(AgentState)]
 
 
-def _trained_state(algorithm="modified", dtype="float64"):
-    learner = make_learner(paper_task("classic", 3), paper_config(algorithm, 3, episodes=8, dtype=dtype), 3, seed=4)
-    learner.run(record=False, progress=False)
-    return learner.state
-
-
-def _assert_states_identical(a: AgentState, b: AgentState):
-    for name in FIELDS:
-        x, y = getattr(a, name), getattr(b, name)
-        assert x.dtype == y.dtype, name
-        assert x.shape == y.shape, name
-        assert torch.equal(x, y), name
-
-
-# --------------------------------------------------------------------------- save / load
+# --------------------------------------------------------------------------- initial state
 
 
 def test_initial_state_is_fresh_agents_at_the_start():
@@ -54,39 +37,6 @@ def test_initial_state_is_fresh_agents_at_the_start():
     assert state.cell.tolist() == [1, 4]
     assert (state.visit_clock == -1).all()
     assert state.batch_size == 2
-
-
-@pytest.mark.parametrize("algorithm", ["original", "modified"])
-def test_agent_state_save_load_round_trips_every_field_exactly(tmp_path, algorithm):
-    state = _trained_state(algorithm)
-    # A trained state has non-trivial values in every table (else the round trip proves little).
-    assert state.q.abs().sum() > 0 and (state.feedback >= 0).any() and torch.isfinite(state.distances).any()
-    assert state.known.any() and (state.episode == 8).all() and (state.clock > 0).all()
-    path = tmp_path / "state.pt"
-    state.save(path)
-    loaded = AgentState.load(path)
-    _assert_states_identical(state, loaded)
-
-
-def test_agent_state_save_load_keeps_float32_and_inf(tmp_path):
-    state = _trained_state("modified", dtype="float32")
-    state.save(tmp_path / "s.pt")
-    loaded = AgentState.load(tmp_path / "s.pt")
-    assert loaded.q.dtype == torch.float32
-    assert torch.equal(torch.isinf(loaded.distances), torch.isinf(state.distances))
-    _assert_states_identical(state, loaded)
-
-
-def test_agent_state_tensordict_round_trip_is_exact_and_a_copy():
-    state = _trained_state("modified")
-    td = state.to_tensordict()
-    assert isinstance(td, TensorDict) and td.batch_size == torch.Size([3])
-    assert sorted(td.keys()) == sorted(FIELDS)
-    back = AgentState.from_tensordict(td)
-    _assert_states_identical(state, back)
-    back.q.add_(1.0)  # from_tensordict clones: the original is untouched
-    assert not torch.equal(back.q, state.q)
-    assert torch.equal(td.get("q"), state.q)
 
 
 # --------------------------------------------------------------------------- Q-learning update
@@ -102,7 +52,7 @@ def _q_learner(algorithm):
     if q.shape[1] > 1:
         q[:, 1, 4, :] = torch.tensor([0.5, 0.0, 0.0, 0.0], dtype=torch.float64)
         q[:, :, 7, RIGHT] = 2.0
-    learner.state.cell = torch.tensor([7, 1, 1])
+    learner.cell.copy_(torch.tensor([7, 1, 1]))
     learner.state.episode[2] = 100
     return learner
 
@@ -128,7 +78,7 @@ def test_original_q_update_rewards_any_goal_and_does_not_bootstrap_at_terminatio
 
 def test_original_q_update_also_rewards_goal_zero():
     learner = _q_learner("original")
-    learner.state.cell = torch.tensor([7, 3, 1])
+    learner.cell.copy_(torch.tensor([7, 3, 1]))
     # 7 -left-> 6 and 3 -down-> 6 (goal 0): 0.7 * 10 = 7.0 each.
     _observe(learner, [LEFT, DOWN, DOWN], [6, 6, 4], [0, 0, -1])
     assert learner.state.q[0, 0, 7, LEFT].item() == pytest.approx(7.0, abs=1e-12)
@@ -152,7 +102,7 @@ def test_per_goal_q_update_rewards_only_the_entered_goals_table_and_terminates_e
 
 def test_per_goal_q_update_entering_goal_zero_rewards_table_zero():
     learner = _q_learner("modified")
-    learner.state.cell = torch.tensor([7, 7, 7])
+    learner.cell.copy_(torch.tensor([7, 7, 7]))
     learner.state.episode[2] = 0
     # 7 -left-> 6 = goal 0: table 0: 0 + 0.7 * 10 = 7.0; table 1: 0 (terminal, no reward).
     _observe(learner, [LEFT] * 3, [6] * 3, [0] * 3)
@@ -254,34 +204,34 @@ def test_forward_propagation_into_another_goal_follows_the_paper_rule_but_relaxe
             assert w.d(0)[8] == w.d(0)[5] + 1
 
 
-def test_advance_episode_resets_on_done_and_freezes_inactive_runs():
-    state = AgentState.initial(3, 1, 9, 2, torch.tensor([1, 1, 1]))
-    state.cell = torch.tensor([4, 5, 3])
-    state.step = torch.tensor([2, 7, 3])
-    state.clock = torch.tensor([10, 20, 30])
-    # run 0 continues to 7; run 1 is done (goal or limit): back to start; run 2 is inactive: frozen.
-    next_cell, done, active = torch.tensor([7, 8, 0]), torch.tensor([False, True, True]), torch.tensor([True, True, False])
-    advance_episode(state, next_cell, done, active, torch.tensor([1, 1, 1]))
-    assert state.cell.tolist() == [7, 1, 3]
-    assert state.step.tolist() == [3, 0, 3]
-    assert state.episode.tolist() == [0, 1, 0]
-    assert state.clock.tolist() == [11, 21, 30]
-    assert state.episode_start.tolist() == [0, 21, 0]
+def test_a_step_starts_a_new_episode_where_one_ended_and_freezes_inactive_runs():
+    cfg = LearnerConfig(algorithm="original", episodes=5, max_steps=8, dtype="float64")
+    learner = make_learner(paper_task("classic", 3), cfg, 3)
+    learner.cell.copy_(torch.tensor([4, 5, 3]))
+    learner.step.copy_(torch.tensor([2, 7, 3]))
+    learner.agent.clock.copy_(torch.tensor([10, 20, 30]))
+    learner.agent.episode.copy_(torch.tensor([0, 0, 5]))  # run 2 has completed its 5 episodes
+    # run 0: 4 -down-> 7, step 3 of 8: continues; run 1: 5 -left-> 4 is its 8th step: truncated, back to
+    # the start 1 with a new episode starting at clock 21; run 2: inactive, frozen.
+    learner.observe(torch.tensor([DOWN, LEFT, UP]), torch.tensor([7, 4, 0]), torch.tensor([-1, -1, -1]))
+    assert learner.cell.tolist() == [7, 1, 3]
+    assert learner.step.tolist() == [3, 0, 3]
+    assert learner.agent.episode.tolist() == [0, 1, 5]
+    assert learner.agent.clock.tolist() == [11, 21, 30]
+    assert learner.episode_start.tolist() == [0, 21, 0]
 
 
 def test_choose_targets_takes_the_known_goal_with_the_largest_key_at_episode_start():
-    state = AgentState.initial(4, 2, 9, 2, torch.tensor([1, 1, 1, 1]))
-    state.known = torch.tensor([[True, True], [True, True], [False, True], [False, False]])
-    state.target = torch.tensor([9, 9, 9, 9])  # sentinel
+    known = torch.tensor([[True, True], [True, True], [False, True], [False, False]])
+    target = torch.tensor([9, 9, 9, 9])  # sentinel
     keys = torch.tensor([[5, 3], [1, 8], [100, 2], [7, 7]])
     # run 0: keys 5 > 3 -> goal 0; run 1: 8 > 1 -> goal 1; run 2: only goal 1 known (key 100 of goal 0 ignored);
     # run 3: nothing known -> -1.
-    choose_targets(state, keys, torch.tensor([True] * 4), state.known.sum(dim=1))
-    assert state.target.tolist() == [0, 1, 1, -1]
+    target = choose_targets(target, known, keys, torch.tensor([True] * 4))
+    assert target.tolist() == [0, 1, 1, -1]
     # Mid-episode (not starting) the target stays.
-    choose_targets(state, torch.tensor([[1, 5], [9, 1], [1, 1], [1, 1]]), torch.tensor([False] * 4),
-                   state.known.sum(dim=1))
-    assert state.target.tolist() == [0, 1, 1, -1]
+    target = choose_targets(target, known, torch.tensor([[1, 5], [9, 1], [1, 1], [1, 1]]), torch.tensor([False] * 4))
+    assert target.tolist() == [0, 1, 1, -1]
 
 
 # --------------------------------------------------------------------------- relax_distances = BFS
@@ -289,12 +239,12 @@ def test_choose_targets_takes_the_known_goal_with_the_largest_key_at_episode_sta
 
 def relax_everything(state):
     """Relaxes every run, through the compacted (CPU) and the masked (other devices) paths alike."""
-    dense = AgentState.from_tensordict(state.to_tensordict())
+    masked_distances = state.distances.clone()
     changed = torch.ones(state.batch_size, dtype=torch.bool)
-    relax_distances(state, changed, BatchIndex.build(state))
-    index = BatchIndex.build(dense)
-    relax_distances(dense, changed, BatchIndex(**{**index.__dict__, "compact": False}))
-    assert torch.equal(state.distances, dense.distances)
+    index = BatchIndex.build(state.batch_size, 2, state.distances.shape[2], 2)
+    relax_distances(state.distances, state.feedback, changed, index)
+    relax_distances(masked_distances, state.feedback, changed, BatchIndex(**{**index.__dict__, "compact": False}))
+    assert torch.equal(state.distances, masked_distances)
 
 
 def test_relax_distances_on_a_hand_built_graph_gives_its_bfs_distances():

@@ -1,4 +1,4 @@
-"""``GridWorldEnv`` / ``make_grid_env`` and the ``grid_step`` kernel (DESIGN.md section 1)."""
+"""``GridWorldEnv`` and the ``grid_step`` kernel (docs/algorithms.md section 1)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import re
 import pytest
 import torch
 from torchrl.collectors import Collector
-from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from legiq_torch import (
@@ -17,7 +16,6 @@ from legiq_torch import (
     GridWorldEnv,
     grid_step,
     load_task,
-    make_grid_env,
     paper_task,
 )
 
@@ -68,16 +66,15 @@ def test_bad_task_id_is_rejected():
 
 
 @pytest.mark.parametrize("batch_size", [1, 4])
-def test_check_env_specs_passes_with_step_counter(batch_size):
-    env = make_grid_env(paper_task("classic", 3), batch_size=batch_size, max_steps=25)
-    assert isinstance(env, TransformedEnv)
+def test_check_env_specs_passes_with_a_step_limit(batch_size):
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=batch_size, max_steps=25)
     check_env_specs(env, seed=0)
 
 
-def test_make_grid_env_without_limit_is_bare_env_and_rejects_bad_limit():
-    assert isinstance(make_grid_env(paper_task("classic", 3), 2), GridWorldEnv)
-    with pytest.raises(ValueError, match=r"max_steps: expected an integer >= 1 or None, got 0"):
-        make_grid_env(paper_task("classic", 3), 2, max_steps=0)
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True])
+def test_bad_step_limit_is_rejected_by_name(bad):
+    with pytest.raises(ValueError, match=r"max_steps: expected an integer >= 1 or None"):
+        GridWorldEnv(paper_task("classic", 3), 2, max_steps=bad)
 
 
 def test_three_goal_user_task_env_specs_pass(write_layout):
@@ -151,7 +148,7 @@ def test_behind_goal_ids_follow_reading_order():
 
 
 def test_step_limit_truncates_exactly_at_max_steps_without_goal():
-    env = make_grid_env(paper_task("classic", 3), batch_size=1, max_steps=3)
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=1, max_steps=3)
     td = env.reset()
     flags = []
     for _ in range(3):  # "up" at the top row: stays on the start
@@ -163,10 +160,10 @@ def test_step_limit_truncates_exactly_at_max_steps_without_goal():
     assert td["terminated"].item() is False and td["goal_id"].item() == -1
 
 
-def test_goal_on_the_last_allowed_step_terminates_and_step_counter_also_truncates():
-    # Start 1: left, down, down enters goal 0 on step 3 = max_steps. TorchRL's
-    # StepCounter sets truncated too; terminated, reward and goal_id tell the goal.
-    env = make_grid_env(paper_task("classic", 3), batch_size=1, max_steps=3)
+def test_goal_on_the_last_allowed_step_terminates_and_is_not_truncated():
+    # Start 1: left, down, down enters goal 0 on step 3 = max_steps: the episode
+    # ended in the goal (kernels.episode_end), so it is terminated, not truncated.
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=1, max_steps=3)
     td = env.reset()
     for action in (2, 1, 1):
         td["action"] = torch.tensor([action])
@@ -174,7 +171,7 @@ def test_goal_on_the_last_allowed_step_terminates_and_step_counter_also_truncate
     assert td["observation"].item() == 6
     assert td["goal_id"].item() == 0 and td["reward"].item() == 10.0
     assert td["terminated"].item() is True and td["done"].item() is True
-    assert td["truncated"].item() is True
+    assert td["truncated"].item() is False
 
 
 # --------------------------------------------------------------------------- rollouts and auto-reset
@@ -184,7 +181,7 @@ def test_goal_on_the_last_allowed_step_terminates_and_step_counter_also_truncate
 def test_rollout_auto_resets_to_start_and_truncates_at_25(name, size):
     task = paper_task(name, size)
     max_steps, batch = 25, 8
-    env = make_grid_env(task, batch, max_steps=max_steps)
+    env = GridWorldEnv(task, batch, max_steps=max_steps)
     env.set_seed(0)
     ro = env.rollout(200, break_when_any_done=False)
     assert ro.batch_size == (batch, 200)
@@ -206,7 +203,7 @@ def test_rollout_auto_resets_to_start_and_truncates_at_25(name, size):
     assert (count == ro["step_count"].squeeze(-1) + 1).all()
     # Step limit and flags.
     assert count.max() <= max_steps
-    assert (truncated == (count == max_steps)).all()
+    assert (truncated == ((count == max_steps) & ~terminated)).all()
     assert (terminated == (goal >= 0)).all()
     assert (done == (terminated | truncated)).all()
     assert ((nxt["reward"].squeeze(-1) == 10.0) == terminated).all()
@@ -220,7 +217,7 @@ def test_rollout_auto_resets_to_start_and_truncates_at_25(name, size):
 
 def test_rollout_mixed_batch_each_element_resets_to_its_own_start():
     tasks = [paper_task(name, 5) for name in PAPER_TASKS]
-    env = make_grid_env(tasks, batch_size=6, max_steps=10)
+    env = GridWorldEnv(tasks, batch_size=6, max_steps=10)
     env.set_seed(1)
     ro = env.rollout(60, break_when_any_done=False)
     starts = torch.tensor([t.start for t in tasks])[torch.arange(6) % 3]
@@ -245,8 +242,9 @@ def test_partial_reset_resets_only_masked_elements():
         assert out["goal_id"].tolist() == [-1, -1, -1]
 
 
-def test_partial_reset_with_step_counter_resets_only_masked_counts():
-    env = make_grid_env(paper_task("classic", 3), batch_size=3, max_steps=5)
+@pytest.mark.parametrize("mask_shape", [(3,), (3, 1)], ids=["[B]", "[B, 1]"])
+def test_partial_reset_resets_only_masked_counts(mask_shape):
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=3, max_steps=5)
     td = env.reset()
     td["action"] = torch.tensor([1, 1, 3])
     td = env.step(td)["next"]
@@ -255,12 +253,12 @@ def test_partial_reset_with_step_counter_resets_only_masked_counts():
     assert td["observation"].tolist() == [3, 1, 2]
     assert td["step_count"].flatten().tolist() == [2, 2, 2]
     one = td.clone()
-    one["_reset"] = torch.tensor([[False], [True], [False]])
+    one["_reset"] = torch.tensor([False, True, False]).reshape(mask_shape)
     out = env.reset(one)
     assert out["observation"].tolist() == [3, 1, 2]
     assert out["step_count"].flatten().tolist() == [2, 0, 2]
     two = td.clone()
-    two["_reset"] = torch.tensor([[True], [False], [True]])
+    two["_reset"] = torch.tensor([True, False, True]).reshape(mask_shape)
     out = env.reset(two)
     assert out["observation"].tolist() == [1, 1, 1]
     assert out["step_count"].flatten().tolist() == [0, 2, 0]
@@ -270,7 +268,7 @@ def test_partial_reset_with_step_counter_resets_only_masked_counts():
 
 
 def test_collector_collects_batches_of_expected_shape():
-    env = make_grid_env(paper_task("classic", 5), batch_size=4, max_steps=25)
+    env = GridWorldEnv(paper_task("classic", 5), batch_size=4, max_steps=25)
     collector = Collector(env, None, frames_per_batch=20, total_frames=60)
     try:
         batches = list(collector)
@@ -294,11 +292,11 @@ def test_collector_collects_batches_of_expected_shape():
 # --------------------------------------------------------------------------- bad actions
 
 
-@pytest.mark.parametrize("bare", [True, False], ids=["bare", "step_counter"])
+@pytest.mark.parametrize("bare", [True, False], ids=["no_limit", "step_limit"])
 @pytest.mark.parametrize("bad", [4, -1, 7])
 def test_out_of_range_action_raises_value_error(bad, bare):
     task = paper_task("classic", 3)
-    env = GridWorldEnv(task, 2) if bare else make_grid_env(task, 2, max_steps=5)
+    env = GridWorldEnv(task, 2) if bare else GridWorldEnv(task, 2, max_steps=5)
     td = env.reset()
     td["action"] = torch.tensor([0, bad])
     with pytest.raises(ValueError, match=rf"action: expected values in 0\.\.3 \(up, down, left, right\), got \[{bad}\]"):
@@ -338,7 +336,7 @@ def random_rollout(env, seed, steps=40):
 
 
 def test_same_seed_gives_identical_rollouts():
-    env = make_grid_env(paper_task("between", 5), batch_size=5, max_steps=50)
+    env = GridWorldEnv(paper_task("between", 5), batch_size=5, max_steps=50)
     first = random_rollout(env, 123)
     second = random_rollout(env, 123)
     assert (first == second).all()
@@ -346,7 +344,7 @@ def test_same_seed_gives_identical_rollouts():
 
 
 def test_different_seed_gives_different_rollouts():
-    env = make_grid_env(paper_task("between", 5), batch_size=5, max_steps=50)
+    env = GridWorldEnv(paper_task("between", 5), batch_size=5, max_steps=50)
     first = random_rollout(env, 123)
     other = random_rollout(env, 124)
     assert not torch.equal(first["action"], other["action"])
@@ -356,17 +354,17 @@ def test_different_seed_gives_different_rollouts():
 
 
 def test_cpu_device_rollout():
-    env = make_grid_env(paper_task("classic", 3), batch_size=3, max_steps=25, device="cpu")
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=3, max_steps=25, device="cpu")
     assert env.device == torch.device("cpu")
     ro = env.rollout(30, break_when_any_done=False)
     assert ro.device == torch.device("cpu")
     assert ro["next", "observation"].device == torch.device("cpu")
-    assert env.base_env.params.transitions.device == torch.device("cpu")
+    assert env.params.transitions.device == torch.device("cpu")
 
 
 def replay_on_cpu(task, rollout, max_steps):
     """Replays a rollout's actions on a CPU env; returns the next observations and goal ids."""
-    env = make_grid_env(task, batch_size=rollout.batch_size[0], max_steps=max_steps, device="cpu")
+    env = GridWorldEnv(task, batch_size=rollout.batch_size[0], max_steps=max_steps, device="cpu")
     td = env.reset()
     cells, goals = [], []
     for t in range(rollout.batch_size[1]):
@@ -380,12 +378,12 @@ def replay_on_cpu(task, rollout, max_steps):
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA is not available on this machine")
 def test_cuda_device_rollout_matches_cpu():
     task = paper_task("classic", 5)
-    env = make_grid_env(task, batch_size=4, max_steps=25, device="cuda")
+    env = GridWorldEnv(task, batch_size=4, max_steps=25, device="cuda")
     assert env.device.type == "cuda"
     check_env_specs(env, seed=0)
     ro = env.rollout(30, break_when_any_done=False)
     assert ro["next", "observation"].device.type == "cuda"
-    assert env.base_env.params.transitions.device.type == "cuda"
+    assert env.params.transitions.device.type == "cuda"
     cells, goals = replay_on_cpu(task, ro, max_steps=25)
     assert torch.equal(cells, ro["next", "observation"].cpu())
     assert torch.equal(goals, ro["next", "goal_id"].cpu())
@@ -394,7 +392,7 @@ def test_cuda_device_rollout_matches_cpu():
 def test_replaying_a_rollouts_actions_reproduces_it():
     # The CPU half of the CUDA check above, so its replay logic is tested everywhere.
     task = paper_task("classic", 5)
-    env = make_grid_env(task, batch_size=4, max_steps=25)
+    env = GridWorldEnv(task, batch_size=4, max_steps=25)
     env.set_seed(3)
     ro = env.rollout(60, break_when_any_done=False)
     assert ro["next", "done"].any()
@@ -461,3 +459,40 @@ def test_env_step_uses_the_grid_step_kernel(name, size):
     assert torch.equal(out["goal_id"], goal)
     assert torch.equal(out["terminated"].squeeze(-1), goal >= 0)
     assert torch.equal(out["reward"].squeeze(-1), (goal >= 0).float() * 10.0)
+
+
+# --------------------------------------------------------------------------- per-goal reward, seeding, devices
+
+
+def test_goal_reward_is_each_goals_own_reward_and_reward_their_sum():
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=3)
+    # From 7: left enters goal 0 (cell 6), right enters goal 1 (cell 8); from 1 down reaches 4.
+    nxt = step_from(env, [7, 7, 1], [2, 3, 1])
+    assert nxt["goal_reward"].tolist() == [[10.0, 0.0], [0.0, 10.0], [0.0, 0.0]]
+    assert nxt["reward"].flatten().tolist() == [10.0, 10.0, 0.0]
+    assert nxt["task_id"].tolist() == [0, 0, 0]
+
+
+def test_set_seed_seeds_the_envs_own_generator_not_torchs_global_one():
+    env = GridWorldEnv(paper_task("classic", 5), batch_size=4, max_steps=25)
+    global_state = torch.random.get_rng_state()
+    env.set_seed(5)
+    first = env.rollout(40, break_when_any_done=False)["action"]
+    assert torch.equal(torch.random.get_rng_state(), global_state)
+    env.set_seed(5)
+    assert torch.equal(env.rollout(40, break_when_any_done=False)["action"], first)
+
+
+def test_to_device_moves_the_grid_tables():
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=2, max_steps=25)
+    moved = env.params.to("meta")
+    assert all(getattr(moved, f).device.type == "meta" for f in ("task_id", "transitions", "goal_index", "start"))
+    assert moved.tasks == env.params.tasks
+    assert env.to("cpu").params.transitions.device.type == "cpu"
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA is not available on this machine")
+def test_env_to_cuda_moves_the_grid_tables_and_steps_there():
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=2, max_steps=25).to("cuda")
+    assert env.params.transitions.device.type == "cuda"
+    assert env.rollout(5)["next", "observation"].device.type == "cuda"

@@ -190,8 +190,9 @@ def test_masked_updates_for_other_devices_equal_the_cpu_compaction(distances):
     cfg = _cfg("modified", 5, episodes=30, distances=distances)
     compact = make_learner(task, cfg, 6, seed=2)
     masked = make_learner(task, cfg, 6, seed=2)
-    assert compact.index.compact
-    masked.index = replace(masked.index, compact=False)
+    params = masked.agent.step_params()
+    assert params.index.compact
+    masked.agent._cache["params"] = replace(params, index=replace(params.index, compact=False))
     compact.run(record=False, progress=False)
     masked.run(record=False, progress=False)
     for name in STATE_FIELDS:
@@ -346,11 +347,61 @@ def test_result_counts_steps():
     assert result.steps == result.records.batch_size[0]
 
 
-def test_run_twice_on_one_learner_raises():
+def test_run_after_every_run_has_finished_raises():
     learner = make_learner(paper_task("classic", 3), _cfg("original", 3, episodes=2), 1)
     learner.run(record=False, progress=False)
-    with pytest.raises(RuntimeError, match="already stepped"):
+    with pytest.raises(RuntimeError, match="already completed"):
         learner.run(progress=False)
+    with pytest.raises(RuntimeError, match="already completed"):
+        learner.run_rollout()
+
+
+@pytest.mark.parametrize("sync_every", [0, -1, 1.5])
+def test_bad_sync_every_is_rejected_by_name(sync_every):
+    learner = make_learner(paper_task("classic", 3), _cfg("original", 3, episodes=2), 1)
+    with pytest.raises(ValueError, match="sync_every"):
+        learner.run(progress=False, sync_every=sync_every)
+
+
+def _learner_buffers(learner):
+    return {name: value.clone() for name, value in learner.state_dict().items()}
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_checkpoint_after_half_the_episodes_resumes_bitwise(algorithm):
+    # 20 episodes of at most 25 steps: after 150 batched steps every run is part-way
+    # (some mid-episode). The state_dict is saved, loaded into a fresh learner built
+    # with the same arguments, and that learner finishes: tables, counters, the
+    # decision stream's position and the records equal those of one uninterrupted run.
+    import io
+
+    task, cfg = paper_task("between", 5), _cfg(algorithm, 5, episodes=20, max_steps=25)
+    whole = make_learner(task, cfg, 5, seed=4)
+    whole_result = whole.run(progress=False)
+    first = make_learner(task, cfg, 5, seed=4)
+    first_result = first.run(progress=False, max_batched_steps=150)
+    episodes = first.agent.episode
+    assert bool((episodes > 0).all()) and bool((episodes < 20).all()) and bool((first.step > 0).any())
+    saved = io.BytesIO()
+    torch.save(first.state_dict(), saved)
+    saved.seek(0)
+    resumed = make_learner(task, cfg, 5, seed=4)
+    resumed.load_state_dict(torch.load(saved, weights_only=True))
+    rest = resumed.run(progress=False)
+    assert int(resumed.agent.decision_step) == whole_result.steps == first_result.steps + rest.steps
+    for name, value in _learner_buffers(whole).items():
+        assert torch.equal(resumed.state_dict()[name], value), name
+    for key in RECORD_FIELDS:
+        joined = torch.cat([first_result.records[key], rest.records[key]])
+        assert torch.equal(joined, whole_result.records[key]), key
+
+
+def test_state_dict_holds_the_tables_counters_and_episode_context():
+    learner = make_learner(paper_task("classic", 3), _cfg("modified", 3), 2)
+    keys = set(learner.state_dict())
+    expected = {"agent." + n for n in ("q", "feedback", "distances", "known", "episode", "clock", "decision_step", "run_ids")}
+    expected |= {"target", "cell", "step", "episode_start", "visit_clock"}
+    assert keys == expected
 
 
 # --------------------------------------------------------------------------- epsilon schedule

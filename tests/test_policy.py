@@ -19,7 +19,7 @@ import pytest
 import torch
 
 from legiq_torch import paper_task
-from legiq_torch.agent_state import AgentState, BatchIndex
+from legiq_torch.agent_state import BatchIndex
 from legiq_torch.kernels import TIE_TOLERANCE, log_legibility, log_legibility_normalized, tie_break_argmax
 from legiq_torch.policy import (
     LegibilityInputs,
@@ -44,10 +44,8 @@ def classic5():
     return paper_task("classic", 5)
 
 
-def _index(batch, num_states, num_goals, num_tables=None, start=0):
-    starts = torch.full((batch,), start, dtype=torch.long)
-    state = AgentState.initial(batch, num_tables or num_goals, num_states, num_goals, starts)
-    return BatchIndex.build(state)
+def _index(batch, num_states, num_goals, num_tables=None):
+    return BatchIndex.build(batch, num_tables or num_goals, num_states, num_goals)
 
 
 def _log_leg(cells, steps_next, known=(True, True), normalize=False, dist=None):
@@ -214,8 +212,8 @@ def test_legibility_inputs_without_target_know_no_legibility(classic5):
 
 
 def _agent_legibility(dist, next_cell, steps_taken, normalize):
-    index = _index(1, 25, 2, start=2)  # classic 5 starts at cell 2
-    gains = legibility_gains(dist, torch.tensor([next_cell]), index)  # [1, G]
+    index = _index(1, 25, 2)
+    gains = legibility_gains(dist, torch.tensor([2]), torch.tensor([next_cell]), index)  # [1, G]; classic 5 starts at 2
     return gains, agent_legibility(gains, torch.tensor([steps_taken + 1]), normalize)
 
 

@@ -20,9 +20,14 @@ import math
 import os
 from collections import deque
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
+
+if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
 
 PAPER_TASKS = ("classic", "behind", "between")
 PAPER_SIZES = (3, 5, 9)
@@ -36,9 +41,26 @@ class LayoutError(ValueError):
     """A layout file that does not describe a valid task."""
 
 
-def envs_dir() -> Path:
-    """The folder of layout files: ``$LEGIQ_ENVS`` or the repository's ``envs/``."""
-    return Path(os.environ.get("LEGIQ_ENVS", Path(__file__).resolve().parent.parent / "envs"))
+def envs_dir() -> Traversable:
+    """The folder of layout files: ``$LEGIQ_ENVS``, else the package data ``legiq_torch.layouts``.
+
+    The layouts' one source is the repository's ``envs/`` folder; installed
+    (wheel or editable), it is the package ``legiq_torch.layouts``, found
+    through ``importlib.resources``. A source checkout that is only on
+    ``sys.path`` (not installed) has no such package and reads the same
+    ``envs/`` folder directly.
+
+    Examples:
+        >>> envs_dir().joinpath("classic_3.txt").is_file()
+        True
+    """
+    override = os.environ.get("LEGIQ_ENVS")
+    if override:
+        return Path(override)
+    try:
+        return resources.files("legiq_torch.layouts")
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / "envs"
 
 
 @dataclass(frozen=True)
@@ -177,23 +199,24 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
     return Task(name or "layout", size, start, tuple(goals), frozenset(walls), distances)
 
 
-def load_task(path: str | os.PathLike) -> Task:
-    """Loads a layout file into a :class:`Task` named after the file's stem.
+def load_task(path: str | os.PathLike | Traversable) -> Task:
+    """Loads a layout file (a path or a package resource) into a :class:`Task` named after the file's stem.
 
     Examples:
         >>> load_task(envs_dir() / "between_5.txt").start
         12
     """
-    path = Path(path)
+    if isinstance(path, str):
+        path = Path(path)
     try:
         text = path.read_text()
     except OSError as error:
         raise LayoutError(f"{path}: cannot read the layout ({error.strerror})") from None
-    return parse_layout(text, source=str(path), name=path.stem)
+    return parse_layout(text, source=str(path), name=Path(path.name).stem)
 
 
 def paper_task(name: str, size: int) -> Task:
-    """One of the paper's tasks, ``name`` in ``PAPER_TASKS``, from ``envs/{name}_{size}.txt``.
+    """One of the paper's tasks, ``name`` in ``PAPER_TASKS``, from the layout ``{name}_{size}.txt``.
 
     Any size with a layout file works (the repository ships 3, 5, 9 and a few
     larger ones); a missing file raises a :class:`LayoutError` naming it.
@@ -201,7 +224,7 @@ def paper_task(name: str, size: int) -> Task:
     if name not in PAPER_TASKS:
         raise LayoutError(f"unknown task {name!r}; expected one of {', '.join(PAPER_TASKS)}")
     path = envs_dir() / f"{name}_{size}.txt"
-    if not path.exists():
+    if not path.is_file():
         raise LayoutError(f"{path}: no layout for task {name!r} at size {size}")
     return load_task(path)
 
@@ -209,8 +232,8 @@ def paper_task(name: str, size: int) -> Task:
 def available_sizes(name: str) -> list[int]:
     """The sizes with a layout file for task ``name``."""
     sizes = []
-    for path in envs_dir().glob(f"{name}_*.txt"):
-        suffix = path.stem.rsplit("_", 1)[-1]
-        if suffix.isdigit():
+    for path in envs_dir().iterdir():
+        stem, _, suffix = Path(path.name).stem.rpartition("_")
+        if path.name.endswith(".txt") and stem == name and suffix.isdigit():
             sizes.append(int(suffix))
     return sorted(sizes)

@@ -1,7 +1,13 @@
 #!/usr/bin/env bash
-# One-stop set-up and entry point: creates (or reuses) .venv, installs the CPU
-# build of torch 2.13.0 first (it lies on disk on these machines; a plain
-# `torch` requirement would pull a multi-GB CUDA build), then this package.
+# One-stop set-up and entry point: creates (or reuses) .venv, installs torch
+# first, then this package in editable mode with its test extra.
+#
+# torch is installed on its own, pinned to 2.13.0, so that the pin and the
+# index pip uses decide which build arrives. From PyPI a plain `torch`
+# requirement pulls a multi-GB CUDA build; set LEGIQ_TORCH_INDEX to PyTorch's
+# CPU wheel index (https://download.pytorch.org/whl/cpu) to get the CPU build.
+# Where pip is configured with a local wheel folder holding a CPU build, the
+# pin alone resolves to it.
 #
 #   bash scripts/run.sh reproduce [args]   the paper's reproduction -> reports/
 #   bash scripts/run.sh test [pytest args] the test suite
@@ -18,7 +24,7 @@ stamp="$venv/.legiq-installed"
 want="$(cat pyproject.toml | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     "$venv/bin/python" -m pip install -q --upgrade pip
-    "$venv/bin/python" -m pip install -q "torch==2.13.0"
+    "$venv/bin/python" -m pip install -q "torch==2.13.0" ${LEGIQ_TORCH_INDEX:+--index-url "$LEGIQ_TORCH_INDEX"}
     "$venv/bin/python" -m pip install -q -e ".[test]"
     echo "$want" > "$stamp"
 fi

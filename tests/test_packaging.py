@@ -1,0 +1,152 @@
+"""The package as a user installs it: a built wheel, outside the checkout.
+
+The wheel is built from a copy of the checkout (so no ``build/`` lands in
+it) without build isolation, and installed with its console script into a
+fresh venv that has no pip and no dependencies of its own: a ``.pth`` file
+points the venv at the running interpreter's site-packages, so torch and the
+rest are reused, not reinstalled. Those folders are added as plain paths, so
+their ``.pth`` files (an editable install of this checkout among them) are
+not processed, and the commands run from a temporary folder without
+``PYTHONPATH``: what is imported is the wheel's copy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import site
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+# What a source distribution holds; the rest of the checkout plays no part in a build.
+BUILD_INPUTS = ("pyproject.toml", "README.md", "LICENSE", "legiq_torch", "envs")
+
+
+def _run(command: list[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
+    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def clean_env() -> dict[str, str]:
+    """The environment without the variables that would point imports or layouts at the checkout."""
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LEGIQ_ENVS", "PYTHONHOME")}
+
+
+@pytest.fixture(scope="module")
+def source_copy(tmp_path_factory) -> Path:
+    """A copy of what a source distribution holds (so no build output lands in the checkout)."""
+    source = tmp_path_factory.mktemp("source") / "legiq-torch"
+    source.mkdir()
+    for name in BUILD_INPUTS:
+        origin = ROOT / name
+        if origin.is_dir():
+            shutil.copytree(origin, source / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        else:
+            shutil.copy2(origin, source / name)
+    return source
+
+
+@pytest.fixture(scope="module")
+def built_wheel(tmp_path_factory, source_copy, clean_env) -> tuple[Path, str]:
+    """The wheel file and the build's output."""
+    dist = tmp_path_factory.mktemp("dist")
+    build = _run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", str(dist), str(source_copy)],
+        cwd=dist,
+        env=clean_env,
+    )
+    assert build.returncode == 0, build.stdout + build.stderr
+    wheels = list(dist.glob("legiq_torch-*.whl"))
+    assert len(wheels) == 1, f"expected one wheel in {dist}, found {wheels}"
+    return wheels[0], build.stdout + build.stderr
+
+
+def _fresh_venv(folder: Path, env: dict[str, str]) -> Path:
+    """A venv without pip whose ``.pth`` file reuses the running interpreter's packages."""
+    venv = folder / "venv"
+    made = _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=folder, env=env)
+    assert made.returncode == 0, made.stderr
+    purelib = _run([str(_venv_python(venv)), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], folder, env)
+    assert purelib.returncode == 0, purelib.stderr
+    (Path(purelib.stdout.strip()) / "legiq_test_dependencies.pth").write_text("\n".join(site.getsitepackages()) + "\n")
+    return venv
+
+
+def _install(venv: Path, env: dict[str, str], *what: str) -> None:
+    """``pip install --no-deps`` into ``venv`` with the running interpreter's pip."""
+    command = [sys.executable, "-m", "pip", "--python", str(_venv_python(venv)), "install", "--no-deps", *what]
+    installed = _run(command, cwd=venv.parent, env=env)
+    assert installed.returncode == 0, installed.stdout + installed.stderr
+
+
+@pytest.fixture(scope="module")
+def wheel_venv(tmp_path_factory, built_wheel, clean_env) -> Path:
+    """A fresh venv (outside the checkout) with the wheel installed; returns its folder."""
+    venv = _fresh_venv(tmp_path_factory.mktemp("wheel-venv"), clean_env)
+    _install(venv, clean_env, str(built_wheel[0]))
+    return venv
+
+
+def _venv_python(venv: Path) -> Path:
+    return venv / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
+
+
+def _venv_script(venv: Path, name: str) -> Path:
+    return venv / ("Scripts" if os.name == "nt" else "bin") / name
+
+
+def test_wheel_builds_without_deprecation_warnings(built_wheel):
+    _, output = built_wheel
+    assert "deprecated" not in output.lower(), output
+
+
+def test_wheel_holds_every_layout_file_as_package_data(built_wheel):
+    import zipfile
+
+    with zipfile.ZipFile(built_wheel[0]) as wheel:
+        shipped = sorted(Path(name).name for name in wheel.namelist() if name.startswith("legiq_torch/layouts/"))
+    expected = sorted(path.name for path in (ROOT / "envs").glob("*.txt")) + ["__init__.py"]
+    assert shipped == sorted(expected)
+
+
+def test_installed_wheel_is_imported_and_reads_its_layouts(wheel_venv, clean_env, tmp_path):
+    probe = (
+        "import legiq_torch, legiq_torch.tasks as t; "
+        "print(legiq_torch.__file__); print(t.envs_dir()); "
+        "print(t.paper_task('classic', 3).goals, t.available_sizes('between'))"
+    )
+    result = _run([str(_venv_python(wheel_venv)), "-c", probe], cwd=tmp_path, env=clean_env)
+    assert result.returncode == 0, result.stderr
+    module_file, layouts, details = result.stdout.strip().splitlines()
+    assert ROOT not in Path(module_file).resolve().parents, f"imported the checkout: {module_file}"
+    assert Path(module_file).resolve().is_relative_to(wheel_venv.resolve())
+    assert Path(layouts).resolve().is_relative_to(wheel_venv.resolve())
+    # classic_3: goals at the bottom corners, cells (2, 0) = 6 and (2, 2) = 8.
+    assert details == "(6, 8) [3, 5, 9, 15, 25, 51]"
+
+
+@pytest.mark.slow
+def test_installed_console_script_reproduces_a_tiny_experiment(wheel_venv, clean_env, tmp_path):
+    out = tmp_path / "out"
+    command = [str(_venv_script(wheel_venv, "legiq")), "reproduce", "--runs", "2", "--sizes", "3"]
+    result = _run(command + ["--no-ablation", "--quiet", "--out", str(out)], cwd=tmp_path, env=clean_env)
+    assert result.returncode == 0, result.stdout + result.stderr
+    document = json.loads((out / "results.json").read_text())
+    # 3 tasks x 1 size x 2 algorithms = 6 cells of 2 runs each.
+    cells = sorted((cell["task"], cell["size"], cell["algorithm"], cell["runs"]) for cell in document["cells"])
+    assert cells == sorted((task, 3, algorithm, 2) for task in ("classic", "behind", "between") for algorithm in ("original", "modified"))
+    assert (out / "REPORT.md").is_file()
+
+
+def test_editable_install_maps_the_layout_package_to_the_envs_folder(tmp_path, source_copy, clean_env):
+    venv = _fresh_venv(tmp_path, clean_env)
+    _install(venv, clean_env, "--no-build-isolation", "-e", str(source_copy))
+    probe = "import importlib.resources as r, legiq_torch.tasks as t; print(r.files('legiq_torch.layouts')); print(t.envs_dir())"
+    result = _run([str(_venv_python(venv)), "-c", probe], cwd=tmp_path, env=clean_env)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == [str(source_copy / "envs")] * 2

@@ -1,10 +1,13 @@
-"""LearnerConfig validation and the paper's schedule (DESIGN.md sections 2-4).
+"""LearnerConfig validation and the paper's schedule (docs/algorithms.md sections 2-4).
 
 A bad value must raise ``ValueError`` whose message starts with the field's
 name, so a user sees at once which setting is wrong.
 """
 
 from __future__ import annotations
+
+import math
+import re
 
 import pytest
 import torch
@@ -55,6 +58,35 @@ def test_config_unknown_option_value_raises_value_error_naming_field_and_choices
         LearnerConfig(**{field: value})
 
 
+@pytest.mark.parametrize("field", ["episodes", "max_steps", "min_goals"])
+@pytest.mark.parametrize("value", [1.5, 2.0, math.inf, True, "3", None])
+def test_config_integer_field_rejects_non_integers_naming_the_field(field, value):
+    # A bool is an int to Python, and 2.0 equals 2, but neither is an integer setting.
+    with pytest.raises(ValueError, match=rf"^{field}: expected an integer >= 1, got {re.escape(repr(value))}$"):
+        LearnerConfig(**{field: value})
+
+
+@pytest.mark.parametrize("field", ["alpha", "gamma", "epsilon_start", "decay"])
+@pytest.mark.parametrize("value", [math.inf, -math.inf, math.nan, True, "0.5", None])
+def test_config_real_field_rejects_non_finite_and_non_numbers_naming_the_field(field, value):
+    # decay = inf would make epsilon_e = 0.7 * exp(-inf * 0) = 0.7 * exp(nan) = nan in episode 0.
+    with pytest.raises(ValueError, match=rf"^{field}: expected a finite number .*got {re.escape(repr(value))}$"):
+        LearnerConfig(**{field: value})
+
+
+def test_config_error_is_one_line():
+    with pytest.raises(ValueError) as info:
+        LearnerConfig(decay=math.inf)
+    assert str(info.value) == "decay: expected a finite number >= 0, got inf"
+
+
+def test_config_accepts_integer_valued_reals_and_numpy_integers():
+    import numpy as np
+
+    cfg = LearnerConfig(alpha=1, decay=0, episodes=np.int64(3))
+    assert (cfg.alpha, cfg.decay, cfg.episodes) == (1, 0, 3)
+
+
 def test_config_normalize_must_be_a_bool_not_a_truthy_string():
     with pytest.raises(ValueError, match=r"^normalize: expected True or False, got 'yes'"):
         LearnerConfig(normalize="yes")
@@ -81,9 +113,10 @@ def test_paper_config_unknown_algorithm_raises_value_error_naming_algorithm():
         paper_config("legible", 3)
 
 
-def test_paper_config_size_below_two_raises():
-    with pytest.raises(ValueError, match=r"^size:"):
-        paper_config("original", 1)
+@pytest.mark.parametrize("size", [1, 0, 9.0, 9.5, True])
+def test_paper_config_size_that_is_not_an_integer_of_at_least_two_raises(size):
+    with pytest.raises(ValueError, match=rf"^size: expected an integer >= 2, got {size!r}$"):
+        paper_config("original", size)
 
 
 def test_paper_config_override_is_validated():

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import operator
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, Callable, Iterable, Sequence
 
 from legiq_torch.random_streams import draw_words, run_key
@@ -62,11 +62,11 @@ Decide = Callable[[int], "tuple[float, Sequence[int], Sequence[int]]"]
 
 @dataclass(frozen=True)
 class ReferenceConfig:
-    """The settings of one reference run (validated on construction).
+    """The settings of one reference run, validated and converted to plain values on construction.
 
     Any object with these attribute names may be passed to
-    :func:`run_reference` instead; missing optional attributes take the
-    defaults below.
+    :func:`run_reference` instead (see :meth:`read`); missing optional
+    attributes take the defaults below.
     """
 
     algorithm: str  # "original" (Q-learning baseline) or "modified" (legibility shaping).
@@ -82,8 +82,57 @@ class ReferenceConfig:
     unknown_score: str = "prior"  # Score of an action without a legibility: "prior" P or "prior_times_q" P*squash(Q).
     min_goals: int = 2  # Known goals needed before exploitation is legibility-shaped, >= 1.
 
+    @classmethod
+    def read(cls, config: Any) -> "ReferenceConfig":
+        """The settings of ``config``, a :class:`ReferenceConfig` or any object with its attribute names."""
+        if isinstance(config, cls):
+            return config
+        values = {}
+        for spec in fields(cls):
+            if hasattr(config, spec.name):
+                values[spec.name] = getattr(config, spec.name)
+            elif spec.default is MISSING:
+                raise ValueError(f"config.{spec.name} is missing: expected an attribute {spec.name!r}")
+        return cls(**values)
+
     def __post_init__(self) -> None:
-        _Settings.read(self)
+        def bad(name: str, value: Any, expected: str) -> ValueError:
+            return ValueError(f"config.{name} = {value!r} is invalid: expected {expected}")
+
+        def set_value(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        for name, allowed in _CHOICES.items():
+            value = getattr(self, name)
+            if value not in allowed:
+                raise bad(name, value, " or ".join(repr(v) for v in allowed))
+            set_value(name, str(value))
+        for name, low in (("episodes", 1), ("max_steps", 1), ("min_goals", 1)):
+            value = getattr(self, name)
+            try:
+                number = operator.index(value)
+            except TypeError:
+                raise bad(name, value, f"an integer >= {low}") from None
+            if isinstance(value, bool) or number < low:
+                raise bad(name, value, f"an integer >= {low}")
+            set_value(name, number)
+        for name, test, expected in (
+            ("alpha", lambda x: 0.0 < x <= 1.0, "a number in (0, 1]"),
+            ("gamma", lambda x: 0.0 <= x <= 1.0, "a number in [0, 1]"),
+            ("decay", lambda x: x >= 0.0, "a number >= 0"),
+            ("epsilon_start", lambda x: not math.isnan(x), "a number"),
+        ):
+            value = getattr(self, name)
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                raise bad(name, value, expected) from None
+            if isinstance(value, bool) or not test(number):
+                raise bad(name, value, expected)
+            set_value(name, number)
+        if self.normalize not in (True, False):
+            raise bad("normalize", self.normalize, "True or False")
+        set_value("normalize", bool(self.normalize))
 
 
 @dataclass
@@ -108,84 +157,6 @@ class ReferenceRun:
     feedback: list[list[int]] = field(default_factory=list)  # Final F [S][A]: observed next state, -1 unknown.
     distances: list[list[float]] = field(default_factory=list)  # Final D [G][S]: estimated steps to goal, inf unknown.
     known: list[bool] = field(default_factory=list)  # Final known flag of each goal.
-
-
-@dataclass(frozen=True)
-class _Settings:
-    """Validated plain values read from any config-like object."""
-
-    algorithm: str
-    episodes: int
-    max_steps: int
-    alpha: float
-    gamma: float
-    epsilon_start: float
-    decay: float
-    distances: str
-    normalize: bool
-    q_squash: str
-    unknown_score: str
-    min_goals: int
-
-    @classmethod
-    def read(cls, config: Any) -> "_Settings":
-        """Reads and validates the fields of ``config`` (duck typed)."""
-        defaults = {
-            "alpha": 0.7,
-            "gamma": 0.85,
-            "epsilon_start": 0.7,
-            "decay": 0.0,
-            "distances": "paper",
-            "normalize": False,
-            "q_squash": "logistic",
-            "unknown_score": "prior",
-            "min_goals": 2,
-        }
-
-        def get(name: str) -> Any:
-            if hasattr(config, name):
-                return getattr(config, name)
-            if name in defaults:
-                return defaults[name]
-            raise ValueError(f"config.{name} is missing: expected an attribute {name!r}")
-
-        def bad(name: str, value: Any, expected: str) -> ValueError:
-            return ValueError(f"config.{name} = {value!r} is invalid: expected {expected}")
-
-        values: dict[str, Any] = {}
-        for name, allowed in _CHOICES.items():
-            value = get(name)
-            if value not in allowed:
-                raise bad(name, value, " or ".join(repr(v) for v in allowed))
-            values[name] = str(value)
-        for name, low in (("episodes", 1), ("max_steps", 1), ("min_goals", 1)):
-            value = get(name)
-            try:
-                number = operator.index(value)
-            except TypeError:
-                raise bad(name, value, f"an integer >= {low}") from None
-            if isinstance(value, bool) or number < low:
-                raise bad(name, value, f"an integer >= {low}")
-            values[name] = number
-        for name, test, expected in (
-            ("alpha", lambda x: 0.0 < x <= 1.0, "a number in (0, 1]"),
-            ("gamma", lambda x: 0.0 <= x <= 1.0, "a number in [0, 1]"),
-            ("decay", lambda x: x >= 0.0, "a number >= 0"),
-            ("epsilon_start", lambda x: not math.isnan(x), "a number"),
-        ):
-            value = get(name)
-            try:
-                number = float(value)
-            except (TypeError, ValueError):
-                raise bad(name, value, expected) from None
-            if isinstance(value, bool) or not test(number):
-                raise bad(name, value, expected)
-            values[name] = number
-        normalize = get("normalize")
-        if normalize not in (True, False):
-            raise bad("normalize", normalize, "True or False")
-        values["normalize"] = bool(normalize)
-        return cls(**values)
 
 
 def reference_decisions(seed: int, run_id: int, num_goals: int) -> Callable[[int], tuple[float, list[int], list[int]]]:
@@ -300,7 +271,7 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
         >>> len(run.episode_returns), len(run.q), len(run.states) == len(run.actions)
         (5, 2, True)
     """
-    cfg = _Settings.read(config)
+    cfg = ReferenceConfig.read(config)
     size = int(task.size)
     num_states = size * size
     start = int(task.start)

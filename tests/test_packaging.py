@@ -150,3 +150,52 @@ def test_editable_install_maps_the_layout_package_to_the_envs_folder(tmp_path, s
     result = _run([str(_venv_python(venv)), "-c", probe], cwd=tmp_path, env=clean_env)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == [str(source_copy / "envs")] * 2
+
+
+# Text that ties the repository to one machine or to files it does not hold.
+# Written in pieces so that this file does not match itself.
+_FOREIGN = (
+    "/" + "work/",
+    "/" + "root/",
+    "/" + "tmp/",
+    "../" + "shared",
+    "DESIGN" + ".md",
+    "issue" + " note",
+    "these" + " machines",
+    "the lead" + "'s",
+)
+
+
+def _repository_files() -> list[Path]:
+    """The tracked files (``git ls-files``), or every file outside the usual build and venv folders without git."""
+    listed = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True)
+    if listed.returncode == 0 and listed.stdout.strip():
+        return [ROOT / line for line in listed.stdout.splitlines()]
+    skip = {".git", ".venv", "build", "__pycache__", ".pytest_cache"}
+    return [
+        p for p in ROOT.rglob("*")
+        if p.is_file() and not skip.intersection(p.relative_to(ROOT).parts) and ".egg-info" not in str(p)
+    ]
+
+
+def test_no_file_outside_reports_names_a_machine_path_or_a_file_the_repository_lacks():
+    # Expected to fail until every module cites docs/ instead of the old
+    # specification file (its sections 1-5 are docs/algorithms.md sections 1-5):
+    # the failure lists each such citation, to be replaced in place.
+    hits = []
+    for path in _repository_files():
+        relative = path.relative_to(ROOT)
+        if relative.parts[0] == "reports" or not path.is_file():
+            continue
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except UnicodeDecodeError:
+            continue  # a binary file (figures)
+        for number, line in enumerate(lines, start=1):
+            found = [text for text in _FOREIGN if text.lower() in line.lower()]
+            if found:
+                hits.append(f"{relative}:{number}: {', '.join(found)}: {line.strip()[:100]}")
+    assert not hits, (
+        "the repository must stand alone: cite docs/ (old specification sections 1-5 are docs/algorithms.md "
+        "sections 1-5), and name no machine path or file the repository lacks; found:\n" + "\n".join(hits)
+    )

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
-from .options import OPTIONS, SPEC_OPTIONS, check_integer, check_real, option
+from .options import OPTIONS, SHAPING_OPTIONS, SPEC_OPTIONS, check_integer, check_real, option
 
 ALGORITHMS = option("algorithm").choices
 # The allowed values of each choice option, by field name.
@@ -64,6 +64,16 @@ class LearnerConfig:
     def options(self) -> dict:
         """The specification options of this config (recorded in every result file)."""
         return {name: getattr(self, name) for name in SPEC_OPTIONS}
+
+    def shaping(self) -> dict:
+        """The options that shape the action choice, as keyword arguments of
+        :class:`legiq_torch.policy.ShapingOptions`.
+
+        Examples:
+            >>> LearnerConfig(min_goals=1).shaping()
+            {'normalize': False, 'q_squash': 'logistic', 'unknown_score': 'prior', 'min_goals': 1}
+        """
+        return {name: getattr(self, name) for name in SHAPING_OPTIONS}
 
     def to_dict(self) -> dict:
         return asdict(self)

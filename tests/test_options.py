@@ -47,6 +47,14 @@ def test_spec_options_are_the_five_recorded_options_and_shaping_the_four_of_the_
     assert SPEC_OPTIONS == ("distances", "normalize", "q_squash", "unknown_score", "min_goals")
     assert SHAPING_OPTIONS == ("normalize", "q_squash", "unknown_score", "min_goals")
     assert tuple(LearnerConfig().options()) == SPEC_OPTIONS
+    assert tuple(LearnerConfig().shaping()) == SHAPING_OPTIONS
+
+
+def test_config_shaping_builds_the_policys_shaping_options():
+    from legiq_torch.policy import ShapingOptions
+
+    cfg = LearnerConfig(normalize=True, q_squash="paper", unknown_score="prior_times_q", min_goals=1)
+    assert ShapingOptions(**cfg.shaping()) == ShapingOptions(True, "paper", "prior_times_q", 1)
 
 
 def test_every_default_and_alternative_passes_its_own_check():

@@ -18,6 +18,7 @@ import shutil
 import site
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -71,7 +72,8 @@ def _fresh_venv(folder: Path, env: dict[str, str]) -> Path:
     venv = folder / "venv"
     made = _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=folder, env=env)
     assert made.returncode == 0, made.stderr
-    purelib = _run([str(_venv_python(venv)), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], folder, env)
+    where = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+    purelib = _run([str(_venv_python(venv)), "-c", where], folder, env)
     assert purelib.returncode == 0, purelib.stderr
     (Path(purelib.stdout.strip()) / "legiq_test_dependencies.pth").write_text("\n".join(site.getsitepackages()) + "\n")
     return venv
@@ -100,20 +102,21 @@ def _venv_script(venv: Path, name: str) -> Path:
     return venv / ("Scripts" if os.name == "nt" else "bin") / name
 
 
+@pytest.mark.slow
 def test_wheel_builds_without_deprecation_warnings(built_wheel):
     _, output = built_wheel
     assert "deprecated" not in output.lower(), output
 
 
+@pytest.mark.slow
 def test_wheel_holds_every_layout_file_as_package_data(built_wheel):
-    import zipfile
-
     with zipfile.ZipFile(built_wheel[0]) as wheel:
         shipped = sorted(Path(name).name for name in wheel.namelist() if name.startswith("legiq_torch/layouts/"))
     expected = sorted(path.name for path in (ROOT / "envs").glob("*.txt")) + ["__init__.py"]
     assert shipped == sorted(expected)
 
 
+@pytest.mark.slow
 def test_installed_wheel_is_imported_and_reads_its_layouts(wheel_venv, clean_env, tmp_path):
     probe = (
         "import legiq_torch, legiq_torch.tasks as t; "
@@ -140,14 +143,20 @@ def test_installed_console_script_reproduces_a_tiny_experiment(wheel_venv, clean
     document = json.loads((out / "results.json").read_text())
     # 3 tasks x 1 size x 2 algorithms = 6 cells of 2 runs each.
     cells = sorted((cell["task"], cell["size"], cell["algorithm"], cell["runs"]) for cell in document["cells"])
-    assert cells == sorted((task, 3, algorithm, 2) for task in ("classic", "behind", "between") for algorithm in ("original", "modified"))
+    tasks, algorithms = ("classic", "behind", "between"), ("original", "modified")
+    expected = [(task, 3, algorithm, 2) for task in tasks for algorithm in algorithms]
+    assert cells == sorted(expected)
     assert (out / "REPORT.md").is_file()
 
 
+@pytest.mark.slow
 def test_editable_install_maps_the_layout_package_to_the_envs_folder(tmp_path, source_copy, clean_env):
     venv = _fresh_venv(tmp_path, clean_env)
     _install(venv, clean_env, "--no-build-isolation", "-e", str(source_copy))
-    probe = "import importlib.resources as r, legiq_torch.tasks as t; print(r.files('legiq_torch.layouts')); print(t.envs_dir())"
+    probe = (
+        "import importlib.resources as r, legiq_torch.tasks as t; "
+        "print(r.files('legiq_torch.layouts'), t.envs_dir())"
+    )
     result = _run([str(_venv_python(venv)), "-c", probe], cwd=tmp_path, env=clean_env)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == [str(source_copy / "envs")] * 2

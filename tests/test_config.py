@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import re
 
+import numpy as np
 import pytest
 import torch
 
@@ -81,8 +82,6 @@ def test_config_error_is_one_line():
 
 
 def test_config_accepts_integer_valued_reals_and_numpy_integers():
-    import numpy as np
-
     cfg = LearnerConfig(alpha=1, decay=0, episodes=np.int64(3))
     assert (cfg.alpha, cfg.decay, cfg.episodes) == (1, 0, 3)
 

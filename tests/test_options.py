@@ -21,6 +21,7 @@ from legiq_torch.options import (
     option,
     options_from_arguments,
 )
+from legiq_torch.policy import ShapingOptions
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -51,8 +52,6 @@ def test_spec_options_are_the_five_recorded_options_and_shaping_the_four_of_the_
 
 
 def test_config_shaping_builds_the_policys_shaping_options():
-    from legiq_torch.policy import ShapingOptions
-
     cfg = LearnerConfig(normalize=True, q_squash="paper", unknown_score="prior_times_q", min_goals=1)
     assert ShapingOptions(**cfg.shaping()) == ShapingOptions(True, "paper", "prior_times_q", 1)
 

@@ -35,7 +35,7 @@ from typing import Sequence
 import torch
 from torch import nn
 from torchrl.data import Bounded, Categorical, Composite
-from torchrl.envs import Compose, EnvBase, TensorDictPrimer
+from torchrl.envs import Compose, EnvBase, InitTracker, TensorDictPrimer
 
 from .agent_state import BatchIndex
 from .config import LearnerConfig
@@ -225,10 +225,12 @@ class TabularAgent(nn.Module):
 
     def env_transforms(self, online_update: bool = False) -> Compose:
         """What the agent needs in its env: the episode's path
-        (:class:`~legiq_torch.transforms.EpisodePath`) and the policy's context
-        primer; with ``online_update``, also :class:`~legiq_torch.transforms.OnlineUpdate`
-        (the agent learns from every step the env takes)."""
-        parts = [EpisodePath(self.num_states), self.make_tensordict_primer()]
+        (:class:`~legiq_torch.transforms.EpisodePath`), the policy's context
+        primer and TorchRL's ``InitTracker`` (which collectors expect beside a
+        policy with a primer); with ``online_update``, also
+        :class:`~legiq_torch.transforms.OnlineUpdate` (the agent learns from
+        every step the env takes)."""
+        parts = [EpisodePath(self.num_states), self.make_tensordict_primer(), InitTracker()]
         if online_update:
             parts.append(OnlineUpdate(self))
         return Compose(*parts)

@@ -7,7 +7,6 @@ same actions and end with the same tables (float64, bit for bit).
 
 from __future__ import annotations
 
-import math
 
 import pytest
 import torch

@@ -12,7 +12,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
 
-from agents import TABLES, agent_env, assert_same_tables, config, small_learner, make_base_env
+from agents import ALGORITHMS, TABLES, agent_env, assert_same_tables, config, make_base_env, small_learner
 from legiq_torch import GridWorldEnv, LegibleAgent, OnlineUpdate, OriginalAgent, TabularAgent, paper_task
 
 def test_from_env_rejects_an_env_that_is_not_a_grid_and_a_config_of_the_other_algorithm():
@@ -26,6 +26,7 @@ def test_from_env_rejects_an_env_that_is_not_a_grid_and_a_config_of_the_other_al
     assert type(TabularAgent.from_env(env, config("original"))) is OriginalAgent
 
 
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_a_rollout_of_the_policy_alone_changes_no_table(algorithm):
     env, agent = agent_env(algorithm)
     before = {k: v.clone() for k, v in agent.state_dict().items() if k != "decision_step"}
@@ -41,6 +42,8 @@ def test_check_env_specs_passes_with_the_agents_transforms_and_changes_no_table(
     assert not agent.known.any() and (agent.feedback < 0).all() and int(agent.decision_step) == 0
 
 
+@pytest.mark.parametrize("mode", [ExplorationType.DETERMINISTIC, ExplorationType.MODE])
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_an_evaluation_rollout_explores_on_no_step_and_leaves_every_table_unchanged(algorithm, mode):
     learner = small_learner(algorithm, runs=6, episodes=30)
     learner.run(record=False, progress=False)  # trained tables, both goals known
@@ -81,6 +84,7 @@ def test_serial_env_of_grid_envs_gives_an_agent_of_workers_times_batch_runs():
     env.close()
 
 
+@pytest.mark.slow
 def test_parallel_env_with_a_collector_learns_and_reaches_both_goals():
     env = ParallelEnv(2, make_base_env)
     agent = TabularAgent.from_env(env, config("modified", episodes=40), seed=3)
@@ -97,6 +101,7 @@ def test_parallel_env_with_a_collector_learns_and_reaches_both_goals():
     assert agent.q.amax().item() > 0  # Q learned from the goals' rewards
 
 
+@pytest.mark.slow
 def test_parallel_env_workers_step_from_the_cell_the_policy_saw_as_a_serial_env_does():
     # The grid env is stateless: its cell and step count are declared as state, so a
     # ParallelEnv sends them to its workers with each step. (Without that, a worker
@@ -121,6 +126,7 @@ def test_policy_state_dict_holds_the_agents_tables_once():
                                             "decision_step", "run_ids")}
 
 
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_a_torchrl_checkpoint_resumes_bitwise(algorithm):
     # Learn online through 60 rollout steps, save the agent and the last tensordict (the
     # episode context lives there), restore into fresh objects, continue 90 steps: the same
@@ -157,6 +163,7 @@ def test_policy_to_device_moves_the_agents_tables():
     assert agent.step_params().index.cell_rows.device.type == "cpu"
 
 
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA is not available on this machine")
 def test_agent_on_cuda_learns_the_cpu_tables():
     cpu_env, cpu_agent = agent_env("modified", episodes=20)
     cpu_agent.update(cpu_env.rollout(100, cpu_agent.policy(), break_when_any_done=False))

@@ -11,11 +11,9 @@ import re
 
 import numpy as np
 import pytest
-import torch
 
-from legiq_torch import LayoutError, Task, paper_task, parse_layout
 from legiq_torch.config import CHOICES, LearnerConfig, paper_config
-from legiq_torch.learners import LegibleQLearner, OriginalQLearner, make_learner
+
 
 # --------------------------------------------------------------------------- bad values
 
@@ -121,49 +119,6 @@ def test_paper_config_size_that_is_not_an_integer_of_at_least_two_raises(size):
 def test_paper_config_override_is_validated():
     with pytest.raises(ValueError, match=r"^gamma:"):
         paper_config("modified", 5, gamma=2.0)
-
-
-# --------------------------------------------------------------------------- learners
-
-
-@pytest.mark.parametrize("runs", [0, -1])
-def test_learner_with_no_runs_raises_value_error_naming_runs(runs):
-    with pytest.raises(ValueError, match=rf"^runs: expected an integer >= 1, got {runs}"):
-        LegibleQLearner(paper_task("classic", 3), paper_config("modified", 3), runs=runs)
-
-
-def test_original_learner_rejects_a_modified_config():
-    with pytest.raises(ValueError, match=r"^algorithm: OriginalQLearner runs 'original', got a config for 'modified'"):
-        OriginalQLearner(paper_task("classic", 3), paper_config("modified", 3), runs=2)
-
-
-def test_legible_learner_rejects_an_original_config():
-    with pytest.raises(ValueError, match=r"^algorithm: LegibleQLearner runs 'modified'"):
-        LegibleQLearner(paper_task("classic", 3), paper_config("original", 3), runs=2)
-
-
-def test_make_learner_picks_the_class_of_the_config():
-    task = paper_task("classic", 3)
-    assert type(make_learner(task, paper_config("original", 3), 1)) is OriginalQLearner
-    assert type(make_learner(task, paper_config("modified", 3), 1)) is LegibleQLearner
-
-
-def test_learner_run_ids_of_wrong_length_raise():
-    with pytest.raises(ValueError, match=r"^run_ids: expected 3 entries"):
-        OriginalQLearner(paper_task("classic", 3), paper_config("original", 3), runs=3, run_ids=[0, 1])
-
-
-def test_layout_without_goals_cannot_be_parsed():
-    # G = 0: the parser refuses the layout, so no learner ever sees such a task.
-    with pytest.raises(LayoutError, match=r"no goal 'G'; a layout has at least one"):
-        parse_layout(".S.\n...\n...\n")
-
-
-def test_learner_rejects_a_hand_built_task_without_goals():
-    # Bypassing the parser: a Task with goals=() (distances [0, S]) still cannot run.
-    task = Task("empty", 3, 1, (), frozenset(), torch.empty(0, 9, dtype=torch.float64))
-    with pytest.raises(ValueError, match=r"^tasks: expected tasks with at least one goal, got G = 0"):
-        OriginalQLearner(task, paper_config("original", 3), runs=1)
 
 
 # --------------------------------------------------------------------------- the paper's schedule

@@ -10,7 +10,6 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torchrl.collectors import Collector
-from torchrl.envs.utils import ExplorationType
 
 from agents import ALGORITHMS, agent_env, config, small_learner
 from legiq_torch import GridWorldEnv, LegibleAgent, OnlineUpdate, paper_task
@@ -45,8 +44,6 @@ def test_original_policy_is_greedy_with_uniform_exploration():
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
-
-
 def test_every_module_runs_on_exactly_its_declared_in_keys_and_writes_its_out_keys(algorithm):
     # Feed each module only its in_keys (strict select: missing keys raise), as if alone.
     env, agent = agent_env(algorithm)
@@ -171,34 +168,10 @@ def test_greedy_uniform_and_explore_or_exploit_modules():
     assert ExploreOrExploit()(td)["action"].tolist() == [2, 3]
 
 
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
-
-
-@pytest.mark.parametrize("mode", [ExplorationType.DETERMINISTIC, ExplorationType.MODE])
-
-
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
-
-
 def test_the_policy_on_a_plain_grid_env_draws_fresh_decisions_every_step():
     env, agent = agent_env("original", runs=2)
     keys = env.rollout(10, agent.policy(), break_when_any_done=False)["action_keys"]  # [B, T, A]
     assert len({tuple(k) for k in keys[0].tolist()}) == 10
-
-
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
-
-
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
-
-
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
-
-
-@pytest.mark.slow
-
-
-@pytest.mark.slow
 
 
 def test_a_collector_finds_every_transform_the_policy_needs_in_the_agents_env():
@@ -215,12 +188,6 @@ def test_a_collector_finds_every_transform_the_policy_needs_in_the_agents_env():
     assert len(batches) == 2 and batches[0]["next", "target_goal"].shape == (4, 2)
     assert not [w for w in caught if "missing transforms" in str(w.message)]
     assert int(agent.decision_step) == 4  # no dry run of the policy at the collector's start
-
-
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
-
-
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA is not available on this machine")
 
 
 def test_a_neural_q_network_replaces_the_table_and_the_shaper_runs_on_its_values():

@@ -7,7 +7,7 @@ import pytest
 import torch
 from torchrl.collectors import Collector
 
-from agents import assert_same_tables, config, small_learner
+from agents import ALGORITHMS, assert_same_tables, config, small_learner
 from legiq_torch import GridWorldEnv, OriginalAgent, TabularAgent, TabularUpdate, paper_task
 from legiq_torch.learners import make_learner
 from legiq_torch.step_rule import learn
@@ -31,6 +31,7 @@ def replay_into_state(task, cfg, rollouts, runs, seed):
     return agent
 
 
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_two_rollouts_with_a_reset_between_learn_only_legal_moves_and_the_fast_loops_tables(algorithm):
     # The old TorchRL path kept the learner's own cell across env.reset(): F then recorded
     # impossible moves. Now the cell is the env's observation, so every F entry is a real move.
@@ -54,6 +55,7 @@ def test_two_rollouts_with_a_reset_between_learn_only_legal_moves_and_the_fast_l
     assert_same_tables(agent, replayed)
 
 
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_online_rollout_learns_the_same_tables_and_actions_as_the_fast_loop(algorithm):
     fast = small_learner(algorithm)
     result = fast.run(progress=False)
@@ -71,6 +73,7 @@ def test_online_rollout_learns_the_same_tables_and_actions_as_the_fast_loop(algo
     assert torch.equal(rollout["target_goal"][:, :k][active], records["target_goal"].T[active].long())
 
 
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_collector_batches_then_update_learn_the_fast_loops_tables(algorithm):
     # One env step per collector batch, the update after each batch: the same online
     # learning as the fast loop, with acting and learning apart.

@@ -69,9 +69,37 @@ def mix32_int(x: int) -> int:
     return x ^ (x >> 15)
 
 
+SEED_LIMIT = 1 << 32  # seeds and run ids are 32-bit: 0 <= seed < SEED_LIMIT
+_RUN_SALT = 0x9E3779B9  # the golden-ratio word: run ids hash apart from seeds
+
+
 def run_key(seed: int, run_id: int) -> int:
-    """The 32-bit key of one run's stream."""
-    return mix32_int(mix32_int(seed & _MASK32) ^ mix32_int((seed >> 32) & _MASK32) ^ (run_id & _MASK32))
+    """The 32-bit key of run ``run_id``'s stream under ``seed``.
+
+    ``key = mix(mix(seed) + mix(run_id ^ SALT))`` modulo ``2**32``. Each step
+    is a bijection of 32-bit words, so for a fixed run id distinct seeds give
+    distinct keys (and for a fixed seed distinct run ids do): the map is
+    injective on the whole accepted range. The run id is hashed before it
+    is combined, so two seeds never share their runs in a shifted or
+    permuted pattern (as ``mix(seed) ^ run_id`` would for seeds whose hashes
+    differ in low bits); across seeds two runs share a key only by chance,
+    about once in ``2**32`` pairs.
+
+    Raises:
+        ValueError: ``seed`` or ``run_id`` is not an integer in ``[0, 2**32)``;
+            values are rejected, never wrapped.
+
+    Examples:
+        >>> run_key(0, 5) != run_key(1, 5) and run_key(0, 5) != run_key(0, 6)
+        True
+        >>> run_key(2**32, 5)
+        Traceback (most recent call last):
+        ValueError: seed: expected an integer in [0, 2**32), got 4294967296
+    """
+    for name, value in (("seed", seed), ("run_id", run_id)):
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < SEED_LIMIT:
+            raise ValueError(f"{name}: expected an integer in [0, 2**32), got {value!r}")
+    return mix32_int((mix32_int(seed) + mix32_int(run_id ^ _RUN_SALT)) & _MASK32)
 
 
 def draw_words(key: int, k: int, num_slots: int) -> list[int]:

@@ -18,23 +18,24 @@ Examples:
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import platform
 import sys
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from functools import partial
 
 import numpy as np
 import torch
 
 from .config import ALGORITHMS, LearnerConfig, paper_config
-from .learners import make_learner, progress_bar
+from .execution import Checkpoints, available_bytes, fit_workers, run_loops
+from .learners import RECORD_FIELDS, make_learner, progress_bar
 from .metrics import SLICES, mean_ci, run_metrics, welch
+from .outputs import write_json_atomic  # noqa: F401 - part of this module's API
 from .policy import ShapingOptions
+from .random_streams import run_key
 from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
 
 SCHEMA = 1
@@ -73,6 +74,7 @@ class ExperimentSpec:
             for size in self.sizes:
                 paper_task(name, size)  # raises LayoutError naming the missing layout
         LearnerConfig(**self.options)  # raises ValueError naming a bad option
+        run_key(self.seed, 0)  # raises ValueError for a seed outside [0, 2**32)
 
     def config(self, algorithm: str, size: int, **extra) -> LearnerConfig:
         return paper_config(algorithm, size, **{**self.options, **extra})
@@ -216,42 +218,84 @@ def _init_worker() -> None:
     torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
 
 
-def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None) -> tuple[list[dict], float]:
+def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None = False) -> tuple[list[dict], float]:
     size, variants = job
     return run_size(spec, size, variants, progress)
 
 
-def _worker_count(spec: ExperimentSpec, jobs: int) -> int:
-    wanted = spec.workers or min(4, os.cpu_count() or 1)
-    return max(1, min(wanted, jobs))
+# A loop's peak memory over its record buffer (records, then the metrics'
+# working copies; measured 2.8 to 2.9 at N = 9, classic, 300 runs).
+METRICS_PEAK = 3.0
 
 
-def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
+def loop_peak_bytes(spec: ExperimentSpec, job: Job) -> int:
+    """The estimated peak memory of one batched loop (records and metrics; the tables are small)."""
+    size, variants = job
+    config = variants[0][0]
+    steps = config.episodes * config.max_steps  # the record buffer's rows
+    itemsize = 2 if max(size * size, config.episodes, config.max_steps) < 1 << 15 else 4  # as the learner packs them
+    per_step = sum(len(RECORD_FIELDS) * itemsize + 4 * paper_task(name, size).num_goals for name in spec.tasks)
+    return int(METRICS_PEAK * steps * per_step * spec.runs * len(variants))
+
+
+def _label(job: Job) -> str:
+    size, variants = job
+    return f"the {variants[0][0].algorithm} loop at N={size} (x{len(variants)} configurations)"
+
+
+def checkpoint_spec(spec: ExperimentSpec) -> dict:
+    """What identifies the experiment's work: the spec (but its worker count) and the layouts read."""
+    document = {**asdict(spec), "tasks": list(spec.tasks), "sizes": list(spec.sizes)}
+    del document["workers"]
+    document["layouts"] = [repr(paper_task(name, size)) for name in spec.tasks for size in spec.sizes]
+    return document
+
+
+def run_experiment(
+    spec: ExperimentSpec,
+    progress: bool | None = None,
+    work_dir: str | os.PathLike | None = None,
+    resume: bool = False,
+    notice=None,
+) -> dict:
     """Runs the experiment of ``spec``; returns the ``results.json`` document.
 
-    The batched loops run in ``spec.workers`` processes (each single-threaded);
-    every loop is a deterministic function of its inputs, so the results do
-    not depend on the number of workers.
+    The batched loops run in ``spec.workers`` processes (each single-threaded),
+    fewer when their estimated memory would not fit; every loop is a
+    deterministic function of its inputs, so the results do not depend on the
+    number of workers.
+
+    Args:
+        spec: what to run.
+        progress: progress bars; by default only on a terminal.
+        work_dir: where finished loops are checkpointed (see
+            :class:`~legiq_torch.execution.Checkpoints`); none by default.
+        resume: reuse the checkpointed loops of this spec in ``work_dir``.
+        notice: called with one line for the terminal (what was resumed).
+
+    Raises:
+        NotEnoughMemory: one loop alone would exceed the available memory.
+        WorkerDied: a worker process died; finished loops stay checkpointed.
     """
     began = time.perf_counter()
     jobs = _jobs(spec)
-    workers = _worker_count(spec, len(jobs))
-    if workers == 1:
-        outputs = [_run_job(spec, job, progress) for job in jobs]
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        show = sys.stderr.isatty() if progress is None else progress
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
-            futures = [pool.submit(_run_job, spec, job, False) for job in jobs]
-            bar = progress_bar(len(jobs), show, "batched loops", unit="loop", leave=True)
-            outputs = []
-            for future in futures:
-                outputs.append(future.result())
-                bar.update(1)
-            bar.close()
+    labels = [_label(job) for job in jobs]
+    wanted = spec.workers or min(4, os.cpu_count() or 1)
+    workers = fit_workers([loop_peak_bytes(spec, job) for job in jobs], wanted, available_bytes(), labels)
+    checkpoints = Checkpoints(work_dir, checkpoint_spec(spec)) if work_dir is not None else None
+    if checkpoints is not None and notice is not None:
+        found = len(checkpoints.finished(len(jobs)))
+        if found and resume:
+            notice(f"resuming: {found} of {len(jobs)} loops finished earlier, read from {checkpoints.folder}")
+        elif found:
+            notice(f"{found} of {len(jobs)} loops of this spec finished earlier ({checkpoints.folder}); "
+                   "--resume reuses them")
+    show = sys.stderr.isatty() if progress is None else progress
+    bar = progress_bar(len(jobs), show and workers > 1, "batched loops", unit="loop", leave=True)
+    outputs, workers = run_loops(partial(_run_job, spec, progress=progress if workers == 1 else False), jobs,
+                                 workers, initializer=_init_worker, checkpoints=checkpoints, resume=resume,
+                                 labels=labels, on_done=lambda index: bar.update(1))
+    bar.close()
     cells, ablation, loops = [], [], []
     for (size, variants), (job_cells, wall) in zip(jobs, outputs):
         loops.append({"size": size, "algorithm": variants[0][0].algorithm, "configurations": len(variants),
@@ -290,22 +334,3 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
         "comparisons": comparisons,
         "ablation": ablation,
     }
-
-
-def write_json_atomic(document: dict, path: str | os.PathLike) -> None:
-    """Writes ``document`` to ``path`` through a temporary file and a rename.
-
-    NaN is written as JSON ``NaN`` (Python's ``json`` reads it back).
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            json.dump(document, handle, indent=1, allow_nan=True)
-            handle.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

@@ -12,7 +12,6 @@ Examples:
 
 from __future__ import annotations
 
-import argparse
 import resource
 import sys
 import time
@@ -260,11 +259,19 @@ def write_bench_report(out: dict, folder: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="legiq bench", description="Benchmark the learners.")
+    from .cli import Parser, check_device
+    from .outputs import OutputError, check_target
+
+    parser = Parser(prog="legiq bench", description="Benchmark the learners.")
     parser.add_argument("--quick", action="store_true", help="a small run for the tests")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="folder of BENCH.md")
     parser.add_argument("--device", default="cpu", help="torch device")
     args = parser.parse_args(argv)
+    try:
+        check_device(args.device)
+        check_target(args.out, {"BENCH.md": False, "figures": True}, swapped=False)
+    except (OutputError, ValueError) as error:
+        parser.error(str(error))
     torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound
     spec = QUICK if args.quick else BenchSpec()
     spec = BenchSpec(**{**spec.__dict__, "device": args.device})

@@ -1,6 +1,11 @@
 """Console commands: ``legiq reproduce`` (the paper's experiment) and ``legiq bench``.
 
-Bad arguments exit with status 2 and a one-line error, before anything is written.
+Bad arguments (the output folder and the device included) exit with status 2
+and a one-line error, before any work and before anything is written.
+``reproduce`` builds its folder aside and swaps it in whole (see
+:mod:`legiq_torch.outputs`); finished loops are checkpointed beside it, so an
+interrupt (status 130, SIGTERM 143) or a dead worker (status 1) loses only
+the loops that were running, and ``--resume`` picks them up.
 
 Examples:
     $ legiq reproduce --runs 8 --sizes 3 5 --out /tmp/reports --quiet
@@ -17,7 +22,7 @@ from .config import CHOICES
 from .tasks import PAPER_SIZES, PAPER_TASKS
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose errors are one line on stderr, status 2."""
 
     def error(self, message: str) -> None:  # noqa: D401 - argparse's hook
@@ -34,6 +39,26 @@ def _positive(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2**32), got {text!r}") from None
+    if not 0 <= value < 1 << 32:
+        raise argparse.ArgumentTypeError(f"expected an integer in [0, 2**32), got {value}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
 def _bool(text: str) -> bool:
     lowered = text.lower()
     if lowered in ("true", "1", "yes"):
@@ -44,15 +69,16 @@ def _bool(text: str) -> bool:
 
 
 def reproduce_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="legiq reproduce", description="Run the paper's experiment and write reports/.")
+    parser = Parser(prog="legiq reproduce", description="Run the paper's experiment and write reports/.")
     parser.add_argument("--runs", type=_positive, default=150, help="learning runs per task, size and algorithm")
     parser.add_argument("--tasks", nargs="+", default=list(PAPER_TASKS), help="task names (layouts envs/{task}_{size}.txt)")
     parser.add_argument("--sizes", nargs="+", type=_positive, default=list(PAPER_SIZES), help="grid sizes")
-    parser.add_argument("--seed", type=int, default=0, help="experiment seed")
+    parser.add_argument("--seed", type=_seed, default=0, help="experiment seed, 0 <= seed < 2**32")
     parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    parser.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core, at most 4)")
+    parser.add_argument("--workers", type=_count, default=0, help="worker processes (0: one per core, at most 4)")
+    parser.add_argument("--resume", action="store_true", help="reuse the loops an interrupted run of the same spec finished")
     parser.add_argument("--no-ablation", dest="ablation", action="store_false", help="skip the option ablation")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
     parser.add_argument("--distances", choices=CHOICES["distances"], help="DESIGN option (default: paper)")
@@ -66,13 +92,28 @@ def reproduce_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# The layouts make_figures reads besides the experiment's: the optimal paths
+# (classic 5) and the trajectories (classic 9).
+FIGURE_LAYOUTS = (("classic", 5), ("classic", 9))
+EXIT_SIGNALLED = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def _duplicates(values: list) -> list:
+    return sorted({v for v in values if values.count(v) > 1}, key=values.index)
+
+
 def reproduce(argv: list[str] | None = None) -> int:
     """``legiq reproduce``: runs the experiment, writes results.json, figures and REPORT.md."""
     parser = reproduce_parser()
     args = parser.parse_args(argv)
-    from .experiment import ExperimentSpec, run_experiment, write_json_atomic
+    from .execution import NotEnoughMemory, raise_on_sigterm
+    from .experiment import ExperimentSpec
+    from .outputs import OutputError, OutputFolder
     from .tasks import LayoutError
 
+    for flag, values in (("--tasks", args.tasks), ("--sizes", args.sizes)):
+        if _duplicates(values):
+            parser.error(f"{flag}: {', '.join(map(str, _duplicates(values)))} given more than once")
     options = {
         key: getattr(args, key)
         for key in ("distances", "normalize", "q_squash", "unknown_score", "min_goals", "dtype")
@@ -89,43 +130,103 @@ def reproduce(argv: list[str] | None = None) -> int:
             ablation=args.ablation,
             workers=args.workers,
         )
-        _check_device(args.device)
-    except (LayoutError, ValueError) as error:
+        check_device(args.device)
+        if args.figures:
+            _check_figure_layouts()
+        folder = OutputFolder(args.out)
+    except (LayoutError, OutputError, ValueError) as error:
         parser.error(str(error))
+    except OSError as error:
+        parser.error(f"--out: cannot write beside {args.out} ({error.strerror})")
     import torch
 
     torch.set_num_threads(1)  # the batched step is overhead-bound; threads only contend
+    raise_on_sigterm()
+    with folder:
+        try:
+            return _reproduce_into(folder, spec, args)
+        except NotEnoughMemory as error:
+            parser.error(str(error))
+        except (KeyboardInterrupt, RuntimeError) as error:
+            return _stopped(error, folder, spec)
+
+
+def _check_figure_layouts() -> None:
+    from .tasks import LayoutError, paper_task
+
+    for name, size in FIGURE_LAYOUTS:
+        try:
+            paper_task(name, size)
+        except LayoutError as error:
+            raise LayoutError(f"{error} (the figures need it; --no-figures skips them)") from None
+
+
+def _reproduce_into(folder, spec, args) -> int:
+    from .execution import Checkpoints
+    from .experiment import checkpoint_spec, run_experiment
+    from .outputs import work_dir, write_json_atomic
+
     began = time.perf_counter()
-    progress = False if args.quiet else None
-    results = run_experiment(spec, progress=progress)
-    out = args.out
-    write_json_atomic(results, out / "results.json")
+    work = work_dir(folder.target)
+    results = run_experiment(spec, progress=False if args.quiet else None, work_dir=work, resume=args.resume,
+                             notice=lambda line: print(line, file=sys.stderr))
+    write_json_atomic(results, folder.path / "results.json")
+    figures = []
     if args.figures:
         from .plots import make_figures
         from .report import write_report
 
-        figures = make_figures(results, out / "figures")
-        write_report(results, out, figures)
-    print(f"wrote {out / 'results.json'}; experiment {results['wall_seconds']:.1f} s, "
+        figures = make_figures(results, folder.path / "figures")
+        write_report(results, folder.path, figures)
+    folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
+    Checkpoints(work, checkpoint_spec(spec)).remove()
+    print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures, "
+          f"{folder.target.name}/MANIFEST.json; experiment {results['wall_seconds']:.1f} s, "
           f"total {time.perf_counter() - began:.1f} s")
     return 0
 
 
-def _check_device(device: str) -> None:
+def _stopped(error: BaseException, folder, spec) -> int:
+    """One line for an interrupted run or a dead worker; the exit status."""
+    from .execution import Checkpoints, Interrupted, WorkerDied
+    from .experiment import checkpoint_spec
+    from .outputs import work_dir
+
+    if not isinstance(error, (KeyboardInterrupt, WorkerDied)):
+        raise error
+    checkpoints = Checkpoints(work_dir(folder.target), checkpoint_spec(spec))
+    kept = len(list(checkpoints.folder.glob("loop-*.json")))
+    what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
+    state = "holds the new run" if folder.committed else "left as it was"
+    sys.stderr.write(f"legiq reproduce: {what}; {folder.target} {state}; {kept} finished loops kept in "
+                     f"{checkpoints.folder} (rerun with --resume to reuse them)\n")
+    if isinstance(error, Interrupted):
+        return EXIT_SIGNALLED["SIGTERM"]
+    return EXIT_SIGNALLED["SIGINT"] if isinstance(error, KeyboardInterrupt) else 1
+
+
+def check_device(device: str) -> None:
+    """Raises ``ValueError`` unless a tensor can be made, computed on and read back on ``device``."""
     import torch
 
     try:
-        torch.empty(1, device=device)
-    except (RuntimeError, AssertionError) as error:
+        value = torch.ones(1, device=device).add(1).cpu().item()
+    except Exception as error:  # noqa: BLE001 - any failure means the device is unusable
         raise ValueError(f"--device: cannot use {device!r} ({str(error).splitlines()[0]})") from None
+    if value != 2:
+        raise ValueError(f"--device: {device!r} computes 1 + 1 = {value}")
 
 
 def main(argv: list[str] | None = None) -> int:
     """``legiq {reproduce,bench} ...``."""
     argv = sys.argv[1:] if argv is None else argv
     commands = {"reproduce": reproduce, "bench": _bench}
+    usage = "usage: legiq {reproduce,bench} [options]; see legiq reproduce --help, legiq bench --help\n"
+    if argv[:1] in (["-h"], ["--help"]):
+        sys.stdout.write(usage)
+        return 0
     if not argv or argv[0] not in commands:
-        sys.stderr.write("usage: legiq {reproduce,bench} [options]; see legiq reproduce --help\n")
+        sys.stderr.write(usage)
         return 2
     return commands[argv[0]](argv[1:])
 

@@ -66,6 +66,9 @@ class ExperimentSpec:
     def __post_init__(self) -> None:
         if self.runs < 1:
             raise ValueError(f"runs: expected an integer >= 1, got {self.runs}")
+        if isinstance(self.tasks, str) or isinstance(self.sizes, int):
+            raise ValueError(f"tasks, sizes: expected sequences such as ('classic',) and (3,), got {self.tasks!r}, "
+                             f"{self.sizes!r}")
         if not self.tasks or not self.sizes:
             raise ValueError("tasks, sizes: expected at least one of each")
         if self.workers < 0:

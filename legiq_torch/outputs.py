@@ -47,6 +47,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import tempfile
 from pathlib import Path
 
@@ -70,29 +71,38 @@ def file_mode(folder: bool = False) -> int:
     return (0o777 if folder else 0o666) & ~umask
 
 
-def check_target(out: str | os.PathLike) -> Path:
+def check_target(out: str | os.PathLike, entries: dict[str, bool] = RUN_ENTRIES, swapped: bool = True) -> Path:
     """The resolved target folder for ``out``, or an :class:`OutputError` naming the problem.
 
-    The target is new or a folder (an earlier run's, or holding other files);
-    its parent must be a folder where a process may create and rename folders
-    (it is created when missing). The current folder, a folder above it and a
-    mount point cannot be swapped and are refused.
+    The target is new or a folder (an earlier run's, or holding other files)
+    whose ``entries`` (name: is a folder) are absent or of that kind; its
+    parent must be a folder where a process may create and rename folders
+    (it is created when missing). A ``swapped`` target cannot be the current
+    folder, a folder above it or a mount point.
     """
     given = Path(out)
     target = given.resolve()
     if target.exists() and not target.is_dir():
         raise OutputError(f"--out: {given} is a file; expected a folder (new, or from an earlier run)")
+    for name, is_dir in entries.items():
+        entry = target / name
+        if entry.exists() and entry.is_dir() != is_dir:
+            kind = "a folder" if entry.is_dir() else "a file"
+            raise OutputError(f"--out: {entry} is {kind}; the run writes {'a folder' if is_dir else 'a file'} there")
+    if not swapped:
+        writable = target if target.exists() else target.parent
+        if writable.exists() and not os.access(writable, os.W_OK | os.X_OK):
+            raise OutputError(f"--out: cannot write in {writable} (permission denied)")
+        return target
     if target == Path(target.anchor) or os.path.ismount(target):
         raise OutputError(f"--out: {given} is a mount point; expected a folder inside one")
     cwd = Path.cwd().resolve()
     if target == cwd or target in cwd.parents:
         raise OutputError(f"--out: {given} holds the current folder and cannot be replaced; give a folder inside it")
-    for name, is_dir in RUN_ENTRIES.items():
-        entry = target / name
-        if entry.exists() and entry.is_dir() != is_dir:
-            kind = "a folder" if entry.is_dir() else "a file"
-            raise OutputError(f"--out: {entry} is {kind}; the run writes {'a folder' if is_dir else 'a file'} there")
     parent = target.parent
+    existing = next(p for p in (parent, *parent.parents) if p.exists())
+    if not existing.is_dir():
+        raise OutputError(f"--out: {existing} is a file; expected a folder above {given}")
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as error:
@@ -247,6 +257,7 @@ class OutputFolder:
                 os.close(fd)
         os.chmod(self.path, file_mode(folder=True))  # mkdtemp makes it 0o700
         self._discard = self.path  # what close() removes
+        self.committed = False
 
     def commit(self, info: dict) -> Path:
         """Writes the manifest (``info`` plus every file's sha256) and swaps the folder in."""
@@ -254,6 +265,15 @@ class OutputFolder:
         manifest = {**info, "files": files}
         (self.path / MANIFEST).write_text(json.dumps(manifest, indent=1, allow_nan=True) + "\n")
         os.chmod(self.path / MANIFEST, file_mode())
+        signals = {signal.SIGINT, signal.SIGTERM}
+        signal.pthread_sigmask(signal.SIG_BLOCK, signals)  # the swap is never cut in half
+        try:
+            self._swap(files)
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, signals)
+        return self.target
+
+    def _swap(self, files: dict) -> None:
         with _parent_lock(self.target.parent):
             if self.target.is_dir():
                 _carry(self.target, self.path, _run_files(self.target) | set(files) | {MANIFEST})
@@ -264,7 +284,7 @@ class OutputFolder:
             else:
                 os.rename(self.path, self.target)
                 self._discard = None
-        return self.target
+        self.committed = True
 
     def close(self) -> None:
         """Removes the temporary folder (after a commit: the earlier run's) and drops the lock."""

@@ -2,7 +2,10 @@
 
 A layout is an ASCII map, one grid row a line: ``S`` the start, ``G`` a goal,
 ``.`` a free cell, ``#`` a wall. A line starting with ``# `` (hash, space) is a
-comment (a grid row never holds a space); blank lines are ignored. Goals are numbered in
+comment (a grid row never holds a space); blank lines, whitespace around a
+row and a leading UTF-8 byte-order mark are ignored. A file is UTF-8 text of
+at most ``MAX_LAYOUT_BYTES``, at most ``MAX_SIDE`` rows and ``MAX_GOALS`` goals
+(checked before any distance is computed). Goals are numbered in
 reading order (top to bottom, left to right), which gives the paper's order
 for its three tasks (DESIGN.md section 1).
 
@@ -30,6 +33,9 @@ PAPER_SIZES = (3, 5, 9)
 ACTION_OFFSETS = ((-1, 0), (1, 0), (0, -1), (0, 1))
 NUM_ACTIONS = len(ACTION_OFFSETS)
 _CELLS = {"S", "G", ".", "#"}
+MAX_SIDE = 255  # run ids hold the size in 8 bits (experiment.run_id)
+MAX_GOALS = 32  # the paper's tasks have 2 and 3; every step scores each goal
+MAX_LAYOUT_BYTES = 1 << 20  # far above a 255 x 255 grid with comments
 
 
 class LayoutError(ValueError):
@@ -139,11 +145,20 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
         return LayoutError(f"{where}: {problem}")
 
     rows: list[tuple[int, str]] = []
-    for number, raw in enumerate(text.splitlines(), start=1):
+    for number, raw in enumerate(text.removeprefix("\ufeff").splitlines(), start=1):
         line = raw.strip()
         if not line or line.startswith("# "):
             continue
+        unknown = next(((c, char) for c, char in enumerate(line) if char not in _CELLS), None)
+        if unknown is not None:
+            c, char = unknown
+            if line.startswith("#"):
+                raise fail(number, f"{line[:20]!r} is neither a row nor a comment; a comment starts with '# ' "
+                                   "(hash, space)")
+            raise fail(number, f"unknown character {char!r} in column {c + 1}; expected one of 'S', 'G', '.', '#'")
         rows.append((number, line))
+        if len(rows) > MAX_SIDE:
+            raise fail(number, f"more than {MAX_SIDE} rows; a layout is at most {MAX_SIDE} x {MAX_SIDE}")
     if not rows:
         raise fail(None, "empty layout: expected N lines of N cells from 'S', 'G', '.', '#'")
     size = len(rows)
@@ -154,8 +169,6 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
         if len(line) != size:
             raise fail(number, f"row has {len(line)} cells, expected {size} (the layout must be square)")
         for c, char in enumerate(line):
-            if char not in _CELLS:
-                raise fail(number, f"unknown character {char!r} in column {c + 1}; expected one of 'S', 'G', '.', '#'")
             cell = r * size + c
             if char == "S":
                 if start is not None:
@@ -169,6 +182,8 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
         raise fail(None, "no start 'S'; a layout has exactly one")
     if not goals:
         raise fail(None, "no goal 'G'; a layout has at least one")
+    if len(goals) > MAX_GOALS:
+        raise fail(None, f"{len(goals)} goals 'G'; a layout has at most {MAX_GOALS}")
     distances = bfs_distances(size, tuple(goals), frozenset(walls))
     for g, goal in enumerate(goals):
         if math.isinf(distances[g, start].item()):
@@ -186,9 +201,16 @@ def load_task(path: str | os.PathLike) -> Task:
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_LAYOUT_BYTES + 1)
     except OSError as error:
         raise LayoutError(f"{path}: cannot read the layout ({error.strerror})") from None
+    if len(data) > MAX_LAYOUT_BYTES:
+        raise LayoutError(f"{path}: larger than {MAX_LAYOUT_BYTES} bytes; a layout is at most {MAX_SIDE} x {MAX_SIDE}")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise LayoutError(f"{path}: not UTF-8 text (byte 0x{data[error.start]:02x} at offset {error.start})") from None
     return parse_layout(text, source=str(path), name=path.stem)
 
 

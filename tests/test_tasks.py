@@ -243,11 +243,51 @@ def test_layout_unknown_character_names_line_and_column(write_layout):
         load_task(path)
 
 
-def test_layout_hash_without_space_is_a_wall_row_not_a_comment(write_layout):
-    # '#comment' is not a comment ('# ' is): it is read as a row and rejected.
+def test_layout_hash_without_space_is_named_as_a_bad_comment_not_a_row_length(write_layout):
+    # '#comment' is not a comment ('# ' is); before, it was blamed on the row length (8 cells, expected 3).
     path = write_layout("#comment\nS.\n.G\n")
-    with pytest.raises(LayoutError, match=where(path, 1) + r"row has 8 cells, expected 3"):
+    with pytest.raises(LayoutError, match=where(path, 1) + r"'#comment' is neither a row nor a comment; a comment "
+                                                           r"starts with '# ' \(hash, space\)"):
         load_task(path)
+
+
+def test_layout_tab_inside_a_row_is_named_with_its_column(write_layout):
+    path = write_layout("S.\t.\n....\n....\n...G\n")
+    with pytest.raises(LayoutError, match=where(path, 1) + r"unknown character '\\t' in column 3"):
+        load_task(path)
+
+
+def test_layout_with_a_byte_order_mark_reads_as_without(write_layout):
+    with_bom = load_task(write_layout("\ufeffS.\n.G\n", "bom.txt"))
+    assert (with_bom.size, with_bom.start, with_bom.goals) == (2, 0, (3,))
+
+
+def test_layout_that_is_not_utf8_names_the_file_and_the_byte(tmp_path):
+    path = tmp_path / "latin1.txt"
+    path.write_bytes("S.\n.G\n# caf\u00e9\n".encode("latin-1"))
+    # "S.\n" and ".G\n" are 3 bytes each, "# caf" 5: the e-acute (0xe9) is at offset 11.
+    with pytest.raises(LayoutError, match=where(path) + r"not UTF-8 text \(byte 0xe9 at offset 11\)"):
+        load_task(path)
+
+
+def test_huge_layouts_are_rejected_before_any_distance_is_computed(write_layout, tmp_path):
+    import time
+
+    from legiq_torch.tasks import MAX_GOALS, MAX_LAYOUT_BYTES, MAX_SIDE
+
+    began = time.perf_counter()
+    # 80 x 80 all goals but the start (6399 goals): before, 3.5 s and 970 MB of BFS to reject.
+    path = write_layout("S" + "G" * 79 + "\n" + ("G" * 80 + "\n") * 79)
+    with pytest.raises(LayoutError, match=where(path) + rf"6399 goals 'G'; a layout has at most {MAX_GOALS}"):
+        load_task(path)
+    path = write_layout(("." * 300 + "\n") * 300, "wide.txt")
+    with pytest.raises(LayoutError, match=where(path, MAX_SIDE + 1) + rf"more than {MAX_SIDE} rows"):
+        load_task(path)
+    big = tmp_path / "big.txt"
+    big.write_bytes(b"." * (MAX_LAYOUT_BYTES + 1))
+    with pytest.raises(LayoutError, match=where(big) + rf"larger than {MAX_LAYOUT_BYTES} bytes"):
+        load_task(big)
+    assert time.perf_counter() - began < 1.0
 
 
 @pytest.mark.parametrize("text", ["", "\n\n", "# only a comment\n\n# and another\n"])

@@ -106,9 +106,9 @@ def reproduce(argv: list[str] | None = None) -> int:
     """``legiq reproduce``: runs the experiment, writes results.json, figures and REPORT.md."""
     parser = reproduce_parser()
     args = parser.parse_args(argv)
-    from .execution import NotEnoughMemory, raise_on_sigterm
-    from .experiment import ExperimentSpec
-    from .outputs import OutputError, OutputFolder
+    from .execution import Checkpoints, NotEnoughMemory, WorkerDied, raise_on_sigterm
+    from .experiment import ExperimentSpec, checkpoint_spec
+    from .outputs import OutputError, OutputFolder, work_dir
     from .tasks import LayoutError
 
     for flag, values in (("--tasks", args.tasks), ("--sizes", args.sizes)):
@@ -143,12 +143,13 @@ def reproduce(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)  # the batched step is overhead-bound; threads only contend
     raise_on_sigterm()
     with folder:
+        checkpoints = Checkpoints(work_dir(folder.target), checkpoint_spec(spec))
         try:
-            return _reproduce_into(folder, spec, args)
+            return _reproduce_into(folder, checkpoints, spec, args)
         except NotEnoughMemory as error:
             parser.error(str(error))
-        except (KeyboardInterrupt, RuntimeError) as error:
-            return _stopped(error, folder, spec)
+        except (KeyboardInterrupt, WorkerDied) as error:
+            return _stopped(error, folder, checkpoints)
 
 
 def _check_figure_layouts() -> None:
@@ -161,15 +162,13 @@ def _check_figure_layouts() -> None:
             raise LayoutError(f"{error} (the figures need it; --no-figures skips them)") from None
 
 
-def _reproduce_into(folder, spec, args) -> int:
-    from .execution import Checkpoints
-    from .experiment import checkpoint_spec, run_experiment
-    from .outputs import work_dir, write_json_atomic
+def _reproduce_into(folder, checkpoints, spec, args) -> int:
+    from .experiment import run_experiment
+    from .outputs import write_json_atomic
 
     began = time.perf_counter()
-    work = work_dir(folder.target)
-    results = run_experiment(spec, progress=False if args.quiet else None, work_dir=work, resume=args.resume,
-                             notice=lambda line: print(line, file=sys.stderr))
+    results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
+                             resume=args.resume, notice=lambda line: print(line, file=sys.stderr))
     write_json_atomic(results, folder.path / "results.json")
     figures = []
     if args.figures:
@@ -179,22 +178,17 @@ def _reproduce_into(folder, spec, args) -> int:
         figures = make_figures(results, folder.path / "figures")
         write_report(results, folder.path, figures)
     folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
-    Checkpoints(work, checkpoint_spec(spec)).remove()
+    checkpoints.remove()
     print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures, "
           f"{folder.target.name}/MANIFEST.json; experiment {results['wall_seconds']:.1f} s, "
           f"total {time.perf_counter() - began:.1f} s")
     return 0
 
 
-def _stopped(error: BaseException, folder, spec) -> int:
+def _stopped(error: BaseException, folder, checkpoints) -> int:
     """One line for an interrupted run or a dead worker; the exit status."""
-    from .execution import Checkpoints, Interrupted, WorkerDied
-    from .experiment import checkpoint_spec
-    from .outputs import work_dir
+    from .execution import Interrupted
 
-    if not isinstance(error, (KeyboardInterrupt, WorkerDied)):
-        raise error
-    checkpoints = Checkpoints(work_dir(folder.target), checkpoint_spec(spec))
     kept = len(list(checkpoints.folder.glob("loop-*.json")))
     what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
     state = "holds the new run" if folder.committed else "left as it was"

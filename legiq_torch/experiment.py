@@ -257,7 +257,7 @@ def checkpoint_spec(spec: ExperimentSpec) -> dict:
 def run_experiment(
     spec: ExperimentSpec,
     progress: bool | None = None,
-    work_dir: str | os.PathLike | None = None,
+    checkpoints: Checkpoints | None = None,
     resume: bool = False,
     notice=None,
 ) -> dict:
@@ -271,9 +271,9 @@ def run_experiment(
     Args:
         spec: what to run.
         progress: progress bars; by default only on a terminal.
-        work_dir: where finished loops are checkpointed (see
-            :class:`~legiq_torch.execution.Checkpoints`); none by default.
-        resume: reuse the checkpointed loops of this spec in ``work_dir``.
+        checkpoints: where finished loops are saved, made with
+            ``Checkpoints(folder, checkpoint_spec(spec))``; none by default.
+        resume: reuse the loops already in ``checkpoints``.
         notice: called with one line for the terminal (what was resumed).
 
     Raises:
@@ -285,11 +285,12 @@ def run_experiment(
     labels = [_label(job) for job in jobs]
     wanted = spec.workers or min(4, os.cpu_count() or 1)
     workers = fit_workers([loop_peak_bytes(spec, job) for job in jobs], wanted, available_bytes(), labels)
-    checkpoints = Checkpoints(work_dir, checkpoint_spec(spec)) if work_dir is not None else None
     if checkpoints is not None and notice is not None:
         found = len(checkpoints.finished(len(jobs)))
         if found and resume:
             notice(f"resuming: {found} of {len(jobs)} loops finished earlier, read from {checkpoints.folder}")
+        elif resume:
+            notice(f"resuming: no loop of this spec finished earlier ({checkpoints.folder}); running all {len(jobs)}")
         elif found:
             notice(f"{found} of {len(jobs)} loops of this spec finished earlier ({checkpoints.folder}); "
                    "--resume reuses them")

@@ -181,11 +181,15 @@ def test_a_worker_killed_by_sigkill_ends_the_run_with_one_line_and_a_memory_hint
 
 
 def test_two_writers_on_one_folder_leave_one_whole_run(out):
-    first, second = start(out, "--seed", "1"), start(out, "--seed", "2")
+    # One writes figures and REPORT.md, the other results.json only: whichever swaps in last,
+    # the folder holds exactly its files (no REPORT.md of the other next to its results.json).
+    first, second = start(out, "--seed", "1"), start(out, "--seed", "2", "--no-figures")
     for process in (first, second):
         _, stderr = process.communicate(timeout=TIMEOUT)
         assert process.returncode == 0, stderr
     manifest = verify_output(out)
     assert manifest["seed"] in (1, 2)
     assert json.loads((out / "results.json").read_text())["seed"] == manifest["seed"]
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert files == sorted([*manifest["files"], "MANIFEST.json"])
     assert sorted(p.name for p in out.parent.iterdir()) == ["out"]

@@ -18,7 +18,7 @@ the target path is absent (still never mixed).
 
 Files of an earlier run (those its manifest names) do not survive; files
 that are not a run's (say ``BENCH.md`` from ``legiq bench``) are carried
-over by hard link. A folder from before manifests counts ``results.json``,
+over by hard link; temporary files older versions left behind are dropped. A folder from before manifests counts ``results.json``,
 ``REPORT.md`` and the figures ``REPORT.md`` links to as its run.
 
 Swaps of one target are serialised by a lock on its parent folder, so two
@@ -56,6 +56,8 @@ MANIFEST = "MANIFEST.json"
 # another kind (a file named ``figures``) is the user's and stops the run.
 RUN_ENTRIES = {"results.json": False, "REPORT.md": False, "figures": True, MANIFEST: False}
 _TEMP_TAG = ".legiq-tmp-"
+# Temporary files that writers before this module left in the folder itself.
+_OLD_DEBRIS = re.compile(r"\.(results\.json\..+|REPORT\.md)\.tmp")
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
 
@@ -188,7 +190,7 @@ def _exchange(new: Path, target: Path) -> bool:
 def _carry(old: Path, new: Path, skip: set[str]) -> None:
     """Hard-links (or copies) the files of ``old`` not in ``skip`` into ``new`` where ``new`` has none."""
     for rel in _files(old):
-        if rel in skip or rel.split("/")[0] in skip:
+        if rel in skip or _OLD_DEBRIS.fullmatch(rel):
             continue
         source, dest = old / rel, new / rel
         if dest.exists() or any(p.exists() and not p.is_dir() for p in dest.parents if new in p.parents):

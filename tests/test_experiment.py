@@ -130,6 +130,10 @@ def test_bad_specs_raise_errors_naming_the_problem():
         ExperimentSpec(sizes=(7,))
     with pytest.raises(ValueError, match="q_squash"):
         ExperimentSpec(options={"q_squash": "sideways"})
+    with pytest.raises(ValueError, match=r"tasks, sizes: expected sequences such as \('classic',\)"):
+        ExperimentSpec(tasks="classic")  # before: "unknown task 'c'"
+    with pytest.raises(ValueError, match=r"seed: expected an integer in \[0, 2\*\*32\), got -1"):
+        ExperimentSpec(seed=-1)
 
 
 # -- metrics on hand-made records ---------------------------------------------------------------

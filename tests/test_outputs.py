@@ -43,13 +43,15 @@ def test_files_of_the_earlier_run_do_not_survive_but_foreign_files_do(tmp_path):
     assert verify_output(target)["seed"] == 1 and (target / "BENCH.md").read_text() == "bench"
 
 
-def test_a_folder_from_before_manifests_counts_results_report_and_its_linked_figures_as_its_run(tmp_path):
+def test_a_folder_from_before_manifests_loses_its_run_and_temporary_files_but_keeps_the_rest(tmp_path):
     target = tmp_path / "out"
     (target / "figures").mkdir(parents=True)
     (target / "results.json").write_text("{}")
     (target / "REPORT.md").write_text("![x](figures/old.png)")
     (target / "figures" / "old.png").write_text("o")
     (target / "figures" / "bench_throughput.png").write_text("b")
+    (target / ".results.json.k2x9.tmp").write_text("{")  # debris of the old writers' temporary files
+    (target / ".REPORT.md.tmp").write_text("#")
     _write_run(target, {"results.json": "{}"})
     assert sorted(str(p.relative_to(target)) for p in target.rglob("*") if p.is_file()) == [
         MANIFEST, "figures/bench_throughput.png", "results.json"]

@@ -6,8 +6,6 @@ Every case fails before the experiment, so the commands run in this process
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,11 +38,10 @@ def legiq(capsys):
     return run
 
 
-def test_help_exits_0_and_a_missing_command_exits_2():
-    code = "import sys; from legiq_torch.cli import main; sys.exit(main())"
-    done = subprocess.run([sys.executable, "-c", code, "--help"], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0 and "legiq {reproduce,bench}" in done.stdout
-    assert subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120).returncode == 2
+def test_help_exits_0_and_a_missing_command_exits_2(legiq):
+    done = legiq("--help")
+    assert done.returncode == 0 and "legiq {reproduce,bench}" in done.stdout and not done.stderr
+    assert legiq().returncode == 2 and legiq("nope").returncode == 2
 
 
 @pytest.mark.parametrize(

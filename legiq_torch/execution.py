@@ -42,7 +42,7 @@ from typing import Callable, Sequence
 from .outputs import write_json_atomic
 
 # Resident memory of a worker before its loop: the interpreter with torch
-# and torchrl imported (measured about 450 MB).
+# and torchrl imported (measured 420 to 440 MiB), rounded up.
 WORKER_BASE_BYTES = 500 * 2**20
 # Memory kept free for the parent and the rest of the machine.
 HEADROOM = 0.9

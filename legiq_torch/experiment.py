@@ -227,7 +227,9 @@ def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None = False) -> t
 
 
 # A loop's peak memory over its record buffer (records, then the metrics'
-# working copies; measured 2.8 to 2.9 at N = 9, classic, 300 runs).
+# working copies). Measured at N = 9: 2.8 to 2.9 (classic, 300 runs); 2.8 for
+# the modified loop of 2000 runs x 3 tasks (8.8 GiB over the worker's base
+# against a 3.1 GiB buffer: 1.5 MiB per run).
 METRICS_PEAK = 3.0
 
 

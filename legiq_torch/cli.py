@@ -1,6 +1,11 @@
 """Console commands: ``legiq reproduce`` (the paper's experiment) and ``legiq bench``.
 
-Bad arguments exit with status 2 and a one-line error, before anything is written.
+Bad arguments (the output folder and the device included) exit with status 2
+and a one-line error, before any work and before anything is written.
+``reproduce`` builds its folder aside and swaps it in whole (see
+:mod:`legiq_torch.outputs`); finished loops are checkpointed beside it, so an
+interrupt (status 130, SIGTERM 143) or a dead worker (status 1) loses only
+the loops that were running, and ``--resume`` picks them up.
 
 Examples:
     $ legiq reproduce --runs 8 --sizes 3 5 --out /tmp/reports --quiet
@@ -17,21 +22,31 @@ from .config import CHOICES
 from .tasks import PAPER_SIZES, PAPER_TASKS
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose errors are one line on stderr, status 2."""
 
     def error(self, message: str) -> None:  # noqa: D401 - argparse's hook
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
+def _integer(low: int, high: int | None, expected: str):
+    """An argparse type: an integer ``low <= value`` (``< high`` when given), else ``expected`` in the error."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if value < low or (high is not None and value >= high):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {value}")
+        return value
+
+    return parse
+
+
+_positive = _integer(1, None, "an integer >= 1")
+_count = _integer(0, None, "an integer >= 0")
+_seed = _integer(0, 1 << 32, "an integer in [0, 2**32)")
 
 
 def _bool(text: str) -> bool:
@@ -44,15 +59,16 @@ def _bool(text: str) -> bool:
 
 
 def reproduce_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="legiq reproduce", description="Run the paper's experiment and write reports/.")
+    parser = Parser(prog="legiq reproduce", description="Run the paper's experiment and write reports/.")
     parser.add_argument("--runs", type=_positive, default=150, help="learning runs per task, size and algorithm")
     parser.add_argument("--tasks", nargs="+", default=list(PAPER_TASKS), help="task names (layouts envs/{task}_{size}.txt)")
     parser.add_argument("--sizes", nargs="+", type=_positive, default=list(PAPER_SIZES), help="grid sizes")
-    parser.add_argument("--seed", type=int, default=0, help="experiment seed")
+    parser.add_argument("--seed", type=_seed, default=0, help="experiment seed, 0 <= seed < 2**32")
     parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    parser.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core, at most 4)")
+    parser.add_argument("--workers", type=_count, default=0, help="worker processes (0: one per core, at most 4)")
+    parser.add_argument("--resume", action="store_true", help="reuse the loops an interrupted run of the same spec finished")
     parser.add_argument("--no-ablation", dest="ablation", action="store_false", help="skip the option ablation")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
     parser.add_argument("--distances", choices=CHOICES["distances"], help="DESIGN option (default: paper)")
@@ -66,13 +82,28 @@ def reproduce_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# The layouts make_figures reads besides the experiment's: the optimal paths
+# (classic 5) and the trajectories (classic 9).
+FIGURE_LAYOUTS = (("classic", 5), ("classic", 9))
+EXIT_SIGNALLED = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def _duplicates(values: list) -> list:
+    return sorted({v for v in values if values.count(v) > 1}, key=values.index)
+
+
 def reproduce(argv: list[str] | None = None) -> int:
     """``legiq reproduce``: runs the experiment, writes results.json, figures and REPORT.md."""
     parser = reproduce_parser()
     args = parser.parse_args(argv)
-    from .experiment import ExperimentSpec, run_experiment, write_json_atomic
+    from .execution import Checkpoints, NotEnoughMemory, WorkerDied, raise_on_sigterm
+    from .experiment import ExperimentSpec, checkpoint_spec
+    from .outputs import OutputError, OutputFolder, work_dir
     from .tasks import LayoutError
 
+    for flag, values in (("--tasks", args.tasks), ("--sizes", args.sizes)):
+        if _duplicates(values):
+            parser.error(f"{flag}: {', '.join(map(str, _duplicates(values)))} given more than once")
     options = {
         key: getattr(args, key)
         for key in ("distances", "normalize", "q_squash", "unknown_score", "min_goals", "dtype")
@@ -89,43 +120,97 @@ def reproduce(argv: list[str] | None = None) -> int:
             ablation=args.ablation,
             workers=args.workers,
         )
-        _check_device(args.device)
-    except (LayoutError, ValueError) as error:
+        check_device(args.device)
+        if args.figures:
+            _check_figure_layouts()
+        folder = OutputFolder(args.out)
+    except (LayoutError, OutputError, ValueError) as error:
         parser.error(str(error))
+    except OSError as error:
+        parser.error(f"--out: cannot write beside {args.out} ({error.strerror})")
     import torch
 
     torch.set_num_threads(1)  # the batched step is overhead-bound; threads only contend
+    raise_on_sigterm()
+    with folder:
+        checkpoints = Checkpoints(work_dir(folder.target), checkpoint_spec(spec))
+        try:
+            return _reproduce_into(folder, checkpoints, spec, args)
+        except NotEnoughMemory as error:
+            parser.error(str(error))
+        except (KeyboardInterrupt, WorkerDied) as error:
+            return _stopped(error, folder, checkpoints)
+
+
+def _check_figure_layouts() -> None:
+    from .tasks import LayoutError, paper_task
+
+    for name, size in FIGURE_LAYOUTS:
+        try:
+            paper_task(name, size)
+        except LayoutError as error:
+            raise LayoutError(f"{error} (the figures need it; --no-figures skips them)") from None
+
+
+def _reproduce_into(folder, checkpoints, spec, args) -> int:
+    from .experiment import run_experiment
+    from .outputs import write_json_atomic
+
     began = time.perf_counter()
-    progress = False if args.quiet else None
-    results = run_experiment(spec, progress=progress)
-    out = args.out
-    write_json_atomic(results, out / "results.json")
+    results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
+                             resume=args.resume, notice=lambda line: print(line, file=sys.stderr))
+    write_json_atomic(results, folder.path / "results.json")
+    figures = []
     if args.figures:
         from .plots import make_figures
         from .report import write_report
 
-        figures = make_figures(results, out / "figures")
-        write_report(results, out, figures)
-    print(f"wrote {out / 'results.json'}; experiment {results['wall_seconds']:.1f} s, "
+        figures = make_figures(results, folder.path / "figures")
+        write_report(results, folder.path, figures)
+    folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
+    checkpoints.remove()
+    print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures, "
+          f"{folder.target.name}/MANIFEST.json; experiment {results['wall_seconds']:.1f} s, "
           f"total {time.perf_counter() - began:.1f} s")
     return 0
 
 
-def _check_device(device: str) -> None:
+def _stopped(error: BaseException, folder, checkpoints) -> int:
+    """One line for an interrupted run or a dead worker; the exit status."""
+    from .execution import Interrupted
+
+    kept = len(list(checkpoints.folder.glob("loop-*.json")))
+    what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
+    state = "holds the new run" if folder.committed else "left as it was"
+    sys.stderr.write(f"legiq reproduce: {what}; {folder.target} {state}; {kept} finished loops kept in "
+                     f"{checkpoints.folder} (rerun with --resume to reuse them)\n")
+    if isinstance(error, Interrupted):
+        return EXIT_SIGNALLED["SIGTERM"]
+    return EXIT_SIGNALLED["SIGINT"] if isinstance(error, KeyboardInterrupt) else 1
+
+
+def check_device(device: str) -> None:
+    """Raises ``ValueError`` unless a tensor can be made, computed on and read back on ``device``."""
     import torch
 
     try:
-        torch.empty(1, device=device)
-    except (RuntimeError, AssertionError) as error:
+        value = torch.ones(1, device=device).add(1).cpu().item()
+    except Exception as error:  # noqa: BLE001 - any failure means the device is unusable
         raise ValueError(f"--device: cannot use {device!r} ({str(error).splitlines()[0]})") from None
+    if value != 2:
+        raise ValueError(f"--device: {device!r} computes 1 + 1 = {value}")
 
 
 def main(argv: list[str] | None = None) -> int:
     """``legiq {reproduce,bench} ...``."""
     argv = sys.argv[1:] if argv is None else argv
     commands = {"reproduce": reproduce, "bench": _bench}
+    usage = "usage: legiq {reproduce,bench} [options]; see legiq reproduce --help, legiq bench --help\n"
+    if argv[:1] in (["-h"], ["--help"]):
+        sys.stdout.write(usage)
+        return 0
     if not argv or argv[0] not in commands:
-        sys.stderr.write("usage: legiq {reproduce,bench} [options]; see legiq reproduce --help\n")
+        sys.stderr.write(usage)
         return 2
     return commands[argv[0]](argv[1:])
 

@@ -20,8 +20,8 @@ far. They are kept as ``visits[b, s]``: a *stamp* of the run's latest visit of
 belong to earlier episodes). The TorchRL path stamps with the episode step
 ``t`` (its ``episode_visits`` are reset to ``-1`` at every reset, so
 ``first_stamp = 0``); the fast loop stamps with the run's step clock, so it
-never has to clear the table. Entering goal ``g`` with stamp ``T`` on the goal
-cell sets ``D[g, s] = min(D[g, s], T - tau_s)`` for every visited ``s``, and the
+never has to clear the table. Entering goal ``g`` from a cell stamped ``T - 1``
+(so ``T`` on the goal cell) sets ``D[g, s] = min(D[g, s], T - tau_s)`` for every visited ``s``, and the
 latest visit ``tau_s`` gives the smallest ``T - tau_s``, so this equals
 replaying the path state by state, at ``O(S)`` cost per run instead of ``O(T)``.
 
@@ -208,7 +208,7 @@ def propagate_distances(
     entered: torch.Tensor,
     active: torch.Tensor,
     visits: torch.Tensor,
-    arrival_stamp: torch.Tensor,
+    stamp: torch.Tensor,
     first_stamp: torch.Tensor,
     index: BatchIndex,
     forward: bool = True,
@@ -219,8 +219,8 @@ def propagate_distances(
     ``D[g, cell]`` known and ``D[g, next]`` unknown, ``D[g, next] = D[g, cell] + 1``.
     Then a goal entered (``goal_hit`` ``[B, G]``) becomes known and backward
     propagation runs over the episode's path: ``visits`` ``[B, S]`` (the current
-    cell marked), with ``arrival_stamp`` ``[B]`` the stamp on the goal cell and
-    ``first_stamp`` ``[B]`` that of the episode's first step (the module's note).
+    cell marked with this step's ``stamp`` ``[B]``; the goal cell's is one more)
+    and ``first_stamp`` ``[B]``, that of the episode's first step (the module's note).
     """
     if forward:
         here_at = index.goal_cells + cell[:, None]  # [B, G]
@@ -231,7 +231,7 @@ def propagate_distances(
         distances.put_(there_at, torch.where(grow, here + 1.0, there))
     arrived = entered & active
     known |= goal_hit & arrived[:, None]
-    path = (visits, arrival_stamp, first_stamp)
+    path = (visits, stamp, first_stamp)
     if index.compact:
         runs = arrived.nonzero().squeeze(1)
         if runs.numel():
@@ -252,9 +252,9 @@ def _propagate_backward(
 ) -> None:
     """``D[g, s] = min(D[g, s], T - tau)`` along the path, for the ``[n]`` ``runs``
     (only those where ``arrived`` when it is given)."""
-    visits, arrival_stamp, first_stamp = path
+    visits, stamp, first_stamp = path
     visit = visits.index_select(0, runs)  # [n, S]
-    arrival = arrival_stamp.index_select(0, runs)
+    arrival = stamp.index_select(0, runs) + 1  # the stamp on the goal cell
     on_path = visit >= first_stamp.index_select(0, runs)[:, None]
     steps_left = torch.where(on_path, (arrival[:, None] - visit).to(distances.dtype), math.inf)
     steps_left.scatter_(1, next_cell.index_select(0, runs)[:, None], 0.0)

@@ -23,7 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from .kernels import GOAL_REWARD, GridParams, episode_end, goal_rewards, grid_step
+from .kernels import GOAL_REWARD, GridParams, episode_end, goal_reward, goal_rewards, grid_step
 from .tasks import NUM_ACTIONS, Task
 
 
@@ -149,14 +149,13 @@ class GridWorldEnv(EnvBase):
         next_cell, goal_id = grid_step(self.params, tensordict.get("observation"), action.long())
         steps = tensordict.get("step_count").reshape(self.batch_size) + 1
         terminated, truncated = episode_end(goal_id, steps, self.max_steps)
-        rewards = goal_rewards(goal_id, self.params.num_goals)
         return TensorDict(
             observation=next_cell,
             goal_id=goal_id,
-            goal_reward=rewards,
+            goal_reward=goal_rewards(goal_id, self.params.num_goals),
             step_count=steps[:, None],
             task_id=self.params.task_id.clone(),
-            reward=rewards.sum(dim=1, keepdim=True),
+            reward=goal_reward(goal_id),
             done=(terminated | truncated)[:, None],
             terminated=terminated[:, None],
             truncated=truncated[:, None],

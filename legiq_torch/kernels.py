@@ -133,7 +133,7 @@ GOAL_REWARD = 10.0
 def goal_rewards(goal_id: torch.Tensor, num_goals: int) -> torch.Tensor:
     """``[B, G]`` the reward of each goal's task for entering ``goal_id`` ``[B]``:
     ``+10`` in the column of the goal entered, 0 elsewhere (all 0 for ``-1``).
-    The plain reward, from any goal, is their sum over ``G``.
+    The plain reward, from any goal, is their sum over ``G`` (:func:`goal_reward`).
 
     Examples:
         >>> goal_rewards(torch.tensor([1, -1]), 2)
@@ -142,6 +142,18 @@ def goal_rewards(goal_id: torch.Tensor, num_goals: int) -> torch.Tensor:
     """
     hit = goal_id[:, None] == torch.arange(num_goals, device=goal_id.device)
     return torch.where(hit, GOAL_REWARD, 0.0)
+
+
+def goal_reward(goal_id: torch.Tensor) -> torch.Tensor:
+    """``[B, 1]`` the task's reward for entering ``goal_id`` ``[B]``: ``+10`` for any goal
+    (the sum of :func:`goal_rewards`).
+
+    Examples:
+        >>> goal_reward(torch.tensor([1, -1]))
+        tensor([[10.],
+                [ 0.]])
+    """
+    return torch.where(goal_id >= 0, GOAL_REWARD, 0.0)[:, None]
 
 
 def episode_end(

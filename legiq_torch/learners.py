@@ -38,7 +38,7 @@ from .agent import TabularAgent, agent_class
 from .agent_state import AgentState, mark_visit
 from .config import LearnerConfig
 from .env import GridWorldEnv
-from .kernels import GOAL_REWARD, GridParams, episode_end, goal_rewards, grid_step
+from .kernels import GOAL_REWARD, GridParams, episode_end, goal_reward, goal_rewards, grid_step
 from .modules import AgentPolicy
 from .policy import ShapingOptions, legibility_gains
 from .progress import progress_bar
@@ -208,6 +208,7 @@ class TabularLearner(nn.Module):
         bar = progress_bar(limit, progress, label or f"{cfg.algorithm} x{batch}")
         began = time.perf_counter()
         start = grid.start
+        start_cells = params.index.goal_cells + start[:, None]  # [B, G] flat offsets of D[b, g, S'_b]
         target, cell, step, episode_start = self.target, self.cell, self.step, self.episode_start
         k = 0
         while k < limit:
@@ -220,7 +221,7 @@ class TabularLearner(nn.Module):
             target, action, active = context.target, decision.action, decision.active
             next_cell, goal_id = grid_step(grid, cell, action)
             if record:
-                gains[k] = legibility_gains(tables.distances, start, next_cell, params.index)
+                gains[k] = legibility_gains(tables.distances, start_cells, next_cell, params.index)
                 ints[k] = torch.stack(
                     [active.long(), tables.episode, step, cell, action, decision.explore.long(), target,
                      decision.num_known, next_cell, goal_id],
@@ -249,11 +250,11 @@ class TabularLearner(nn.Module):
         cell, step, episode_start = where
         terminated, truncated = episode_end(goal_id, step + 1, self.config.max_steps)
         done = terminated | truncated
-        mark_visit(self.visit_clock, cell, tables.clock, active)
-        path = (self.visit_clock, tables.clock + 1, episode_start)
-        rewards = goal_rewards(goal_id, self.params.num_goals)
-        learn(params, tables, cell, action, next_cell, goal_id, rewards, terminated, done, path)
-        ended = done & active
+        visits = self.visit_clock
+        mark_visit(visits, cell, tables.clock, active)
+        rewards = goal_rewards(goal_id, self.params.num_goals) if self.modified else goal_reward(goal_id)
+        path = (visits, tables.clock, episode_start)
+        ended = learn(params, tables, cell, action, next_cell, goal_id, rewards, terminated, done, path, active)
         step = torch.where(ended, 0, step + active)
         episode_start = torch.where(ended, tables.clock, episode_start)
         cell = torch.where(ended, self.params.start, torch.where(active, next_cell, cell))

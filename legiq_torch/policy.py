@@ -139,13 +139,14 @@ def legibility_inputs(
 
 
 def legibility_gains(
-    distances: torch.Tensor, start: torch.Tensor, next_cell: torch.Tensor, index: BatchIndex
+    distances: torch.Tensor, start_cells: torch.Tensor, next_cell: torch.Tensor, index: BatchIndex
 ) -> torch.Tensor:
-    """``[B, G]`` ``D[g, S'] - D[g, x]`` for the cell ``x`` a run entered from the
-    start ``S'`` (before the step's updates): the record from which
-    :func:`agent_legibility` is scored later (``nan`` or ``+inf`` for goals not
-    yet known, ``-inf`` where ``D[g, x]`` is unknown)."""
-    return distances.take(index.goal_cells + start[:, None]) - distances.take(index.goal_cells + next_cell[:, None])
+    """``[B, G]`` ``D[g, S'] - D[g, x]`` for the cell ``x`` a run entered (before
+    the step's updates), with ``start_cells`` ``[B, G]`` the flat offsets of
+    ``D[b, g, S'_b]`` (``index.goal_cells + start[:, None]``): the record from
+    which :func:`agent_legibility` is scored later (``nan`` or ``+inf`` for goals
+    not yet known, ``-inf`` where ``D[g, x]`` is unknown)."""
+    return distances.take(start_cells) - distances.take(index.goal_cells + next_cell[:, None])
 
 
 def agent_legibility(

@@ -119,6 +119,10 @@ def begin_step(
     algorithm) a target drawn among them by ``goal_keys`` ``[B, G]``."""
     starting = (step == 0) & active
     target = choose_targets(context.target, tables.known, goal_keys, starting) if params.modified else context.target
+    if context.known is tables.known:
+        # The fast loop learns after every step, so the goals known at an episode's
+        # start are the tables' own throughout it, and its starts are fixed cells.
+        return EpisodeContext(target, context.known, context.start)
     known = torch.where(starting[:, None], tables.known, context.known)
     return EpisodeContext(target, known, torch.where(starting, cell, context.start))
 
@@ -169,39 +173,45 @@ def learn(
     action: torch.Tensor,
     next_cell: torch.Tensor,
     goal_id: torch.Tensor,
-    goal_reward: torch.Tensor,
+    table_reward: torch.Tensor,
     terminated: torch.Tensor,
     done: torch.Tensor,
     path: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    active: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Applies one batched transition ``(cell, action) -> next_cell`` to the tables.
 
     Args:
         goal_id: ``[B]`` the goal entered, ``-1`` none.
-        goal_reward: ``[B, G]`` each goal's reward (:func:`~legiq_torch.kernels.goal_rewards`);
-            the single table of the original algorithm learns from their sum.
+        table_reward: ``[B, Gq]`` each Q-table's reward: each goal's own
+            (:func:`~legiq_torch.kernels.goal_rewards`, the env's ``goal_reward``)
+            for the modified algorithm's per-goal tables, the task's
+            (:func:`~legiq_torch.kernels.goal_reward`, the env's ``reward``) for the
+            original's single table.
         terminated: ``[B]`` bool, a goal was entered (no bootstrap).
         done: ``[B]`` bool, the episode ended (terminated or truncated).
-        path: ``(visits [B, S], arrival_stamp [B], first_stamp [B])``, the
-            episode's path with the current cell marked (see
+        path: ``(visits [B, S], stamp [B], first_stamp [B])``, the episode's
+            path with the current cell marked with this step's ``stamp`` (see
             :mod:`legiq_torch.agent_state`).
+        active: ``[B]`` the runs still learning, when the caller has them
+            (:func:`active_runs`).
 
     Returns:
-        ``[B]`` bool, the runs that learned (were active).
+        ``[B]`` bool, the runs whose episode ended at this step (and that learned from it).
     """
     index = params.index
-    active = active_runs(params, tables)
+    active = active_runs(params, tables) if active is None else active
     goal_hit = goal_id[:, None] == index.goal_range  # [B, G]
-    reward = goal_reward if params.modified else goal_reward.sum(dim=1, keepdim=True)
-    update_q_tables(tables.q, cell, action, next_cell, reward, terminated, active, params.alpha, params.gamma, index)
+    update_q_tables(tables.q, cell, action, next_cell, table_reward, terminated, active, params.alpha, params.gamma, index)
     new_transition = record_feedback(tables.feedback, cell, action, next_cell, active, index)
-    visits, arrival_stamp, first_stamp = path
+    visits, stamp, first_stamp = path
     propagate_distances(
         tables.distances, tables.known, cell, next_cell, goal_hit, terminated, active,
-        visits, arrival_stamp, first_stamp, index, forward=not params.relaxed,
+        visits, stamp, first_stamp, index, forward=not params.relaxed,
     )
     if params.relaxed:
         relax_distances(tables.distances, tables.feedback, new_transition | (terminated & active), index)
+    ended = done & active
     tables.clock.add_(active)
-    tables.episode.add_(done & active)
-    return active
+    tables.episode.add_(ended)
+    return ended

@@ -25,8 +25,8 @@ from tensordict import TensorDictBase
 from .step_rule import learn
 
 # What one transition must carry (written by GridWorldEnv and EpisodePath).
-_ROOT_KEYS = ("observation", "action")
-_NEXT_KEYS = ("observation", "goal_id", "goal_reward", "terminated", "done", "step_count", "episode_visits")
+_ROOT_KEYS = ("observation", "action", "step_count")
+_NEXT_KEYS = ("observation", "goal_id", "terminated", "done", "episode_visits")
 
 
 class TabularUpdate:
@@ -62,6 +62,8 @@ class TabularUpdate:
         runs = agent.runs
         root = {key: _get(tensordict, key, "") for key in _ROOT_KEYS}
         after = {key: _get(next_tensordict, key, "next") for key in _NEXT_KEYS}
+        # Each Q-table's reward: the per-goal tables learn each goal's own, the single table the task's.
+        reward = _get(next_tensordict, "goal_reward" if agent.modified else "reward", "next")
         visits = after["episode_visits"].reshape(runs, -1)
         learn(
             agent.step_params(),
@@ -70,10 +72,10 @@ class TabularUpdate:
             root["action"].reshape(runs).long(),
             after["observation"].reshape(runs),
             after["goal_id"].reshape(runs),
-            after["goal_reward"].reshape(runs, -1),
+            reward.reshape(runs, -1),
             after["terminated"].reshape(runs),
             after["done"].reshape(runs),
-            (visits, after["step_count"].reshape(runs), torch.zeros_like(visits[:, 0])),
+            (visits, root["step_count"].reshape(runs), torch.zeros_like(visits[:, 0])),
         )
 
 

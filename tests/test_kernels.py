@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from legiq_torch import GridParams, paper_task
-from legiq_torch.kernels import episode_end, goal_rewards
+from legiq_torch.kernels import episode_end, goal_reward, goal_rewards
 
 
 @pytest.mark.parametrize(
@@ -28,7 +28,8 @@ def test_goal_rewards_put_ten_in_the_entered_goals_column():
     # Three goals; entering goal 2, goal 0, none: [0, 0, 10], [10, 0, 0], [0, 0, 0].
     got = goal_rewards(torch.tensor([2, 0, -1]), 3)
     assert got.tolist() == [[0.0, 0.0, 10.0], [10.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
-    assert got.sum(dim=1).tolist() == [10.0, 10.0, 0.0]  # the plain reward
+    assert goal_reward(torch.tensor([2, 0, -1])).tolist() == [[10.0], [10.0], [0.0]]  # the task's: their sum
+    assert torch.equal(goal_reward(torch.tensor([2, 0, -1])), got.sum(dim=1, keepdim=True))
 
 
 def test_grid_params_to_moves_every_table_and_keeps_the_tasks():

@@ -213,7 +213,8 @@ def test_legibility_inputs_without_target_know_no_legibility(classic5):
 
 def _agent_legibility(dist, next_cell, steps_taken, normalize):
     index = _index(1, 25, 2)
-    gains = legibility_gains(dist, torch.tensor([2]), torch.tensor([next_cell]), index)  # [1, G]; classic 5 starts at 2
+    start_cells = index.goal_cells + 2  # classic 5 starts at cell 2
+    gains = legibility_gains(dist, start_cells, torch.tensor([next_cell]), index)  # [1, G]
     return gains, agent_legibility(gains, torch.tensor([steps_taken + 1]), normalize)
 
 

@@ -25,9 +25,9 @@ def replay_into_state(task, cfg, rollouts, runs, seed):
             cell, nxt = td["observation"], td["next"]
             visits.masked_fill_((td["step_count"].squeeze(-1) == 0)[:, None], -1)
             visits.scatter_(1, cell[:, None], td["step_count"])
-            learn(params, tables, cell, td["action"], nxt["observation"], nxt["goal_id"], nxt["goal_reward"],
+            learn(params, tables, cell, td["action"], nxt["observation"], nxt["goal_id"], nxt["goal_reward"] if cfg.algorithm == "modified" else nxt["reward"],
                   nxt["terminated"].squeeze(-1), nxt["done"].squeeze(-1),
-                  (visits, nxt["step_count"].squeeze(-1), torch.zeros(runs, dtype=torch.int64)))
+                  (visits, td["step_count"].squeeze(-1), torch.zeros(runs, dtype=torch.int64)))
     return agent
 
 

@@ -147,7 +147,8 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
         out["reference"].append(row)
         log(f"reference  {algorithm:8s} N=9  {spec.reference_runs} runs: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
     began = time.perf_counter()
-    results = run_experiment(ExperimentSpec(runs=spec.reproduction_runs, ablation=False, device=spec.device), progress=False)
+    results = run_experiment(ExperimentSpec(runs=spec.reproduction_runs, ablation=False, controls=False,
+                                           device=spec.device), progress=False)
     out["reproduction_seconds"] = time.perf_counter() - began
     out["reproduction_agent_steps"] = sum(c["agent_steps"] for c in results["cells"])
     log(f"reproduction (18 cells x {spec.reproduction_runs} runs, metrics included): {out['reproduction_seconds']:.2f} s")
@@ -198,33 +199,10 @@ def ratios(out: dict) -> list[tuple[str, float | None]]:
 
 def write_bench_report(out: dict, folder: Path) -> Path:
     """``BENCH.md`` and ``figures/bench_throughput.png`` in ``folder``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import plot_bench_throughput
 
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "figures").mkdir(exist_ok=True)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for algorithm in ("original", "modified"):
-        rows = [r for r in out["throughput"] if r["algorithm"] == algorithm]
-        axes[0].plot([r["batch"] for r in rows], [r["steps_per_second"] for r in rows], "o-", label=algorithm)
-        rows = [r for r in out["scaling"] if r["algorithm"] == algorithm]
-        axes[1].plot([r["size"] for r in rows], [r["steps_per_second"] for r in rows], "o-", label=algorithm)
-    for algorithm in ("original", "modified"):
-        ref = _find(out["reference"], algorithm=algorithm)
-        axes[0].axhline(ref["steps_per_second"], ls="--", lw=1, color="C0" if algorithm == "original" else "C1",
-                        label=f"plain Python ({algorithm})")
-    axes[0].set(xscale="log", yscale="log", xlabel="runs in the batch B (classic 9)", ylabel="agent-steps / s",
-                title="Fast-loop throughput vs batch size")
-    axes[1].set(xscale="log", yscale="log", xlabel="grid side N (classic)", ylabel="agent-steps / s",
-                title=f"Throughput vs grid size, B = {out['spec']['scaling_batch']}")
-    for ax in axes:
-        ax.legend(fontsize=8)
-        ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(folder / "figures" / "bench_throughput.png", dpi=120)
-    plt.close(fig)
+    plot_bench_throughput(out, folder / "figures" / "bench_throughput.png")
 
     lines = ["# Benchmark", "", f"Device: `{out['spec']['device']}`, torch threads: {torch.get_num_threads()}. "
              "Every figure below comes from one run of `scripts/bench.py`.", "",

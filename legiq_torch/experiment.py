@@ -1,19 +1,25 @@
-"""The paper's experiment (DESIGN.md section 4) and its ``results.json``.
+"""The paper's experiment (DESIGN.md section 4), its controls, and ``results.json``.
 
-Every (size, algorithm) is one batched learner holding all runs of all
-selected tasks of that size (``runs * len(tasks)`` runs), so the whole
-experiment is ``2 * len(sizes)`` batched loops. Run ``r`` of a task draws its
-decisions from the stream ``(seed, run_id(task, size, r))`` under both
-algorithms: the same seeds for the same run index.
+The design (:func:`_configurations`): at every size, each algorithm runs
 
-An ablation reruns the modified algorithm at the largest selected size with
-each DESIGN.md option switched to its alternative.
+* the paper's configuration, ``runs`` runs per task (and ``replicates`` more
+  sets of runs on disjoint streams, for verdict stability);
+* the 2x2 control: each algorithm at the other algorithm's decay, same seeds;
+* ``normalize=True`` for the modified (and at the largest size every DESIGN.md
+  option switched, the ablation);
+* a decay sweep (:data:`DECAY_SWEEP`, ``sweep_runs`` runs per task and rate).
+
+Configurations of one algorithm and size that differ only in shaping options
+and decay share a batched learner (per-run shaping options and decay rates),
+so the experiment is a few batched loops per size. Run ``r`` of a task draws
+its decisions from the stream ``(seed, run_id(task, size, r))`` in every
+configuration of both algorithms: the same seeds for the same run index.
 
 Examples:
-    >>> spec = ExperimentSpec(runs=4, tasks=("classic",), sizes=(3,), ablation=False)
+    >>> spec = ExperimentSpec(runs=4, tasks=("classic",), sizes=(3,), ablation=False, controls=False)
     >>> results = run_experiment(spec)
-    >>> [(c["task"], c["size"], c["algorithm"]) for c in results["cells"]]
-    [('classic', 3, 'original'), ('classic', 3, 'modified')]
+    >>> [c["id"] for c in results["cells"]], [c["id"] for c in results["comparisons"]]
+    (['classic 3 modified', 'classic 3 original'], ['classic 3 modified - classic 3 original'])
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import platform
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -33,13 +39,16 @@ import torch
 
 from .config import ALGORITHMS, LearnerConfig, paper_config
 from .learners import make_learner, progress_bar
-from .metrics import SLICES, mean_ci, run_metrics, welch
+from .cells import cell_values, compare_cells, summarize_cell
+from .metrics import run_episodes, run_metrics
 from .policy import ShapingOptions
+from .results_schema import ROLES as ROLE_ORDER
+from .results_schema import SCHEMA, cell_id
+from .structure import claim_a_check
 from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
 
-SCHEMA = 1
-LEGIBILITY_METRICS = ("exploit_legibility_both_minus_one", "exploit_minus_explore_legibility", "mean_step_legibility")
-# Each DESIGN.md option's alternative to the default, for the ablation.
+# Each DESIGN.md option's alternative to the default, for the ablation at the
+# largest size; ``normalize=True`` also runs at every size (a control).
 ABLATIONS = (
     ("distances", "relaxed"),
     ("normalize", True),
@@ -47,11 +56,13 @@ ABLATIONS = (
     ("unknown_score", "prior_times_q"),
     ("min_goals", 1),
 )
+# The decay sweep of both algorithms at every size (fewer runs per rate).
+DECAY_SWEEP = (0.0, 0.005, 0.01, 0.025, 0.05, 0.1)
 
 
 @dataclass(frozen=True)
 class ExperimentSpec:
-    """What to run; the defaults are the paper's whole experiment."""
+    """What to run; the defaults are the paper's whole experiment and its controls."""
 
     runs: int = 150  # learning runs (learning periods) per task, size and algorithm
     tasks: tuple[str, ...] = PAPER_TASKS  # task names, layouts envs/{task}_{size}.txt
@@ -61,14 +72,19 @@ class ExperimentSpec:
     options: dict = field(default_factory=dict)  # LearnerConfig overrides for both algorithms (DESIGN options)
     ablation: bool = True  # also run the option ablation at the largest size
     workers: int = 0  # worker processes for the batched loops; 0: one per CPU core (at most 4)
+    controls: bool = True  # the 2x2 algorithm x decay design, normalize=True at every size, the decay sweep
+    sweep_runs: int = 30  # runs per task of each decay-sweep rate (0: no sweep)
+    replicates: int = 0  # extra replicates of the paper's cells on disjoint runs (verdict stability)
 
     def __post_init__(self) -> None:
         if self.runs < 1:
             raise ValueError(f"runs: expected an integer >= 1, got {self.runs}")
         if not self.tasks or not self.sizes:
             raise ValueError("tasks, sizes: expected at least one of each")
-        if self.workers < 0:
-            raise ValueError(f"workers: expected an integer >= 0, got {self.workers}")
+        for name, value in (("workers", self.workers), ("sweep_runs", self.sweep_runs),
+                            ("replicates", self.replicates)):
+            if value < 0:
+                raise ValueError(f"{name}: expected an integer >= 0, got {value}")
         for name in self.tasks:
             for size in self.sizes:
                 paper_task(name, size)  # raises LayoutError naming the missing layout
@@ -83,79 +99,171 @@ def run_id(task_index: int, size: int, run: int) -> int:
     return ((size & 0xFF) << 24) | ((task_index & 0xF) << 20) | (run & 0xFFFFF)
 
 
-Variant = tuple  # (option, value) of an ablation cell, or () for the experiment's own cells
+@dataclass(frozen=True)
+class Configuration:
+    """One configuration of a batched loop: its config, what it switches from the
+    paper's (``variant``, option -> value), and which runs of each task it holds
+    (``first_run`` .. ``first_run + runs - 1``: the same seeds in every configuration)."""
+
+    config: LearnerConfig
+    variant: tuple = ()  # ((option, value), ...)
+    runs: int = 1
+    role: str = "main"
+    first_run: int = 0
 
 
-def run_size(
-    spec: ExperimentSpec, size: int, variants: list[tuple[LearnerConfig, Variant]], progress: bool | None
-) -> tuple[list[dict], float]:
+Job = tuple  # (size, [Configuration, ...]): one batched loop, a picklable work item
+
+
+def run_size(spec: ExperimentSpec, size: int, configurations: list[Configuration],
+             progress: bool | None) -> tuple[list[dict], float]:
     """One batched learner over every selected task at ``size`` and every
-    configuration of ``variants`` (configurations that differ only in the
-    shaping options share a batch); one cell dict per task and configuration.
+    configuration (configurations that differ only in the shaping options and
+    the decay share a batch); one summarised cell per task and configuration.
 
     Run ``r`` of a task has the same stream under every configuration.
     """
     tasks = [paper_task(name, size) for name in spec.tasks]
-    runs, blocks = spec.runs, len(tasks) * len(variants)
-    config = variants[0][0]
-    task_id = torch.arange(len(tasks)).repeat_interleave(runs).repeat(len(variants))
-    run_ids = [run_id(PAPER_TASKS.index(name) if name in PAPER_TASKS else i, size, r)
-               for i, name in enumerate(spec.tasks) for r in range(runs)] * len(variants)
-    shaping = None
-    if len(variants) > 1:
-        per_config = [ShapingOptions(c.normalize, c.q_squash, c.unknown_score, c.min_goals) for c, _ in variants]
-        shaping = ShapingOptions.per_run([o for o in per_config for _ in range(runs * len(tasks))], spec.device)
-    learner = make_learner(tasks, config, runs * blocks, seed=spec.seed, run_ids=run_ids, task_id=task_id,
-                           device=spec.device, shaping=shaping)
-    result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(variants)}")
-    normalize = shaping.normalize if shaping is not None else config.normalize
-    per_run = run_metrics(result.records, learner.params, config.episodes, normalize)
-    observer, agent, learning = per_run["observer"], per_run["agent"], per_run["learning"]
-    cells = []
-    for v, (cfg, variant) in enumerate(variants):
-        for i, name in enumerate(spec.tasks):
-            first = (v * len(tasks) + i) * runs
-            cols = slice(first, first + runs)
-            found = mean_ci(learning["episode_all_goals_found"][cols])
-            found["censored_fraction"] = float(learning["censored"][cols].mean())
-            cell = {
-                "task": name,
-                "size": size,
-                "algorithm": cfg.algorithm,
-                "runs": runs,
-                "episodes": cfg.episodes,
-                "max_steps": cfg.max_steps,
-                "decay": cfg.decay,
-                "options": cfg.options(),
-                "config": cfg.to_dict(),
-                "metrics": {
-                    **{m: mean_ci(observer[m][cols]) for m in LEGIBILITY_METRICS},
-                    "episode_all_goals_found": found,
-                    "reward_over_time": [mean_ci(learning["reward_over_time"][cols, j]) for j in range(SLICES)],
-                },
-                "agent_metrics": {m: mean_ci(agent[m][cols]) for m in LEGIBILITY_METRICS},
-                "no_goal_episode_fraction": mean_ci(learning["no_goal_episode_fraction"][cols]),
-                "agent_steps": int(learner.state.clock[cols].sum()),
-            }
-            if variant:
-                cell["ablation"] = {"option": variant[0], "value": variant[1]}
-            cells.append(cell)
+    config = configurations[0].config
+    blocks = [(c, i) for c in configurations for i in range(len(tasks))]
+    task_index = [PAPER_TASKS.index(name) if name in PAPER_TASKS else i for i, name in enumerate(spec.tasks)]
+    task_id = torch.tensor([i for c, i in blocks for _ in range(c.runs)])
+    run_ids = [run_id(task_index[i], size, c.first_run + r) for c, i in blocks for r in range(c.runs)]
+    per_run = [c for c, _ in blocks for _ in range(c.runs)]
+    shaping = ShapingOptions.per_run([ShapingOptions(c.config.normalize, c.config.q_squash, c.config.unknown_score,
+                                                     c.config.min_goals) for c in per_run], spec.device)
+    learner = make_learner(tasks, config, len(per_run), seed=spec.seed, run_ids=run_ids, task_id=task_id,
+                           device=spec.device, shaping=shaping, decays=[c.config.decay for c in per_run])
+    result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(configurations)}")
+    state_bytes = sum(getattr(learner.state, f.name).nbytes for f in fields(learner.state)
+                      if isinstance(getattr(learner.state, f.name), torch.Tensor)) / len(per_run)
+    cells, first = [], 0
+    for c in configurations:  # the metrics of one configuration at a time bound the memory
+        width = c.runs * len(tasks)
+        metrics = run_metrics(result.records[:, first : first + width], learner.params, config.episodes,
+                              shaping.normalize)
+        cells += _cells_of(spec, size, c, metrics, first, learner, result.records, state_bytes)
+        first += width
     return cells, result.wall_seconds
 
 
-def compare(modified: dict, original: dict) -> dict:
-    """Welch comparisons ``modified - original`` of every metric of one task and size."""
-    out = {"task": modified["task"], "size": modified["size"], "observer": {}, "agent": {}}
-    for m in LEGIBILITY_METRICS:
-        out["observer"][m] = welch(modified["metrics"][m]["values"], original["metrics"][m]["values"])
-        out["agent"][m] = welch(modified["agent_metrics"][m]["values"], original["agent_metrics"][m]["values"])
-    out["episode_all_goals_found"] = welch(
-        modified["metrics"]["episode_all_goals_found"]["values"], original["metrics"]["episode_all_goals_found"]["values"]
-    )
-    out["reward_over_time"] = [
-        welch(a["values"], b["values"])
-        for a, b in zip(modified["metrics"]["reward_over_time"], original["metrics"]["reward_over_time"])
-    ]
+def _cells_of(spec: ExperimentSpec, size: int, c: Configuration, metrics: dict, first: int, learner,
+              records, state_bytes: float) -> list[dict]:
+    """The summarised cell of each task of configuration ``c`` (batch columns from ``first``)."""
+    cells = []
+    for i, name in enumerate(spec.tasks):
+        local = slice(i * c.runs, (i + 1) * c.runs)
+        cols = slice(first + local.start, first + local.stop)
+        values, sums = cell_values(metrics, local)
+        variant = dict(c.variant)
+        cell = {
+            "id": cell_id(name, size, c.config.algorithm, variant),
+            "task": name, "size": size, "algorithm": c.config.algorithm, "variant": variant,
+            "role": c.role, "runs": c.runs, "first_run": c.first_run, "episodes": c.config.episodes,
+            "max_steps": c.config.max_steps, "decay": c.config.decay, "options": c.config.options(),
+            "config": c.config.to_dict(), "values": values, "sums": sums,
+            "state_bytes_per_run": state_bytes, "agent_steps": int(learner.state.clock[cols].sum()),
+        }
+        if c.role == "main":
+            cell["sums"]["q"] = learner.state.q[cols].to(torch.float64).sum(dim=0).tolist()
+            cell["trajectory"] = _early_and_late(run_episodes(records, cols.start))
+        cells.append(summarize_cell(cell))
+    return cells
+
+
+def _early_and_late(episodes: list[dict], shown: int = 3) -> list[dict]:
+    """The first and the last ``shown`` episodes that ended in a goal."""
+    ended = [e for e in episodes if e["goal"] >= 0]
+    return ended[:shown] + ended[shown:][-shown:]
+
+
+def _configurations(spec: ExperimentSpec, size: int, algorithm: str) -> list[Configuration]:
+    """Every configuration of ``algorithm`` at ``size``: the paper's, its
+    replicates, the controls (the other algorithm's decay; ``normalize=True``
+    for the modified), the ablation at the largest size, and the decay sweep."""
+    own = spec.config(algorithm, size)
+    out = [Configuration(own, runs=spec.runs)]
+    out += [Configuration(own, (("replicate", k),), spec.runs, "replicate", k * spec.runs)
+            for k in range(1, spec.replicates + 1)]
+    other = spec.config("original" if algorithm == "modified" else "modified", size).decay
+    rates = {own.decay}
+    if spec.controls and other != own.decay:
+        out.append(Configuration(spec.config(algorithm, size, decay=other), (("decay", other),), spec.runs, "variant"))
+        rates.add(other)
+    if algorithm == "modified":
+        switched = ABLATIONS if spec.ablation and size == max(spec.sizes) else \
+            (("normalize", True),) if spec.controls else ()
+        for option, value in switched:
+            if spec.options.get(option, getattr(LearnerConfig, option)) != value:
+                out.append(Configuration(spec.config(algorithm, size, **{option: value}), ((option, value),),
+                                         spec.runs, "variant"))
+    if spec.controls and spec.sweep_runs:
+        out += [Configuration(spec.config(algorithm, size, decay=d), (("decay", d),), spec.sweep_runs, "sweep")
+                for d in DECAY_SWEEP if d not in rates]
+    return out
+
+
+# Runs (over all tasks) per batched loop: a larger batch costs less per run
+# (an N = 9 loop is bound by its ~20k sequential steps), but the loops must
+# also spread evenly over the workers and a batch's step records must fit in
+# memory (about 3 GB per worker at 1600 runs of N = 9).
+MAX_BATCH_RUNS = 1600
+
+
+def _jobs(spec: ExperimentSpec) -> list[Job]:
+    """Every batched loop of the experiment, costliest first.
+
+    Configurations of one algorithm and size that differ only in shaping
+    options and decay share batches of at most :data:`MAX_BATCH_RUNS` runs
+    (first fit, so the small sweep configurations fill the batches' room);
+    ``distances`` changes the learner's updates and gets a loop of its own.
+    """
+    jobs = []
+    for size in spec.sizes:
+        for algorithm in ALGORITHMS:
+            batches: list[list[Configuration]] = []
+            for c in _configurations(spec, size, algorithm):
+                if dict(c.variant).get("distances") is not None:
+                    jobs.append((size, [c]))
+                    continue
+                room = [b for b in batches if (sum(x.runs for x in b) + c.runs) * len(spec.tasks) <= MAX_BATCH_RUNS]
+                (room[0] if room else batches.append([]) or batches[-1]).append(c)
+            jobs += [(size, batch) for batch in batches]
+    # Longest first keeps the workers busy to the end: steps grow with the size,
+    # cost with the batch, and the modified algorithm is the slower.
+    return sorted(jobs, key=lambda job: (-job[0], job[1][0].config.algorithm != "modified",
+                                         -sum(c.runs for c in job[1])))
+
+
+def compare_all(cells: list[dict], spec: ExperimentSpec) -> list[dict]:
+    """The comparisons of the report: modified - original of the paper's cells
+    (and of each replicate), at matched decays (2x2 design), the decay effect
+    within each algorithm, and every variant against its own algorithm's cell
+    (paired: the runs share their seeds)."""
+    by_id = {c["id"]: c for c in cells}
+    out = []
+
+    def add(a: str, b: str, kind: str, pairs: bool) -> None:
+        if a in by_id and b in by_id:
+            out.append(compare_cells(by_id[a], by_id[b], kind, pairs))
+
+    for size in spec.sizes:
+        for task in spec.tasks:
+            mod, orig = cell_id(task, size, "modified"), cell_id(task, size, "original")
+            add(mod, orig, "main", False)
+            for k in range(1, spec.replicates + 1):
+                rep = {"replicate": k}
+                add(cell_id(task, size, "modified", rep), cell_id(task, size, "original", rep), "replicate", False)
+            d_orig, d_mod = (spec.config(a, size).decay for a in ("original", "modified"))
+            add(cell_id(task, size, "modified", {"decay": d_orig}), orig, "matched decay", False)
+            add(mod, cell_id(task, size, "original", {"decay": d_mod}), "matched decay", False)
+            add(cell_id(task, size, "original", {"decay": d_mod}), orig, "decay effect", True)
+            add(mod, cell_id(task, size, "modified", {"decay": d_orig}), "decay effect", True)
+            add(cell_id(task, size, "modified", {"normalize": True}), orig, "normalize", False)
+            for c in cells:
+                if c["task"] == task and c["size"] == size and c["role"] == "variant" and \
+                        "decay" not in c["variant"]:
+                    add(c["id"], cell_id(task, size, c["algorithm"]), "variant", True)
     return out
 
 
@@ -176,49 +284,13 @@ def versions() -> dict:
     }
 
 
-# A job: one batched loop, (size, [(config, variant), ...]).
-# Configurations sharing a batch: a larger batch costs less per run, but the
-# experiment's loops must also spread evenly over the workers (3 measured best
-# on 2 cores for the paper's ablation: 5 modified configurations in 2 loops).
-CONFIGS_PER_BATCH = 3
-Job = tuple
-
-
-def _jobs(spec: ExperimentSpec) -> list[Job]:
-    """Every batched loop of the experiment, costliest first.
-
-    At the ablation size the modified algorithm's own cells and its variants
-    that differ only in shaping options share one batch; ``distances`` changes
-    the learner's updates and gets a loop of its own.
-    """
-    ablation_size = max(spec.sizes) if spec.ablation else None
-    jobs = []
-    for size in spec.sizes:
-        jobs.append((size, [(spec.config("original", size), ())]))
-        modified = [(spec.config("modified", size), ())]
-        if size == ablation_size:
-            for option, value in ABLATIONS:
-                if spec.options.get(option, getattr(LearnerConfig, option)) == value:
-                    continue
-                variant = (spec.config("modified", size, **{option: value}), (option, value))
-                if option == "distances":
-                    jobs.append((size, [variant]))
-                else:
-                    modified.append(variant)
-        for first in range(0, len(modified), CONFIGS_PER_BATCH):
-            jobs.append((size, modified[first : first + CONFIGS_PER_BATCH]))
-    # Longest first keeps the workers busy to the end: steps grow with the size,
-    # cost with the batch, and the modified algorithm is the slower.
-    return sorted(jobs, key=lambda job: (-job[0], -len(job[1]), job[1][0][0].algorithm != "modified"))
-
-
 def _init_worker() -> None:
     torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
 
 
 def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None) -> tuple[list[dict], float]:
-    size, variants = job
-    return run_size(spec, size, variants, progress)
+    size, configurations = job
+    return run_size(spec, size, configurations, progress)
 
 
 def _worker_count(spec: ExperimentSpec, jobs: int) -> int:
@@ -252,31 +324,14 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
                 outputs.append(future.result())
                 bar.update(1)
             bar.close()
-    cells, ablation, loops = [], [], []
-    for (size, variants), (job_cells, wall) in zip(jobs, outputs):
-        loops.append({"size": size, "algorithm": variants[0][0].algorithm, "configurations": len(variants),
-                      "ablation": [list(v) for _, v in variants if v], "wall_seconds": wall})
-        for cell in job_cells:
-            (ablation if "ablation" in cell else cells).append(cell)
-    ablation.sort(key=lambda c: ([o for o, _ in ABLATIONS].index(c["ablation"]["option"]), spec.tasks.index(c["task"])))
-    order = {(t, s, a): i for i, (s, t, a) in enumerate(
-        (s, t, a) for s in spec.sizes for t in spec.tasks for a in ALGORITHMS)}
-    cells.sort(key=lambda c: order[(c["task"], c["size"], c["algorithm"])])
-    by_key = {(c["task"], c["size"], c["algorithm"]): c for c in cells}
-    comparisons = [
-        compare(by_key[(t, s, "modified")], by_key[(t, s, "original")]) for s in spec.sizes for t in spec.tasks
-    ]
-    for cell in ablation:
-        base = by_key[(cell["task"], cell["size"], "modified")]
-        cell["versus_default"] = {
-            m: welch(cell["metrics"][m]["values"], base["metrics"][m]["values"]) for m in LEGIBILITY_METRICS
-        }
-        cell["versus_default"]["episode_all_goals_found"] = welch(
-            cell["metrics"]["episode_all_goals_found"]["values"], base["metrics"]["episode_all_goals_found"]["values"]
-        )
-        cell["versus_default"]["final_reward"] = welch(
-            cell["metrics"]["reward_over_time"][-1]["values"], base["metrics"]["reward_over_time"][-1]["values"]
-        )
+    cells, loops = [], []
+    for (size, configurations), (job_cells, wall) in zip(jobs, outputs):
+        loops.append({"size": size, "algorithm": configurations[0].config.algorithm,
+                      "configurations": [", ".join(f"{k}={v}" for k, v in c.variant) or "paper"
+                                         for c in configurations],
+                      "runs": sum(c.runs for c in configurations) * len(spec.tasks), "wall_seconds": wall})
+        cells += job_cells
+    cells.sort(key=lambda c: _cell_order(spec, c))
     return {
         "schema": SCHEMA,
         "wall_seconds": time.perf_counter() - began,
@@ -287,9 +342,14 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
         "workers": workers,
         "loops": loops,
         "cells": cells,
-        "comparisons": comparisons,
-        "ablation": ablation,
+        "comparisons": compare_all(cells, spec),
+        "checks": {"claim_a": claim_a_check(spec.seed)},
     }
+
+
+def _cell_order(spec: ExperimentSpec, cell: dict) -> tuple:
+    return (spec.sizes.index(cell["size"]), spec.tasks.index(cell["task"]), ALGORITHMS.index(cell["algorithm"]),
+            ROLE_ORDER.index(cell["role"]), sorted((k, str(v)) for k, v in cell["variant"].items()))
 
 
 def write_json_atomic(document: dict, path: str | os.PathLike) -> None:

@@ -1,42 +1,52 @@
-"""The paper's metrics (DESIGN.md section 5): per run from the step records,
-then mean and 95% interval over runs, and Welch comparisons of two algorithms.
+"""The paper's metrics (DESIGN.md section 5), per run, from the step records.
 
-Legibility of a step is the legibility of the cell it entered, for the goal
-``G*`` its episode ended in; episodes that end in no goal are left out (their
-share is reported as ``no_goal_episode_fraction``). Two scores are computed:
+Legibility of a step is the legibility of the cell it entered, for one goal
+of its episode, under three readings:
 
 * **observer** (the headline): the Dragan posterior ``P(G* | S' -> x)`` with
   the task's exact distances and a uniform prior
-  (:meth:`legiq_torch.tasks.Task.observer_posterior`);
+  (:meth:`legiq_torch.tasks.Task.observer_posterior`), ``G*`` the goal the
+  episode ended in; episodes that end in no goal are left out (their share is
+  ``no_goal_episode_fraction``, shown beside every legibility number);
+* **target**: the same posterior for the episode's target goal ``E`` (the
+  modified algorithm's; the original has none, so ``G*``), and for episodes
+  with neither the chance level ``1 / G``: no episode is left out;
 * **agent**: the section 3 score ``L(x, G*)`` with the agent's own tables at
-  the time of the step (scored from ``records["legibility_gain"]`` by
-  :func:`legiq_torch.policy.agent_legibility`); steps whose ``G*`` the agent
-  did not know yet have no agent score.
+  the time of the step (:func:`legiq_torch.policy.agent_legibility`); steps
+  whose ``G*`` the agent did not know yet have no agent score.
+
+Each reading gives per run: exploitation legibility with both goals known
+minus one goal known (section VI.A), exploitation minus exploration
+legibility (VI.B) and its two parts, and the mean over all steps.
 
 Examples:
-    >>> summary = mean_ci([1.0, 2.0, 3.0])
-    >>> summary["mean"], [round(v, 3) for v in summary["ci95"]]
-    (2.0, [-0.484, 4.484])
+    >>> READINGS, LEGIBILITY_METRICS[:2]
+    (('observer', 'target', 'agent'), ('exploit_legibility_both_minus_one', 'exploit_minus_explore_legibility'))
 """
 
 from __future__ import annotations
 
 import math
-from typing import Sequence
-
 import numpy as np
 import torch
-from scipy import stats
 from tensordict import TensorDict
 
 from .kernels import GridParams
 from .policy import agent_legibility
 
 SLICES = 5  # reward over time: 20% slices of the episodes
-
+READINGS = ("observer", "target", "agent")
+LEGIBILITY_METRICS = (
+    "exploit_legibility_both_minus_one",
+    "exploit_minus_explore_legibility",
+    "mean_step_legibility",
+    "exploit_legibility",
+    "explore_legibility",
+)
 
 # The record fields the metrics read.
-_FIELDS = ("run", "episode", "step", "explore", "known_goals", "next_state", "goal_entered", "legibility_gain")
+_FIELDS = ("run", "episode", "step", "state", "explore", "known_goals", "target_goal", "next_state", "goal_entered",
+           "legibility_gain")
 
 
 def taken_steps(records: TensorDict) -> TensorDict:
@@ -50,7 +60,8 @@ def taken_steps(records: TensorDict) -> TensorDict:
 
 def episode_goals(steps: TensorDict, runs: int, episodes: int) -> torch.Tensor:
     """``[B, E]`` the goal each episode ended in (-1 none), from taken steps."""
-    slot = steps["run"].long() * episodes + steps["episode"].long()
+    column = steps["column"] if "column" in steps.keys() else steps["run"].long()
+    slot = column * episodes + steps["episode"].long()
     goal = torch.full((runs * episodes,), -1, dtype=torch.int64)
     goal.scatter_reduce_(0, slot, steps["goal_entered"].long(), "amax")
     return goal.view(runs, episodes)
@@ -67,121 +78,122 @@ def _per_run_mean(values: torch.Tensor, mask: torch.Tensor, run: torch.Tensor, r
 def step_legibility(
     steps: TensorDict, params: GridParams, goals: torch.Tensor, normalize: bool | torch.Tensor
 ) -> dict[str, torch.Tensor]:
-    """Observer and agent legibility of the ``[M]`` taken steps whose episode
-    ended in a goal (``"index"``: their positions among ``steps``);
-    ``normalize`` is the agent's option (or ``[B]``, each run's), used for its own score."""
-    run = steps["run"].long()
-    gstar = goals.view(-1)[run * goals.shape[1] + steps["episode"].long()]  # [N]
-    index = (gstar >= 0).nonzero().squeeze(1)
-    run, gstar = run[index], gstar[index]
-    cells = params.row_offset.cpu()[run] + steps["next_state"][index].long()
-    observer = params.observer_posterior.cpu().to(torch.float64)[cells, gstar]
+    """Legibility of every ``[N]`` taken step under each reading (nan where a
+    step has no score: observer and agent outside episodes that ended in a goal,
+    agent where the goal was unknown to it); ``"ended"`` ``[N]`` bool marks the
+    steps of episodes that ended in a goal. ``normalize`` is the agent's option
+    (or ``[B]``, each run's), used for its own score."""
+    run, column = steps["run"].long(), steps["column"]
+    gstar = goals.view(-1)[column * goals.shape[1] + steps["episode"].long()]  # [N]
+    ended = gstar >= 0
+    cells = params.row_offset.cpu()[run] + steps["next_state"].long()
+    posterior = params.observer_posterior.cpu().to(torch.float64)[cells]  # [N, G]
+    observer = torch.where(ended, posterior.gather(1, gstar.clamp(min=0)[:, None]).squeeze(1), math.nan)
+    target = steps["target_goal"].long()
+    aim = torch.where(target >= 0, target, gstar)
+    chance = 1.0 / posterior.shape[1]
+    on_target = torch.where(aim >= 0, posterior.gather(1, aim.clamp(min=0)[:, None]).squeeze(1), chance)
     normalize = normalize.cpu()[run] if isinstance(normalize, torch.Tensor) else normalize
-    steps_next = steps["step"][index].long() + 1
-    agent = agent_legibility(steps["legibility_gain"][index], steps_next, normalize, goal=gstar)
-    return {"observer": observer, "agent": agent, "index": index}
+    agent = agent_legibility(steps["legibility_gain"], steps["step"].long() + 1, normalize, goal=gstar.clamp(min=0))
+    agent = torch.where(ended, agent, math.nan)
+    return {"observer": observer, "target": on_target, "agent": agent, "ended": ended}
+
+
+def _legibility_metrics(values: torch.Tensor, steps: TensorDict, num_goals: int, runs: int) -> dict[str, np.ndarray]:
+    """The :data:`LEGIBILITY_METRICS` ``[B]`` of one reading's step scores ``values[N]``."""
+    run = steps["column"]
+    explore = steps["explore"]
+    exploit = ~explore
+    known = steps["known_goals"].long()
+
+    def mean(mask: torch.Tensor) -> torch.Tensor:
+        return _per_run_mean(values, mask, run, runs)
+
+    exploit_mean, explore_mean = mean(exploit), mean(explore)
+    return {
+        "exploit_legibility_both_minus_one": (mean(exploit & (known == num_goals)) - mean(exploit & (known == 1))).numpy(),
+        "exploit_minus_explore_legibility": (exploit_mean - explore_mean).numpy(),
+        "mean_step_legibility": mean(torch.ones_like(explore)).numpy(),
+        "exploit_legibility": exploit_mean.numpy(),
+        "explore_legibility": explore_mean.numpy(),
+    }
 
 
 def run_metrics(
     records: TensorDict, params: GridParams, episodes: int, normalize: bool | torch.Tensor = False
-) -> dict[str, dict[str, np.ndarray]]:
-    """Per-run metrics of one cell (``records`` ``[K, B]`` from a learner with
-    ``episodes`` episodes and the ``normalize`` option, or ``[B]`` per run).
+) -> dict[str, np.ndarray]:
+    """Per-run metrics of one batch (``records`` ``[K, B]`` from a learner with
+    ``episodes`` episodes and the ``normalize`` option, or ``[B]`` per run of the
+    learner's whole batch), or of consecutive columns ``records[:, i:j]`` of it.
 
     Returns:
-        ``{"observer": {...}, "agent": {...}, "learning": {...}}``; the first
-        two hold ``exploit_legibility_both_minus_one``,
-        ``exploit_minus_explore_legibility`` and ``mean_step_legibility`` (each
-        ``[B]``, nan where a run has no value), ``learning`` holds
-        ``episode_all_goals_found`` ``[B]``, ``censored`` ``[B]`` bool,
-        ``reward_over_time`` ``[B, 5]`` and ``no_goal_episode_fraction`` ``[B]``.
+        ``[B]`` arrays (nan where a run has no value) named
+        ``"{reading}/{metric}"`` for every reading of :data:`READINGS` and
+        metric of :data:`LEGIBILITY_METRICS`, and ``episode_all_goals_found``
+        (the episode, from 1, by whose end every goal was visited; the episode
+        count where never), ``censored`` (bool: never), ``reward_slice_{1..5}``
+        (mean return per 20% slice), ``reward_mean`` (over all episodes) and
+        ``no_goal_episode_fraction``; ``[B, E]`` ``episode_return`` and
+        ``episode_steps``; ``[B, S]`` ``visits_exploit``, ``visits_explore``
+        (steps entering each cell) and ``legibility_exploit``,
+        ``legibility_explore`` (their summed observer legibility).
     """
     runs = records.batch_size[1]
     steps = taken_steps(records)
+    steps["column"] = steps["run"].long() - int(records["run"][0, 0])  # the run's column in ``records``
     goals = episode_goals(steps, runs, episodes)  # [B, E]
     legibility = step_legibility(steps, params, goals, normalize)
     num_goals = params.num_goals
-    index = legibility["index"]  # the steps of episodes that ended in a goal
-    run = steps["run"][index].long()
-    explore = steps["explore"][index]
-    exploit = ~explore
-    known = steps["known_goals"][index].long()
-    everything = torch.ones_like(explore)
-    scored = {}
-    for name in ("observer", "agent"):
-        values = legibility[name]
-
-        def mean(mask: torch.Tensor) -> torch.Tensor:
-            return _per_run_mean(values, mask, run, runs)
-
-        scored[name] = {
-            "exploit_legibility_both_minus_one": (mean(exploit & (known == num_goals)) - mean(exploit & (known == 1))).numpy(),
-            "exploit_minus_explore_legibility": (mean(exploit) - mean(explore)).numpy(),
-            "mean_step_legibility": mean(everything).numpy(),
-        }
+    out: dict[str, np.ndarray] = {}
+    for reading in READINGS:
+        for name, values in _legibility_metrics(legibility[reading], steps, num_goals, runs).items():
+            out[f"{reading}/{name}"] = values
     episode_index = torch.arange(episodes).expand_as(goals)
     found_at = torch.stack([torch.where(goals == g, episode_index, episodes).amin(dim=1) for g in range(num_goals)], 1)
     last_found = found_at.amax(dim=1)  # the first episode index by whose end every goal was visited
     censored = last_found >= episodes
-    all_found = torch.where(censored, episodes, last_found + 1)  # counted from 1
-    returns = (goals >= 0).to(torch.float64) * 10.0
+    returns = (goals >= 0).to(torch.float64) * 10.0  # [B, E]
     bounds = [episodes * i // SLICES for i in range(SLICES + 1)]
-    reward_over_time = torch.stack([returns[:, lo:hi].mean(dim=1) for lo, hi in zip(bounds, bounds[1:])], dim=1)
-    scored["learning"] = {
-        "episode_all_goals_found": all_found.to(torch.float64).numpy(),
+    for j, (lo, hi) in enumerate(zip(bounds, bounds[1:]), start=1):
+        out[f"reward_slice_{j}"] = returns[:, lo:hi].mean(dim=1).numpy()
+    run, episode = steps["column"], steps["episode"].long()
+    per_episode = torch.zeros(runs * episodes, dtype=torch.float64).index_add_(
+        0, run * episodes + episode, torch.ones(run.shape, dtype=torch.float64))
+    num_states = params.num_states
+    cell = run * num_states + steps["next_state"].long()
+    grid = {}
+    for phase, mask in (("exploit", ~steps["explore"]), ("explore", steps["explore"])):
+        ended = mask & legibility["ended"]
+        grid[f"visits_{phase}"] = torch.zeros(runs * num_states, dtype=torch.float64).index_add_(
+            0, cell, mask.to(torch.float64))
+        grid[f"legibility_{phase}"] = torch.zeros(runs * num_states, dtype=torch.float64).index_add_(
+            0, cell[ended], legibility["observer"][ended])
+        grid[f"scored_{phase}"] = torch.zeros(runs * num_states, dtype=torch.float64).index_add_(
+            0, cell, ended.to(torch.float64))
+    out.update({
+        "episode_all_goals_found": torch.where(censored, episodes, last_found + 1).to(torch.float64).numpy(),
         "censored": censored.numpy(),
-        "reward_over_time": reward_over_time.numpy(),
+        "reward_mean": returns.mean(dim=1).numpy(),
         "no_goal_episode_fraction": (goals < 0).to(torch.float64).mean(dim=1).numpy(),
-    }
-    return scored
+        "episode_return": returns.numpy(),
+        "episode_steps": per_episode.view(runs, episodes).numpy(),
+        **{key: value.view(runs, num_states).numpy() for key, value in grid.items()},
+    })
+    return out
 
 
-def mean_ci(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -> dict:
-    """Mean and Student-t interval over runs, nans left out of the statistics.
-
-    Returns ``{"mean", "ci95": [lo, hi], "n", "values"}`` (``values`` keeps
-    every run, nan included); mean and interval are nan with no value, the
-    interval is nan with a single one.
-    """
-    values = np.asarray(values, dtype=np.float64)
-    finite = values[~np.isnan(values)]
-    n = int(finite.size)
-    mean = float(finite.mean()) if n else math.nan
-    if n >= 2:
-        half = float(stats.t.ppf(0.5 + confidence / 2, n - 1) * finite.std(ddof=1) / math.sqrt(n))
-    else:
-        half = math.nan
-    return {"mean": mean, "ci95": [mean - half, mean + half], "n": n, "values": values.tolist()}
-
-
-def welch(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, confidence: float = 0.95) -> dict:
-    """Difference of means ``mean(a) - mean(b)`` with a Welch interval.
-
-    Returns ``{"difference", "ci95", "excludes_zero", "relative", "relative_ci95"}``;
-    ``relative`` is the difference over ``mean(b)`` (the interval scaled the same
-    way, ignoring the uncertainty of the denominator).
-    """
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    a, b = a[~np.isnan(a)], b[~np.isnan(b)]
-    if a.size < 2 or b.size < 2:
-        nan = math.nan
-        return {"difference": nan, "ci95": [nan, nan], "excludes_zero": False, "relative": nan, "relative_ci95": [nan, nan]}
-    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
-    diff = float(a.mean() - b.mean())
-    se = math.sqrt(va + vb)
-    if se == 0.0:
-        half = 0.0
-    else:
-        dof = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
-        half = float(stats.t.ppf(0.5 + confidence / 2, dof) * se)
-    lo, hi = diff - half, diff + half
-    base = float(b.mean())
-    scale = abs(base) if base != 0 else math.nan
-    return {
-        "difference": diff,
-        "ci95": [lo, hi],
-        "excludes_zero": bool(lo > 0 or hi < 0),
-        "relative": diff / scale,
-        "relative_ci95": [lo / scale, hi / scale],
-    }
+def run_episodes(records: TensorDict, run: int) -> list[dict]:
+    """The episodes of batch column ``run`` of ``records``: per episode
+    ``episode``, ``cells`` (its first cell, then each cell entered), ``explore``
+    (a flag per move) and ``goal`` (-1 none)."""
+    mine = taken_steps(records[:, run : run + 1])
+    episodes: dict[int, dict] = {}
+    rows = zip(mine["episode"].tolist(), mine["state"].tolist(), mine["next_state"].tolist(),
+               mine["explore"].tolist(), mine["goal_entered"].tolist())
+    for e, cell, entered, explore, goal in rows:
+        ep = episodes.setdefault(int(e), {"episode": int(e), "cells": [int(cell)], "explore": [], "goal": -1})
+        ep["cells"].append(int(entered))
+        ep["explore"].append(bool(explore))
+        if goal >= 0:
+            ep["goal"] = int(goal)
+    return [episodes[e] for e in sorted(episodes)]

@@ -1,9 +1,9 @@
-"""The experiment runner, its results.json, the metrics' statistics and the CLI."""
+"""The experiment's design (cells, controls, batches, comparisons), its results.json and the CLI."""
 
 from __future__ import annotations
 
 import json
-import math
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -11,16 +11,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from tensordict import TensorDict
 
 from legiq_torch import paper_task
-from legiq_torch.experiment import ExperimentSpec, run_experiment, write_json_atomic
-from legiq_torch.kernels import GridParams
-from legiq_torch.metrics import mean_ci, run_metrics, welch
+from legiq_torch.cells import merge_cells
+from legiq_torch.experiment import (DECAY_SWEEP, MAX_BATCH_RUNS, Configuration, ExperimentSpec, _jobs, run_experiment,
+                                    run_size, write_json_atomic)
+from legiq_torch.results_schema import SCHEMA, cell_id, find_cell, find_comparison
+from legiq_torch.statistics import paired, welch
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = dict(runs=8, tasks=("classic", "between"), sizes=(3,), ablation=True)
-LEGIBILITY = ("exploit_legibility_both_minus_one", "exploit_minus_explore_legibility", "mean_step_legibility")
+SMALL = dict(runs=8, tasks=("classic", "between"), sizes=(3,), ablation=True, sweep_runs=4)
+LEGIBILITY = ("exploit_legibility_both_minus_one", "exploit_minus_explore_legibility", "mean_step_legibility",
+              "exploit_legibility", "explore_legibility")
 
 
 @pytest.fixture(scope="module")
@@ -33,64 +35,118 @@ def small_results():
         torch.set_num_threads(threads)
 
 
+def _same(a, b) -> bool:
+    """Equal, nan included (as JSON writes them)."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
 def _without_timings(results: dict) -> str:
     kept = {k: v for k, v in results.items() if k not in ("wall_seconds", "loops", "workers", "spec")}
     return json.dumps(kept, sort_keys=True)
 
 
-def test_results_have_one_cell_per_task_size_algorithm_with_the_schema_keys(small_results):
-    cells = small_results["cells"]
-    assert [(c["task"], c["size"], c["algorithm"]) for c in cells] == [
-        ("classic", 3, "original"), ("classic", 3, "modified"), ("between", 3, "original"), ("between", 3, "modified")
-    ]
-    for cell in cells:
+def test_main_cells_carry_per_run_values_and_their_summaries(small_results):
+    main = [c for c in small_results["cells"] if c["role"] == "main"]
+    assert [c["id"] for c in main] == ["classic 3 original", "classic 3 modified", "between 3 original",
+                                       "between 3 modified"]
+    for cell in main:
         assert (cell["runs"], cell["episodes"], cell["max_steps"]) == (8, 50, 25)
         assert cell["decay"] == (0.025 if cell["algorithm"] == "original" else 0.05)
         assert set(cell["options"]) == {"distances", "normalize", "q_squash", "unknown_score", "min_goals"}
-        metrics = cell["metrics"]
-        assert set(metrics) == {*LEGIBILITY, "episode_all_goals_found", "reward_over_time"}
-        assert set(cell["agent_metrics"]) == set(LEGIBILITY)
-        assert len(metrics["reward_over_time"]) == 5
-        assert 0.0 <= metrics["episode_all_goals_found"]["censored_fraction"] <= 1.0
-        for m in [*(metrics[k] for k in LEGIBILITY), metrics["episode_all_goals_found"], *metrics["reward_over_time"]]:
-            assert set(m) >= {"mean", "ci95", "n", "values"} and len(m["values"]) == 8
-    assert small_results["schema"] == 1 and small_results["seed"] == 0
+        for reading in ("observer", "target", "agent"):
+            for metric in LEGIBILITY:
+                assert len(cell["values"][f"{reading}/{metric}"]) == 8
+        assert set(cell["metrics"]) == set(cell["values"]) - {"censored"}
+        assert len(cell["curves"]["reward"]["mean"]) == 50 and len(cell["grid"]["visits_exploit"]) == 9
+        assert cell["survival"]["restricted_mean"] == pytest.approx(np.mean(cell["values"]["episode_all_goals_found"]))
+        assert cell["trajectory"] and cell["policy"]["greedy"]
+        assert all(1 <= v <= 50 for v in cell["values"]["episode_all_goals_found"])  # from 1, censored at E
+        assert all(0.0 <= v <= 1.0 for v in cell["values"]["observer/mean_step_legibility"])
+    assert small_results["schema"] == SCHEMA and small_results["seed"] == 0
     assert set(small_results["versions"]) >= {"torch", "torchrl", "tensordict", "python", "legiq_torch"}
+    assert small_results["checks"]["claim_a"]["matches_shortest_path_rule"] == 1.0
 
 
-def test_every_number_that_must_be_finite_is_finite(small_results):
-    for cell in small_results["cells"]:
-        found = cell["metrics"]["episode_all_goals_found"]
-        rewards = cell["metrics"]["reward_over_time"]
-        for m in [found, *rewards, cell["metrics"]["mean_step_legibility"], cell["metrics"]["exploit_minus_explore_legibility"]]:
-            assert math.isfinite(m["mean"]) and all(math.isfinite(v) for v in m["ci95"])
-        assert all(1 <= v <= 50 for v in found["values"])  # episodes counted from 1, censored at E
-        assert all(0.0 <= r["mean"] <= 10.0 for r in rewards)
-        for name in ("mean_step_legibility",):
-            assert all(0.0 <= v <= 1.0 for v in cell["metrics"][name]["values"])  # observer posterior
+def test_main_comparisons_are_welch_and_variant_comparisons_paired(small_results):
+    mod, orig = (find_cell(small_results, "classic", 3, a) for a in ("modified", "original"))
+    main = find_comparison(small_results, mod["id"], orig["id"])
+    assert main["kind"] == "main" and main["test"] == "welch"
+    key = "observer/exploit_minus_explore_legibility"
+    assert main["metrics"][key] == welch(mod["values"][key], orig["values"][key])
+    assert main["survival"]["logrank_p"] >= 0.0
+    variant = find_cell(small_results, "classic", 3, "modified", {"q_squash": "paper"})
+    ablation = find_comparison(small_results, variant["id"], mod["id"])
+    assert ablation["test"] == "paired" and ablation["metrics"][key] == paired(variant["values"][key], mod["values"][key])
 
 
-def test_comparisons_are_welch_differences_modified_minus_original(small_results):
-    by_key = {(c["task"], c["algorithm"]): c for c in small_results["cells"]}
-    for comp in small_results["comparisons"]:
-        mod, orig = by_key[(comp["task"], "modified")], by_key[(comp["task"], "original")]
-        for m in LEGIBILITY:
-            expected = welch(mod["metrics"][m]["values"], orig["metrics"][m]["values"])
-            assert comp["observer"][m]["difference"] == pytest.approx(expected["difference"], nan_ok=True)
-        diff = comp["episode_all_goals_found"]
-        a = np.mean(mod["metrics"]["episode_all_goals_found"]["values"])
-        b = np.mean(orig["metrics"]["episode_all_goals_found"]["values"])
-        assert diff["difference"] == pytest.approx(a - b)
-        assert diff["excludes_zero"] == (diff["ci95"][0] > 0 or diff["ci95"][1] < 0)
+def test_the_2x2_design_runs_each_algorithm_at_the_others_decay_with_the_same_runs(small_results):
+    for task in ("classic", "between"):
+        swapped_orig = find_cell(small_results, task, 3, "original", {"decay": 0.05})
+        swapped_mod = find_cell(small_results, task, 3, "modified", {"decay": 0.025})
+        assert swapped_orig["decay"] == 0.05 and swapped_mod["decay"] == 0.025
+        assert swapped_orig["runs"] == swapped_mod["runs"] == 8 and swapped_orig["first_run"] == 0
+        kinds = {c["kind"] for c in small_results["comparisons"] if c["a"].startswith(task)}
+        assert {"main", "matched decay", "decay effect", "normalize", "variant"} <= kinds
+
+
+def test_the_decay_sweep_covers_every_rate_for_both_algorithms(small_results):
+    for algorithm in ("original", "modified"):
+        own = find_cell(small_results, "classic", 3, algorithm)
+        other = 0.05 if algorithm == "original" else 0.025
+        for rate in DECAY_SWEEP:
+            if rate in (own["decay"], other):
+                continue
+            cell = find_cell(small_results, "classic", 3, algorithm, {"decay": rate})
+            assert cell["role"] == "sweep" and cell["runs"] == 4
 
 
 def test_ablation_switches_each_option_once_per_task(small_results):
-    rows = {(c["task"], c["ablation"]["option"]) for c in small_results["ablation"]}
+    switched = {(c["task"], *c["variant"]) for c in small_results["cells"]
+                if c["role"] == "variant" and c["algorithm"] == "modified" and "decay" not in c["variant"]}
     options = {"distances", "normalize", "q_squash", "unknown_score", "min_goals"}
-    assert rows == {(t, o) for t in ("classic", "between") for o in options}
-    for cell in small_results["ablation"]:
-        assert cell["options"][cell["ablation"]["option"]] == cell["ablation"]["value"]
-        assert "final_reward" in cell["versus_default"]
+    assert switched == {(t, o) for t in ("classic", "between") for o in options}
+
+
+def test_jobs_are_picklable_batches_within_the_run_limit_and_distances_alone():
+    jobs = _jobs(ExperimentSpec())
+    pickle.dumps(jobs)
+    for size, configurations in jobs:
+        assert sum(c.runs for c in configurations) * 3 <= MAX_BATCH_RUNS
+        assert len({c.config.algorithm for c in configurations}) == 1
+        if any(dict(c.variant).get("distances") for c in configurations):
+            assert len(configurations) == 1
+    nine = [job for job in jobs if job[0] == 9]
+    assert len(nine) == 4  # two shaping/decay batches and the distances loop of the modified, one original
+
+
+def test_a_configuration_repeated_in_one_batch_gives_the_same_runs():
+    spec = ExperimentSpec(runs=3, tasks=("classic",), sizes=(3,))
+    config = spec.config("modified", 3)
+    cells, _ = run_size(spec, 3, [Configuration(config, runs=3), Configuration(config, (("decay", config.decay),), 3,
+                                                                                "variant")], progress=False)
+    assert _same(cells[0]["values"], cells[1]["values"])
+
+
+def test_cells_of_run_chunks_merge_into_the_cell_of_all_runs():
+    spec = ExperimentSpec(runs=6, tasks=("between",), sizes=(3,))
+    config = spec.config("original", 3)
+    whole, _ = run_size(spec, 3, [Configuration(config, runs=6)], progress=False)
+    first, _ = run_size(spec, 3, [Configuration(config, runs=2)], progress=False)
+    rest, _ = run_size(spec, 3, [Configuration(config, runs=4, first_run=2)], progress=False)
+    merged = merge_cells([first[0], rest[0]])
+    assert _same(merged["values"], whole[0]["values"]) and _same(merged["metrics"], whole[0]["metrics"])
+    assert merged["sums"]["episode_steps"] == pytest.approx(whole[0]["sums"]["episode_steps"])
+    assert _same(merged["survival"], whole[0]["survival"])
+
+
+def test_replicates_run_the_papers_cells_on_disjoint_runs():
+    spec = ExperimentSpec(runs=3, tasks=("classic",), sizes=(3,), controls=False, replicates=1, workers=1)
+    results = run_experiment(spec, progress=False)
+    main, again = find_cell(results, "classic", 3, "modified"), find_cell(results, "classic", 3, "modified",
+                                                                       {"replicate": 1})
+    assert again["first_run"] == 3 and again["values"] != main["values"]
+    assert find_comparison(results, again["id"], cell_id("classic", 3, "original", {"replicate": 1}))["kind"] == \
+        "replicate"
 
 
 def test_same_seed_gives_identical_results_with_one_or_two_workers(small_results):
@@ -99,10 +155,10 @@ def test_same_seed_gives_identical_results_with_one_or_two_workers(small_results
 
 
 def test_a_different_seed_changes_the_results(small_results):
-    spec = ExperimentSpec(workers=1, seed=1, **{**SMALL, "ablation": False})
+    spec = ExperimentSpec(workers=1, seed=1, **{**SMALL, "ablation": False, "controls": False})
     other = run_experiment(spec, progress=False)
-    assert other["cells"][0]["metrics"]["mean_step_legibility"]["values"] != \
-        small_results["cells"][0]["metrics"]["mean_step_legibility"]["values"]
+    key = "observer/mean_step_legibility"
+    assert other["cells"][0]["values"][key] != small_results["cells"][0]["values"][key]
 
 
 def test_write_json_atomic_leaves_no_temporary_file_and_reads_back(tmp_path, small_results):
@@ -130,95 +186,8 @@ def test_bad_specs_raise_errors_naming_the_problem():
         ExperimentSpec(sizes=(7,))
     with pytest.raises(ValueError, match="q_squash"):
         ExperimentSpec(options={"q_squash": "sideways"})
-
-
-# -- metrics on hand-made records ---------------------------------------------------------------
-
-
-def _records(rows: list[dict], runs: int, num_goals: int = 2) -> TensorDict:
-    """Records [K, B] from per-step dicts (missing runs at a step are inactive)."""
-    k = max(r["k"] for r in rows) + 1
-    fields = ("active", "episode", "step", "state", "action", "explore", "target_goal", "known_goals",
-              "next_state", "goal_entered", "run")
-    data = {f: torch.zeros(k, runs, dtype=torch.int32) for f in fields}
-    data["run"] = torch.arange(runs).expand(k, runs).clone()
-    gains = torch.full((k, runs, num_goals), math.nan)
-    for r in rows:
-        for f in fields:
-            if f in r:
-                data[f][r["k"], r["b"]] = int(r[f])
-        data["active"][r["k"], r["b"]] = 1
-        gains[r["k"], r["b"]] = torch.tensor(r.get("gain", [math.nan] * num_goals))
-    td = TensorDict({f: v.bool() if f in ("active", "explore") else v for f, v in data.items()}, batch_size=[k, runs])
-    td["legibility_gain"] = gains
-    return td
-
-
-def test_run_metrics_on_hand_made_records_of_classic_3():
-    task = paper_task("classic", 3)
-    params = GridParams.build(task, 1)
-    post = task.observer_posterior()  # [S, G]
-    # Episode 0 (knows no goal, explores): 1 -> 0 -> 3 -> 6, ends in goal 0.
-    # Episode 1 (knows 1 goal, exploits): 1 -> 2 -> 5 -> 8, ends in goal 1.
-    # Episode 2 (knows 2 goals, exploits): 1 -> 4, truncated (no goal): left out of legibility.
-    rows = []
-    k = 0
-    for episode, (cells, explore, known, goal) in enumerate(
-        [([1, 0, 3, 6], True, 0, 0), ([1, 2, 5, 8], False, 1, 1), ([1, 4], False, 2, -1)]
-    ):
-        for t, (s, x) in enumerate(zip(cells, cells[1:])):
-            last = t == len(cells) - 2
-            rows.append(dict(k=k, b=0, episode=episode, step=t, state=s, next_state=x, explore=explore,
-                             known_goals=known, goal_entered=goal if last else -1))
-            k += 1
-    metrics = run_metrics(_records(rows, 1), params, episodes=5)
-    observer = metrics["observer"]
-    explore_values = [post[0, 0], post[3, 0], post[6, 0]]  # episode 0, goal 0
-    exploit_values = [post[2, 1], post[5, 1], post[8, 1]]  # episode 1, goal 1
-    assert observer["mean_step_legibility"][0] == pytest.approx(float(sum(explore_values + exploit_values)) / 6)
-    assert observer["exploit_minus_explore_legibility"][0] == pytest.approx(
-        float(sum(exploit_values)) / 3 - float(sum(explore_values)) / 3)
-    # No exploitation step of an episode that knew both goals ended in a goal: no value.
-    assert math.isnan(observer["exploit_legibility_both_minus_one"][0])
-    learning = metrics["learning"]
-    assert learning["episode_all_goals_found"][0] == 2.0  # both visited by the end of episode 2 (from 1)
-    assert not learning["censored"][0]
-    # Returns per episode: 10, 10, 0, 0 (episodes 3, 4 never ran: 0); 5 slices of 1 episode.
-    assert learning["reward_over_time"][0].tolist() == [10.0, 10.0, 0.0, 0.0, 0.0]
-    assert learning["no_goal_episode_fraction"][0] == pytest.approx(3 / 5)
-
-
-def test_run_metrics_counts_runs_that_never_find_every_goal_as_censored():
-    task = paper_task("classic", 3)
-    params = GridParams.build(task, 1)
-    rows = [dict(k=0, b=0, episode=0, step=0, state=1, next_state=0, goal_entered=-1),
-            dict(k=1, b=0, episode=0, step=1, state=0, next_state=3, goal_entered=-1),
-            dict(k=2, b=0, episode=0, step=2, state=3, next_state=6, goal_entered=0)]
-    learning = run_metrics(_records(rows, 1), params, episodes=4)["learning"]
-    assert learning["censored"][0] and learning["episode_all_goals_found"][0] == 4.0
-
-
-def test_mean_ci_uses_the_student_t_interval_and_ignores_nan():
-    summary = mean_ci([1.0, 2.0, 3.0, math.nan])
-    # mean 2, sd 1, n 3: t(0.975, 2) = 4.302653 -> half width 4.302653 / sqrt(3) = 2.484138
-    assert summary["mean"] == 2.0 and summary["n"] == 3
-    assert summary["ci95"] == pytest.approx([2.0 - 2.484138, 2.0 + 2.484138], abs=1e-6)
-    assert math.isnan(summary["values"][3])
-    assert math.isnan(mean_ci([math.nan])["mean"])
-
-
-def test_welch_difference_and_degrees_of_freedom_match_a_hand_computation():
-    a, b = [1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0]
-    result = welch(a, b)
-    # means 2.5 and 4; variances/n: (5/3)/4 = 5/12 and 4/3; se = sqrt(5/12 + 4/3) = sqrt(1.75) = 1.3228757
-    # dof = 1.75^2 / ((5/12)^2/3 + (4/3)^2/2) = 3.0625 / (0.0578704 + 0.8888889) = 3.2347188
-    assert result["difference"] == pytest.approx(-1.5)
-    half = (result["ci95"][1] - result["ci95"][0]) / 2
-    from scipy import stats
-
-    assert half == pytest.approx(stats.t.ppf(0.975, 3.2347188) * 1.3228757, rel=1e-6)
-    assert result["excludes_zero"] is False
-    assert result["relative"] == pytest.approx(-1.5 / 4.0)
+    with pytest.raises(ValueError, match="sweep_runs: expected an integer >= 0, got -1"):
+        ExperimentSpec(sweep_runs=-1)
 
 
 # -- the command line ---------------------------------------------------------------------------
@@ -253,7 +222,7 @@ def test_reproduce_writes_results_figures_and_report_in_a_reduced_run(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "wrote" in done.stdout and " s" in done.stdout
     results = json.loads((out / "results.json").read_text())
-    assert len(results["cells"]) == 2 and results["cells"][0]["runs"] == 4
+    assert [c["id"] for c in results["cells"] if c["role"] == "main"] == ["classic 3 original", "classic 3 modified"]
     report = (out / "REPORT.md").read_text()
     assert "classic" in report
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))

@@ -1,0 +1,112 @@
+"""Per-run metrics from hand-made step records."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from legiq_torch import paper_task
+from legiq_torch.kernels import GridParams
+from legiq_torch.metrics import run_episodes, run_metrics
+
+FIELDS = ("active", "episode", "step", "state", "action", "explore", "target_goal", "known_goals", "next_state",
+          "goal_entered", "run")
+
+
+def records(rows: list[dict], runs: int, num_goals: int = 2) -> TensorDict:
+    """Records [K, B] from per-step dicts (missing runs at a step are inactive)."""
+    k = max(r["k"] for r in rows) + 1
+    data = {f: torch.zeros(k, runs, dtype=torch.int32) for f in FIELDS}
+    data["run"] = torch.arange(runs).expand(k, runs).clone()
+    data["target_goal"] -= 1
+    gains = torch.full((k, runs, num_goals), math.nan)
+    for r in rows:
+        for f in FIELDS:
+            if f in r:
+                data[f][r["k"], r["b"]] = int(r[f])
+        data["active"][r["k"], r["b"]] = 1
+        gains[r["k"], r["b"]] = torch.tensor(r.get("gain", [math.nan] * num_goals))
+    td = TensorDict({f: v.bool() if f in ("active", "explore") else v for f, v in data.items()}, batch_size=[k, runs])
+    td["legibility_gain"] = gains
+    return td
+
+
+def classic_3_rows(b: int = 0) -> list[dict]:
+    # Episode 0 (knows no goal, explores): 1 -> 0 -> 3 -> 6, ends in goal 0.
+    # Episode 1 (knows 1 goal, exploits, target goal 1): 1 -> 2 -> 5 -> 8, ends in goal 1.
+    # Episode 2 (knows 2 goals, exploits, target goal 0): 1 -> 4, truncated (no goal).
+    rows, k = [], 0
+    for episode, (cells, explore, known, goal, target) in enumerate(
+        [([1, 0, 3, 6], True, 0, 0, -1), ([1, 2, 5, 8], False, 1, 1, 1), ([1, 4], False, 2, -1, 0)]
+    ):
+        for t, (s, x) in enumerate(zip(cells, cells[1:])):
+            last = t == len(cells) - 2
+            rows.append(dict(k=k, b=b, episode=episode, step=t, state=s, next_state=x, explore=explore,
+                             known_goals=known, goal_entered=goal if last else -1, target_goal=target))
+            k += 1
+    return rows
+
+
+def test_run_metrics_on_hand_made_records_of_classic_3():
+    task = paper_task("classic", 3)
+    post = task.observer_posterior()  # [S, G]
+    metrics = run_metrics(records(classic_3_rows(), 1), GridParams.build(task, 1), episodes=5)
+    explore_values = [post[0, 0], post[3, 0], post[6, 0]]  # episode 0, goal 0
+    exploit_values = [post[2, 1], post[5, 1], post[8, 1]]  # episode 1, goal 1
+    assert metrics["observer/mean_step_legibility"][0] == pytest.approx(float(sum(explore_values + exploit_values)) / 6)
+    assert metrics["observer/exploit_legibility"][0] == pytest.approx(float(sum(exploit_values)) / 3)
+    assert metrics["observer/explore_legibility"][0] == pytest.approx(float(sum(explore_values)) / 3)
+    assert metrics["observer/exploit_minus_explore_legibility"][0] == pytest.approx(
+        float(sum(exploit_values)) / 3 - float(sum(explore_values)) / 3)
+    # No exploitation step of an episode that knew both goals ended in a goal: no value.
+    assert math.isnan(metrics["observer/exploit_legibility_both_minus_one"][0])
+    assert metrics["episode_all_goals_found"][0] == 2.0  # both visited by the end of episode 2 (from 1)
+    assert not metrics["censored"][0]
+    # Returns per episode: 10, 10, 0, 0, 0 (episodes 3, 4 never ran); 5 slices of 1 episode.
+    assert [metrics[f"reward_slice_{j}"][0] for j in range(1, 6)] == [10.0, 10.0, 0.0, 0.0, 0.0]
+    assert metrics["reward_mean"][0] == pytest.approx(4.0)
+    assert metrics["no_goal_episode_fraction"][0] == pytest.approx(3 / 5)
+    assert metrics["episode_steps"][0].tolist() == [3.0, 3.0, 1.0, 0.0, 0.0]
+
+
+def test_target_reading_keeps_the_episodes_that_reached_no_goal():
+    task = paper_task("classic", 3)
+    post = task.observer_posterior()
+    metrics = run_metrics(records(classic_3_rows(), 1), GridParams.build(task, 1), episodes=5)
+    # Episode 0 has no target: its ending goal 0; episode 1 targets goal 1; the truncated
+    # episode 2 targets goal 0 and is kept: both goals known, exploiting, cell 4.
+    both = float(post[4, 0])
+    one = float(post[2, 1] + post[5, 1] + post[8, 1]) / 3
+    assert metrics["target/exploit_legibility_both_minus_one"][0] == pytest.approx(both - one)
+    assert metrics["target/mean_step_legibility"][0] == pytest.approx(
+        float(post[0, 0] + post[3, 0] + post[6, 0] + post[2, 1] + post[5, 1] + post[8, 1] + post[4, 0]) / 7)
+
+
+def test_run_metrics_counts_runs_that_never_find_every_goal_as_censored():
+    task = paper_task("classic", 3)
+    rows = [dict(k=0, b=0, episode=0, step=0, state=1, next_state=0, goal_entered=-1),
+            dict(k=1, b=0, episode=0, step=1, state=0, next_state=3, goal_entered=-1),
+            dict(k=2, b=0, episode=0, step=2, state=3, next_state=6, goal_entered=0)]
+    metrics = run_metrics(records(rows, 1), GridParams.build(task, 1), episodes=4)
+    assert metrics["censored"][0] and metrics["episode_all_goals_found"][0] == 4.0
+
+
+def test_metrics_of_a_column_slice_equal_those_of_the_whole_batch():
+    task = paper_task("classic", 3)
+    whole = records(classic_3_rows(0) + [dict(r, b=1) for r in classic_3_rows(1)][:4], 2)
+    params = GridParams.build(task, 2)
+    everything = run_metrics(whole, params, episodes=5)
+    second = run_metrics(whole[:, 1:2], params, episodes=5)
+    for key, values in second.items():
+        assert np.allclose(values, everything[key][1:2], equal_nan=True), key
+
+
+def test_run_episodes_lists_each_episode_from_its_first_cell():
+    episodes = run_episodes(records(classic_3_rows(), 1), 0)
+    assert [e["cells"] for e in episodes] == [[1, 0, 3, 6], [1, 2, 5, 8], [1, 4]]
+    assert [e["goal"] for e in episodes] == [0, 1, -1]
+    assert episodes[0]["explore"] == [True, True, True]

@@ -63,15 +63,23 @@ class ClaimRow:
 
 
 def fmt(x, digits: int = 3, signed: bool = False) -> str:
-    """``x`` with ``digits`` decimals (``+`` kept when ``signed``); ``n/a`` for NaN/None; no ``-0``."""
+    """``x`` with ``digits`` decimals (``+`` kept when ``signed``); ``n/a`` for NaN/None.
+
+    A value that rounds to zero keeps its sign (``-0.00`` for -0.0014), so an
+    interval's printed bound never crosses zero; an exact zero prints unsigned
+    or ``+``.
+
+    Examples:
+        >>> fmt(-0.0014, 2, True), fmt(0.0, 2, True), fmt(-0.0, 2), fmt(3.14159)
+        ('-0.00', '+0.00', '0.00', '3.142')
+    """
     if not v._finite(x):
         return "n/a"
     if abs(x) >= 1e4:
         return f"{x:+.2e}" if signed else f"{x:.2e}"
-    text = f"{x:+.{digits}f}" if signed else f"{x:.{digits}f}"
-    if float(text) == 0.0:
-        text = ("+" if signed else "") + f"{0.0:.{digits}f}"
-    return text
+    if x == 0.0:
+        x = 0.0  # no "-0.00" for a negative zero
+    return f"{x:+.{digits}f}" if signed else f"{x:.{digits}f}"
 
 
 def fmt_p(p) -> str:

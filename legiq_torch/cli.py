@@ -54,6 +54,8 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core, at most 4)")
     parser.add_argument("--no-ablation", dest="ablation", action="store_false", help="skip the option ablation")
+    parser.add_argument("--replicates", type=int, default=0,
+                        help="extra replicates of the paper's cells on disjoint runs, for verdict stability")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
     parser.add_argument("--distances", choices=CHOICES["distances"], help="DESIGN option (default: paper)")
     parser.add_argument("--normalize", type=_bool, help="DESIGN option: Dragan normalisation (default: false)")
@@ -88,6 +90,7 @@ def reproduce(argv: list[str] | None = None) -> int:
             options=options,
             ablation=args.ablation,
             workers=args.workers,
+            replicates=args.replicates,
         )
         _check_device(args.device)
     except (LayoutError, ValueError) as error:

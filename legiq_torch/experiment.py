@@ -16,10 +16,10 @@ its decisions from the stream ``(seed, run_id(task, size, r))`` in every
 configuration of both algorithms: the same seeds for the same run index.
 
 Examples:
-    >>> spec = ExperimentSpec(runs=4, tasks=("classic",), sizes=(3,), ablation=False, controls=False)
+    >>> spec = ExperimentSpec(runs=4, tasks=("classic",), sizes=(3,), ablation=False, controls=False, workers=1)
     >>> results = run_experiment(spec)
     >>> [c["id"] for c in results["cells"]], [c["id"] for c in results["comparisons"]]
-    (['classic 3 modified', 'classic 3 original'], ['classic 3 modified - classic 3 original'])
+    (['classic 3 original', 'classic 3 modified'], ['classic 3 modified - classic 3 original'])
 """
 
 from __future__ import annotations

@@ -63,6 +63,14 @@ def _main(results: dict, task: str, size: int, algorithm: str) -> dict | None:
     return find_cell(results, task, size, algorithm)
 
 
+def _different_decays(results: dict, task: str, size: int) -> tuple[float, float] | None:
+    """``(original's decay, modified's decay)`` at ``size`` where they differ (the 2x2 design), else ``None``."""
+    cells = [_main(results, task, size, a) for a in ("original", "modified")]
+    if not all(cells) or cells[0]["decay"] == cells[1]["decay"]:
+        return None
+    return cells[0]["decay"], cells[1]["decay"]
+
+
 # -- what was run --------------------------------------------------------------------
 
 
@@ -226,12 +234,10 @@ def _controls_matched(results: dict, tasks: list[str], sizes: list[int]) -> list
              "that remains at matched epsilon (matched / paper design, delta-method 95% interval).", ""]
     rows = []
     for size in sizes:
-        cfg = {a: _main(results, tasks[0], size, a) for a in ("original", "modified")}
-        if not all(cfg.values()):
+        decays = _different_decays(results, tasks[0], size)
+        if decays is None:
             continue
-        d_orig, d_mod = cfg["original"]["decay"], cfg["modified"]["decay"]
-        if d_orig == d_mod:
-            continue
+        d_orig, d_mod = decays
         for task in tasks:
             paper = main_comparison(results, task, size)
             at_orig = find_comparison(results, cell_id(task, size, "modified", {"decay": d_orig}),
@@ -253,14 +259,14 @@ def _controls_matched(results: dict, tasks: list[str], sizes: list[int]) -> list
               "its own:", ""]
     rows = []
     for size in sizes:
-        cfg = {a: _main(results, tasks[0], size, a) for a in ("original", "modified")}
-        if not all(cfg.values()) or cfg["original"]["decay"] == cfg["modified"]["decay"]:
+        decays = _different_decays(results, tasks[0], size)
+        if decays is None:
             continue
         for task in tasks:
-            o = find_comparison(results, cell_id(task, size, "original", {"decay": cfg["modified"]["decay"]}),
+            o = find_comparison(results, cell_id(task, size, "original", {"decay": decays[1]}),
                                 cell_id(task, size, "original"))
             m = find_comparison(results, cell_id(task, size, "modified"),
-                                cell_id(task, size, "modified", {"decay": cfg["original"]["decay"]}))
+                                cell_id(task, size, "modified", {"decay": decays[0]}))
             for metric, digits in CONTROL_METRICS:
                 rows.append([f"{task} {size}", _label(metric), _metric_effect(o, metric, digits),
                              _metric_effect(m, metric, digits)])
@@ -271,10 +277,10 @@ def _controls_matched(results: dict, tasks: list[str], sizes: list[int]) -> list
 
 def _matched_summary(results: dict, tasks: list[str], size: int) -> list[str]:
     """One sentence per metric: how much of each size-``size`` difference remains at matched epsilon."""
-    cfg = {a: _main(results, tasks[0], size, a) for a in ("original", "modified")}
-    if not all(cfg.values()) or cfg["original"]["decay"] == cfg["modified"]["decay"]:
+    decays = _different_decays(results, tasks[0], size)
+    if decays is None:
         return []
-    d_orig, d_mod = cfg["original"]["decay"], cfg["modified"]["decay"]
+    d_orig, d_mod = decays
     lines = [f"**At size {size}** (decays {fmt(d_orig, 3)} original, {fmt(d_mod, 3)} modified):", ""]
     for metric, digits in CONTROL_METRICS:
         parts = []
@@ -300,7 +306,7 @@ def _controls_sweep(results: dict, tasks: list[str], sizes: list[int]) -> list[s
              f"{results.get('spec', {}).get('sweep_runs', 0)} runs per task), scored by the paper's own criterion "
              "(section V.D): the fewest episodes to find both goals (restricted mean over the tasks) and the highest "
              "reward (mean over all episodes and tasks). `*` marks the paper's rate, **bold** the best.", ""]
-    rows = []
+    rows, summary = [], []
     for size in sizes:
         for algorithm in ("original", "modified"):
             own = _main(results, tasks[0], size, algorithm)
@@ -319,6 +325,12 @@ def _controls_sweep(results: dict, tasks: list[str], sizes: list[int]) -> list[s
                 continue
             best_found = min(s[1] for s in scored)
             best_reward = max(s[2] for s in scored)
+            rank_found = 1 + sum(s[1] < next(x[1] for x in scored if x[0] == own["decay"]) for s in scored)
+            rank_reward = 1 + sum(s[2] > next(x[2] for x in scored if x[0] == own["decay"]) for s in scored)
+            summary.append(f"* size {size}, {algorithm}: the paper's rate {fmt(own['decay'], 3)} ranks {rank_found} "
+                           f"of {len(scored)} by episodes to find all goals (best "
+                           f"{fmt(min(scored, key=lambda s: s[1])[0], 3)}) and {rank_reward} of {len(scored)} by "
+                           f"reward (best {fmt(max(scored, key=lambda s: s[2])[0], 3)}).")
             for d, found, reward, n in scored:
                 mark = "*" if d == own["decay"] else ""
                 rows.append([str(size), algorithm, fmt(d, 3) + mark, str(n),
@@ -326,8 +338,9 @@ def _controls_sweep(results: dict, tasks: list[str], sizes: list[int]) -> list[s
                              f"**{fmt(reward, 2)}**" if reward == best_reward else fmt(reward, 2)])
     if not rows:
         return lines + ["No sweep in these results.", ""]
-    return lines + table(["size", "algorithm", "decay", "runs per task", "episode all goals found (restricted mean)",
-                          "reward per episode"], rows) + [""]
+    return lines + summary + [""] + table(["size", "algorithm", "decay", "runs per task",
+                                           "episode all goals found (restricted mean)", "reward per episode"],
+                                          rows) + [""]
 
 
 def _controls_normalize(results: dict, tasks: list[str], sizes: list[int]) -> list[str]:
@@ -407,11 +420,11 @@ def section_sensitivity(results: dict, rows: list[ClaimRow]) -> list[str]:
     tasks, sizes = tasks_and_sizes(results)
     variants = [("target goal", "target", ({}, {})), ("agent score", "agent", ({}, {}))]
     big = max(sizes)
-    cfg = {a: _main(results, tasks[0], big, a) for a in ("original", "modified")}
     variants.append(("normalize=True", "observer", ({"normalize": True}, {})))
-    if all(cfg.values()) and cfg["original"]["decay"] != cfg["modified"]["decay"]:
-        variants.append(("both at the original's decay", "observer", ({"decay": cfg["original"]["decay"]}, {})))
-        variants.append(("both at the modified's decay", "observer", ({}, {"decay": cfg["modified"]["decay"]})))
+    decays = _different_decays(results, tasks[0], big)
+    if decays is not None:
+        variants.append((f"both at the original's size-{big} decay", "observer", ({"decay": decays[0]}, {})))
+        variants.append((f"both at the modified's size-{big} decay", "observer", ({}, {"decay": decays[1]})))
     evaluated = [(name, {r.id: r for r in evaluate_claims(results, reading, pair)}) for name, reading, pair in variants]
     out = []
     for row in rows:
@@ -420,11 +433,14 @@ def section_sensitivity(results: dict, rows: list[ClaimRow]) -> list[str]:
         cells = [row.id, row.verdict]
         for _, by_id in evaluated:
             other = by_id.get(row.id)
-            cells.append(f"{other.verdict}: {other.ours}" if other else "n/a")
+            if other is None or other.verdict == v.NOT_RUN:
+                cells.append("not run")
+            else:
+                cells.append(f"{other.verdict}: {other.ours}")
         out.append(cells)
     lines += table(["id", "headline"] + [name for name, _, _ in variants], out)
-    lines += ["", "Matched decays exist at the sizes where the paper's decays differ; at the other sizes the matched "
-              "rows repeat the paper's design.", ""]
+    lines += ["", f"The matched-decay columns use the size-{big} decays, so they decide the claims on the size-{big} "
+              "cells only.", ""]
     return lines
 
 
@@ -532,8 +548,11 @@ def section_differences(results: dict, rows: list[ClaimRow]) -> list[str]:
                       "medians",
                 "C2": "the 2x2 design (the reward at matched epsilon) and the saturation of rewards at 10",
                 "D": "the claims they restate"}
+    pointers_by_rule = {"memory": "the state bytes per run in the claim table (BENCH.md also measures the cost per "
+                                  "step)"}
     for r in off:
-        lines.append(f"* `{r.id}` {r.claim}: **{r.verdict}** ({r.rule}); see {pointers.get(r.group, 'above')}.")
+        where = pointers_by_rule.get(r.rule, pointers.get(r.group, "above"))
+        lines.append(f"* `{r.id}` {r.claim}: **{r.verdict}** ({r.rule}); see {where}.")
     return lines + [""]
 
 

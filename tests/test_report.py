@@ -135,3 +135,14 @@ def test_report_is_deterministic_for_the_same_results(results, tmp_path):
 def test_report_shows_the_dropped_share_beside_the_legibility_numbers(report):
     text, _ = report
     assert "dropped (orig / mod)" in text and "dropped (default / variant)" in text
+
+
+def test_verdict_stability_counts_each_claims_verdict_over_the_replicates(tmp_path):
+    from legiq_torch.experiment import ExperimentSpec, run_experiment
+
+    spec = ExperimentSpec(runs=4, tasks=("classic", "behind"), sizes=(3,), controls=False, ablation=False,
+                          replicates=2, workers=1)
+    text = render_report(run_experiment(spec, progress=False), tmp_path)
+    section = text[text.index("## Verdict stability"):]
+    assert "| id | verdict (main runs) | verdicts (replicates) | most frequent | holds in |" in section
+    assert re.search(r"^\| B1 \| [a-z ]+ \| [a-z ]+, [a-z ]+ \| [a-z ]+ \| [123] of 3 \|$", section, re.M)

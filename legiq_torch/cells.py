@@ -31,6 +31,20 @@ SUMMED = ("episode_return", "episode_steps", "visits_exploit", "visits_explore",
 SQUARED = ("episode_return", "episode_steps")
 
 
+def short(values) -> list:
+    """A float array as a (nested) list of 7-significant-digit floats (keeps
+    ``results.json`` small); other arrays as they are.
+
+    Examples:
+        >>> short(np.array([1 / 3, 2.0])), short(np.array([1, 2]))
+        ([0.3333333, 2.0], [1, 2])
+    """
+    array = np.asarray(values)
+    if array.dtype.kind != "f":
+        return array.tolist()
+    return [float(f"{x:.7g}") for x in array.ravel().tolist()] if array.ndim == 1 else [short(a) for a in array]
+
+
 def cell_values(per_run: dict[str, np.ndarray], cols: slice) -> tuple[dict[str, list], dict[str, list]]:
     """``(values, sums)`` of the batch columns ``cols`` of
     :func:`legiq_torch.metrics.run_metrics`'s output (values to 7 significant
@@ -43,7 +57,7 @@ def cell_values(per_run: dict[str, np.ndarray], cols: slice) -> tuple[dict[str, 
             if key in SQUARED:
                 sums[key + "_sq"] = (part.astype(np.float64) ** 2).sum(axis=0).tolist()
         else:
-            values[key] = [float(f"{x:.7g}") for x in part.tolist()] if part.dtype.kind == "f" else part.tolist()
+            values[key] = short(part)
     return values, sums
 
 
@@ -68,7 +82,7 @@ def _band(total: np.ndarray, squares: np.ndarray, n: int) -> dict[str, list[floa
     mean = total / n
     var = np.maximum(squares - n * mean**2, 0.0) / max(n - 1, 1)
     half = 1.96 * np.sqrt(var / n)
-    return {"mean": mean.tolist(), "lo": (mean - half).tolist(), "hi": (mean + half).tolist()}
+    return {"mean": short(mean), "lo": short(mean - half), "hi": short(mean + half)}
 
 
 def summarize_cell(cell: dict) -> dict:
@@ -92,14 +106,14 @@ def summarize_cell(cell: dict) -> dict:
         for phase in ("exploit", "explore"):
             visits = np.asarray(sums[f"visits_{phase}"])
             scored = np.asarray(sums[f"scored_{phase}"])
-            grid[f"visits_{phase}"] = (visits / runs).tolist()
+            grid[f"visits_{phase}"] = short(visits / runs)
             with np.errstate(invalid="ignore", divide="ignore"):
-                grid[f"legibility_{phase}"] = np.where(
-                    scored > 0, np.asarray(sums[f"legibility_{phase}"]) / np.maximum(scored, 1), math.nan).tolist()
+                grid[f"legibility_{phase}"] = short(np.where(
+                    scored > 0, np.asarray(sums[f"legibility_{phase}"]) / np.maximum(scored, 1), math.nan))
         cell["grid"] = grid
     if "q" in sums:
         q = np.asarray(sums["q"]) / runs  # [Gq, S, A]
-        cell["policy"] = {"value": q.max(axis=2).tolist(), "greedy": q.argmax(axis=2).tolist()}
+        cell["policy"] = {"value": short(q.max(axis=2)), "greedy": q.argmax(axis=2).tolist()}
     return cell
 
 

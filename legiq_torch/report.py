@@ -21,7 +21,6 @@ from typing import Iterable, Sequence
 from . import verdicts as v
 from .cells import FOUND
 from .claims import ClaimRow, evaluate_claims, fmt, fmt_effect, fmt_p, holm_families, load_claims
-from .experiment import DECAY_SWEEP
 from .plots import FIGURE_CAPTIONS
 from .results_schema import cell_id, find_cell, find_comparison, main_comparison, tasks_and_sizes
 from .statistics import Z95
@@ -174,8 +173,10 @@ def section_stability(results: dict, rows: list[ClaimRow]) -> list[str]:
     replicates = results.get("spec", {}).get("replicates", 0)
     lines = ["## Verdict stability", ""]
     if not replicates:
-        return lines + ["No replicates in these results (`replicates=0`); run with replicates to see how often each "
-                        "verdict holds.", ""]
+        return lines + ["No replicates in these results (`replicates=0`, the default, which keeps the reproduction "
+                        "within its time budget). `python scripts/reproduce.py --replicates 4` reruns the paper's "
+                        "design on 4 more disjoint sets of runs and shows here how often each verdict holds over the 5.",
+                        ""]
     per_replicate = [evaluate_claims(results, "observer", ({"replicate": k}, {"replicate": k}))
                      for k in range(1, replicates + 1)]
     lines += [f"The paper's design rerun on {replicates} more sets of {results['spec']['runs']} runs per cell (disjoint "
@@ -300,8 +301,10 @@ def _matched_summary(results: dict, tasks: list[str], size: int) -> list[str]:
 
 
 def _controls_sweep(results: dict, tasks: list[str], sizes: list[int]) -> list[str]:
+    rates = sorted({c["decay"] for c in results["cells"] if c["role"] in ("main", "sweep")
+                    or set(c["variant"]) == {"decay"}})
     lines = ["### The decay sweep", "",
-             "Each algorithm at every size over the decay rates " + ", ".join(fmt(d, 3) for d in DECAY_SWEEP)
+             "Each algorithm at every size over the decay rates " + ", ".join(fmt(d, 3) for d in rates)
              + " (the paper's rates and the 2x2 cells use their full runs, the other rates "
              f"{results.get('spec', {}).get('sweep_runs', 0)} runs per task), scored by the paper's own criterion "
              "(section V.D): the fewest episodes to find both goals (restricted mean over the tasks) and the highest "
@@ -313,7 +316,7 @@ def _controls_sweep(results: dict, tasks: list[str], sizes: list[int]) -> list[s
             if not own:
                 continue
             scored = []
-            for d in sorted(set(DECAY_SWEEP) | {own["decay"]}):
+            for d in rates:
                 cells = [find_cell(results, t, size, algorithm, {} if d == own["decay"] else {"decay": d})
                          for t in tasks]
                 if not all(cells):

@@ -64,7 +64,7 @@ FIGURE_CAPTIONS = {
     "forest_ablation.png": "Ablation: each switched option, paired difference variant - default modified (95%).",
     "kaplan_meier_all_goals_found.png": "Kaplan-Meier curves of the episode by which every goal was found (95% "
     "bands; censored at the episode count).",
-    "learning_curves.png": "Reward per episode (top rows) and steps per episode (bottom rows), mean over runs with "
+    "learning_curves.png": "Reward per episode (top row) and steps per episode (bottom row), mean over runs with "
     "95% bands.",
     "policy_classic_9.png": "The learned greedy policy (arrows) and value max_a Q (colour) of the runs' mean final "
     "Q-table, classic 9; the modified has one table per goal.",

@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from .config import CHOICES
+from .options import add_option_arguments, options_from_arguments
 from .tasks import PAPER_SIZES, PAPER_TASKS
 
 
@@ -49,15 +49,6 @@ _count = _integer(0, None, "an integer >= 0")
 _seed = _integer(0, 1 << 32, "an integer in [0, 2**32)")
 
 
-def _bool(text: str) -> bool:
-    lowered = text.lower()
-    if lowered in ("true", "1", "yes"):
-        return True
-    if lowered in ("false", "0", "no"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
-
-
 def reproduce_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="legiq reproduce", description="Run the paper's experiment and write reports/.")
     parser.add_argument("--runs", type=_positive, default=150, help="learning runs per task, size and algorithm")
@@ -73,14 +64,7 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--replicates", type=int, default=0,
                         help="extra replicates of the paper's cells on disjoint runs, for verdict stability")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
-    parser.add_argument("--distances", choices=CHOICES["distances"], help="DESIGN option (default: paper)")
-    parser.add_argument("--normalize", type=_bool, help="DESIGN option: Dragan normalisation (default: false)")
-    parser.add_argument("--q-squash", dest="q_squash", choices=CHOICES["q_squash"], help="DESIGN option (default: logistic)")
-    parser.add_argument(
-        "--unknown-score", dest="unknown_score", choices=CHOICES["unknown_score"], help="DESIGN option (default: prior)"
-    )
-    parser.add_argument("--min-goals", dest="min_goals", type=_positive, help="DESIGN option (default: 2)")
-    parser.add_argument("--dtype", choices=CHOICES["dtype"], help="table float type (default: float32)")
+    add_option_arguments(parser)  # --distances ... --dtype, from the options registry
     return parser
 
 
@@ -106,11 +90,7 @@ def reproduce(argv: list[str] | None = None) -> int:
     for flag, values in (("--tasks", args.tasks), ("--sizes", args.sizes)):
         if _duplicates(values):
             parser.error(f"{flag}: {', '.join(map(str, _duplicates(values)))} given more than once")
-    options = {
-        key: getattr(args, key)
-        for key in ("distances", "normalize", "q_squash", "unknown_score", "min_goals", "dtype")
-        if getattr(args, key) is not None
-    }
+    options = options_from_arguments(args)
     try:
         spec = ExperimentSpec(
             runs=args.runs,

@@ -38,7 +38,7 @@ from .cells import cell_values, compare_cells, summarize_cell
 from .execution import Checkpoints, available_bytes, fit_workers, run_loops
 from .learners import RECORD_FIELDS, make_learner
 from .metrics import run_episodes, run_metrics
-from .outputs import write_json_atomic  # noqa: F401 - part of this module's API
+from .options import ablation_alternatives
 from .policy import ShapingOptions
 from .progress import progress_bar
 from .random_streams import run_key
@@ -47,15 +47,9 @@ from .results_schema import SCHEMA, cell_id
 from .structure import claim_a_check
 from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
 
-# Each DESIGN.md option's alternative to the default, for the ablation at the
-# largest size; ``normalize=True`` also runs at every size (a control).
-ABLATIONS = (
-    ("distances", "relaxed"),
-    ("normalize", True),
-    ("q_squash", "paper"),
-    ("unknown_score", "prior_times_q"),
-    ("min_goals", 1),
-)
+# Each specification option's alternative to the default, for the ablation at
+# the largest size; ``normalize=True`` also runs at every size (a control).
+ABLATIONS = ablation_alternatives()
 # The decay sweep of both algorithms at every size (fewer runs per rate).
 DECAY_SWEEP = (0.0, 0.005, 0.01, 0.025, 0.05, 0.1)
 
@@ -134,8 +128,7 @@ def run_size(spec: ExperimentSpec, size: int, configurations: list[Configuration
     task_id = torch.tensor([i for c, i in blocks for _ in range(c.runs)])
     run_ids = [run_id(task_index[i], size, c.first_run + r) for c, i in blocks for r in range(c.runs)]
     per_run = [c for c, _ in blocks for _ in range(c.runs)]
-    shaping = ShapingOptions.per_run([ShapingOptions(c.config.normalize, c.config.q_squash, c.config.unknown_score,
-                                                     c.config.min_goals) for c in per_run], spec.device)
+    shaping = ShapingOptions.per_run([ShapingOptions(**c.config.shaping()) for c in per_run], spec.device)
     learner = make_learner(tasks, config, len(per_run), seed=spec.seed, run_ids=run_ids, task_id=task_id,
                            device=spec.device, shaping=shaping, decays=[c.config.decay for c in per_run])
     result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(configurations)}")

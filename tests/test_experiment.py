@@ -15,7 +15,7 @@ import torch
 from legiq_torch import paper_task
 from legiq_torch.cells import merge_cells
 from legiq_torch.experiment import (DECAY_SWEEP, MAX_BATCH_RUNS, Configuration, ExperimentSpec, _jobs, run_experiment,
-                                    run_size, write_json_atomic)
+                                    run_size)
 from legiq_torch.results_schema import SCHEMA, cell_id, find_cell, find_comparison
 from legiq_torch.statistics import paired, welch
 
@@ -159,22 +159,6 @@ def test_a_different_seed_changes_the_results(small_results):
     other = run_experiment(spec, progress=False)
     key = "observer/mean_step_legibility"
     assert other["cells"][0]["values"][key] != small_results["cells"][0]["values"][key]
-
-
-def test_write_json_atomic_leaves_no_temporary_file_and_reads_back(tmp_path, small_results):
-    path = tmp_path / "out" / "results.json"
-    write_json_atomic(small_results, path)
-    assert json.loads(path.read_text())["cells"][0]["task"] == "classic"
-    assert [p.name for p in path.parent.iterdir()] == ["results.json"]
-
-
-def test_write_json_atomic_keeps_the_old_file_when_writing_fails(tmp_path):
-    path = tmp_path / "results.json"
-    path.write_text('{"old": true}')
-    with pytest.raises(TypeError):
-        write_json_atomic({"bad": object()}, path)
-    assert json.loads(path.read_text()) == {"old": True}
-    assert [p.name for p in tmp_path.iterdir()] == ["results.json"]
 
 
 def test_bad_specs_raise_errors_naming_the_problem():

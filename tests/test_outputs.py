@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import threading
 
@@ -133,3 +134,20 @@ def test_a_file_that_changed_after_the_manifest_fails_verification(tmp_path):
     (target / "results.json").write_text('{"torn": 1}')
     with pytest.raises(OutputError, match="not the file of the manifest"):
         verify_output(target)
+
+
+def test_write_json_atomic_leaves_no_temporary_file_and_reads_back_nan(tmp_path):
+    path = tmp_path / "out" / "results.json"
+    write_json_atomic({"cells": [{"task": "classic", "mean": math.nan}]}, path)
+    back = json.loads(path.read_text())
+    assert back["cells"][0]["task"] == "classic" and math.isnan(back["cells"][0]["mean"])
+    assert [p.name for p in path.parent.iterdir()] == ["results.json"]
+
+
+def test_write_json_atomic_keeps_the_old_file_when_writing_fails(tmp_path):
+    path = tmp_path / "results.json"
+    path.write_text('{"old": true}')
+    with pytest.raises(TypeError):
+        write_json_atomic({"bad": object()}, path)
+    assert json.loads(path.read_text()) == {"old": True}
+    assert [p.name for p in tmp_path.iterdir()] == ["results.json"]

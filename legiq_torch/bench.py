@@ -7,7 +7,7 @@ The fast loop runs without per-step records (``record=False``) unless stated;
 the reproduction is timed end to end, metrics included.
 
 Examples:
-    $ legiq bench --quick --out /tmp/bench
+    $ legiq bench --quick --out my-bench
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ interrupt (status 130, SIGTERM 143) or a dead worker (status 1) loses only
 the loops that were running, and ``--resume`` picks them up.
 
 Examples:
-    $ legiq reproduce --runs 8 --sizes 3 5 --out /tmp/reports --quiet
+    $ legiq reproduce --runs 8 --sizes 3 5 --out my-reports --quiet
 """
 
 from __future__ import annotations

@@ -1,11 +1,11 @@
-"""The paper's experiment (DESIGN.md section 4), its controls, and ``results.json``.
+"""The paper's experiment (docs/algorithms.md section 4), its controls, and ``results.json``.
 
 The design (:func:`_configurations`): at every size, each algorithm runs
 
 * the paper's configuration, ``runs`` runs per task (and ``replicates`` more
   sets of runs on disjoint streams, for verdict stability);
 * the 2x2 control: each algorithm at the other algorithm's decay, same seeds;
-* ``normalize=True`` for the modified (and at the largest size every DESIGN.md
+* ``normalize=True`` for the modified (and at the largest size every specification
   option switched, the ablation);
 * a decay sweep (:data:`DECAY_SWEEP`, ``sweep_runs`` runs per task and rate).
 
@@ -63,7 +63,7 @@ class ExperimentSpec:
     sizes: tuple[int, ...] = PAPER_SIZES  # grid sizes
     seed: int = 0  # experiment seed
     device: str = "cpu"  # torch device of the learners
-    options: dict = field(default_factory=dict)  # LearnerConfig overrides for both algorithms (DESIGN options)
+    options: dict = field(default_factory=dict)  # LearnerConfig overrides for both algorithms (specification options)
     ablation: bool = True  # also run the option ablation at the largest size
     workers: int = 0  # worker processes for the batched loops; 0: one per CPU core (at most 4)
     controls: bool = True  # the 2x2 algorithm x decay design, normalize=True at every size, the decay sweep

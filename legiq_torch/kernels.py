@@ -217,7 +217,7 @@ def log_squash_per_run(q: torch.Tensor, paper: torch.Tensor) -> torch.Tensor:
 
 
 def log_legibility(gain_target: torch.Tensor, steps_next: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
-    """``log L(x, E)`` of candidate next states ``x`` (DESIGN.md section 3).
+    """``log L(x, E)`` of candidate next states ``x`` (docs/algorithms.md section 3).
 
     ``L(x, E) = exp(-(t+1) - D[E, x]) / exp(-D[E, S']) * P(E)``, written with
     the whole-number ``gain = D[E, S'] - D[E, x]`` as ``exp(gain - (t+1)) * P(E)``

@@ -1,4 +1,4 @@
-"""The paper's metrics (DESIGN.md section 5), per run, from the step records.
+"""The paper's metrics (docs/algorithms.md section 5), per run, from the step records.
 
 Legibility of a step is the legibility of the cell it entered, for one goal
 of its episode, under three readings:

@@ -1,7 +1,7 @@
 """Action-choice rules as pure functions: Q lookup, legibility inputs, the
 legibility-shaped exploit score, the prioritised explore score, epsilon.
 
-These are the single implementation of DESIGN.md sections 2-3's action choice;
+These are the single implementation of docs/algorithms.md sections 2-3's action choice;
 :mod:`legiq_torch.modules` wraps each as a TorchRL module and the learners'
 fast loop calls them directly. Scores are compared with exact ties broken by
 random keys (:func:`legiq_torch.kernels.tie_break_argmax`).
@@ -20,7 +20,7 @@ import torch
 from .agent_state import BatchIndex
 from .kernels import log_legibility, log_legibility_normalized, log_squash, log_squash_per_run, tie_break_argmax
 
-# Explore priorities (DESIGN.md section 3): unknown feedback first, then an
+# Explore priorities (docs/algorithms.md section 3): unknown feedback first, then an
 # unknown distance, then the least legible action. Legibility log-scores are
 # bounded by a few thousand, so these levels sit strictly above them.
 _UNKNOWN_FEEDBACK = 2.0e30
@@ -29,7 +29,7 @@ _UNKNOWN_DISTANCE = 1.0e30
 
 @dataclass(frozen=True)
 class ShapingOptions:
-    """The legibility shaper's options (DESIGN.md section 3).
+    """The legibility shaper's options (docs/algorithms.md section 3).
 
     Each field holds one value for the whole batch, or (from :meth:`per_run`)
     a ``[B]`` tensor with a value per run, so that one batch can hold several

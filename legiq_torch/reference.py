@@ -1,6 +1,6 @@
 """Plain-Python reference learners: the test oracle of the batched tensor code.
 
-This module implements both algorithms of DESIGN.md sections 2 and 3 (the
+This module implements both algorithms of docs/algorithms.md sections 2 and 3 (the
 original Q-learning baseline and the legibility-shaped "modified" learner) for
 one learning run at a time, with lists, loops and :mod:`math` only (no torch, no
 numpy). It follows the exact step rules that the tensor learner follows, and it
@@ -14,7 +14,7 @@ option relaxes incrementally from the cells whose distance changed (which gives
 the same fixed point as sweeping all cells until nothing changes, because the
 tables are at that fixed point before every step).
 
-Rules in brief (DESIGN.md and the lead's step rules): actions ``0 up, 1 down,
+Rules in brief (docs/algorithms.md sections 2-3 and docs/readings.md): actions ``0 up, 1 down,
 2 left, 3 right``; "by keys" among candidates means the candidate with the
 largest action key, the lowest index on equal keys; an argmax (argmin) with
 random ties takes the candidates within ``TIE_TOLERANCE`` of the maximum

@@ -103,7 +103,7 @@ def section_run(results: dict) -> list[str]:
                   f"{config.get('dtype', 'n/a')}."]
         modified = next((c for c in main if c["algorithm"] == "modified"), None)
         if modified:
-            lines.append("* DESIGN.md options of the modified algorithm: "
+            lines.append("* Specification options (docs/algorithms.md section 6) of the modified algorithm: "
                          + ", ".join(f"`{k}={val}`" for k, val in modified["options"].items()) + ".")
     versions = results.get("versions", {})
     if versions:
@@ -115,7 +115,7 @@ def section_run(results: dict) -> list[str]:
         lines += table(["size", "algorithm", "runs", "configurations", "wall s"],
                        [[str(l["size"]), l["algorithm"], str(l["runs"]), "; ".join(l["configurations"]),
                          fmt(l["wall_seconds"], 1)] for l in loops])
-    lines += ["", "Metrics (DESIGN.md section 5) are computed per run, then summarised over runs (mean with a "
+    lines += ["", "Metrics (docs/metrics.md) are computed per run, then summarised over runs (mean with a "
               "Student-t 95% interval). Legibility is the observer's posterior P(G | S' -> x) with exact distances "
               "for the goal the episode ended in (headline; episodes that end in no goal are dropped, their share is "
               "printed beside every legibility number), or for the episode's target goal with no episode dropped "
@@ -516,7 +516,7 @@ ABLATION_METRICS = (("observer/exploit_legibility_both_minus_one", 3), ("observe
 
 
 def section_ablation(results: dict) -> list[str]:
-    lines = ["## Ablation: each DESIGN.md option switched", ""]
+    lines = ["## Ablation: each specification option switched", ""]
     cells = [c for c in results["cells"] if c["role"] == "variant" and c["algorithm"] == "modified"
              and "decay" not in c["variant"]]
     sizes = sorted({c["size"] for c in cells if len(c["variant"]) == 1 and "normalize" not in c["variant"]})

@@ -7,7 +7,7 @@ row and a leading UTF-8 byte-order mark are ignored. A file is UTF-8 text of
 at most ``MAX_LAYOUT_BYTES``, at most ``MAX_SIDE`` rows and ``MAX_GOALS`` goals
 (checked before any distance is computed). Goals are numbered in
 reading order (top to bottom, left to right), which gives the paper's order
-for its three tasks (DESIGN.md section 1).
+for its three tasks (docs/algorithms.md section 1).
 
 Examples:
     >>> task = paper_task("classic", 3)
@@ -117,7 +117,7 @@ class Task:
         )
 
     def observer_posterior(self) -> torch.Tensor:
-        """``[S, G]`` observer legibility ``P(g | start -> s)`` (DESIGN.md section 5).
+        """``[S, G]`` observer legibility ``P(g | start -> s)`` (docs/algorithms.md section 5).
 
         The Dragan posterior with exact distances and a uniform prior:
         ``softmax_g(V_g(start) - V_g(s) - C(start -> s))``; the path cost

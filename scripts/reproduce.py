@@ -1,4 +1,4 @@
-"""Reproduce the paper's whole experiment (DESIGN.md sections 4-5) into reports/.
+"""Reproduce the paper's whole experiment (docs/algorithms.md sections 4-5) into reports/.
 
     python scripts/reproduce.py [--runs 150] [--tasks classic behind between] [--sizes 3 5 9]
                                 [--seed 0] [--device cpu] [--out reports] [--quiet] ...

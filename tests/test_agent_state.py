@@ -200,7 +200,7 @@ def test_forward_propagation_into_another_goal_follows_the_paper_rule_but_relaxe
             # exact distances on the seen graph: no move out of cell 8 was ever seen
             assert w.d(0)[8] == INF
         else:
-            # DESIGN.md's forward rule writes D[0, 8] = D[0, 5] + 1 on the move 5 -> 8
+            # The forward rule of docs/algorithms.md section 3 writes D[0, 8] = D[0, 5] + 1 on the move 5 -> 8
             assert w.d(0)[8] == w.d(0)[5] + 1
 
 

@@ -1,7 +1,7 @@
 """The batched tensor learners against the plain-Python reference (the oracle).
 
 Both read their random decisions from the same per-run streams, so on every
-paper task, for both algorithms and every DESIGN.md option, they must take the
+paper task, for both algorithms and every specification option, they must take the
 same actions and end with the same tables (float64, bit for bit).
 """
 

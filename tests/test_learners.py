@@ -1,5 +1,5 @@
 """The learners as black boxes: ties, convergence to Q*, distances, determinism,
-batch independence, records and the epsilon schedule (DESIGN.md sections 2-3).
+batch independence, records and the epsilon schedule (docs/algorithms.md sections 2-3).
 
 Equivalence with the plain-Python reference is tests/test_learner_matches_reference.py.
 """

@@ -1,4 +1,4 @@
-"""Golden values of the action-choice rules (DESIGN.md section 3), by hand.
+"""Golden values of the action-choice rules (docs/algorithms.md section 3), by hand.
 
 Most states are on classic 5: start S' = 2 = (0, 2); goal 0 at 20 = (4, 0),
 goal 1 at 24 = (4, 4). With both goals known and D the true BFS steps

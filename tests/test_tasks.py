@@ -1,4 +1,4 @@
-"""Layouts, their validation and their exact BFS distances (DESIGN.md section 1)."""
+"""Layouts, their validation and their exact BFS distances (docs/algorithms.md section 1)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def cell(r: int, c: int, n: int) -> int:
 
 
 def expected_start_and_goals(name: str, n: int) -> tuple[int, tuple[int, ...]]:
-    """DESIGN.md section 1, written out independently of the layout files."""
+    """docs/algorithms.md section 1, written out independently of the layout files."""
     if name == "classic":
         return cell(0, n // 2, n), (cell(n - 1, 0, n), cell(n - 1, n - 1, n))
     if name == "behind":

@@ -92,9 +92,26 @@ class ExperimentSpec:
         return paper_config(algorithm, size, **{**self.options, **extra})
 
 
+# The bits of a run id: size (8), task index (4), run (20).
+_RUN_ID_FIELDS = (("size", 8), ("task_index", 4), ("run", 20))
+
+
 def run_id(task_index: int, size: int, run: int) -> int:
-    """The stream index of run ``run`` of task ``task_index`` at ``size`` (< 2**32)."""
-    return ((size & 0xFF) << 24) | ((task_index & 0xF) << 20) | (run & 0xFFFFF)
+    """The stream index of run ``run`` of task ``task_index`` at ``size`` (< 2**32),
+    packed as size (8 bits), task index (4 bits) and run (20 bits).
+
+    Raises:
+        ValueError: a value does not fit its bits (two runs would share a stream).
+
+    Examples:
+        >>> hex(run_id(2, 9, 5))
+        '0x9200005'
+    """
+    values = {"size": size, "task_index": task_index, "run": run}
+    for name, bits in _RUN_ID_FIELDS:
+        if not 0 <= values[name] < 1 << bits:
+            raise ValueError(f"run_id: {name} must be in [0, {1 << bits}) to get a stream of its own, got {values[name]}")
+    return (size << 24) | (task_index << 20) | run
 
 
 @dataclass(frozen=True)

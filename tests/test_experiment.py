@@ -243,3 +243,15 @@ def test_a_batch_mixing_shaping_options_equals_one_batch_per_configuration():
         assert torch.equal(mixed_result.records["action"][: result.steps, block][taken], result.records["action"][taken])
     # the configurations really differ
     assert not torch.equal(mixed.state.q[:runs], mixed.state.q[2 * runs : 3 * runs])
+
+
+def test_run_ids_pack_size_task_and_run_and_reject_what_does_not_fit():
+    from legiq_torch.experiment import run_id
+
+    # 9 << 24 | 2 << 20 | 5 = 150994944 + 2097152 + 5
+    assert run_id(2, 9, 5) == 150994944 + 2097152 + 5
+    assert len({run_id(t, s, r) for t in (0, 15) for s in (3, 255) for r in (0, 2**20 - 1)}) == 8
+    for task_index, size, run, name in [(16, 9, 0, "task_index"), (0, 256, 0, "size"), (0, 9, 2**20, "run"),
+                                        (-1, 9, 0, "task_index")]:
+        with pytest.raises(ValueError, match=f"run_id: {name} must be in"):
+            run_id(task_index, size, run)

@@ -50,12 +50,12 @@ RECORD_FIELDS = (
     "active",  # the run took this step (False once it finished its episodes)
     "episode",  # episode index, 0-based
     "step",  # step within the episode, 0-based
-    "state",  # cell before the step
+    "cell",  # cell before the step
     "action",
     "explore",  # 1 if the step explored
     "target_goal",  # the episode's target goal, -1 none (always -1 for the original)
     "known_goals",  # number of goals known at the step (constant within an episode)
-    "next_state",  # cell after the move
+    "next_cell",  # cell after the move
     "goal_entered",  # goal entered, -1 none (reward is 10 exactly when >= 0)
 )
 

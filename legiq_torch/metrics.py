@@ -45,7 +45,7 @@ LEGIBILITY_METRICS = (
 )
 
 # The record fields the metrics read.
-_FIELDS = ("run", "episode", "step", "state", "explore", "known_goals", "target_goal", "next_state", "goal_entered",
+_FIELDS = ("run", "episode", "step", "cell", "explore", "known_goals", "target_goal", "next_cell", "goal_entered",
            "legibility_gain")
 
 
@@ -86,7 +86,7 @@ def step_legibility(
     run, column = steps["run"].long(), steps["column"]
     gstar = goals.view(-1)[column * goals.shape[1] + steps["episode"].long()]  # [N]
     ended = gstar >= 0
-    cells = params.row_offset.cpu()[run] + steps["next_state"].long()
+    cells = params.row_offset.cpu()[run] + steps["next_cell"].long()
     posterior = params.observer_posterior.cpu().to(torch.float64)[cells]  # [N, G]
     observer = torch.where(ended, posterior.gather(1, gstar.clamp(min=0)[:, None]).squeeze(1), math.nan)
     target = steps["target_goal"].long()
@@ -160,7 +160,7 @@ def run_metrics(
     per_episode = torch.zeros(runs * episodes, dtype=torch.float64).index_add_(
         0, run * episodes + episode, torch.ones(run.shape, dtype=torch.float64))
     num_states = params.num_states
-    cell = run * num_states + steps["next_state"].long()
+    cell = run * num_states + steps["next_cell"].long()
     grid = {}
     for phase, mask in (("exploit", ~steps["explore"]), ("explore", steps["explore"])):
         ended = mask & legibility["ended"]
@@ -188,7 +188,7 @@ def run_episodes(records: TensorDict, run: int) -> list[dict]:
     (a flag per move) and ``goal`` (-1 none)."""
     mine = taken_steps(records[:, run : run + 1])
     episodes: dict[int, dict] = {}
-    rows = zip(mine["episode"].tolist(), mine["state"].tolist(), mine["next_state"].tolist(),
+    rows = zip(mine["episode"].tolist(), mine["cell"].tolist(), mine["next_cell"].tolist(),
                mine["explore"].tolist(), mine["goal_entered"].tolist())
     for e, cell, entered, explore, goal in rows:
         ep = episodes.setdefault(int(e), {"episode": int(e), "cells": [int(cell)], "explore": [], "goal": -1})

@@ -142,11 +142,11 @@ class ReferenceRun:
     Per-step lists hold one entry per step ``k`` of the run, in order.
     """
 
-    states: list[int] = field(default_factory=list)  # State before the step.
+    cells: list[int] = field(default_factory=list)  # Cell before the step.
     actions: list[int] = field(default_factory=list)  # Action taken.
     explore: list[bool] = field(default_factory=list)  # Whether the step explored (u < epsilon).
     targets: list[int] = field(default_factory=list)  # Target goal E of the episode, -1 for none.
-    next_states: list[int] = field(default_factory=list)  # State after the step.
+    next_cells: list[int] = field(default_factory=list)  # Cell after the step.
     goals_entered: list[int] = field(default_factory=list)  # Goal index entered by the step, -1 for none.
     rewards: list[float] = field(default_factory=list)  # Reward of the step (10.0 on entering a goal).
     episodes: list[int] = field(default_factory=list)  # Episode index e of the step.
@@ -268,7 +268,7 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
         >>> task = SimpleNamespace(size=3, start=1, goals=(6, 8), walls=frozenset())
         >>> config = ReferenceConfig(algorithm="modified", episodes=5, max_steps=25)
         >>> run = run_reference(task, config, reference_decisions(seed=0, run_id=0, num_goals=2))
-        >>> len(run.episode_returns), len(run.q), len(run.states) == len(run.actions)
+        >>> len(run.episode_returns), len(run.q), len(run.cells) == len(run.actions)
         (5, 2, True)
     """
     cfg = ReferenceConfig.read(config)
@@ -324,8 +324,8 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
         return 1.0 / total
 
     run = ReferenceRun(q=q, feedback=feedback, distances=dist, known=known)
-    rec_states, rec_actions, rec_explore = run.states, run.actions, run.explore
-    rec_targets, rec_next, rec_goals = run.targets, run.next_states, run.goals_entered
+    rec_cells, rec_actions, rec_explore = run.cells, run.actions, run.explore
+    rec_targets, rec_next, rec_goals = run.targets, run.next_cells, run.goals_entered
     rec_rewards, rec_episodes, rec_steps, rec_known = run.rewards, run.episodes, run.steps, run.known_counts
 
     k = 0
@@ -439,7 +439,7 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
                     if known[g]:
                         _relax_from(dist[g], feedback, preds, path if g == entered else (s2,))
 
-            rec_states.append(s)
+            rec_cells.append(s)
             rec_actions.append(a)
             rec_explore.append(explore)
             rec_targets.append(target)

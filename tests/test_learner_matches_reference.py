@@ -41,7 +41,7 @@ def _compare(task, cfg):
         assert records["action"][taken, b].tolist() == ref.actions, f"run {b}: actions differ"
         assert records["explore"][taken, b].tolist() == ref.explore
         assert records["target_goal"][taken, b].tolist() == ref.targets
-        assert records["state"][taken, b].tolist() == ref.states
+        assert records["cell"][taken, b].tolist() == ref.cells
         assert records["goal_entered"][taken, b].tolist() == ref.goals_entered
         state = learner.state
         assert torch.equal(state.q[b], torch.tensor(ref.q, dtype=torch.float64)), f"run {b}: Q differs"

@@ -245,7 +245,7 @@ def _assert_batch_equals_singles(tasks, cfg, runs, seed, task_id=None, fields_to
             assert torch.equal(getattr(batch.state, name)[i : i + 1], getattr(single.state, name)), (i, name)
         taken = result.records["active"][:, i]
         single_taken = single_result.records["active"][:, 0]
-        for key in ("action", "explore", "state", "target_goal", "goal_entered"):
+        for key in ("action", "explore", "cell", "target_goal", "goal_entered"):
             assert torch.equal(result.records[key][taken, i], single_result.records[key][single_taken, 0]), (i, key)
 
 
@@ -300,7 +300,7 @@ def test_records_are_consistent_step_by_step(algorithm, max_steps):
         assert n == result.state.clock[b].item()
         entered, episodes_done = set(), 0
         for t in range(n):
-            state, action, nxt, goal = rec["state"][t], rec["action"][t], rec["next_state"][t], rec["goal_entered"][t]
+            state, action, nxt, goal = rec["cell"][t], rec["action"][t], rec["next_cell"][t], rec["goal_entered"][t]
             assert nxt == task.next_cell(state, action)
             assert goal == (task.goals.index(nxt) if nxt in task.goals else -1)
             assert rec["reward"][t] == (10.0 if goal >= 0 else 0.0)
@@ -314,7 +314,7 @@ def test_records_are_consistent_step_by_step(algorithm, max_steps):
                     assert (rec["episode"][t], rec["step"][t], state) == (rec["episode"][t - 1] + 1, 0, task.start)
                 else:
                     assert rec["episode"][t] == rec["episode"][t - 1]
-                    assert rec["step"][t] == rec["step"][t - 1] + 1 and state == rec["next_state"][t - 1]
+                    assert rec["step"][t] == rec["step"][t - 1] + 1 and state == rec["next_cell"][t - 1]
                     assert rec["target_goal"][t] == rec["target_goal"][t - 1]  # fixed within an episode
             target = rec["target_goal"][t]
             if algorithm == "original":

@@ -13,7 +13,7 @@ from legiq_torch import paper_task
 from legiq_torch.kernels import GridParams
 from legiq_torch.metrics import run_episodes, run_metrics
 
-FIELDS = ("active", "episode", "step", "state", "action", "explore", "target_goal", "known_goals", "next_state",
+FIELDS = ("active", "episode", "step", "cell", "action", "explore", "target_goal", "known_goals", "next_cell",
           "goal_entered", "run")
 
 
@@ -45,7 +45,7 @@ def classic_3_rows(b: int = 0) -> list[dict]:
     ):
         for t, (s, x) in enumerate(zip(cells, cells[1:])):
             last = t == len(cells) - 2
-            rows.append(dict(k=k, b=b, episode=episode, step=t, state=s, next_state=x, explore=explore,
+            rows.append(dict(k=k, b=b, episode=episode, step=t, cell=s, next_cell=x, explore=explore,
                              known_goals=known, goal_entered=goal if last else -1, target_goal=target))
             k += 1
     return rows
@@ -88,9 +88,9 @@ def test_target_reading_keeps_the_episodes_that_reached_no_goal():
 
 def test_run_metrics_counts_runs_that_never_find_every_goal_as_censored():
     task = paper_task("classic", 3)
-    rows = [dict(k=0, b=0, episode=0, step=0, state=1, next_state=0, goal_entered=-1),
-            dict(k=1, b=0, episode=0, step=1, state=0, next_state=3, goal_entered=-1),
-            dict(k=2, b=0, episode=0, step=2, state=3, next_state=6, goal_entered=0)]
+    rows = [dict(k=0, b=0, episode=0, step=0, cell=1, next_cell=0, goal_entered=-1),
+            dict(k=1, b=0, episode=0, step=1, cell=0, next_cell=3, goal_entered=-1),
+            dict(k=2, b=0, episode=0, step=2, cell=3, next_cell=6, goal_entered=0)]
     metrics = run_metrics(records(rows, 1), GridParams.build(task, 1), episodes=4)
     assert metrics["censored"][0] and metrics["episode_all_goals_found"][0] == 4.0
 

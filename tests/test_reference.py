@@ -121,8 +121,8 @@ def test_original_q_values_after_goal_step_and_one_step_later_are_exact():
 
     assert decide.calls == [0, 1, 2, 3, 4, 5]
     assert run.actions == [DOWN, LEFT, DOWN, DOWN, LEFT, DOWN]
-    assert run.states == [1, 4, 3, 1, 4, 3]
-    assert run.next_states == [4, 3, 6, 4, 3, 6]
+    assert run.cells == [1, 4, 3, 1, 4, 3]
+    assert run.next_cells == [4, 3, 6, 4, 3, 6]
     assert run.explore == [False] * 6
     assert run.targets == [-1] * 6
     assert run.goals_entered == [-1, -1, 0, -1, -1, 0]
@@ -164,7 +164,7 @@ def test_q_update_of_a_blocked_move_reads_the_same_state_before_its_update():
     #   Q[3][left] = 4.165 + 0.7 * (0.85 * 7.0 - 4.165) = 4.165 + 1.2495 = 5.4145
     steps = [(EXPLORE, pick(a)) for a in (DOWN, LEFT, DOWN, DOWN, LEFT, LEFT, LEFT)]
     run = run_reference(classic(3), ReferenceConfig("original", episodes=2, max_steps=4), scripted(steps))
-    assert run.next_states[4:] == [3, 3, 3]
+    assert run.next_cells[4:] == [3, 3, 3]
     first = 0.0 + 0.7 * ((0.0 + 0.85 * 7.0) - 0.0)
     second = first + 0.7 * ((0.0 + 0.85 * 7.0) - first)
     assert run.q[0][3][LEFT] == second
@@ -213,7 +213,7 @@ def test_truncated_episodes_count_steps_and_draw_k_across_episodes():
     decide = scripted([(EXPLORE, pick(UP))] * 6)
     run = run_reference(classic(3), ReferenceConfig("original", episodes=3, max_steps=2), decide)
     assert decide.calls == [0, 1, 2, 3, 4, 5]
-    assert run.states == [1] * 6 and run.next_states == [1] * 6
+    assert run.cells == [1] * 6 and run.next_cells == [1] * 6
     assert run.steps == [0, 1, 0, 1, 0, 1]
     assert run.episodes == [0, 0, 1, 1, 2, 2]
     assert run.episode_returns == [0.0, 0.0, 0.0]
@@ -227,7 +227,7 @@ def test_walls_block_moves_like_the_grid_edge():
     # 3 x 3, wall at 4: from 1, down stays at 1.
     task = SimpleNamespace(size=3, start=1, goals=(6, 8), walls=frozenset({4}))
     run = run_reference(task, ReferenceConfig("original", episodes=1, max_steps=1), scripted([(EXPLORE, pick(DOWN))]))
-    assert run.next_states == [1]
+    assert run.next_cells == [1]
     assert run.feedback[1][DOWN] == 1
 
 
@@ -454,7 +454,7 @@ def test_explore_prefers_untried_actions_then_unknown_distances():
     config = ReferenceConfig("modified", episodes=3, max_steps=5)
     run = run_reference(side_goals(), config, scripted(_EXPLORE_SETUP))
     assert run.actions == [LEFT, RIGHT, UP, DOWN, DOWN, UP, LEFT]
-    assert run.next_states == [3, 5, 1, 4, 7, 4, 3]
+    assert run.next_cells == [3, 5, 1, 4, 7, 4, 3]
     assert run.targets == [-1, 0, 1, 1, 1, 1, 1]
     assert run.explore == [True] * 7
     assert run.goals_entered == [0, 1, -1, -1, -1, -1, 0]

@@ -69,7 +69,7 @@ def test_online_rollout_learns_the_same_tables_and_actions_as_the_fast_loop(algo
     assert rollout.batch_size[1] >= k
     assert torch.equal(rollout["action"][:, :k][active], records["action"].T[active].long())
     assert torch.equal(rollout["explore"][:, :k][active], records["explore"].T[active])
-    assert torch.equal(rollout["observation"][:, :k][active], records["state"].T[active].long())
+    assert torch.equal(rollout["observation"][:, :k][active], records["cell"].T[active].long())
     assert torch.equal(rollout["target_goal"][:, :k][active], records["target_goal"].T[active].long())
 
 

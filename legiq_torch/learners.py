@@ -43,6 +43,7 @@ from .agent_state import (
     relax_distances,
     update_q_tables,
 )
+from .compiled import run_compiled, select_backend
 from .config import LearnerConfig
 from .env import GridWorldEnv
 from .kernels import GOAL_REWARD, GridParams, grid_step, tie_break_argmax
@@ -265,6 +266,7 @@ class TabularLearner:
         sync_every: int = 64,
         label: str | None = None,
         max_batched_steps: int | None = None,
+        backend: str = "torch",
     ) -> LearningResult:
         """Runs every run to the end of its episodes with the fast loop.
 
@@ -276,6 +278,8 @@ class TabularLearner:
             label: the progress bar's label.
             max_batched_steps: stop after this many batched steps (benchmarks);
                 by default the runs learn to the end of their episodes.
+            backend: ``"torch"`` (this loop), ``"compiled"`` (:mod:`legiq_torch.compiled`,
+                CPU, needs numba) or ``"auto"`` (compiled where it can run).
         """
         if self.global_step:
             raise RuntimeError("run: this learner has already stepped; make a new one")
@@ -288,6 +292,10 @@ class TabularLearner:
             dtype = torch.int16 if small else torch.int32
             ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=dtype, device=self.device)
             gains = torch.empty(limit, batch, self.params.num_goals, dtype=torch.float32, device=self.device)
+        if select_backend(backend, self.device) == "compiled":
+            k, wall = run_compiled(self, ints, gains, limit, sync_every)
+            records = _records_tensordict(ints[:k], gains[:k]) if record else None
+            return LearningResult(self.state, records, self.config.episodes, k, int(self.state.clock.sum()), wall)
         show = sys.stderr.isatty() if progress is None else progress
         bar = progress_bar(limit, show, label or f"{self.config.algorithm} x{batch}")
         began = time.perf_counter()

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from .config import CHOICES
+from .config import BACKENDS, CHOICES
 from .tasks import PAPER_SIZES, PAPER_TASKS
 
 
@@ -63,6 +63,7 @@ def reproduce_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--min-goals", dest="min_goals", type=_positive, help="DESIGN option (default: 2)")
     parser.add_argument("--dtype", choices=CHOICES["dtype"], help="table float type (default: float32)")
+    parser.add_argument("--backend", choices=BACKENDS, default="auto", help="learning loop (auto: compiled on the CPU when numba imports)")
     return parser
 
 
@@ -88,6 +89,7 @@ def reproduce(argv: list[str] | None = None) -> int:
             options=options,
             ablation=args.ablation,
             workers=args.workers,
+            backend=args.backend,
         )
         _check_device(args.device)
     except (LayoutError, ValueError) as error:

@@ -5,8 +5,8 @@ runs together, about 150 small torch ops per batched step; at the paper's
 batch sizes that is dispatcher overhead, not arithmetic. Here the same step
 rule runs per run in machine code: a run's tables (a few KB) stay in L1 and a
 step is a few dozen scalar operations. Runs are independent, so the loop over
-runs is split over threads (as many as torch's intra-op setting; the kernel
-releases the GIL).
+runs is split over ``numba.get_num_threads()`` threads (the kernel releases the
+GIL; the experiment's worker processes set it to 1).
 
 It reads and writes the learner's torch tables in place through ``.numpy()``
 views and writes the same per-step records as the torch loop, with the same
@@ -41,6 +41,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import torch
 
+from .config import BACKENDS
 from .kernels import GOAL_REWARD, TIE_TOLERANCE
 from .tasks import NUM_ACTIONS
 
@@ -49,8 +50,6 @@ try:
     from numba import njit
 except ImportError:  # the optional extra "compiled" is not installed
     numba = None
-
-BACKENDS = ("auto", "torch", "compiled")
 
 # Explore priorities of :func:`legiq_torch.policy.explore_scores`.
 _UNKNOWN_FEEDBACK = 2.0e30
@@ -147,7 +146,7 @@ def run_compiled(learner, ints: torch.Tensor | None, gains: torch.Tensor | None,
     ints_view = ints.numpy() if record else np.zeros((0, batch, 10), np.int16)
     gains_view = gains.numpy() if record else np.zeros((0, batch, params.num_goals), np.float32)
     flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
-    threads = max(1, min(torch.get_num_threads(), batch))
+    threads = max(1, min(numba.get_num_threads(), batch))
     bounds = [batch * i // threads for i in range(threads + 1)]
     began = time.perf_counter()
 
@@ -207,17 +206,14 @@ if numba is not None:
         return x if x > threshold else math.log1p(math.exp(x))
 
     @njit(cache=True, inline="always")
-    def _decide(k, key, s, t, goal, num_known, explore, modified, q, feedback, distances, known, start,
-                log_prior, normalize, paper_squash, times_q, min_goals, constants, counts, scores):
-        """The action of one run (its tables ``q [Gq, S, 4]``, ``feedback [S, 4]``, ``distances [G, S]``,
-        ``known [G]``) in cell ``s`` at episode step ``t`` and batched step ``k``.
-
-        The scores of :func:`legiq_torch.policy.exploit_scores` and
-        :func:`~legiq_torch.policy.explore_scores` (modified) or the epsilon-greedy rule
-        (original) go to ``scores`` (``[4]`` scratch); the best wins, ties within
-        ``TIE_TOLERANCE`` to the largest key."""
+    def _score_actions(s, t, goal, num_known, explore, modified, q, feedback, distances, known, start,
+                       log_prior, normalize, paper_squash, times_q, min_goals, constants, counts, scores):
+        """The action scores (highest wins) of one run (its tables ``q [Gq, S, 4]``, ``feedback [S, 4]``,
+        ``distances [G, S]``, ``known [G]``) in cell ``s`` at episode step ``t``, into ``scores`` ``[4]``:
+        :func:`legiq_torch.policy.exploit_scores` or :func:`~legiq_torch.policy.explore_scores`
+        (modified), the epsilon-greedy rule (original)."""
         num_goals = known.shape[0]
-        _, zero, _, _, tolerance, far, unseen, threshold, _, inf = constants
+        _, zero, _, _, _, far, unseen, threshold, _, inf = constants
         if not modified:
             for a in range(4):
                 scores[a] = zero if explore else q[0, s, a]
@@ -263,6 +259,11 @@ if numba is not None:
                             scores[a] = prior + squashed if times_q else prior
                     else:
                         scores[a] = value if num_known > 0 else zero
+
+    @njit(cache=True, inline="always")
+    def _pick(scores, tolerance, key, base):
+        """:func:`legiq_torch.kernels.tie_break_argmax`: the best of ``scores`` ``[4]``, ties within
+        ``tolerance`` to the largest key (words ``base + 1 .. base + 4`` of the stream)."""
         floor = max(max(scores[0], scores[1]), max(scores[2], scores[3])) - tolerance
         action, ties = 0, 0
         for a in range(4):
@@ -270,7 +271,6 @@ if numba is not None:
                 action, ties = a, ties + 1
         if ties > 1:  # the tie-break keys are hashed only when they decide
             best = -1
-            base = k * (1 + 4 + num_goals)
             for a in range(4):
                 if scores[a] >= floor:
                     word = _word(key, base + 1 + a)
@@ -351,6 +351,7 @@ if numba is not None:
         num_actions, num_goals = q.shape[3], known.shape[1]
         slots = 1 + num_actions + num_goals
         scores = np.empty(4, q.dtype)
+        frozen = np.empty((2, 4), q.dtype)  # a finished run's exploit and explore scores
         constants = (constants[0], constants[1], constants[2], constants[3], constants[4], constants[5],
                      constants[6], constants[7], constants[8], constants[9])  # scalars: never reloaded
         for b in range(first, last):
@@ -362,6 +363,11 @@ if numba is not None:
             for g in range(num_goals):
                 if known_b[g]:
                     num_known += 1
+            if not learning and k < limit:  # a finished run's scores are the same at every step
+                for explore in (False, True):
+                    _score_actions(s, t, goal, num_known, explore, modified, q_b, feedback_b, distances_b, known_b,
+                                   home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants, counts,
+                                   frozen[int(explore)])
             while k < limit and (e < episodes or not learning):
                 if modified and learning and t == 0:  # a new episode's target: the known goal with the largest key
                     goal, best = -1, -1
@@ -371,9 +377,11 @@ if numba is not None:
                             if word > best:
                                 goal, best = g, word
                 explore = _word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
-                action = _decide(k, key, s, t, goal, num_known, explore, modified, q_b, feedback_b, distances_b,
-                                 known_b, home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants,
-                                 counts, scores)
+                if learning:
+                    _score_actions(s, t, goal, num_known, explore, modified, q_b, feedback_b, distances_b, known_b,
+                                   home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants, counts,
+                                   scores)
+                action = _pick(scores if learning else frozen[int(explore)], constants[4], key, k * slots)
                 next_cell = transitions[(offset + s) * num_actions + action]
                 goal_id = goal_index[offset + next_cell]
                 if record:

@@ -31,6 +31,8 @@ CHOICES = {
     "unknown_score": ("prior", "prior_times_q"),
     "dtype": ("float32", "float64"),
 }
+# The learning loops of TabularLearner.run: "auto" picks "compiled" on the CPU when numba imports.
+BACKENDS = ("auto", "torch", "compiled")
 # The paper's table (section V.D): episodes, step limit, decay of each algorithm.
 PAPER_SCHEDULE = {
     3: dict(episodes=50, max_steps=25, original=0.025, modified=0.05),

@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import compiled
+from .compiled import select_backend
 from .config import ALGORITHMS, LearnerConfig, paper_config
 from .learners import make_learner, progress_bar
 from .metrics import SLICES, mean_ci, run_metrics, welch
@@ -61,6 +63,7 @@ class ExperimentSpec:
     options: dict = field(default_factory=dict)  # LearnerConfig overrides for both algorithms (DESIGN options)
     ablation: bool = True  # also run the option ablation at the largest size
     workers: int = 0  # worker processes for the batched loops; 0: one per CPU core (at most 4)
+    backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU) or "auto" (compiled where it runs)
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -73,6 +76,7 @@ class ExperimentSpec:
             for size in self.sizes:
                 paper_task(name, size)  # raises LayoutError naming the missing layout
         LearnerConfig(**self.options)  # raises ValueError naming a bad option
+        select_backend(self.backend, torch.device(self.device))  # raises ValueError naming a bad backend
 
     def config(self, algorithm: str, size: int, **extra) -> LearnerConfig:
         return paper_config(algorithm, size, **{**self.options, **extra})
@@ -107,7 +111,7 @@ def run_size(
         shaping = ShapingOptions.per_run([o for o in per_config for _ in range(runs * len(tasks))], spec.device)
     learner = make_learner(tasks, config, runs * blocks, seed=spec.seed, run_ids=run_ids, task_id=task_id,
                            device=spec.device, shaping=shaping)
-    result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(variants)}")
+    result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(variants)}", backend=spec.backend)
     normalize = shaping.normalize if shaping is not None else config.normalize
     per_run = run_metrics(result.records, learner.params, config.episodes, normalize)
     observer, agent, learning = per_run["observer"], per_run["agent"], per_run["learning"]
@@ -214,6 +218,8 @@ def _jobs(spec: ExperimentSpec) -> list[Job]:
 
 def _init_worker() -> None:
     torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
+    if compiled.available():
+        compiled.numba.set_num_threads(1)  # one process a core
 
 
 def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None) -> tuple[list[dict], float]:
@@ -239,6 +245,8 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
     if workers == 1:
         outputs = [_run_job(spec, job, progress) for job in jobs]
     else:
+        if select_backend(spec.backend, torch.device(spec.device)) == "compiled":
+            compiled.warm_up(spec.options.get("dtype", "float32"))  # the workers then load numba's cache
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 

@@ -2,7 +2,8 @@
 
 Both read their random decisions from the same per-run streams, so on every
 paper task, for both algorithms and every DESIGN.md option, they must take the
-same actions and end with the same tables (float64, bit for bit).
+same actions and end with the same tables (float64, bit for bit), with each
+learning loop: the torch fast loop and the compiled backend.
 """
 
 from __future__ import annotations
@@ -32,9 +33,15 @@ OPTION_VARIANTS = [
 ]
 
 
-def _compare(task, cfg):
+@pytest.fixture(params=["torch", "compiled"])
+def backend(request) -> str:
+    """The learning loop under test (``TabularLearner.run(backend=...)``)."""
+    return request.param
+
+
+def _compare(task, cfg, backend):
     learner = make_learner(task, cfg, RUNS, seed=SEED)
-    result = learner.run(progress=False)
+    result = learner.run(progress=False, backend=backend)
     references = run_reference_batch(task, cfg, SEED, range(RUNS))
     records = result.records
     for b, ref in enumerate(references):
@@ -54,28 +61,28 @@ def _compare(task, cfg):
 @pytest.mark.parametrize("size", PAPER_SIZES)
 @pytest.mark.parametrize("name", PAPER_TASKS)
 @pytest.mark.parametrize("algorithm", ["original", "modified"])
-def test_learner_takes_the_reference_actions_and_tables_on_every_paper_task(algorithm, name, size):
+def test_learner_takes_the_reference_actions_and_tables_on_every_paper_task(algorithm, name, size, backend):
     cfg = paper_config(algorithm, size, episodes=EPISODES[size], dtype="float64")
-    _compare(paper_task(name, size), cfg)
+    _compare(paper_task(name, size), cfg, backend)
 
 
 @pytest.mark.parametrize("variant", OPTION_VARIANTS[1:], ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
 @pytest.mark.parametrize("name", PAPER_TASKS)
 @pytest.mark.parametrize("size", [3, 5])
-def test_modified_learner_matches_reference_for_each_option(variant, name, size):
+def test_modified_learner_matches_reference_for_each_option(variant, name, size, backend):
     cfg = paper_config("modified", size, episodes=EPISODES[size], dtype="float64", **variant)
-    _compare(paper_task(name, size), cfg)
+    _compare(paper_task(name, size), cfg, backend)
 
 
 @pytest.mark.parametrize("variant", OPTION_VARIANTS[1:], ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
-def test_modified_learner_matches_reference_for_each_option_on_classic_9(variant):
+def test_modified_learner_matches_reference_for_each_option_on_classic_9(variant, backend):
     cfg = paper_config("modified", 9, episodes=EPISODES[9], dtype="float64", **variant)
-    _compare(paper_task("classic", 9), cfg)
+    _compare(paper_task("classic", 9), cfg, backend)
 
 
-def test_original_learner_matches_reference_with_relaxed_bookkeeping():
+def test_original_learner_matches_reference_with_relaxed_bookkeeping(backend):
     cfg = paper_config("original", 5, episodes=40, dtype="float64", distances="relaxed")
-    _compare(paper_task("between", 5), cfg)
+    _compare(paper_task("between", 5), cfg, backend)
 
 
 def test_reference_comparison_is_not_vacuous():

@@ -4,7 +4,10 @@ rollout path. Writes ``BENCH.md`` and a plot.
 
 Agent-steps per second = (steps actually taken, summed over runs) / wall time.
 The fast loop runs without per-step records (``record=False``) unless stated;
-the reproduction is timed end to end, metrics included.
+the reproduction is timed end to end, metrics included. Each learning loop
+(``backend``: the eager torch loop, the compiled one at 1 and 2 threads) is
+measured side by side; the compiled backend's JIT cost is measured cold (an
+empty numba cache, in a fresh process) and from the on-disk cache.
 
 Examples:
     $ legiq bench --quick --out /tmp/bench
@@ -13,15 +16,19 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import os
 import resource
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import torch
 
-from .config import paper_config
+from . import compiled
+from .config import BACKENDS, paper_config
 from .experiment import ExperimentSpec, run_experiment
 from .learners import make_learner
 from .reference import run_reference_batch
@@ -42,6 +49,8 @@ class BenchSpec:
     reproduction_runs: int = 150  # runs per cell of the timed reproduction (150: the default)
     reference_reproduction: bool = True  # also time the reference on the same 18 cells
     device: str = "cpu"  # torch device of the learners
+    backends: tuple[str, ...] = ("torch", "compiled")  # learning loops measured side by side
+    torch_compile: bool = True  # also measure the rejected candidate: torch.compile of the batched step
 
 
 QUICK = BenchSpec(
@@ -53,6 +62,7 @@ QUICK = BenchSpec(
     rollout_steps=20,
     reference_runs=2,
     reproduction_runs=2,
+    torch_compile=False,
 )
 
 
@@ -68,13 +78,17 @@ def state_bytes_per_run(learner) -> int:
     return total // state.batch_size
 
 
-def fast_loop_throughput(algorithm: str, task, batch: int, steps: int, device: str) -> dict:
+def fast_loop_throughput(algorithm: str, task, batch: int, steps: int, device: str, backend: str = "torch",
+                         threads: int = 1) -> dict:
     """Agent-steps/s of the fast loop over ``steps`` batched steps (paper config of the task's size)."""
     learner = make_learner(task, paper_config(algorithm, task.size), batch, seed=0, device=device)
-    result = learner.run(record=False, progress=False, max_batched_steps=steps)
+    if backend == "compiled":
+        compiled.numba.set_num_threads(threads)
+    result = learner.run(record=False, progress=False, max_batched_steps=steps, backend=backend)
     if learner.device.type == "cuda":
         torch.cuda.synchronize()
     return {
+        "backend": backend if backend == "torch" else f"{backend} x{threads}",
         "algorithm": algorithm,
         "size": task.size,
         "batch": batch,
@@ -124,21 +138,106 @@ def reference_reproduction_seconds(runs: int) -> tuple[float, int]:
     return time.perf_counter() - began, agent_steps
 
 
+def _python(code: str, env: dict | None = None) -> str:
+    """The stdout of ``python -c code`` in a fresh process (this interpreter, this package)."""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                          env={**os.environ, **(env or {})})
+    return done.stdout.strip()
+
+
+def import_seconds(module: str = "legiq_torch", repeats: int = 3) -> float:
+    """The fastest of ``repeats`` fresh-process imports of ``module``."""
+    code = f"import time; t = time.perf_counter(); import {module}; print(time.perf_counter() - t)"
+    return min(float(_python(code)) for _ in range(repeats))
+
+
+def jit_seconds(dtype: str = "float32") -> dict:
+    """The compiled backend's first call in a fresh process: with an empty numba cache
+    (compiling) and again from the cache it wrote."""
+    code = ("import time; t = time.perf_counter(); from legiq_torch import compiled; "
+            f"compiled.warm_up({dtype!r}); print(time.perf_counter() - t)")
+    with tempfile.TemporaryDirectory() as cache:
+        env = {"NUMBA_CACHE_DIR": cache}
+        return {"cold": float(_python(code, env)), "cached": float(_python(code, env))}
+
+
+def reproduce_process_seconds(runs: int, backend: str) -> float:
+    """Wall time of ``legiq reproduce --no-ablation --no-figures`` as a process (import and workers included)."""
+    with tempfile.TemporaryDirectory() as out:
+        began = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import sys; from legiq_torch.cli import main; sys.exit(main())",
+                        "reproduce", "--runs", str(runs), "--no-ablation", "--no-figures", "--quiet",
+                        "--out", out, "--backend", backend], check=True, capture_output=True)
+        return time.perf_counter() - began
+
+
+def torch_compile_step(batch: int, steps: int) -> dict:
+    """The rejected candidate: ``torch.compile(dynamic=True)`` of one batched step of the modified
+    algorithm on classic 9 (masked updates, no data-dependent shapes), cold and warm, beside
+    the same eager step."""
+    import dataclasses
+
+    from .kernels import grid_step
+
+    def make():
+        learner = make_learner(paper_task("classic", 9), paper_config("modified", 9), batch, seed=0)
+        learner.index = dataclasses.replace(learner.index, compact=False)
+        return learner
+
+    def step(learner, draws):
+        decision = learner.decide(draws)
+        next_cell, goal_id = grid_step(learner.params, learner.state.cell, decision.action)
+        learner.observe(decision.action, next_cell, goal_id, decision.active)
+
+    timings = {}
+    for name, fn in (("eager", step), ("compiled", torch.compile(step, dynamic=True))):
+        learner = make()
+        began = time.perf_counter()
+        fn(learner, learner.stream.draws(0))
+        timings[f"{name}_first_seconds"] = time.perf_counter() - began
+        began = time.perf_counter()
+        for k in range(1, steps):
+            fn(learner, learner.stream.draws(k))
+        timings[f"{name}_us_per_step"] = 1e6 * (time.perf_counter() - began) / (steps - 1)
+    return {"batch": batch, **timings}
+
+
+def _loops(spec: BenchSpec) -> list[tuple[str, int]]:
+    """``(backend, threads)`` of every learning loop measured."""
+    loops = []
+    for backend in spec.backends:
+        loops += [(backend, 1), (backend, 2)] if backend == "compiled" else [(backend, 1)]
+    return loops
+
+
 def run_bench(spec: BenchSpec, log=print) -> dict:
     """Every measurement of ``spec``; ``log`` gets a line per measurement."""
     torch.manual_seed(0)
-    out: dict = {"spec": spec.__dict__, "throughput": [], "scaling": [], "rollout": [], "reference": []}
+    out: dict = {"spec": spec.__dict__, "throughput": [], "scaling": [], "rollout": [], "reference": [],
+                 "reproduction": [], "threads": {"torch": torch.get_num_threads()}}
+    if "compiled" in spec.backends:
+        default_threads = compiled.numba.get_num_threads()
+        out["jit_seconds"] = jit_seconds()
+        log(f"compiled backend JIT, fresh process: {out['jit_seconds']['cold']:.2f} s with an empty cache, "
+            f"{out['jit_seconds']['cached']:.2f} s from the cache")
+        compiled.warm_up()  # this process's throughput rows are warm
+    out["import_seconds"] = import_seconds()
+    log(f"import legiq_torch, fresh process: {out['import_seconds']:.2f} s")
     classic9 = paper_task("classic", 9)
     for algorithm in ("original", "modified"):
-        for batch in spec.batches:
-            row = fast_loop_throughput(algorithm, classic9, batch, spec.steps, spec.device)
-            out["throughput"].append(row)
-            log(f"fast loop  {algorithm:8s} N=9  B={batch:6d}: {row['steps_per_second'] / 1e6:8.3f} M steps/s "
-                f"({row['us_per_batched_step']:.0f} us per batched step, {row['state_bytes_per_run']} B/run)")
-        for size in spec.sizes:
-            row = fast_loop_throughput(algorithm, paper_task("classic", size), spec.scaling_batch, spec.steps, spec.device)
-            out["scaling"].append(row)
-            log(f"fast loop  {algorithm:8s} N={size:<3d} B={spec.scaling_batch}: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
+        for backend, threads in _loops(spec):
+            name = "fast loop " if backend == "torch" else f"{backend} x{threads}"
+            for batch in spec.batches:
+                row = fast_loop_throughput(algorithm, classic9, batch, spec.steps, spec.device, backend, threads)
+                out["throughput"].append(row)
+                log(f"{name} {algorithm:8s} N=9  B={batch:6d}: {row['steps_per_second'] / 1e6:8.3f} M steps/s "
+                    f"({row['us_per_batched_step']:.0f} us per batched step, {row['state_bytes_per_run']} B/run)")
+            for size in spec.sizes:
+                row = fast_loop_throughput(algorithm, paper_task("classic", size), spec.scaling_batch, spec.steps,
+                                           spec.device, backend, threads)
+                out["scaling"].append(row)
+                log(f"{name} {algorithm:8s} N={size:<3d} B={spec.scaling_batch}: "
+                    f"{row['steps_per_second'] / 1e6:8.3f} M steps/s")
         for batch in spec.rollout_batches:
             row = rollout_throughput(algorithm, classic9, batch, spec.rollout_steps, spec.device)
             out["rollout"].append(row)
@@ -146,15 +245,31 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
         row = reference_throughput(algorithm, classic9, spec.reference_runs)
         out["reference"].append(row)
         log(f"reference  {algorithm:8s} N=9  {spec.reference_runs} runs: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
-    began = time.perf_counter()
-    results = run_experiment(ExperimentSpec(runs=spec.reproduction_runs, ablation=False, device=spec.device), progress=False)
-    out["reproduction_seconds"] = time.perf_counter() - began
-    out["reproduction_agent_steps"] = sum(c["agent_steps"] for c in results["cells"])
-    log(f"reproduction (18 cells x {spec.reproduction_runs} runs, metrics included): {out['reproduction_seconds']:.2f} s")
+    if "compiled" in spec.backends:
+        compiled.numba.set_num_threads(default_threads)
+    for backend in spec.backends:
+        for workers in (0, 1) if backend == "compiled" else (0,):
+            began = time.perf_counter()
+            experiment = ExperimentSpec(runs=spec.reproduction_runs, ablation=False, device=spec.device,
+                                        backend=backend, workers=workers)
+            results = run_experiment(experiment, progress=False)
+            row = {"backend": backend, "workers": results["workers"], "seconds": time.perf_counter() - began,
+                   "loop_seconds": sum(loop["wall_seconds"] for loop in results["loops"]),
+                   "agent_steps": sum(c["agent_steps"] for c in results["cells"]),
+                   "process_seconds": reproduce_process_seconds(spec.reproduction_runs, backend) if workers == 0 else None}
+            out["reproduction"].append(row)
+            log(f"reproduction {backend} (18 cells x {spec.reproduction_runs} runs, metrics included, "
+                f"{row['workers']} worker(s)): {row['seconds']:.2f} s"
+                + (f"; as a process: {row['process_seconds']:.2f} s" if row["process_seconds"] else ""))
     if spec.reference_reproduction:
         seconds, steps = reference_reproduction_seconds(spec.reproduction_runs)
         out["reference_reproduction_seconds"], out["reference_reproduction_agent_steps"] = seconds, steps
         log(f"reference reproduction (same 18 cells): {seconds:.2f} s")
+    if spec.torch_compile:
+        out["torch_compile"] = [torch_compile_step(batch, spec.rollout_steps) for batch in spec.rollout_batches]
+        for row in out["torch_compile"]:
+            log(f"torch.compile step B={row['batch']}: first call {row['compiled_first_seconds']:.1f} s, "
+                f"{row['compiled_us_per_step']:.0f} us per step (eager {row['eager_us_per_step']:.0f} us)")
     out["ratios"] = ratios(out)
     out["peak_rss_bytes"] = _peak_rss_bytes()
     return out
@@ -171,29 +286,46 @@ def ratios(out: dict) -> list[tuple[str, float | None]]:
     """The headline ratios, each from figures of this one run."""
     rows = []
     ref = {r["algorithm"]: r["steps_per_second"] for r in out["reference"]}
-    for batch in (150, 16384):
-        for algorithm in ("modified", "original"):
-            fast = _find(out["throughput"], algorithm=algorithm, batch=batch)
-            if fast:
-                rows.append((f"{algorithm} fast loop / plain Python, classic 9, B={batch}",
-                             fast["steps_per_second"] / ref[algorithm]))
-    for batch in out["spec"]["batches"]:
-        mod = _find(out["throughput"], algorithm="modified", batch=batch)
-        orig = _find(out["throughput"], algorithm="original", batch=batch)
-        if mod and orig and batch == 1024:
-            rows.append(("modified / original cost per agent-step, B=1024",
-                         orig["steps_per_second"] / mod["steps_per_second"]))
+    throughput = out["throughput"]
+    for backend in ("torch", "compiled x1", "compiled x2"):
+        label = "fast loop" if backend == "torch" else backend
+        for batch in (150, 1024, 16384):
+            for algorithm in ("modified", "original"):
+                fast = _find(throughput, backend=backend, algorithm=algorithm, batch=batch)
+                if fast:
+                    rows.append((f"{algorithm} {label} / plain Python, classic 9, B={batch}",
+                                 fast["steps_per_second"] / ref[algorithm]))
+    for backend in ("compiled x1", "compiled x2"):
+        for batch in (150, 1024, 16384):
+            fast = _find(throughput, backend=backend, algorithm="modified", batch=batch)
+            eager = _find(throughput, backend="torch", algorithm="modified", batch=batch)
+            if fast and eager:
+                rows.append((f"modified {backend} / eager torch loop, classic 9, B={batch}",
+                             fast["steps_per_second"] / eager["steps_per_second"]))
+    mod = _find(throughput, backend="torch", algorithm="modified", batch=1024)
+    orig = _find(throughput, backend="torch", algorithm="original", batch=1024)
+    if mod and orig:
+        rows.append(("modified / original cost per agent-step, B=1024", orig["steps_per_second"] / mod["steps_per_second"]))
     for row in out["rollout"]:
-        fast = _find(out["throughput"], algorithm=row["algorithm"], batch=row["batch"])
+        fast = _find(throughput, backend="torch", algorithm=row["algorithm"], batch=row["batch"])
         if fast:
             rows.append((f"{row['algorithm']} fast loop / env.rollout, B={row['batch']}",
                          fast["steps_per_second"] / row["steps_per_second"]))
+    torch_row = _find(out["reproduction"], backend="torch")
     if "reference_reproduction_seconds" in out:
-        rows.append(("reproduction: plain Python / batched (same 18 cells)",
-                     out["reference_reproduction_seconds"] / out["reproduction_seconds"]))
-    best = max((r for r in out["throughput"] if r["algorithm"] == "modified"), key=lambda r: r["steps_per_second"])
-    rows.append((f"modified best agent-steps/s (M), classic 9, B={best['batch']}", best["steps_per_second"] / 1e6))
-    return rows
+        for row in out["reproduction"]:
+            rows.append((f"reproduction: plain Python / batched {row['backend']}, {row['workers']} worker(s) (same 18 cells)",
+                         out["reference_reproduction_seconds"] / row["seconds"]))
+    for row in out["reproduction"]:
+        if torch_row and row["backend"] != "torch":
+            rows.append((f"reproduction: eager torch / {row['backend']}, {row['workers']} worker(s)",
+                         torch_row["seconds"] / row["seconds"]))
+    for backend in {r["backend"] for r in throughput}:
+        best = max((r for r in throughput if r["algorithm"] == "modified" and r["backend"] == backend),
+                   key=lambda r: r["steps_per_second"])
+        rows.append((f"modified best agent-steps/s (M), {backend}, classic 9, B={best['batch']}",
+                     best["steps_per_second"] / 1e6))
+    return sorted(rows, key=lambda r: "best" in r[0])
 
 
 def write_bench_report(out: dict, folder: Path) -> Path:
@@ -207,10 +339,12 @@ def write_bench_report(out: dict, folder: Path) -> Path:
     (folder / "figures").mkdir(exist_ok=True)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for algorithm in ("original", "modified"):
-        rows = [r for r in out["throughput"] if r["algorithm"] == algorithm]
-        axes[0].plot([r["batch"] for r in rows], [r["steps_per_second"] for r in rows], "o-", label=algorithm)
-        rows = [r for r in out["scaling"] if r["algorithm"] == algorithm]
-        axes[1].plot([r["size"] for r in rows], [r["steps_per_second"] for r in rows], "o-", label=algorithm)
+        for backend in sorted({r["backend"] for r in out["throughput"]}):
+            label = f"{algorithm}, {backend}"
+            rows = [r for r in out["throughput"] if r["algorithm"] == algorithm and r["backend"] == backend]
+            axes[0].plot([r["batch"] for r in rows], [r["steps_per_second"] for r in rows], "o-", label=label)
+            rows = [r for r in out["scaling"] if r["algorithm"] == algorithm and r["backend"] == backend]
+            axes[1].plot([r["size"] for r in rows], [r["steps_per_second"] for r in rows], "o-", label=label)
     for algorithm in ("original", "modified"):
         ref = _find(out["reference"], algorithm=algorithm)
         axes[0].axhline(ref["steps_per_second"], ls="--", lw=1, color="C0" if algorithm == "original" else "C1",
@@ -226,29 +360,51 @@ def write_bench_report(out: dict, folder: Path) -> Path:
     fig.savefig(folder / "figures" / "bench_throughput.png", dpi=120)
     plt.close(fig)
 
-    lines = ["# Benchmark", "", f"Device: `{out['spec']['device']}`, torch threads: {torch.get_num_threads()}. "
-             "Every figure below comes from one run of `scripts/bench.py`.", "",
-             "## Fast loop, classic 9", "", "| algorithm | B | agent-steps/s | us per batched step | state bytes/run | peak RSS (MiB) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["# Benchmark", "", f"Device: `{out['spec']['device']}`, torch threads: {out['threads']['torch']}; "
+             "`compiled xT` is the compiled backend on T threads. "
+             "Every figure below comes from one run of `scripts/bench.py`.", ""]
+    if "jit_seconds" in out:
+        lines += [f"Compiled backend, first call in a fresh process: **{out['jit_seconds']['cold']:.2f} s** with an "
+                  f"empty numba cache (JIT), **{out['jit_seconds']['cached']:.2f} s** from the on-disk cache.", ""]
+    lines += [f"`import legiq_torch` in a fresh process: {out['import_seconds']:.2f} s.", "",
+              "## Fast loop, classic 9", "",
+              "| backend | algorithm | B | agent-steps/s | us per batched step | state bytes/run | peak RSS (MiB) |",
+              "|---|---|---|---|---|---|---|"]
     for r in out["throughput"]:
-        lines.append(f"| {r['algorithm']} | {r['batch']} | {r['steps_per_second']:,.0f} | {r['us_per_batched_step']:.0f} "
-                     f"| {r['state_bytes_per_run']} | {r['peak_rss_bytes'] / 2**20:.0f} |")
+        lines.append(f"| {r['backend']} | {r['algorithm']} | {r['batch']} | {r['steps_per_second']:,.0f} "
+                     f"| {r['us_per_batched_step']:.0f} | {r['state_bytes_per_run']} | {r['peak_rss_bytes'] / 2**20:.0f} |")
     lines += ["", f"## Fast loop vs grid size, B = {out['spec']['scaling_batch']}", "",
-              "| algorithm | N | agent-steps/s | state bytes/run |", "|---|---|---|---|"]
+              "| backend | algorithm | N | agent-steps/s | state bytes/run |", "|---|---|---|---|---|"]
     for r in out["scaling"]:
-        lines.append(f"| {r['algorithm']} | {r['size']} | {r['steps_per_second']:,.0f} | {r['state_bytes_per_run']} |")
+        lines.append(f"| {r['backend']} | {r['algorithm']} | {r['size']} | {r['steps_per_second']:,.0f} "
+                     f"| {r['state_bytes_per_run']} |")
     lines += ["", "## TorchRL `env.rollout(policy=...)`, classic 9", "", "| algorithm | B | agent-steps/s |", "|---|---|---|"]
     for r in out["rollout"]:
         lines.append(f"| {r['algorithm']} | {r['batch']} | {r['steps_per_second']:,.0f} |")
     lines += ["", "## Plain-Python reference, classic 9", "", "| algorithm | runs | agent-steps/s |", "|---|---|---|"]
     for r in out["reference"]:
         lines.append(f"| {r['algorithm']} | {r['runs']} | {r['steps_per_second']:,.0f} |")
-    lines += ["", "## Reproduction", "",
-              f"Batched, 18 cells x {out['spec']['reproduction_runs']} runs, metrics included: "
-              f"**{out['reproduction_seconds']:.2f} s** ({out['reproduction_agent_steps']:,} agent-steps)."]
+    lines += ["", f"## Reproduction, 18 cells x {out['spec']['reproduction_runs']} runs", "",
+              "In-process: `run_experiment`, metrics included; as a process: "
+              "`legiq reproduce --no-ablation --no-figures`, import and workers included.", "",
+              "| backend | workers | in-process (s) | of which learning loops (s, summed) | as a process (s) | agent-steps |",
+              "|---|---|---|---|---|---|"]
+    for r in out["reproduction"]:
+        process = f"{r['process_seconds']:.2f}" if r["process_seconds"] else "-"
+        lines.append(f"| {r['backend']} | {r['workers']} | **{r['seconds']:.2f}** | {r['loop_seconds']:.2f} | {process} "
+                     f"| {r['agent_steps']:,} |")
+    lines.append("")
     if "reference_reproduction_seconds" in out:
         lines.append(f"Plain-Python reference, the same 18 cells: **{out['reference_reproduction_seconds']:.2f} s** "
                      f"({out['reference_reproduction_agent_steps']:,} agent-steps).")
+    if "torch_compile" in out:
+        lines += ["", "## Rejected candidate: `torch.compile` of the batched step", "",
+                  "`torch.compile(dynamic=True)` of one batched step (modified, classic 9, masked updates).", "",
+                  "| B | first call, compiling (s) | compiled us/step | eager us/step (same masked step) |",
+                  "|---|---|---|---|"]
+        for r in out["torch_compile"]:
+            lines.append(f"| {r['batch']} | {r['compiled_first_seconds']:.1f} | {r['compiled_us_per_step']:.0f} "
+                         f"| {r['eager_us_per_step']:.0f} |")
     lines += ["", "## Ratios (all measured in this run)", "", "| ratio | value |", "|---|---|"]
     for name, value in out["ratios"]:
         lines.append(f"| {name} | {value:.2f} |")
@@ -264,10 +420,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="a small run for the tests")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="folder of BENCH.md")
     parser.add_argument("--device", default="cpu", help="torch device")
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
+                        help="learning loops to measure (auto: every one that runs here)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound
     spec = QUICK if args.quick else BenchSpec()
-    spec = BenchSpec(**{**spec.__dict__, "device": args.device})
+    if args.backend == "auto":
+        backends = ("torch", "compiled") if compiled.select_backend("auto", torch.device(args.device)) == "compiled" else ("torch",)
+    else:
+        compiled.select_backend(args.backend, torch.device(args.device))
+        backends = (args.backend,)
+    spec = BenchSpec(**{**spec.__dict__, "device": args.device, "backends": backends})
     out = run_bench(spec)
     path = write_bench_report(out, args.out)
     print()

@@ -62,7 +62,7 @@ class ExperimentSpec:
     device: str = "cpu"  # torch device of the learners
     options: dict = field(default_factory=dict)  # LearnerConfig overrides for both algorithms (DESIGN options)
     ablation: bool = True  # also run the option ablation at the largest size
-    workers: int = 0  # worker processes for the batched loops; 0: one per CPU core (at most 4)
+    workers: int = 0  # worker processes for the batched loops; 0: one per CPU core (at most 4), 1 for compiled loops
     backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU) or "auto" (compiled where it runs)
 
     def __post_init__(self) -> None:
@@ -228,7 +228,10 @@ def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None) -> tuple[lis
 
 
 def _worker_count(spec: ExperimentSpec, jobs: int) -> int:
-    wanted = spec.workers or min(4, os.cpu_count() or 1)
+    # The compiled loops are threaded and finish in about the time a worker takes to import
+    # torch: by default they run in this process (measured faster, see BENCH.md).
+    in_process = select_backend(spec.backend, torch.device(spec.device)) == "compiled"
+    wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
     return max(1, min(wanted, jobs))
 
 

@@ -152,9 +152,9 @@ def import_seconds(module: str = "legiq_torch", repeats: int = 3) -> float:
 
 
 def jit_seconds(dtype: str = "float32") -> dict:
-    """The compiled backend's first call in a fresh process: with an empty numba cache
-    (compiling) and again from the cache it wrote."""
-    code = ("import time; t = time.perf_counter(); from legiq_torch import compiled; "
+    """The compiled backend's first call in a fresh process (after the import): with an
+    empty numba cache (compiling) and again from the cache it wrote."""
+    code = ("import time; from legiq_torch import compiled; t = time.perf_counter(); "
             f"compiled.warm_up({dtype!r}); print(time.perf_counter() - t)")
     with tempfile.TemporaryDirectory() as cache:
         env = {"NUMBA_CACHE_DIR": cache}
@@ -214,7 +214,7 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
     """Every measurement of ``spec``; ``log`` gets a line per measurement."""
     torch.manual_seed(0)
     out: dict = {"spec": spec.__dict__, "throughput": [], "scaling": [], "rollout": [], "reference": [],
-                 "reproduction": [], "threads": {"torch": torch.get_num_threads()}}
+                 "reproduction": [], "threads": {"torch": torch.get_num_threads()}, "load_average": [os.getloadavg()[0]]}
     if "compiled" in spec.backends:
         default_threads = compiled.numba.get_num_threads()
         out["jit_seconds"] = jit_seconds()
@@ -272,6 +272,7 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
                 f"{row['compiled_us_per_step']:.0f} us per step (eager {row['eager_us_per_step']:.0f} us)")
     out["ratios"] = ratios(out)
     out["peak_rss_bytes"] = _peak_rss_bytes()
+    out["load_average"].append(os.getloadavg()[0])
     return out
 
 
@@ -362,7 +363,9 @@ def write_bench_report(out: dict, folder: Path) -> Path:
 
     lines = ["# Benchmark", "", f"Device: `{out['spec']['device']}`, torch threads: {out['threads']['torch']}; "
              "`compiled xT` is the compiled backend on T threads. "
-             "Every figure below comes from one run of `scripts/bench.py`.", ""]
+             "Every figure below comes from one run of `scripts/bench.py`. "
+             f"Load average (1 min) at its start and end: {out['load_average'][0]:.1f}, {out['load_average'][1]:.1f} "
+             f"on {os.cpu_count()} cores: other processes share the machine when it exceeds 1.", ""]
     if "jit_seconds" in out:
         lines += [f"Compiled backend, first call in a fresh process: **{out['jit_seconds']['cold']:.2f} s** with an "
                   f"empty numba cache (JIT), **{out['jit_seconds']['cached']:.2f} s** from the on-disk cache.", ""]

@@ -429,9 +429,9 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound
     spec = QUICK if args.quick else BenchSpec()
     if args.backend == "auto":
-        backends = ("torch", "compiled") if compiled.select_backend("auto", torch.device(args.device)) == "compiled" else ("torch",)
+        backends = ("torch", "compiled") if compiled.select_backend("auto", args.device) == "compiled" else ("torch",)
     else:
-        compiled.select_backend(args.backend, torch.device(args.device))
+        compiled.select_backend(args.backend, args.device)
         backends = (args.backend,)
     spec = BenchSpec(**{**spec.__dict__, "device": args.device, "backends": backends})
     out = run_bench(spec)

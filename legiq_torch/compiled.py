@@ -43,6 +43,7 @@ import torch
 
 from .config import BACKENDS
 from .kernels import GOAL_REWARD, TIE_TOLERANCE
+from .policy import _UNKNOWN_DISTANCE, _UNKNOWN_FEEDBACK
 from .tasks import NUM_ACTIONS
 
 try:
@@ -51,9 +52,6 @@ try:
 except ImportError:  # the optional extra "compiled" is not installed
     numba = None
 
-# Explore priorities of :func:`legiq_torch.policy.explore_scores`.
-_UNKNOWN_FEEDBACK = 2.0e30
-_UNKNOWN_DISTANCE = 1.0e30
 _SOFTPLUS_THRESHOLD = 20.0  # torch's softplus returns x itself above it
 _MASK32 = 0xFFFFFFFF
 
@@ -63,7 +61,7 @@ def available() -> bool:
     return numba is not None
 
 
-def select_backend(backend: str, device: torch.device) -> str:
+def select_backend(backend: str, device: torch.device | str) -> str:
     """The backend that runs: ``"torch"`` or ``"compiled"``.
 
     ``"auto"`` picks ``"compiled"`` on the CPU when numba imports, else ``"torch"``.
@@ -77,6 +75,10 @@ def select_backend(backend: str, device: torch.device) -> str:
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
+    try:
+        device = torch.device(device)
+    except RuntimeError:
+        raise ValueError(f"device: expected a torch device such as 'cpu' or 'cuda', got {device!r}") from None
     if backend == "auto":
         return "compiled" if available() and device.type == "cpu" else "torch"
     if backend == "compiled":
@@ -105,6 +107,8 @@ def run_compiled(learner, ints: torch.Tensor | None, gains: torch.Tensor | None,
         ``(K, wall_seconds)``.
     """
     state, params, cfg = learner.state, learner.params, learner.config
+    if NUM_ACTIONS != 4:
+        raise NotImplementedError(f"the compiled kernel is written for 4 actions, got NUM_ACTIONS = {NUM_ACTIONS}")
     for name in ("q", "feedback", "distances", "known", "target", "cell", "step", "episode", "clock",
                  "episode_start", "visit_clock"):
         setattr(state, name, getattr(state, name).contiguous())
@@ -143,8 +147,8 @@ def run_compiled(learner, ints: torch.Tensor | None, gains: torch.Tensor | None,
         counts,
     )
     record = ints is not None
-    ints_view = ints.numpy() if record else np.zeros((0, batch, 10), np.int16)
-    gains_view = gains.numpy() if record else np.zeros((0, batch, params.num_goals), np.float32)
+    ints_view = ints.numpy() if record else np.zeros((0, 0, 0), np.int16)  # never written
+    gains_view = gains.numpy() if record else np.zeros((0, 0, 0), np.float32)
     flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
     threads = max(1, min(numba.get_num_threads(), batch))
     bounds = [batch * i // threads for i in range(threads + 1)]

@@ -76,7 +76,7 @@ class ExperimentSpec:
             for size in self.sizes:
                 paper_task(name, size)  # raises LayoutError naming the missing layout
         LearnerConfig(**self.options)  # raises ValueError naming a bad option
-        select_backend(self.backend, torch.device(self.device))  # raises ValueError naming a bad backend
+        select_backend(self.backend, self.device)  # raises ValueError naming a bad backend or device
 
     def config(self, algorithm: str, size: int, **extra) -> LearnerConfig:
         return paper_config(algorithm, size, **{**self.options, **extra})
@@ -230,7 +230,7 @@ def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None) -> tuple[lis
 def _worker_count(spec: ExperimentSpec, jobs: int) -> int:
     # The compiled loops are threaded and finish in about the time a worker takes to import
     # torch: by default they run in this process (measured faster, see BENCH.md).
-    in_process = select_backend(spec.backend, torch.device(spec.device)) == "compiled"
+    in_process = select_backend(spec.backend, spec.device) == "compiled"
     wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
     return max(1, min(wanted, jobs))
 
@@ -248,7 +248,7 @@ def run_experiment(spec: ExperimentSpec, progress: bool | None = None) -> dict:
     if workers == 1:
         outputs = [_run_job(spec, job, progress) for job in jobs]
     else:
-        if select_backend(spec.backend, torch.device(spec.device)) == "compiled":
+        if select_backend(spec.backend, spec.device) == "compiled":
             compiled.warm_up(spec.options.get("dtype", "float32"))  # the workers then load numba's cache
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor

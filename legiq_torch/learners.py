@@ -279,7 +279,7 @@ class TabularLearner:
             max_batched_steps: stop after this many batched steps (benchmarks);
                 by default the runs learn to the end of their episodes.
             backend: ``"torch"`` (this loop), ``"compiled"`` (:mod:`legiq_torch.compiled`,
-                CPU, needs numba) or ``"auto"`` (compiled where it can run).
+                CPU, needs numba, no progress bar) or ``"auto"`` (compiled where it can run).
         """
         if self.global_step:
             raise RuntimeError("run: this learner has already stepped; make a new one")

@@ -411,11 +411,40 @@ def write_bench_report(out: dict, folder: Path) -> Path:
     lines += ["", "## Ratios (all measured in this run)", "", "| ratio | value |", "|---|---|"]
     for name, value in out["ratios"]:
         lines.append(f"| {name} | {value:.2f} |")
+    lines += _targets(out)
     lines += ["", f"Process peak RSS at the end: {out['peak_rss_bytes'] / 2**20:.0f} MiB.", "",
               "![throughput](figures/bench_throughput.png)", ""]
     path = folder / "BENCH.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def _targets(out: dict) -> list[str]:
+    """The performance targets next to this run's figures (2 CPU cores)."""
+    rows = []
+    reproduction = min(out["reproduction"], key=lambda r: r["seconds"], default=None)
+    if reproduction:
+        rows.append((f"18 paper cells x {out['spec']['reproduction_runs']} runs in-process, metrics included",
+                     "<= 2 s", f"{reproduction['seconds']:.2f} s ({reproduction['backend']}, "
+                     f"{reproduction['workers']} worker(s); loops {reproduction['loop_seconds']:.2f} s)"))
+    processes = [r for r in out["reproduction"] if r["process_seconds"]]
+    if processes:
+        best = min(processes, key=lambda r: r["process_seconds"])
+        rows.append(("`legiq reproduce --no-ablation --no-figures` as a process", "<= 8 s",
+                     f"{best['process_seconds']:.2f} s ({best['backend']}, warm numba cache)"))
+    large = [r for r in out["throughput"] if r["algorithm"] == "modified" and r["batch"] >= 1024]
+    if large:
+        best = max(large, key=lambda r: r["steps_per_second"])
+        reference = _find(out["reference"], algorithm="modified")["steps_per_second"]
+        rows.append(("modified classic 9, B >= 1024", ">= 10 M agent-steps/s",
+                     f"{best['steps_per_second'] / 1e6:.2f} M ({best['backend']}, B={best['batch']})"))
+        rows.append(("same, against the plain-Python reference", ">= 50x",
+                     f"{best['steps_per_second'] / reference:.1f}x"))
+    per_run = {r["state_bytes_per_run"] for r in out["throughput"] if r["algorithm"] == "modified"}
+    rows.append(("memory per run (modified, classic 9)", "unchanged or lower",
+                 "the same tensors on every backend: " + ", ".join(f"{b} B" for b in sorted(per_run))))
+    lines = ["", "## Targets (2 CPU cores)", "", "| figure | target | this run |", "|---|---|---|"]
+    return lines + [f"| {name} | {target} | {value} |" for name, target, value in rows]
 
 
 def main(argv: list[str] | None = None) -> int:

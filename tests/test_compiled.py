@@ -126,3 +126,25 @@ def test_a_compiled_learner_counts_its_steps_and_cannot_run_twice():
     assert learner.global_step == result.steps > 0
     with pytest.raises(RuntimeError, match="already stepped"):
         learner.run(progress=False, backend="compiled")
+
+
+def test_experiment_results_are_the_same_with_either_backend_in_float64():
+    from legiq_torch.experiment import ExperimentSpec, run_experiment
+
+    def cells(backend):
+        spec = ExperimentSpec(runs=3, sizes=(3,), options={"dtype": "float64"}, backend=backend, workers=1)
+        results = run_experiment(spec, progress=False)
+        return [{k: v for k, v in cell.items() if k != "versus_default"} for cell in results["cells"] + results["ablation"]]
+
+    torch_cells, compiled_cells = cells("torch"), cells("compiled")
+    assert len(torch_cells) == 2 * 3 + 5 * 3  # 3 tasks x 2 algorithms, 5 ablation variants x 3 tasks
+    assert repr(torch_cells) == repr(compiled_cells)  # repr: nan-safe, every digit
+
+
+def test_experiment_spec_rejects_a_bad_backend_or_device():
+    from legiq_torch.experiment import ExperimentSpec
+
+    with pytest.raises(ValueError, match="backend: expected one of"):
+        ExperimentSpec(runs=2, sizes=(3,), backend="jax")
+    with pytest.raises(ValueError, match="device: expected a torch device"):
+        ExperimentSpec(runs=2, sizes=(3,), device="nodevice")

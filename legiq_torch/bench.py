@@ -248,7 +248,7 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
     if "compiled" in spec.backends:
         compiled.numba.set_num_threads(default_threads)
     for backend in spec.backends:
-        for workers in (0, 1) if backend == "compiled" else (0,):
+        for workers in (0, 2) if backend == "compiled" else (0,):  # compiled: 0 means in-process
             began = time.perf_counter()
             experiment = ExperimentSpec(runs=spec.reproduction_runs, ablation=False, device=spec.device,
                                         backend=backend, workers=workers)

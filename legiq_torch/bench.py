@@ -83,7 +83,7 @@ def fast_loop_throughput(algorithm: str, task, batch: int, steps: int, device: s
     """Agent-steps/s of the fast loop over ``steps`` batched steps (paper config of the task's size)."""
     learner = make_learner(task, paper_config(algorithm, task.size), batch, seed=0, device=device)
     if backend == "compiled":
-        compiled.numba.set_num_threads(threads)
+        compiled.set_threads(threads)
     result = learner.run(record=False, progress=False, max_batched_steps=steps, backend=backend)
     if learner.device.type == "cuda":
         torch.cuda.synchronize()
@@ -216,7 +216,7 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
     out: dict = {"spec": spec.__dict__, "throughput": [], "scaling": [], "rollout": [], "reference": [],
                  "reproduction": [], "threads": {"torch": torch.get_num_threads()}, "load_average": [os.getloadavg()[0]]}
     if "compiled" in spec.backends:
-        default_threads = compiled.numba.get_num_threads()
+        default_threads = compiled.threads()
         out["jit_seconds"] = jit_seconds()
         log(f"compiled backend JIT, fresh process: {out['jit_seconds']['cold']:.2f} s with an empty cache, "
             f"{out['jit_seconds']['cached']:.2f} s from the cache")
@@ -246,7 +246,7 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
         out["reference"].append(row)
         log(f"reference  {algorithm:8s} N=9  {spec.reference_runs} runs: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
     if "compiled" in spec.backends:
-        compiled.numba.set_num_threads(default_threads)
+        compiled.set_threads(default_threads)
     for backend in spec.backends:
         for workers in (0, 2) if backend == "compiled" else (0,):  # compiled: 0 means in-process
             began = time.perf_counter()

@@ -5,8 +5,10 @@ runs together, about 150 small torch ops per batched step; at the paper's
 batch sizes that is dispatcher overhead, not arithmetic. Here the same step
 rule runs per run in machine code: a run's tables (a few KB) stay in L1 and a
 step is a few dozen scalar operations. Runs are independent, so the loop over
-runs is split over ``numba.get_num_threads()`` threads (the kernel releases the
-GIL; the experiment's worker processes set it to 1).
+runs is split over :func:`threads` threads (Python threads: the kernel
+releases the GIL; the experiment's worker processes set 1). numba's own
+threading layer is never started: its OpenMP runtime, once launched, was
+measured to slow torch's CPU kernels in the same process about sixfold.
 
 It reads and writes the learner's torch tables in place through ``.numpy()``
 views and writes the same per-step records as the torch loop, with the same
@@ -35,6 +37,7 @@ Select it with ``TabularLearner.run(backend="compiled")`` (or ``"auto"``).
 from __future__ import annotations
 
 import math
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -54,6 +57,26 @@ except ImportError:  # the optional extra "compiled" is not installed
 
 _SOFTPLUS_THRESHOLD = 20.0  # torch's softplus returns x itself above it
 _MASK32 = 0xFFFFFFFF
+_threads: int | None = None  # set_threads; None: one per CPU core
+
+
+def threads() -> int:
+    """The threads the compiled loops use (default: one per CPU core)."""
+    return _threads or os.cpu_count() or 1
+
+
+def set_threads(count: int) -> None:
+    """Sets :func:`threads` (``count >= 1``).
+
+    Examples:
+        >>> previous = threads(); set_threads(1); threads()
+        1
+        >>> set_threads(previous)
+    """
+    global _threads
+    if count < 1:
+        raise ValueError(f"threads: expected an integer >= 1, got {count}")
+    _threads = count
 
 
 def available() -> bool:
@@ -150,19 +173,19 @@ def run_compiled(learner, ints: torch.Tensor | None, gains: torch.Tensor | None,
     ints_view = ints.numpy() if record else np.zeros((0, 0, 0), np.int16)  # never written
     gains_view = gains.numpy() if record else np.zeros((0, 0, 0), np.float32)
     flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
-    threads = max(1, min(numba.get_num_threads(), batch))
-    bounds = [batch * i // threads for i in range(threads + 1)]
+    count = max(1, min(threads(), batch))
+    bounds = [batch * i // count for i in range(count + 1)]
     began = time.perf_counter()
 
     def call(steps: int, learning: bool) -> None:
         def part(i: int) -> None:
             _runs(*tables, *statics, *flags, bounds[i], bounds[i + 1], steps, learning, record, ints_view, gains_view)
 
-        if threads == 1:
+        if count == 1:
             part(0)
             return
-        with ThreadPoolExecutor(threads) as pool:  # the kernel releases the GIL
-            list(pool.map(part, range(threads)))
+        with ThreadPoolExecutor(count) as pool:  # the kernel releases the GIL
+            list(pool.map(part, range(count)))
 
     call(limit, True)
     steps = int(tables[8].max())  # the longest run's clock

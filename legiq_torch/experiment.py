@@ -218,8 +218,7 @@ def _jobs(spec: ExperimentSpec) -> list[Job]:
 
 def _init_worker() -> None:
     torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
-    if compiled.available():
-        compiled.numba.set_num_threads(1)  # one process a core
+    compiled.set_threads(1)  # one process a core
 
 
 def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None) -> tuple[list[dict], float]:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from dataclasses import fields
 
-import numba
 import pytest
 import torch
 
@@ -76,14 +75,14 @@ def test_compiled_equals_the_torch_loop_with_four_goals_and_a_step_limit():
 def test_compiled_results_do_not_depend_on_the_thread_count():
     task, cfg = paper_task("classic", 5), paper_config("modified", 5, episodes=30, dtype="float64")
     finals = []
+    previous = compiled.threads()
     for threads in (1, 2):
-        previous = numba.get_num_threads()
-        numba.set_num_threads(threads)
+        compiled.set_threads(threads)
         try:
             learner = make_learner(task, cfg, 7, seed=3)
             learner.run(progress=False, backend="compiled", record=False)
         finally:
-            numba.set_num_threads(previous)
+            compiled.set_threads(previous)
         finals.append(learner.state)
     for field in fields(finals[0]):
         assert torch.equal(getattr(finals[0], field.name), getattr(finals[1], field.name)), field.name
@@ -148,3 +147,17 @@ def test_experiment_spec_rejects_a_bad_backend_or_device():
         ExperimentSpec(runs=2, sizes=(3,), backend="jax")
     with pytest.raises(ValueError, match="device: expected a torch device"):
         ExperimentSpec(runs=2, sizes=(3,), device="nodevice")
+
+
+def test_the_compiled_backend_leaves_the_torch_loop_as_fast_as_before():
+    """numba's OpenMP threading layer, once started, slowed torch's kernels about sixfold in the
+    same process; the compiled backend must not start it."""
+    from numba.np.ufunc import parallel
+
+    previous = compiled.threads()
+    compiled.set_threads(2)
+    try:
+        make_learner(paper_task("classic", 3), paper_config("modified", 3), 2).run(progress=False, backend="compiled")
+    finally:
+        compiled.set_threads(previous)
+    assert not parallel._is_initialized  # numba's thread pool was never launched

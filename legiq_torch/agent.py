@@ -185,13 +185,16 @@ class TabularAgent(nn.Module):
             **{name: self._scalar_options.get(name, getattr(self, f"option_{name}", None)) for name in _OPTION_FIELDS}
         )
 
+    def decision_stream(self) -> DecisionStream:
+        """The runs' random decision streams on the agent's device."""
+        if "stream" not in self._cache:
+            self._cache["stream"] = DecisionStream(self.seed, self.run_ids.cpu(), NUM_ACTIONS, self.num_goals,
+                                                   self.q.device)
+        return self._cache["stream"]
+
     def draws(self, k: int) -> Draws:
         """The random decisions of batched step ``k`` of every run."""
-        stream = self._cache.get("stream")
-        if stream is None:
-            stream = DecisionStream(self.seed, self.run_ids.cpu(), NUM_ACTIONS, self.num_goals, self.q.device)
-            self._cache["stream"] = stream
-        return stream.draws(k)
+        return self.decision_stream().draws(k)
 
     def deterministic_draws(self) -> Draws:
         """Draws that never explore, give ties to the lowest action and pick the

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from .config import BACKENDS
 from .options import add_option_arguments, options_from_arguments
 from .tasks import PAPER_SIZES, PAPER_TASKS
 
@@ -65,6 +66,8 @@ def reproduce_parser() -> argparse.ArgumentParser:
                         help="extra replicates of the paper's cells on disjoint runs, for verdict stability")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
     add_option_arguments(parser)  # --distances ... --dtype, from the options registry
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
+                        help="learning loop (auto: the compiled one on the CPU when numba imports)")
     return parser
 
 
@@ -102,6 +105,7 @@ def reproduce(argv: list[str] | None = None) -> int:
             ablation=args.ablation,
             workers=args.workers,
             replicates=args.replicates,
+            backend=args.backend,
         )
         check_device(args.device)
         if args.figures:

@@ -24,6 +24,8 @@ from .options import OPTIONS, SHAPING_OPTIONS, SPEC_OPTIONS, check_integer, chec
 ALGORITHMS = option("algorithm").choices
 # The allowed values of each choice option, by field name.
 CHOICES = {o.name: o.choices for o in OPTIONS if o.choices and not o.is_bool}
+# The learning loops of TabularLearner.run: "auto" picks "compiled" on the CPU when numba imports.
+BACKENDS = ("auto", "torch", "compiled")
 # The paper's table (section V.D): episodes, step limit, decay of each algorithm.
 PAPER_SCHEDULE = {
     3: dict(episodes=50, max_steps=25, original=0.025, modified=0.05),

@@ -33,6 +33,7 @@ from functools import partial
 
 import torch
 
+from .compiled import select_backend
 from .config import ALGORITHMS, LearnerConfig, paper_config
 from .cells import cell_values, compare_cells, summarize_cell
 from .execution import Checkpoints, available_bytes, fit_workers, run_loops
@@ -65,10 +66,11 @@ class ExperimentSpec:
     device: str = "cpu"  # torch device of the learners
     options: dict = field(default_factory=dict)  # LearnerConfig overrides for both algorithms (specification options)
     ablation: bool = True  # also run the option ablation at the largest size
-    workers: int = 0  # worker processes for the batched loops; 0: one per CPU core (at most 4)
+    workers: int = 0  # worker processes for the batched loops; 0: one per CPU core (at most 4), 1 for compiled loops
     controls: bool = True  # the 2x2 algorithm x decay design, normalize=True at every size, the decay sweep
     sweep_runs: int = 30  # runs per task of each decay-sweep rate (0: no sweep)
     replicates: int = 0  # extra replicates of the paper's cells on disjoint runs (verdict stability)
+    backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU) or "auto" (compiled where it runs)
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -87,6 +89,7 @@ class ExperimentSpec:
                 paper_task(name, size)  # raises LayoutError naming the missing layout
         LearnerConfig(**self.options)  # raises ValueError naming a bad option
         run_key(self.seed, 0)  # raises ValueError for a seed outside [0, 2**32)
+        select_backend(self.backend, self.device)  # raises ValueError naming a bad backend or device
 
     def config(self, algorithm: str, size: int, **extra) -> LearnerConfig:
         return paper_config(algorithm, size, **{**self.options, **extra})
@@ -148,7 +151,8 @@ def run_size(spec: ExperimentSpec, size: int, configurations: list[Configuration
     shaping = ShapingOptions.per_run([ShapingOptions(**c.config.shaping()) for c in per_run], spec.device)
     learner = make_learner(tasks, config, len(per_run), seed=spec.seed, run_ids=run_ids, task_id=task_id,
                            device=spec.device, shaping=shaping, decays=[c.config.decay for c in per_run])
-    result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(configurations)}")
+    result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(configurations)}",
+                         backend=spec.backend)
     state_bytes = sum(getattr(learner.state, f.name).nbytes for f in fields(learner.state)
                       if isinstance(getattr(learner.state, f.name), torch.Tensor)) / len(per_run)
     cells, first = [], 0
@@ -366,7 +370,10 @@ def run_experiment(
     began = time.perf_counter()
     jobs = _jobs(spec)
     labels = [_label(job) for job in jobs]
-    wanted = spec.workers or min(4, os.cpu_count() or 1)
+    # The compiled loops are threaded and finish in about the time a worker takes to import
+    # torch: by default they run in this process (measured faster, see reports/BENCH.md).
+    in_process = select_backend(spec.backend, spec.device) == "compiled"
+    wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
     workers = fit_workers([loop_peak_bytes(spec, job) for job in jobs], wanted, available_bytes(), labels)
     if checkpoints is not None and notice is not None:
         found = len(checkpoints.finished(len(jobs)))

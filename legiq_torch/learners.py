@@ -36,6 +36,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 
 from .agent import TabularAgent, agent_class
 from .agent_state import AgentState, mark_visit
+from .compiled import run_compiled, select_backend
 from .config import LearnerConfig
 from .env import GridWorldEnv
 from .kernels import GOAL_REWARD, GridParams, episode_end, goal_reward, goal_rewards, grid_step
@@ -169,6 +170,7 @@ class TabularLearner(nn.Module):
         sync_every: int = 64,
         label: str | None = None,
         max_batched_steps: int | None = None,
+        backend: str = "torch",
     ) -> LearningResult:
         """Runs every run to the end of its episodes with the fast loop
         (or resumes it, from a learner that stopped early or was loaded from a
@@ -183,9 +185,13 @@ class TabularLearner(nn.Module):
             label: the progress bar's label.
             max_batched_steps: stop after this many batched steps (benchmarks,
                 checkpoints); by default the runs learn to the end of their episodes.
+            backend: ``"torch"`` (this loop), ``"compiled"`` (:mod:`legiq_torch.compiled`,
+                CPU, needs numba, no progress bar, a fresh learner only) or ``"auto"``
+                (compiled where it can run).
 
         Raises:
             RuntimeError: every run has already completed its episodes.
+            ValueError: an unknown backend, or one that cannot run here or resume.
         """
         if isinstance(sync_every, bool) or not isinstance(sync_every, int) or sync_every < 1:
             raise ValueError(f"sync_every: expected an integer >= 1, got {sync_every!r}")
@@ -205,6 +211,12 @@ class TabularLearner(nn.Module):
             dtype = torch.int16 if small else torch.int32
             ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=dtype, device=self.device)
             gains = torch.empty(limit, batch, grid.num_goals, dtype=torch.float32, device=self.device)
+        if select_backend(backend, self.device) == "compiled":
+            if first:
+                raise ValueError("backend: the compiled loop starts fresh learners only; resume with backend='torch'")
+            k, wall = run_compiled(self, ints, gains, limit, sync_every)
+            records = _records_tensordict(ints[:k], gains[:k]) if record else None
+            return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
         bar = progress_bar(limit, progress, label or f"{cfg.algorithm} x{batch}")
         began = time.perf_counter()
         start = grid.start

@@ -651,16 +651,19 @@ def animate_episodes(results: dict, out_dir, task_name: str = "classic", size: i
 
 
 def plot_bench_throughput(out: dict, path) -> Path:
-    """The benchmark figure: agent-steps/s against the batch (classic 9) and the grid size, ticks at the values run."""
+    """The benchmark figure: agent-steps/s against the batch (classic 9) and the grid size, one line per
+    algorithm and backend (dashed for the compiled one), ticks at the values run."""
     fig, axes = _figure(11, 4.2, 1, 2)
     left, right = axes[0]
+    backends = sorted({r.get("backend", "torch") for r in out["throughput"]})
     for algorithm in ALGORITHMS:
-        rows = [r for r in out["throughput"] if r["algorithm"] == algorithm]
-        left.plot([r["batch"] for r in rows], [r["steps_per_second"] for r in rows], "o-", color=COLORS[algorithm],
-                  label=algorithm)
-        rows = [r for r in out["scaling"] if r["algorithm"] == algorithm]
-        right.plot([r["size"] for r in rows], [r["steps_per_second"] for r in rows], "o-", color=COLORS[algorithm],
-                   label=algorithm)
+        for backend in backends:
+            style = "o--" if backend == "compiled" else "o-"
+            label = f"{algorithm}, {backend}" if len(backends) > 1 else algorithm
+            for ax, table, x in ((left, "throughput", "batch"), (right, "scaling", "size")):
+                rows = [r for r in out[table] if r["algorithm"] == algorithm and r.get("backend", "torch") == backend]
+                ax.plot([r[x] for r in rows], [r["steps_per_second"] for r in rows], style, color=COLORS[algorithm],
+                        label=label)
     for r in out["reference"]:
         left.axhline(r["steps_per_second"], ls="--", lw=1, color=COLORS[r["algorithm"]],
                      label=f"plain Python ({r['algorithm']})")

@@ -21,7 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import torch
@@ -29,8 +29,10 @@ import torch
 from . import compiled
 from .config import BACKENDS, paper_config
 from .experiment import ExperimentSpec, run_experiment
+from .kernels import grid_step
 from .learners import make_learner
 from .reference import run_reference_batch
+from .step_rule import EpisodeContext, choose_action
 from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
 
 
@@ -182,29 +184,32 @@ def torch_compile_step(batch: int, steps: int) -> dict:
     """The rejected candidate: ``torch.compile(dynamic=True)`` of one batched step of the modified
     algorithm on classic 9 (masked updates, no data-dependent shapes), cold and warm, beside
     the same eager step."""
-    import dataclasses
-
-    from .kernels import grid_step
-
     def make():
         learner = make_learner(paper_task("classic", 9), paper_config("modified", 9), batch, seed=0)
-        learner.index = dataclasses.replace(learner.index, compact=False)
-        return learner
+        params = learner.agent.step_params()
+        return learner, replace(params, index=replace(params.index, compact=False))
 
-    def step(learner, draws):
-        decision = learner.decide(draws)
-        next_cell, goal_id = grid_step(learner.params, learner.state.cell, decision.action)
-        learner.observe(decision.action, next_cell, goal_id, decision.active)
+    def step(learner, params, draws):
+        # The fast loop's batched step (step_rule.choose_action, the grid, the learning update),
+        # on the masked path that has no data-dependent shapes.
+        tables, grid = learner.agent.tables(), learner.params
+        where = (learner.cell, learner.step, learner.episode_start)
+        context, decision = choose_action(params, tables, EpisodeContext(learner.target, tables.known, grid.start),
+                                          learner.cell, learner.step, draws)
+        next_cell, goal_id = grid_step(grid, learner.cell, decision.action)
+        after = learner._learn_and_advance(params, tables, where, decision.action, next_cell, goal_id, decision.active)
+        for buffer, value in zip((learner.target, *where), (context.target, *after)):
+            buffer.copy_(value)
 
     timings = {}
     for name, fn in (("eager", step), ("compiled", torch.compile(step, dynamic=True))):
-        learner = make()
+        learner, params = make()
         began = time.perf_counter()
-        fn(learner, learner.stream.draws(0))
+        fn(learner, params, learner.agent.draws(0))
         timings[f"{name}_first_seconds"] = time.perf_counter() - began
         began = time.perf_counter()
         for k in range(1, steps):
-            fn(learner, learner.stream.draws(k))
+            fn(learner, params, learner.agent.draws(k))
         timings[f"{name}_us_per_step"] = 1e6 * (time.perf_counter() - began) / (steps - 1)
     return {"batch": batch, **timings}
 

@@ -35,7 +35,7 @@ def _assert_identical(pair) -> None:
     (left, left_result), (right, right_result) = pair
     assert left_result.steps == right_result.steps
     assert left_result.agent_steps == right_result.agent_steps
-    assert right.global_step == left.global_step
+    assert int(right.agent.decision_step) == int(left.agent.decision_step)
     for field in fields(left.state):
         assert torch.equal(getattr(left.state, field.name), getattr(right.state, field.name)), field.name
     for key in left_result.records.keys():
@@ -119,25 +119,31 @@ def test_bad_backends_fail_with_one_line_naming_the_problem(monkeypatch):
     assert compiled.select_backend("auto", torch.device("cpu")) == "torch"
 
 
-def test_a_compiled_learner_counts_its_steps_and_cannot_run_twice():
+def test_a_compiled_learner_counts_its_steps_and_starts_fresh_learners_only():
     learner = make_learner(paper_task("classic", 3), paper_config("original", 3), 2)
     result = learner.run(progress=False, backend="compiled")
-    assert learner.global_step == result.steps > 0
-    with pytest.raises(RuntimeError, match="already stepped"):
+    assert int(learner.agent.decision_step) == result.steps > 0
+    with pytest.raises(RuntimeError, match="already completed"):
         learner.run(progress=False, backend="compiled")
+    part = make_learner(paper_task("classic", 3), paper_config("original", 3), 2)
+    part.run(progress=False, max_batched_steps=10)
+    with pytest.raises(ValueError, match="starts fresh learners only; resume with backend='torch'"):
+        part.run(progress=False, backend="compiled")
 
 
 def test_experiment_results_are_the_same_with_either_backend_in_float64():
     from legiq_torch.experiment import ExperimentSpec, run_experiment
 
     def cells(backend):
-        spec = ExperimentSpec(runs=3, sizes=(3,), options={"dtype": "float64"}, backend=backend, workers=1)
+        spec = ExperimentSpec(runs=3, sizes=(3,), options={"dtype": "float64"}, backend=backend, workers=1,
+                              controls=False)
         results = run_experiment(spec, progress=False)
-        return [{k: v for k, v in cell.items() if k != "versus_default"} for cell in results["cells"] + results["ablation"]]
+        return results["cells"], results["comparisons"]
 
-    torch_cells, compiled_cells = cells("torch"), cells("compiled")
+    (torch_cells, torch_comparisons), (compiled_cells, compiled_comparisons) = cells("torch"), cells("compiled")
     assert len(torch_cells) == 2 * 3 + 5 * 3  # 3 tasks x 2 algorithms, 5 ablation variants x 3 tasks
     assert repr(torch_cells) == repr(compiled_cells)  # repr: nan-safe, every digit
+    assert repr(torch_comparisons) == repr(compiled_comparisons)
 
 
 def test_experiment_spec_rejects_a_bad_backend_or_device():

@@ -28,9 +28,12 @@ import torch
 
 from . import compiled
 from .config import BACKENDS, paper_config
+from .cli import Parser, check_device
 from .experiment import ExperimentSpec, run_experiment
 from .kernels import grid_step
 from .learners import make_learner
+from .outputs import OutputError, check_target
+from .plots import plot_bench_throughput
 from .reference import run_reference_batch
 from .step_rule import EpisodeContext, choose_action
 from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
@@ -343,8 +346,6 @@ def ratios(out: dict) -> list[tuple[str, float | None]]:
 
 def write_bench_report(out: dict, folder: Path) -> Path:
     """``BENCH.md`` and ``figures/bench_throughput.png`` in ``folder``."""
-    from .plots import plot_bench_throughput
-
     folder.mkdir(parents=True, exist_ok=True)
     plot_bench_throughput(out, folder / "figures" / "bench_throughput.png")
 
@@ -435,9 +436,6 @@ def _targets(out: dict) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .cli import Parser, check_device
-    from .outputs import OutputError, check_target
-
     parser = Parser(prog="legiq bench", description="Benchmark the learners.")
     parser.add_argument("--quick", action="store_true", help="a small run for the tests")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="folder of BENCH.md")

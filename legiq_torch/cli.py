@@ -7,6 +7,11 @@ and a one-line error, before any work and before anything is written.
 interrupt (status 130, SIGTERM 143) or a dead worker (status 1) loses only
 the loops that were running, and ``--resume`` picks them up.
 
+The commands import the experiment (and with it torch) only once their
+arguments are checked, inside the functions below, so that ``--help`` and a
+bad argument answer at once; these deferred imports are the package's only
+ones.
+
 Examples:
     $ legiq reproduce --runs 8 --sizes 3 5 --out my-reports --quiet
 """

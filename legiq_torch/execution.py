@@ -30,12 +30,14 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
+import multiprocessing
 import os
 import signal
 import sys
 import threading
 import time
 import traceback
+from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -253,9 +255,6 @@ def run_loops(
 
 
 def _pool(function, jobs, pending, workers, initializer, finish, labels) -> None:
-    import multiprocessing
-    from multiprocessing.connection import wait
-
     context = multiprocessing.get_context("spawn")
     queue = list(pending)
     processes = []

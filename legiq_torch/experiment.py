@@ -31,11 +31,15 @@ import time
 from dataclasses import asdict, dataclass, field, fields
 from functools import partial
 
+import numpy as np
+import tensordict
 import torch
+import torchrl
 
+from . import __version__
+from .cells import cell_values, compare_cells, summarize_cell
 from .compiled import select_backend
 from .config import ALGORITHMS, LearnerConfig, paper_config
-from .cells import cell_values, compare_cells, summarize_cell
 from .execution import Checkpoints, available_bytes, fit_workers, run_loops
 from .learners import RECORD_FIELDS, make_learner
 from .metrics import run_episodes, run_metrics
@@ -286,19 +290,14 @@ def compare_all(cells: list[dict], spec: ExperimentSpec) -> list[dict]:
 
 
 def versions() -> dict:
-    import numpy
-    import tensordict
-    import torchrl
-
-    from . import __version__
-
+    """The versions of the package and the libraries it ran on."""
     return {
         "legiq_torch": __version__,
         "python": platform.python_version(),
         "torch": torch.__version__,
         "torchrl": torchrl.__version__,
         "tensordict": tensordict.__version__,
-        "numpy": numpy.__version__,
+        "numpy": np.__version__,
     }
 
 

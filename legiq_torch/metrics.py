@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from .kernels import GridParams
+from .kernels import GOAL_REWARD, GridParams
 from .policy import agent_legibility
 
 SLICES = 5  # reward over time: 20% slices of the episodes
@@ -152,7 +152,7 @@ def run_metrics(
     found_at = torch.stack([torch.where(goals == g, episode_index, episodes).amin(dim=1) for g in range(num_goals)], 1)
     last_found = found_at.amax(dim=1)  # the first episode index by whose end every goal was visited
     censored = last_found >= episodes
-    returns = (goals >= 0).to(torch.float64) * 10.0  # [B, E]
+    returns = (goals >= 0).to(torch.float64) * GOAL_REWARD  # [B, E]
     bounds = [episodes * i // SLICES for i in range(SLICES + 1)]
     for j, (lo, hi) in enumerate(zip(bounds, bounds[1:]), start=1):
         out[f"reward_slice_{j}"] = returns[:, lo:hi].mean(dim=1).numpy()

@@ -56,6 +56,7 @@ def _compare(task, cfg, backend):
         assert state.known[b].tolist() == ref.known
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", PAPER_SIZES)
 @pytest.mark.parametrize("name", PAPER_TASKS)
 @pytest.mark.parametrize("algorithm", ["original", "modified"])
@@ -64,6 +65,7 @@ def test_learner_takes_the_reference_actions_and_tables_on_every_paper_task(algo
     _compare(paper_task(name, size), cfg, backend)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", OPTION_VARIANTS[1:], ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
 @pytest.mark.parametrize("name", PAPER_TASKS)
 @pytest.mark.parametrize("size", [3, 5])
@@ -72,6 +74,7 @@ def test_modified_learner_matches_reference_for_each_option(variant, name, size,
     _compare(paper_task(name, size), cfg, backend)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", OPTION_VARIANTS[1:], ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
 def test_modified_learner_matches_reference_for_each_option_on_classic_9(variant, backend):
     cfg = paper_config("modified", 9, episodes=EPISODES[9], dtype="float64", **variant)

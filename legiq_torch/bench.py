@@ -28,7 +28,7 @@ import torch
 
 from . import compiled
 from .config import BACKENDS, paper_config
-from .cli import Parser, check_device
+from .arguments import Parser, check_device
 from .experiment import ExperimentSpec, run_experiment
 from .kernels import grid_step
 from .learners import make_learner

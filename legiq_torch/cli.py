@@ -23,16 +23,10 @@ import sys
 import time
 from pathlib import Path
 
+from .arguments import Parser, check_device
 from .config import BACKENDS
 from .options import add_option_arguments, options_from_arguments
 from .tasks import PAPER_SIZES, PAPER_TASKS
-
-
-class Parser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line on stderr, status 2."""
-
-    def error(self, message: str) -> None:  # noqa: D401 - argparse's hook
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _integer(low: int, high: int | None, expected: str):
@@ -179,18 +173,6 @@ def _stopped(error: BaseException, folder, checkpoints) -> int:
     if isinstance(error, Interrupted):
         return EXIT_SIGNALLED["SIGTERM"]
     return EXIT_SIGNALLED["SIGINT"] if isinstance(error, KeyboardInterrupt) else 1
-
-
-def check_device(device: str) -> None:
-    """Raises ``ValueError`` unless a tensor can be made, computed on and read back on ``device``."""
-    import torch
-
-    try:
-        value = torch.ones(1, device=device).add(1).cpu().item()
-    except Exception as error:  # noqa: BLE001 - any failure means the device is unusable
-        raise ValueError(f"--device: cannot use {device!r} ({str(error).splitlines()[0]})") from None
-    if value != 2:
-        raise ValueError(f"--device: {device!r} computes 1 + 1 = {value}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -53,7 +53,7 @@ def test_help_exits_0_and_a_missing_command_exits_2(legiq):
         (["--tasks", "classic", "between", "classic"], "--tasks: classic given more than once"),
         (["--workers", "-1"], "--workers: expected an integer >= 0, got -1"),
         (["--device", "meta"], "--device: cannot use 'meta'"),
-        (["--device", "nonsense"], "--device: cannot use 'nonsense'"),
+        (["--device", "nonsense"], "device: expected a torch device such as 'cpu' or 'cuda', got 'nonsense'"),
         # 10**6 runs x 3 tasks at N = 3 need about 300 GB of records: refused, not a raw 75 GB allocation.
         (["--runs", str(10**6)], "not enough memory: the largest loop"),
     ],

@@ -174,11 +174,12 @@ def jit_seconds(dtype: str = "float32") -> dict:
 
 
 def reproduce_process_seconds(runs: int, backend: str) -> float:
-    """Wall time of ``legiq reproduce --no-ablation --no-figures`` as a process (import and workers included)."""
+    """Wall time of ``legiq reproduce --no-ablation --no-controls --no-figures`` (the paper's 18 cells) as a
+    process, import and workers included."""
     with tempfile.TemporaryDirectory() as out:
         began = time.perf_counter()
         subprocess.run([sys.executable, "-c", "import sys; from legiq_torch.cli import main; sys.exit(main())",
-                        "reproduce", "--runs", str(runs), "--no-ablation", "--no-figures", "--quiet",
+                        "reproduce", "--runs", str(runs), "--no-ablation", "--no-controls", "--no-figures", "--quiet",
                         "--out", out, "--backend", backend], check=True, capture_output=True)
         return time.perf_counter() - began
 
@@ -377,7 +378,7 @@ def write_bench_report(out: dict, folder: Path) -> Path:
         lines.append(f"| {r['algorithm']} | {r['runs']} | {r['steps_per_second']:,.0f} |")
     lines += ["", f"## Reproduction, 18 cells x {out['spec']['reproduction_runs']} runs", "",
               "In-process: `run_experiment`, metrics included; as a process: "
-              "`legiq reproduce --no-ablation --no-figures`, import and workers included.", "",
+              "`legiq reproduce --no-ablation --no-controls --no-figures`, import and workers included.", "",
               "| backend | workers | in-process (s) | of which learning loops (s, summed) | as a process (s) | agent-steps |",
               "|---|---|---|---|---|---|"]
     for r in out["reproduction"]:
@@ -418,7 +419,7 @@ def _targets(out: dict) -> list[str]:
     processes = [r for r in out["reproduction"] if r["process_seconds"]]
     if processes:
         best = min(processes, key=lambda r: r["process_seconds"])
-        rows.append(("`legiq reproduce --no-ablation --no-figures` as a process", "<= 8 s",
+        rows.append(("`legiq reproduce --no-ablation --no-controls --no-figures` as a process", "<= 8 s",
                      f"{best['process_seconds']:.2f} s ({best['backend']}, warm numba cache)"))
     large = [r for r in out["throughput"] if r["algorithm"] == "modified" and r["batch"] >= 1024]
     if large:

@@ -61,6 +61,8 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=_count, default=0, help="worker processes (0: one per core, at most 4)")
     parser.add_argument("--resume", action="store_true", help="reuse the loops an interrupted run of the same spec finished")
     parser.add_argument("--no-ablation", dest="ablation", action="store_false", help="skip the option ablation")
+    parser.add_argument("--no-controls", dest="controls", action="store_false",
+                        help="skip the controls (2x2 algorithm x decay, normalize at every size, the decay sweep)")
     parser.add_argument("--replicates", type=int, default=0,
                         help="extra replicates of the paper's cells on disjoint runs, for verdict stability")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
@@ -102,6 +104,7 @@ def reproduce(argv: list[str] | None = None) -> int:
             device=args.device,
             options=options,
             ablation=args.ablation,
+            controls=args.controls,
             workers=args.workers,
             replicates=args.replicates,
             backend=args.backend,

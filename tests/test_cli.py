@@ -127,3 +127,11 @@ def test_bench_checks_device_and_out_before_benchmarking(legiq, tmp_path, args, 
     done = legiq("bench", "--quick", *args)
     assert done.returncode == 2 and message in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_no_controls_and_backend_flags_reach_the_spec():
+    from legiq_torch.cli import reproduce_parser
+
+    args = reproduce_parser().parse_args(["--no-controls", "--backend", "torch"])
+    assert args.controls is False and args.backend == "torch"
+    assert reproduce_parser().parse_args([]).controls is True

@@ -50,7 +50,7 @@ from .update import TabularUpdate
 # Buffers that hold the agent's per-run options (shaping and decay), rebuilt into
 # ShapingOptions / epsilon tables; they are configuration, not learned, so they
 # are not saved in the state dict.
-_OPTION_FIELDS = ("normalize", "q_squash", "unknown_score", "min_goals")
+_OPTION_FIELDS = ("normalize", "q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature")
 
 
 class TabularAgent(nn.Module):
@@ -117,7 +117,9 @@ class TabularAgent(nn.Module):
         self.register_buffer("epsilon", epsilon, persistent=False)
         self.register_buffer("epsilon_rows", epsilon_rows, persistent=False)
         self.register_buffer("log_prior", log_prior_table(num_goals, dtype, device), persistent=False)
-        options = shaping or ShapingOptions(config.normalize, config.q_squash, config.unknown_score, config.min_goals)
+        options = shaping or ShapingOptions(
+            **config.shaping(), legibility_weight=config.legibility_weight, q_temperature=config.q_temperature
+        )
         self._scalar_options = {}
         for name in _OPTION_FIELDS:
             value = getattr(options, name)

@@ -50,6 +50,10 @@ class LearnerConfig:
     unknown_score: str = option("unknown_score").default
     min_goals: int = option("min_goals").default
     dtype: str = option("dtype").default
+    # The shaped score beta * log L + log squash(Q / tau) (legiq_torch.policy.ShapingOptions);
+    # beta = tau = 1 is Algorithm 1.
+    legibility_weight: float = 1.0  # beta >= 0
+    q_temperature: float = 1.0  # tau > 0
 
     def __post_init__(self) -> None:
         for o in OPTIONS:
@@ -60,6 +64,8 @@ class LearnerConfig:
         check_real("gamma", self.gamma, 0.0, 1.0)
         check_real("epsilon_start", self.epsilon_start, 0.0, 1.0)
         check_real("decay", self.decay, 0.0)
+        check_real("legibility_weight", self.legibility_weight, 0.0)
+        check_real("q_temperature", self.q_temperature, 0.0, low_open=True)
 
     def options(self) -> dict:
         """The specification options of this config (recorded in every result file)."""

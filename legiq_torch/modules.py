@@ -170,6 +170,10 @@ class LegibilityFeatures(_ReadsAgent):
         return tensordict
 
 
+# The shaping options the exploit score reads (normalize acts in LegibilityFeatures).
+_SHAPER_OPTIONS = ("q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature")
+
+
 class LegibilityShaper(TensorDictModuleBase):
     """Legibility policy shaping of the exploit choice (docs/algorithms.md section 3, Algorithm 1).
 
@@ -195,7 +199,7 @@ class LegibilityShaper(TensorDictModuleBase):
     def __init__(self, options: ShapingOptions) -> None:
         super().__init__()
         self._scalars = {}
-        for name in ("q_squash", "unknown_score", "min_goals"):
+        for name in _SHAPER_OPTIONS:
             value = getattr(options, name)
             if isinstance(value, torch.Tensor):
                 self.register_buffer(name, value, persistent=False)
@@ -206,8 +210,7 @@ class LegibilityShaper(TensorDictModuleBase):
 
     @property
     def options(self) -> ShapingOptions:
-        names = ("q_squash", "unknown_score", "min_goals")
-        return ShapingOptions(**{n: self._scalars[n] if n in self._scalars else getattr(self, n) for n in names})
+        return ShapingOptions(**{n: self._scalars[n] if n in self._scalars else getattr(self, n) for n in _SHAPER_OPTIONS})
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         action_value = tensordict.get("action_value")

@@ -44,25 +44,43 @@ class ShapingOptions:
             Per run: ``[B]`` bool, True for ``"prior_times_q"``.
         min_goals: known goals from which legibility shapes the exploit choice.
             Per run: ``[B]`` int64.
+        legibility_weight: ``beta``, the weight of ``log L`` (and of the prior
+            standing in for it) in the shaped score
+            ``beta * log L + log squash(Q / tau)``; ``1`` is Algorithm 1, ``0``
+            leaves ``log squash(Q / tau)`` alone where legibility is known.
+            One value for the whole batch.
+        q_temperature: ``tau > 0``, the temperature of Q in the squash; ``1`` is
+            Algorithm 1. One value for the whole batch.
     """
 
     normalize: bool | torch.Tensor = False
     q_squash: str | torch.Tensor = "logistic"
     unknown_score: str | torch.Tensor = "prior"
     min_goals: int | torch.Tensor = 2
+    legibility_weight: float = 1.0
+    q_temperature: float = 1.0
 
     @classmethod
     def per_run(cls, options: list["ShapingOptions"], device: torch.device | str = "cpu") -> "ShapingOptions":
-        """The options of a batch whose run ``b`` uses ``options[b]``."""
+        """The options of a batch whose run ``b`` uses ``options[b]`` (all with
+        the same ``legibility_weight`` and ``q_temperature``)."""
 
         def column(values, dtype):
             return torch.tensor(values, dtype=dtype, device=device)
+
+        def shared(name):
+            values = {getattr(o, name) for o in options}
+            if len(values) != 1:
+                raise ValueError(f"{name}: expected one value for the whole batch, got {sorted(values)}")
+            return values.pop()
 
         return cls(
             normalize=column([o.normalize for o in options], torch.bool),
             q_squash=column([o.q_squash == "paper" for o in options], torch.bool),
             unknown_score=column([o.unknown_score == "prior_times_q" for o in options], torch.bool),
             min_goals=column([o.min_goals for o in options], torch.int64),
+            legibility_weight=shared("legibility_weight"),
+            q_temperature=shared("q_temperature"),
         )
 
 
@@ -199,19 +217,27 @@ def exploit_scores(
     legibility is known, else ``log P(E)`` (or ``log(P(E) * squash(Q))``):
     Algorithm 1, in log space. With fewer known goals: ``Q`` itself (plain
     greedy), and all zeros while no goal is known (a uniform random action).
+
+    With a ``legibility_weight`` ``beta`` and a ``q_temperature`` ``tau`` the
+    shaped score is ``beta * log L + log squash(Q / tau)`` (``beta * log P(E)``
+    where ``L`` is unknown); at ``beta = tau = 1`` (the default) no operation
+    is added, so the scores are Algorithm 1's bit for bit.
     """
+    beta, tau = options.legibility_weight, options.q_temperature
+    scaled_q = action_value if tau == 1.0 else action_value / tau
     if isinstance(options.q_squash, torch.Tensor):
-        log_squashed = log_squash_per_run(action_value, options.q_squash)
+        log_squashed = log_squash_per_run(scaled_q, options.q_squash)
     else:
-        log_squashed = log_squash(action_value, options.q_squash)
-    log_prior = log_prior[:, None]
+        log_squashed = log_squash(scaled_q, options.q_squash)
+    log_prior = log_prior[:, None] if beta == 1.0 else beta * log_prior[:, None]
+    log_leg = inputs.log_legibility if beta == 1.0 else beta * inputs.log_legibility
     if isinstance(options.unknown_score, torch.Tensor):
         default = log_prior + torch.where(options.unknown_score[:, None], log_squashed, 0.0)
     elif options.unknown_score == "prior_times_q":
         default = log_prior + log_squashed
     else:
         default = log_prior.expand_as(action_value)
-    shaped = torch.where(inputs.legibility_known, inputs.log_legibility + log_squashed, default)
+    shaped = torch.where(inputs.legibility_known, log_leg + log_squashed, default)
     greedy = torch.where((num_known > 0)[:, None], action_value, 0.0)
     return torch.where((num_known >= options.min_goals)[:, None], shaped, greedy)
 

@@ -1,0 +1,237 @@
+"""DQN agents on the grids, trained with TorchRL's own stack: plain DQN and legible DQN.
+
+Two agents, each a network trained off-policy from a replay buffer:
+
+* ``"dqn"``, the baseline: an MLP over
+  :class:`~legiq_torch.transforms.CellFeatures` writing ``action_value``
+  ``[*, A]``, TorchRL's ``QValueModule`` and ``EGreedyModule`` (epsilon
+  annealed by frames), and TorchRL's ``DQNLoss`` on the task's reward.
+* ``"legible_dqn"``: a goal-conditioned network
+  (:func:`~legiq_torch.networks.goal_q_module`) behind the modified agent's
+  own policy (:meth:`~legiq_torch.agent.TabularAgent.policy` with
+  ``q_module``): the same :class:`~legiq_torch.modules.LegibilityShaper` and
+  :class:`~legiq_torch.modules.LeastLegibleExplorer` as the tabular agent,
+  the paper's epsilon schedule per episode, and the all-goals loss
+  (:class:`~legiq_torch.dqn_loss.AllGoalsDQNLoss`). The legibility features
+  read the agent's feedback and optimal-steps tables, which stay its map of
+  the world as in the paper, learned by
+  :class:`~legiq_torch.update.TabularUpdate` from the same transitions.
+
+Both run through a TorchRL ``Collector`` over a ``GridWorldEnv`` with the
+tabular agent's transforms (for the baseline, an
+:class:`~legiq_torch.agent.OriginalAgent` keeps the same tables as
+bookkeeping for the agent-legibility metric and counts its episodes), a
+``TensorDictReplayBuffer`` with ``LazyTensorStorage``, a ``SoftUpdate``
+target network and Adam. Every step is recorded as the learners' fast loop
+records it, so :func:`legiq_torch.metrics.run_metrics` scores both agents
+with the paper's metrics.
+
+The ``envs`` grids of one training share its network: they are one learner
+acting in parallel, not independent runs; independent runs are separate seeds.
+
+Examples:
+    >>> from legiq_torch import paper_task
+    >>> from legiq_torch.config import paper_config
+    >>> training = train(paper_task("classic", 3), paper_config("modified", 3, episodes=3), DQNConfig(hidden=(8,)),
+    ...                  agent="legible_dqn", seed=0, envs=2)
+    >>> training.records.batch_size[1], bool(training.records["active"].any())
+    (2, True)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import Compose, TransformedEnv
+from torchrl.modules import MLP, EGreedyModule, QValueModule
+from torchrl.objectives import DQNLoss, SoftUpdate
+
+from .agent import TabularAgent
+from .config import LearnerConfig
+from .dqn_loss import LOSS_FUNCTIONS, AllGoalsDQNLoss
+from .env import GridWorldEnv
+from .networks import goal_q_module
+from .options import check_integer, check_real
+from .policy import legibility_gains
+from .tasks import NUM_ACTIONS, Task
+from .transforms import CellFeatures
+from .update import TabularUpdate
+
+AGENTS = ("dqn", "legible_dqn")
+# What a transition in the replay buffer keeps (both losses' inputs).
+_BUFFER_KEYS = ("cell_features", "action", ("next", "cell_features"), ("next", "reward"), ("next", "goal_reward"),
+                ("next", "done"), ("next", "terminated"))
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """The DQN agents' hyperparameters (the tabular schedule, episodes and
+    step limit come from the :class:`~legiq_torch.config.LearnerConfig`)."""
+
+    hidden: tuple[int, ...] = (64, 64)  # widths of the Q-network's hidden layers
+    learning_rate: float = 1e-3  # Adam's step size
+    gamma: float = 0.85  # discount factor of the TD target (the paper's)
+    batch_size: int = 128  # transitions per gradient step, sampled uniformly from the buffer
+    buffer_size: int = 20_000  # replay buffer capacity, in transitions
+    steps_per_batch: int = 4  # env steps per collector batch (times the grids)
+    updates_per_batch: int = 2  # gradient steps after each collector batch
+    learning_starts: int = 256  # transitions in the buffer before the first gradient step
+    target_update: float = 0.98  # SoftUpdate's eps: target <- eps * target + (1 - eps) * online
+    double_dqn: bool = False  # next action from the online network, its value from the target
+    loss_function: str = "smooth_l1"  # TorchRL distance_loss: l2, l1 or smooth_l1
+    eps_init: float = 1.0  # the baseline's EGreedyModule: epsilon at frame 0
+    eps_end: float = 0.05  # the baseline's epsilon after annealing
+    anneal_frames: int = 3000  # frames over which the baseline's epsilon anneals linearly
+
+    def __post_init__(self) -> None:
+        if not self.hidden or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in self.hidden):
+            raise ValueError(f"hidden: expected one or more layer widths >= 1, got {self.hidden!r}")
+        check_real("learning_rate", self.learning_rate, 0.0, low_open=True)
+        check_real("gamma", self.gamma, 0.0, 1.0)
+        for name in ("batch_size", "buffer_size", "steps_per_batch", "anneal_frames"):
+            check_integer(name, getattr(self, name), minimum=1)
+        check_integer("updates_per_batch", self.updates_per_batch, minimum=0)
+        check_integer("learning_starts", self.learning_starts, minimum=0)
+        check_real("target_update", self.target_update, 0.0, 1.0, low_open=True)
+        check_real("eps_init", self.eps_init, 0.0, 1.0)
+        check_real("eps_end", self.eps_end, 0.0, 1.0)
+        if self.loss_function not in LOSS_FUNCTIONS:
+            raise ValueError(f"loss_function: expected one of {', '.join(LOSS_FUNCTIONS)}, got {self.loss_function!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class DQNAgent:
+    """The pieces of one agent: its tabular agent, env, policy, loss and the
+    baseline's ``EGreedyModule`` (``None`` for legible DQN)."""
+
+    name: str
+    tabular: TabularAgent
+    env: TransformedEnv
+    policy: TensorDictSequential
+    loss: torch.nn.Module
+    egreedy: EGreedyModule | None
+
+
+def make_agent(task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, seed: int, envs: int) -> DQNAgent:
+    """Builds ``agent`` (``"dqn"`` or ``"legible_dqn"``) on ``envs`` grids of ``task``."""
+    if agent not in AGENTS:
+        raise ValueError(f"agent: expected one of {', '.join(AGENTS)}, got {agent!r}")
+    torch.manual_seed(seed)
+    legible = agent == "legible_dqn"
+    base = GridWorldEnv(task, envs, max_steps=config.max_steps)
+    tabular = TabularAgent.from_env(base, config.replace(algorithm="modified" if legible else "original"), seed=seed)
+    features = CellFeatures(task.size, 1)
+    env = TransformedEnv(base, Compose(*tabular.env_transforms(), features))
+    if legible:
+        q = goal_q_module(features.num_features, tabular.num_goals, dqn.hidden)
+        policy = tabular.policy(q_module=q)
+        loss = AllGoalsDQNLoss(q[0], dqn.gamma, dqn.loss_function, dqn.double_dqn)
+        return DQNAgent(agent, tabular, env, policy, loss, None)
+    spec = env.action_spec_unbatched
+    network = TensorDictModule(MLP(in_features=features.num_features, out_features=NUM_ACTIONS, num_cells=list(dqn.hidden)),
+                               in_keys=["cell_features"], out_keys=["action_value"])
+    actor = TensorDictSequential(network, QValueModule(spec=spec))
+    egreedy = EGreedyModule(spec, eps_init=dqn.eps_init, eps_end=dqn.eps_end, annealing_num_steps=dqn.anneal_frames)
+    loss = DQNLoss(actor, action_space=spec, loss_function=dqn.loss_function, delay_value=True, double_dqn=dqn.double_dqn)
+    loss.make_value_estimator(gamma=dqn.gamma)
+    return DQNAgent(agent, tabular, env, TensorDictSequential(actor, egreedy), loss, egreedy)
+
+
+@dataclass
+class Training:
+    """What :func:`train` returns.
+
+    Attributes:
+        agent: the trained :class:`DQNAgent`.
+        records: ``[K, envs]`` per-step records in the learners' format
+            (:func:`legiq_torch.metrics.run_metrics` reads them).
+        losses: the loss of each gradient step.
+        frames: env steps taken (all grids).
+        wall_seconds: the training's wall time.
+    """
+
+    agent: DQNAgent
+    records: TensorDict
+    losses: list[float]
+    frames: int
+    wall_seconds: float
+
+
+def record_and_learn(agent: DQNAgent, batch: TensorDictBase) -> TensorDict:
+    """Applies a collector batch ``[envs, T]`` to the tabular agent's tables in
+    time order and returns its ``[T, envs]`` step records, each taken from the
+    tables before its step (as the learners' fast loop records)."""
+    tabular = agent.tabular
+    update, index, episodes = TabularUpdate(tabular), tabular.step_params().index, tabular.config.episodes
+    rows = []
+    for t in range(batch.shape[-1]):
+        step = batch[..., t]
+        after = step.get("next")
+        if agent.egreedy is None:
+            explore = step.get("explore")
+        else:  # an epsilon-greedy step explored if it left the greedy action
+            explore = step.get("action") != step.get("action_value").argmax(dim=-1)
+        start_cells = index.goal_cells + step.get("start_cell")[:, None]
+        rows.append(TensorDict(
+            run=torch.arange(tabular.runs),
+            episode=tabular.episode.clone(),
+            step=step.get("step_count").reshape(-1),
+            explore=explore.reshape(-1),
+            known_goals=tabular.known.sum(dim=1),
+            next_state=after.get("observation"),
+            goal_entered=after.get("goal_id"),
+            active=tabular.episode < episodes,
+            legibility_gain=legibility_gains(tabular.distances, start_cells, after.get("observation"), index),
+            batch_size=[tabular.runs],
+        ))
+        update.learn_step(step, after)
+    return torch.stack(rows)
+
+
+def train(task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, seed: int = 0, envs: int = 4,
+          max_frames: int | None = None) -> Training:
+    """Trains ``agent`` on ``envs`` grids until every grid has completed
+    ``config.episodes`` episodes (or ``max_frames`` env steps in all).
+
+    Only the steps of grids still within their episodes enter the replay buffer.
+    """
+    built = make_agent(task, config, dqn, agent, seed, envs)
+    loss = built.loss
+    updater = SoftUpdate(loss, eps=dqn.target_update)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=dqn.learning_rate)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(dqn.buffer_size), batch_size=dqn.batch_size)
+    collector = Collector(built.env, built.policy, frames_per_batch=envs * dqn.steps_per_batch, total_frames=-1)
+    limit = max_frames if max_frames is not None else envs * config.episodes * config.max_steps
+    records, losses, frames = [], [], 0
+    start = time.perf_counter()
+    for batch in collector:  # [envs, steps_per_batch]
+        steps = record_and_learn(built, batch)  # [T, envs]
+        active = steps["active"].transpose(0, 1).reshape(-1)
+        records.append(steps)
+        buffer.extend(batch.reshape(-1)[active].select(*_BUFFER_KEYS))
+        if len(buffer) >= max(dqn.learning_starts, 1):
+            for _ in range(dqn.updates_per_batch):
+                value = loss(buffer.sample())["loss"]
+                optimizer.zero_grad()
+                value.backward()
+                optimizer.step()
+                updater.step()
+                losses.append(float(value.detach()))
+        if built.egreedy is not None:
+            built.egreedy.step(batch.numel())
+        frames += batch.numel()
+        if frames >= limit or not bool((built.tabular.episode < config.episodes).any()):
+            break
+    collector.shutdown()
+    return Training(built, torch.cat(records), losses, frames, time.perf_counter() - start)

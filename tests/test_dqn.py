@@ -1,0 +1,78 @@
+"""The DQN agents trained through TorchRL's collector: finite losses, learning on a fixed batch,
+the tabular agent's own shaper and explorer, the baseline's annealed epsilon."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from legiq_torch import LegibleAgent, paper_task
+from legiq_torch.config import paper_config
+from legiq_torch.dqn import DQNConfig, make_agent, train
+from legiq_torch.modules import LeastLegibleExplorer, LegibilityShaper
+
+TASK = paper_task("classic", 3)
+SMALL = DQNConfig(hidden=(32,), batch_size=32, learning_starts=32, anneal_frames=200)
+
+
+def _config(episodes=20):
+    return paper_config("modified", 3, episodes=episodes)
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_training_through_the_collector_gives_finite_losses(agent):
+    training = train(TASK, _config(), SMALL, agent=agent, seed=0, envs=4, max_frames=400)
+    assert 400 <= training.frames < 400 + 4 * SMALL.steps_per_batch
+    assert len(training.losses) > 20
+    assert all(math.isfinite(v) for v in training.losses)
+    assert training.records.batch_size == (training.frames // 4, 4)
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_loss_decreases_on_a_fixed_batch(agent):
+    built = make_agent(TASK, _config(), SMALL, agent=agent, seed=0, envs=4)
+    batch = built.env.rollout(50, built.policy, break_when_any_done=False).reshape(-1)  # [200] transitions
+    optimizer = torch.optim.Adam(built.loss.parameters(), lr=1e-2)
+    values = []
+    for _ in range(60):  # the target network stays fixed: a regression on fixed targets
+        value = built.loss(batch)["loss"]
+        optimizer.zero_grad()
+        value.backward()
+        optimizer.step()
+        values.append(float(value.detach()))
+    assert values[-1] < 0.5 * values[0]
+
+
+def test_legible_dqn_uses_the_tabular_agents_shaper_and_explorer():
+    built = make_agent(TASK, _config(), SMALL, agent="legible_dqn", seed=0, envs=2)
+    tabular_policy = LegibleAgent.from_env(built.env, _config(), seed=0).policy()
+    types = [type(m) for m in built.policy.module]
+    assert LegibilityShaper in types and LeastLegibleExplorer in types
+    assert [t for t in types if t in (LegibilityShaper, LeastLegibleExplorer)] == [
+        type(m) for m in tabular_policy.module if isinstance(m, (LegibilityShaper, LeastLegibleExplorer))
+    ]
+    assert "goal_action_value" in built.policy.out_keys
+
+
+def test_baseline_epsilon_anneals_by_frames_to_its_end_value():
+    training = train(TASK, _config(), SMALL, agent="dqn", seed=0, envs=4, max_frames=240)
+    # 240 frames > anneal_frames = 200: epsilon went linearly from 1.0 to its floor 0.05.
+    assert float(training.agent.egreedy.eps) == pytest.approx(SMALL.eps_end)
+
+
+def test_training_stops_once_every_grid_has_completed_its_episodes():
+    training = train(TASK, _config(episodes=3), SMALL, agent="legible_dqn", seed=0, envs=2)
+    assert training.agent.tabular.episode.tolist() == [3, 3]
+
+
+def test_unknown_agent_is_rejected():
+    with pytest.raises(ValueError, match="agent: expected one of dqn, legible_dqn"):
+        make_agent(TASK, _config(), SMALL, agent="ppo", seed=0, envs=1)
+
+
+@pytest.mark.parametrize("field, value", [("hidden", ()), ("learning_rate", 0.0), ("loss_function", "huber")])
+def test_bad_hyperparameters_are_rejected(field, value):
+    with pytest.raises(ValueError, match=field):
+        DQNConfig(**{field: value})

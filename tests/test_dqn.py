@@ -3,7 +3,10 @@ the tabular agent's own shaper and explorer, the baseline's annealed epsilon."""
 
 from __future__ import annotations
 
+import json
 import math
+import runpy
+from pathlib import Path
 
 import pytest
 import torch
@@ -11,6 +14,8 @@ import torch
 from legiq_torch import LegibleAgent, paper_task
 from legiq_torch.config import paper_config
 from legiq_torch.dqn import DQNConfig, make_agent, train
+from legiq_torch.dqn_run import main
+from legiq_torch.experiment import LEGIBILITY_METRICS
 from legiq_torch.modules import LeastLegibleExplorer, LegibilityShaper
 
 TASK = paper_task("classic", 3)
@@ -76,3 +81,32 @@ def test_unknown_agent_is_rejected():
 def test_bad_hyperparameters_are_rejected(field, value):
     with pytest.raises(ValueError, match=field):
         DQNConfig(**{field: value})
+
+
+def test_quick_run_writes_both_agents_cells_in_the_results_format(tmp_path):
+    assert main(["--quick", "--out", str(tmp_path), "--no-progress", "--hidden", "32"]) == 0
+    document = json.loads((tmp_path / "results.json").read_text())
+    assert [(c["task"], c["size"], c["algorithm"]) for c in document["cells"]] == [
+        ("classic", 3, "dqn"), ("classic", 3, "legible_dqn")]
+    for cell in document["cells"]:
+        assert cell["runs"] == 3 and cell["episodes"] == 20 and cell["dqn"]["hidden"] == [32]
+        assert set(cell["metrics"]) == {*LEGIBILITY_METRICS, "episode_all_goals_found", "reward_over_time"}
+        assert len(cell["metrics"]["reward_over_time"]) == 5
+        assert len(cell["metrics"]["mean_step_legibility"]["values"]) == 3  # one value per seed
+        assert 0.0 < cell["metrics"]["mean_step_legibility"]["mean"] <= 1.0
+        assert cell["frames_per_second"] > 0
+    assert document["comparisons"][0]["versus"] == "legible_dqn - dqn"
+
+
+def test_command_line_rejects_a_bad_hyperparameter(capsys):
+    with pytest.raises(SystemExit):
+        main(["--quick", "--learning-rate", "-1"])
+    assert "learning_rate: expected a finite number > 0" in capsys.readouterr().err
+
+
+def test_script_is_the_command_line(monkeypatch, capsys):
+    monkeypatch.setattr("sys.argv", ["dqn.py", "--help"])
+    with pytest.raises(SystemExit) as exit_info:
+        runpy.run_path(str(Path(__file__).parents[1] / "scripts" / "dqn.py"), run_name="__main__")
+    assert exit_info.value.code == 0
+    assert "--double-dqn" in capsys.readouterr().out

@@ -1,0 +1,180 @@
+"""The DQN run: both DQN agents on the paper's tasks, scored with the paper's metrics.
+
+:func:`run` trains ``"dqn"`` and ``"legible_dqn"`` (:mod:`legiq_torch.dqn`)
+for each task, size and seed, and writes ``results.json`` to the output
+folder in the experiment's cell format (``metrics`` with the observer
+legibility, ``episode_all_goals_found`` and ``reward_over_time``,
+``agent_metrics``, ``no_goal_episode_fraction``), plus Welch comparisons of
+legible DQN against the DQN baseline (:func:`legiq_torch.experiment.compare`)
+and the frames per second of each training.
+
+A seed is one independent run: its own networks and tables, acting in
+``envs`` grids that share them. Its value of a metric is the mean over its
+grids; intervals are over seeds.
+
+:func:`main` is the command line (``python scripts/dqn.py``), its flags made
+from the fields of :class:`DQNRunArgs` and :class:`~legiq_torch.dqn.DQNConfig`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from dataclasses import MISSING, asdict, dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from .config import paper_config
+from .dqn import AGENTS, DQNConfig, Training, train
+from .experiment import LEGIBILITY_METRICS, compare, versions
+from .metrics import SLICES, mean_ci, run_metrics
+from .outputs import write_json_atomic
+from .progress import progress_bar
+from .tasks import paper_task
+
+
+@dataclass(frozen=True)
+class DQNRunArgs:
+    """What the DQN run covers (the agents' hyperparameters are a :class:`~legiq_torch.dqn.DQNConfig`)."""
+
+    tasks: tuple[str, ...] = ("classic", "behind", "between")  # the paper's tasks to train on
+    sizes: tuple[int, ...] = (9, 15)  # grid sides N; episodes and step limits from paper_config
+    seeds: int = 20  # independent runs per agent and task (seeds 0 .. seeds-1)
+    envs: int = 4  # grids per run, acting in parallel and sharing the run's network and tables
+    episodes: int = 0  # episodes per grid; 0: paper_config's for the size
+    out: str = "reports/dqn"  # output folder of results.json
+    quick: bool = False  # the smoke run: classic 3 only, 3 seeds, 2 grids each, 20 episodes (seconds)
+    progress: bool = True  # show a progress bar over the trainings
+
+    def resolved(self) -> "DQNRunArgs":
+        """The args with ``quick``'s overrides applied."""
+        return replace(self, tasks=("classic",), sizes=(3,), seeds=3, envs=2, episodes=20) if self.quick else self
+
+
+def seed_values(training: Training) -> dict:
+    """One run's metrics, each the mean over its grids (nan where none has a value)."""
+    tabular = training.agent.tabular
+    params = training.agent.env.base_env.params
+    per_grid = run_metrics(training.records, params, tabular.config.episodes, tabular.config.normalize)
+
+    def mean(values: np.ndarray) -> float:
+        values = np.asarray(values, dtype=np.float64)
+        finite = values[~np.isnan(values)]
+        return float(finite.mean()) if finite.size else math.nan
+
+    learning = per_grid["learning"]
+    return {
+        "observer": {m: mean(per_grid["observer"][m]) for m in LEGIBILITY_METRICS},
+        "agent": {m: mean(per_grid["agent"][m]) for m in LEGIBILITY_METRICS},
+        "episode_all_goals_found": mean(learning["episode_all_goals_found"]),
+        "censored": mean(learning["censored"]),
+        "reward_over_time": [mean(learning["reward_over_time"][:, j]) for j in range(SLICES)],
+        "no_goal_episode_fraction": mean(learning["no_goal_episode_fraction"]),
+    }
+
+
+def make_cell(task: str, size: int, agent: str, seeds: list[dict], trainings: list[Training], dqn: DQNConfig) -> dict:
+    """The results cell of one agent on one task and size, from its seeds' :func:`seed_values`."""
+    config = trainings[0].agent.tabular.config
+    found = mean_ci([s["episode_all_goals_found"] for s in seeds])
+    found["censored_fraction"] = float(np.mean([s["censored"] for s in seeds]))
+    frames = sum(t.frames for t in trainings)
+    wall = sum(t.wall_seconds for t in trainings)
+    final_losses = [float(np.mean(t.losses[-20:])) for t in trainings if t.losses]
+    return {
+        "task": task,
+        "size": size,
+        "algorithm": agent,
+        "runs": len(seeds),
+        "episodes": config.episodes,
+        "max_steps": config.max_steps,
+        "decay": config.decay,
+        "options": config.options(),
+        "config": config.to_dict(),
+        "dqn": dqn.to_dict(),
+        "metrics": {
+            **{m: mean_ci([s["observer"][m] for s in seeds]) for m in LEGIBILITY_METRICS},
+            "episode_all_goals_found": found,
+            "reward_over_time": [mean_ci([s["reward_over_time"][j] for s in seeds]) for j in range(SLICES)],
+        },
+        "agent_metrics": {m: mean_ci([s["agent"][m] for s in seeds]) for m in LEGIBILITY_METRICS},
+        "no_goal_episode_fraction": mean_ci([s["no_goal_episode_fraction"] for s in seeds]),
+        "agent_steps": frames,
+        "frames_per_second": frames / wall if wall > 0 else math.nan,
+        "final_loss": mean_ci(final_losses),
+    }
+
+
+def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
+    """Trains both agents on every task, size and seed of ``args`` and writes
+    ``results.json`` to ``args.out``; returns the document."""
+    args = args.resolved()
+    start = time.perf_counter()
+    jobs = [(task, size, agent) for size in args.sizes for task in args.tasks for agent in AGENTS]
+    bar = progress_bar(len(jobs) * args.seeds, show=None if args.progress else False, label="dqn", unit="run")
+    cells, comparisons = [], []
+    for task, size, agent in jobs:
+        config = paper_config("modified", size)  # legible DQN's epsilon schedule; episodes and step limit of both
+        config = config.replace(episodes=args.episodes) if args.episodes else config
+        trainings, seeds = [], []
+        for seed in range(args.seeds):
+            training = train(paper_task(task, size), config, dqn, agent=agent, seed=seed, envs=args.envs)
+            trainings.append(training)
+            seeds.append(seed_values(training))
+            bar.update(1)
+        cells.append(make_cell(task, size, agent, seeds, trainings, dqn))
+        if agent == AGENTS[-1]:
+            comparison = compare(cells[-1], cells[-2])
+            comparison["versus"] = f"{AGENTS[-1]} - {AGENTS[0]}"
+            comparisons.append(comparison)
+    bar.close()
+    document = {
+        "kind": "dqn",
+        "args": asdict(args),
+        "cells": cells,
+        "comparisons": comparisons,
+        "wall_seconds": time.perf_counter() - start,
+        "versions": versions(),
+    }
+    write_json_atomic(document, Path(args.out) / "results.json")
+    return document
+
+
+def _add_flags(parser: argparse.ArgumentParser, cls) -> None:
+    """One ``--flag`` per field of the dataclass ``cls`` (tuples as comma lists, booleans as ``--x``/``--no-x``)."""
+    for f in fields(cls):
+        default = f.default if f.default is not MISSING else f.default_factory()
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(default, bool):
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None,
+                                help=f"(default: {default})")
+            continue
+        if isinstance(default, tuple):
+            item = type(default[0])
+            kind = lambda text, item=item: tuple(item(v) for v in text.split(","))  # noqa: E731
+        else:
+            kind = type(default)
+        parser.add_argument(flag, dest=f.name, type=kind, default=None, help=f"(default: {default})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line of the DQN run (``python scripts/dqn.py --quick``)."""
+    parser = argparse.ArgumentParser(prog="legiq dqn", description=__doc__.splitlines()[0])
+    _add_flags(parser, DQNRunArgs)
+    _add_flags(parser, DQNConfig)
+    given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
+    try:
+        args = DQNRunArgs(**{k: v for k, v in given.items() if k in {f.name for f in fields(DQNRunArgs)}})
+        dqn = DQNConfig(**{k: v for k, v in given.items() if k in {f.name for f in fields(DQNConfig)}})
+    except ValueError as error:
+        parser.error(str(error))
+    document = run(args, dqn)
+    for cell in document["cells"]:
+        leg = cell["metrics"]["mean_step_legibility"]
+        print(f"{cell['task']} N={cell['size']} {cell['algorithm']}: mean step legibility {leg['mean']:.3f} "
+              f"[{leg['ci95'][0]:.3f}, {leg['ci95'][1]:.3f}], final reward "
+              f"{cell['metrics']['reward_over_time'][-1]['mean']:.2f}, {cell['frames_per_second']:.0f} frames/s")
+    print(f"wrote {Path(document['args']['out']) / 'results.json'}")
+    return 0

@@ -26,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import paper_config
+from .config import LearnerConfig, paper_config
 from .dqn import AGENTS, DQNConfig, Training, train
 from .experiment import LEGIBILITY_METRICS, compare, versions
 from .metrics import SLICES, mean_ci, run_metrics
+from .options import check_integer
 from .outputs import write_json_atomic
 from .progress import progress_bar
 from .tasks import paper_task
@@ -44,9 +45,21 @@ class DQNRunArgs:
     seeds: int = 20  # independent runs per agent and task (seeds 0 .. seeds-1)
     envs: int = 4  # grids per run, acting in parallel and sharing the run's network and tables
     episodes: int = 0  # episodes per grid; 0: paper_config's for the size
+    legibility_weight: float = 1.0  # beta of legible DQN's shaped score beta * log L + log sigma(Q / tau)
+    q_temperature: float = 1.0  # tau of legible DQN's shaped score
+    agents: tuple[str, ...] = AGENTS  # the agents to train: dqn, legible_dqn
     out: str = "reports/dqn"  # output folder of results.json
     quick: bool = False  # the smoke run: classic 3 only, 3 seeds, 2 grids each, 20 episodes (seconds)
     progress: bool = True  # show a progress bar over the trainings
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.agents) - set(AGENTS))
+        if unknown or not self.agents:
+            raise ValueError(f"agents: expected some of {', '.join(AGENTS)}, got {', '.join(self.agents) or 'none'}")
+        for name in ("seeds", "envs"):
+            check_integer(name, getattr(self, name), minimum=1)
+        check_integer("episodes", self.episodes, minimum=0)
+        LearnerConfig(legibility_weight=self.legibility_weight, q_temperature=self.q_temperature)  # checks both
 
     def resolved(self) -> "DQNRunArgs":
         """The args with ``quick``'s overrides applied."""
@@ -112,12 +125,13 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     ``results.json`` to ``args.out``; returns the document."""
     args = args.resolved()
     start = time.perf_counter()
-    jobs = [(task, size, agent) for size in args.sizes for task in args.tasks for agent in AGENTS]
+    jobs = [(task, size, agent) for size in args.sizes for task in args.tasks for agent in AGENTS if agent in args.agents]
     bar = progress_bar(len(jobs) * args.seeds, show=None if args.progress else False, label="dqn", unit="run")
     cells, comparisons = [], []
     for task, size, agent in jobs:
         config = paper_config("modified", size)  # legible DQN's epsilon schedule; episodes and step limit of both
-        config = config.replace(episodes=args.episodes) if args.episodes else config
+        config = config.replace(episodes=args.episodes or config.episodes, legibility_weight=args.legibility_weight,
+                                q_temperature=args.q_temperature)
         trainings, seeds = [], []
         for seed in range(args.seeds):
             training = train(paper_task(task, size), config, dqn, agent=agent, seed=seed, envs=args.envs)
@@ -125,7 +139,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
             seeds.append(seed_values(training))
             bar.update(1)
         cells.append(make_cell(task, size, agent, seeds, trainings, dqn))
-        if agent == AGENTS[-1]:
+        if agent == AGENTS[-1] and len(args.agents) == len(AGENTS):
             comparison = compare(cells[-1], cells[-2])
             comparison["versus"] = f"{AGENTS[-1]} - {AGENTS[0]}"
             comparisons.append(comparison)

@@ -110,3 +110,14 @@ def test_script_is_the_command_line(monkeypatch, capsys):
         runpy.run_path(str(Path(__file__).parents[1] / "scripts" / "dqn.py"), run_name="__main__")
     assert exit_info.value.code == 0
     assert "--double-dqn" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--agents", "dqn,ppo"], "agents: expected some of dqn, legible_dqn, got dqn, ppo"),
+    (["--legibility-weight", "-1"], "legibility_weight: expected a finite number >= 0"),
+    (["--seeds", "0"], "seeds: expected an integer >= 1"),
+])
+def test_command_line_rejects_bad_run_arguments(flags, message, capsys):
+    with pytest.raises(SystemExit):
+        main(["--quick", *flags])
+    assert message in capsys.readouterr().err

@@ -32,10 +32,10 @@ acting in parallel, not independent runs; independent runs are separate seeds.
 Examples:
     >>> from legiq_torch import paper_task
     >>> from legiq_torch.config import paper_config
-    >>> training = train(paper_task("classic", 3), paper_config("modified", 3, episodes=3), DQNConfig(hidden=(8,)),
-    ...                  agent="legible_dqn", seed=0, envs=2)
-    >>> training.records.batch_size[1], bool(training.records["active"].any())
-    (2, True)
+    >>> agent = make_agent(paper_task("classic", 3), paper_config("modified", 3), DQNConfig(hidden=(8,)),
+    ...                    agent="legible_dqn", seed=0, envs=2)
+    >>> agent.env.rollout(5, agent.policy, break_when_any_done=False)["goal_action_value"].shape
+    torch.Size([2, 5, 2, 4])
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import Compose, TransformedEnv
+from torchrl.envs import TransformedEnv
 from torchrl.modules import MLP, EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, SoftUpdate
 
@@ -132,7 +132,8 @@ def make_agent(task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, se
     base = GridWorldEnv(task, envs, max_steps=config.max_steps)
     tabular = TabularAgent.from_env(base, config.replace(algorithm="modified" if legible else "original"), seed=seed)
     features = CellFeatures(task.size, 1)
-    env = TransformedEnv(base, Compose(*tabular.env_transforms(), features))
+    env = TransformedEnv(base, tabular.env_transforms())
+    env.append_transform(features)
     if legible:
         q = goal_q_module(features.num_features, tabular.num_goals, dqn.hidden)
         policy = tabular.policy(q_module=q)

@@ -153,7 +153,57 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
         "versions": versions(),
     }
     write_json_atomic(document, Path(args.out) / "results.json")
+    (Path(args.out) / "DQN.md").write_text(summary_markdown(document))
     return document
+
+
+def _interval(summary: dict, digits: int = 3) -> str:
+    """``mean [lo, hi]`` of a :func:`~legiq_torch.metrics.mean_ci` or Welch summary."""
+    value = summary["mean"] if "mean" in summary else summary["difference"]
+    lo, hi = summary["ci95"]
+    return f"{value:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def summary_markdown(document: dict) -> str:
+    """The tables of a DQN run: each agent's observer legibility, reward and speed, and legible DQN minus DQN.
+
+    Examples:
+        >>> ci = {"mean": 0.5, "ci95": [0.4, 0.6]}
+        >>> cell = {"task": "classic", "size": 3, "algorithm": "dqn", "runs": 2, "frames_per_second": 900.0,
+        ...         "metrics": {"mean_step_legibility": ci, "exploit_legibility_both_minus_one": ci,
+        ...                     "reward_over_time": [ci], "episode_all_goals_found": ci}}
+        >>> summary_markdown({"cells": [cell], "comparisons": []}).splitlines()[4]
+        '| classic | 3 | dqn | 2 | 0.500 [0.400, 0.600] | 0.500 [0.400, 0.600] | 0.50 [0.40, 0.60] | 0.5 [0.4, 0.6] | 900 |'
+    """
+    lines = [
+        "## Each agent (observer legibility; intervals are 95% over seeds)",
+        "",
+        "| task | N | agent | seeds | mean step legibility | exploit legibility, both minus one known "
+        "| reward, last 20% of episodes | episode all goals found | frames/s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in document["cells"]:
+        m = c["metrics"]
+        lines.append(
+            f"| {c['task']} | {c['size']} | {c['algorithm']} | {c['runs']} | {_interval(m['mean_step_legibility'])} "
+            f"| {_interval(m['exploit_legibility_both_minus_one'])} | {_interval(m['reward_over_time'][-1], 2)} "
+            f"| {_interval(m['episode_all_goals_found'], 1)} | {c['frames_per_second']:.0f} |"
+        )
+    if document["comparisons"]:
+        lines += [
+            "",
+            "## Legible DQN minus DQN (Welch, 95%)",
+            "",
+            "| task | N | mean step legibility | exploit legibility, both minus one known | reward, last 20% |",
+            "|---|---|---|---|---|",
+        ]
+        for c in document["comparisons"]:
+            o = c["observer"]
+            lines.append(
+                f"| {c['task']} | {c['size']} | {_interval(o['mean_step_legibility'])} "
+                f"| {_interval(o['exploit_legibility_both_minus_one'])} | {_interval(c['reward_over_time'][-1], 2)} |"
+            )
+    return "\n".join(lines) + "\n"
 
 
 def _add_flags(parser: argparse.ArgumentParser, cls) -> None:

@@ -96,6 +96,8 @@ def test_quick_run_writes_both_agents_cells_in_the_results_format(tmp_path):
         assert 0.0 < cell["metrics"]["mean_step_legibility"]["mean"] <= 1.0
         assert cell["frames_per_second"] > 0
     assert document["comparisons"][0]["versus"] == "legible_dqn - dqn"
+    summary = (tmp_path / "DQN.md").read_text()
+    assert "| classic | 3 | legible_dqn | 3 |" in summary and "Legible DQN minus DQN" in summary
 
 
 def test_command_line_rejects_a_bad_hyperparameter(capsys):

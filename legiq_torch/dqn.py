@@ -40,11 +40,9 @@ Examples:
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
-import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -200,39 +198,103 @@ def record_and_learn(agent: DQNAgent, batch: TensorDictBase) -> TensorDict:
     return torch.stack(rows)
 
 
+class DQNTrainer:
+    """One training of a DQN agent, batch by batch, that can be checkpointed and resumed.
+
+    Holds the agent, a ``SoftUpdate`` target network, Adam, the replay buffer
+    and the ``Collector``; :meth:`run` trains until every grid has completed
+    ``config.episodes`` episodes or ``max_frames`` env steps in all. Only the
+    steps of grids still within their episodes enter the replay buffer.
+
+    :meth:`state_dict` holds everything a resumed training needs, as TorchRL
+    and PyTorch state dicts: the networks (online and target, in the loss),
+    the optimiser, the replay buffer (storage and write position), the tabular
+    agent's tables and counters, the baseline's epsilon, torch's random state
+    (buffer sampling, epsilon-greedy draws), the episode in progress of every
+    grid (the collector's current tensordict) and the records so far. A trainer
+    built the same way and given it with :meth:`load_state_dict` continues as
+    the original would have.
+    """
+
+    def __init__(self, task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, seed: int = 0,
+                 envs: int = 4, max_frames: int | None = None) -> None:
+        self.built = built = make_agent(task, config, dqn, agent, seed, envs)
+        self.dqn, self.episodes = dqn, config.episodes
+        self.updater = SoftUpdate(built.loss, eps=dqn.target_update)
+        self.optimizer = torch.optim.Adam(built.loss.parameters(), lr=dqn.learning_rate)
+        self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(dqn.buffer_size), batch_size=dqn.batch_size)
+        self.collector = Collector(built.env, built.policy, frames_per_batch=envs * dqn.steps_per_batch, total_frames=-1)
+        self.limit = max_frames if max_frames is not None else envs * config.episodes * config.max_steps
+        self.records: list[TensorDict] = []
+        self.losses: list[float] = []
+        self.frames, self.wall_seconds = 0, 0.0
+
+    @property
+    def finished(self) -> bool:
+        return self.frames >= self.limit or not bool((self.built.tabular.episode < self.episodes).any())
+
+    def run(self, batches: int | None = None) -> Training:
+        """Trains for ``batches`` more collector batches (default: until finished)."""
+        built, dqn, loss = self.built, self.dqn, self.built.loss
+        start = time.perf_counter()
+        iterator = iter(self.collector)
+        done = 0
+        while not self.finished and (batches is None or done < batches):
+            batch = next(iterator)  # [envs, steps_per_batch]
+            steps = record_and_learn(built, batch)  # [T, envs]
+            active = steps["active"].transpose(0, 1).reshape(-1)
+            self.records.append(steps)
+            self.buffer.extend(batch.reshape(-1)[active].select(*_BUFFER_KEYS))
+            if len(self.buffer) >= max(dqn.learning_starts, 1):
+                for _ in range(dqn.updates_per_batch):
+                    value = loss(self.buffer.sample())["loss"]
+                    self.optimizer.zero_grad()
+                    value.backward()
+                    self.optimizer.step()
+                    self.updater.step()
+                    self.losses.append(float(value.detach()))
+            if built.egreedy is not None:
+                built.egreedy.step(batch.numel())
+            self.frames += batch.numel()
+            done += 1
+        self.wall_seconds += time.perf_counter() - start
+        return Training(built, torch.cat(self.records), list(self.losses), self.frames, self.wall_seconds)
+
+    def state_dict(self) -> dict:
+        built = self.built
+        return {
+            "loss": built.loss.state_dict(),
+            "policy": built.policy.state_dict(),
+            "tabular": built.tabular.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+            "carry": self.collector._carrier.clone(),  # the episode in progress of every grid
+            "records": torch.cat(self.records) if self.records else None,
+            "losses": list(self.losses),
+            "frames": self.frames,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        built = self.built
+        built.loss.load_state_dict(state["loss"])
+        built.policy.load_state_dict(state["policy"])
+        built.tabular.load_state_dict(state["tabular"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.buffer.load_state_dict(state["buffer"])
+        torch.set_rng_state(state["torch_rng"])
+        self.collector._carrier = state["carry"].clone()
+        self.records = [state["records"]] if state["records"] is not None else []
+        self.losses, self.frames = list(state["losses"]), state["frames"]
+
+    def shutdown(self) -> None:
+        self.collector.shutdown()
+
+
 def train(task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, seed: int = 0, envs: int = 4,
           max_frames: int | None = None) -> Training:
-    """Trains ``agent`` on ``envs`` grids until every grid has completed
-    ``config.episodes`` episodes (or ``max_frames`` env steps in all).
-
-    Only the steps of grids still within their episodes enter the replay buffer.
-    """
-    built = make_agent(task, config, dqn, agent, seed, envs)
-    loss = built.loss
-    updater = SoftUpdate(loss, eps=dqn.target_update)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=dqn.learning_rate)
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(dqn.buffer_size), batch_size=dqn.batch_size)
-    collector = Collector(built.env, built.policy, frames_per_batch=envs * dqn.steps_per_batch, total_frames=-1)
-    limit = max_frames if max_frames is not None else envs * config.episodes * config.max_steps
-    records, losses, frames = [], [], 0
-    start = time.perf_counter()
-    for batch in collector:  # [envs, steps_per_batch]
-        steps = record_and_learn(built, batch)  # [T, envs]
-        active = steps["active"].transpose(0, 1).reshape(-1)
-        records.append(steps)
-        buffer.extend(batch.reshape(-1)[active].select(*_BUFFER_KEYS))
-        if len(buffer) >= max(dqn.learning_starts, 1):
-            for _ in range(dqn.updates_per_batch):
-                value = loss(buffer.sample())["loss"]
-                optimizer.zero_grad()
-                value.backward()
-                optimizer.step()
-                updater.step()
-                losses.append(float(value.detach()))
-        if built.egreedy is not None:
-            built.egreedy.step(batch.numel())
-        frames += batch.numel()
-        if frames >= limit or not bool((built.tabular.episode < config.episodes).any()):
-            break
-    collector.shutdown()
-    return Training(built, torch.cat(records), losses, frames, time.perf_counter() - start)
+    """Trains ``agent`` on ``envs`` grids to the end (a :class:`DQNTrainer` run once)."""
+    trainer = DQNTrainer(task, config, dqn, agent, seed, envs, max_frames)
+    training = trainer.run()
+    trainer.shutdown()
+    return training

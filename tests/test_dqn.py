@@ -13,7 +13,7 @@ import torch
 
 from legiq_torch import LegibleAgent, paper_task
 from legiq_torch.config import paper_config
-from legiq_torch.dqn import DQNConfig, make_agent, train
+from legiq_torch.dqn import DQNConfig, DQNTrainer, make_agent, train
 from legiq_torch.dqn_run import main
 from legiq_torch.experiment import LEGIBILITY_METRICS
 from legiq_torch.modules import LeastLegibleExplorer, LegibilityShaper
@@ -123,3 +123,33 @@ def test_command_line_rejects_bad_run_arguments(flags, message, capsys):
     with pytest.raises(SystemExit):
         main(["--quick", *flags])
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_resumed_training_continues_as_the_uninterrupted_one(agent, tmp_path):
+    def trainer():
+        return DQNTrainer(TASK, _config(episodes=500), SMALL, agent=agent, seed=3, envs=2)
+
+    whole = trainer()
+    whole.run(batches=30)
+    torch.save(whole.state_dict(), tmp_path / "half.pt")
+    expected = whole.run(batches=30)
+    resumed = trainer()
+    resumed.load_state_dict(torch.load(tmp_path / "half.pt", weights_only=False))
+    got = resumed.run(batches=30)
+    assert got.frames == expected.frames == 60 * 2 * SMALL.steps_per_batch  # 60 batches of 2 grids
+    assert got.losses == expected.losses
+    for key, value in expected.records.items():  # gains of goals not yet known are nan
+        torch.testing.assert_close(got.records[key], value, rtol=0, atol=0, equal_nan=True)
+    for mine, theirs in [(resumed.built.policy, whole.built.policy), (resumed.built.tabular, whole.built.tabular),
+                         (resumed.built.loss, whole.built.loss)]:  # networks, epsilon, tables, target network
+        for a, b in zip(mine.state_dict().values(), theirs.state_dict().values()):
+            torch.testing.assert_close(a, b, rtol=0, atol=0, equal_nan=True)
+
+
+def test_the_policy_acts_with_the_weights_the_loss_trains():
+    trainer = DQNTrainer(TASK, _config(), SMALL, agent="legible_dqn", seed=0, envs=2, max_frames=400)
+    before = {k: v.clone() for k, v in trainer.built.policy.state_dict().items() if "body" in k}
+    trainer.run()
+    after = trainer.built.policy.state_dict()
+    assert before and all(not torch.equal(v, after[k]) for k, v in before.items())

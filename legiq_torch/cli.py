@@ -181,8 +181,9 @@ def _stopped(error: BaseException, folder, checkpoints) -> int:
 def main(argv: list[str] | None = None) -> int:
     """``legiq {reproduce,bench} ...``."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"reproduce": reproduce, "bench": _bench}
-    usage = "usage: legiq {reproduce,bench} [options]; see legiq reproduce --help, legiq bench --help\n"
+    commands = {"reproduce": reproduce, "bench": _bench, "dqn": _dqn}
+    usage = ("usage: legiq {reproduce,bench,dqn} [options]; see legiq reproduce --help, legiq bench --help, "
+             "legiq dqn --help\n")
     if argv[:1] in (["-h"], ["--help"]):
         sys.stdout.write(usage)
         return 0
@@ -190,6 +191,12 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(usage)
         return 2
     return commands[argv[0]](argv[1:])
+
+
+def _dqn(argv: list[str]) -> int:
+    from .dqn_run import main as dqn_main
+
+    return dqn_main(argv)
 
 
 def _bench(argv: list[str]) -> int:

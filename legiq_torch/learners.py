@@ -211,9 +211,16 @@ class TabularLearner(nn.Module):
             dtype = torch.int16 if small else torch.int32
             ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=dtype, device=self.device)
             gains = torch.empty(limit, batch, grid.num_goals, dtype=torch.float32, device=self.device)
+        options = self.agent.options
+        weighted = options.legibility_weight != 1.0 or options.q_temperature != 1.0
+        if backend == "auto" and weighted:
+            backend = "torch"  # the compiled kernel is Algorithm 1's score (beta = tau = 1)
         if select_backend(backend, self.device) == "compiled":
             if first:
                 raise ValueError("backend: the compiled loop starts fresh learners only; resume with backend='torch'")
+            if weighted:
+                raise ValueError("backend: the compiled loop scores Algorithm 1 (legibility_weight = q_temperature = 1); "
+                                 "use backend='torch' for other weights")
             k, wall = run_compiled(self, ints, gains, limit, sync_every)
             records = _records_tensordict(ints[:k], gains[:k]) if record else None
             return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)

@@ -167,3 +167,11 @@ def test_the_compiled_backend_leaves_the_torch_loop_as_fast_as_before():
     finally:
         compiled.set_threads(previous)
     assert not parallel._is_initialized  # numba's thread pool was never launched
+
+
+def test_compiled_loop_refuses_legibility_weights_other_than_algorithm_1_and_auto_falls_back():
+    cfg = paper_config("modified", 3, episodes=3, legibility_weight=2.0)
+    learner = make_learner(paper_task("classic", 3), cfg, 2)
+    with pytest.raises(ValueError, match="compiled loop scores Algorithm 1"):
+        learner.run(progress=False, backend="compiled")
+    assert learner.run(progress=False, backend="auto").steps > 0  # the torch loop ran instead

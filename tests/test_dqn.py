@@ -1,0 +1,155 @@
+"""The DQN agents trained through TorchRL's collector: finite losses, learning on a fixed batch,
+the tabular agent's own shaper and explorer, the baseline's annealed epsilon."""
+
+from __future__ import annotations
+
+import json
+import math
+import runpy
+from pathlib import Path
+
+import pytest
+import torch
+
+from legiq_torch import LegibleAgent, paper_task
+from legiq_torch.config import paper_config
+from legiq_torch.dqn import DQNConfig, DQNTrainer, make_agent, train
+from legiq_torch.dqn_run import main
+from legiq_torch.experiment import LEGIBILITY_METRICS
+from legiq_torch.modules import LeastLegibleExplorer, LegibilityShaper
+
+TASK = paper_task("classic", 3)
+SMALL = DQNConfig(hidden=(32,), batch_size=32, learning_starts=32, anneal_frames=200)
+
+
+def _config(episodes=20):
+    return paper_config("modified", 3, episodes=episodes)
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_training_through_the_collector_gives_finite_losses(agent):
+    training = train(TASK, _config(), SMALL, agent=agent, seed=0, envs=4, max_frames=400)
+    assert 400 <= training.frames < 400 + 4 * SMALL.steps_per_batch
+    assert len(training.losses) > 20
+    assert all(math.isfinite(v) for v in training.losses)
+    assert training.records.batch_size == (training.frames // 4, 4)
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_loss_decreases_on_a_fixed_batch(agent):
+    built = make_agent(TASK, _config(), SMALL, agent=agent, seed=0, envs=4)
+    batch = built.env.rollout(50, built.policy, break_when_any_done=False).reshape(-1)  # [200] transitions
+    optimizer = torch.optim.Adam(built.loss.parameters(), lr=1e-2)
+    values = []
+    for _ in range(60):  # the target network stays fixed: a regression on fixed targets
+        value = built.loss(batch)["loss"]
+        optimizer.zero_grad()
+        value.backward()
+        optimizer.step()
+        values.append(float(value.detach()))
+    assert values[-1] < 0.5 * values[0]
+
+
+def test_legible_dqn_uses_the_tabular_agents_shaper_and_explorer():
+    built = make_agent(TASK, _config(), SMALL, agent="legible_dqn", seed=0, envs=2)
+    tabular_policy = LegibleAgent.from_env(built.env, _config(), seed=0).policy()
+    types = [type(m) for m in built.policy.module]
+    assert LegibilityShaper in types and LeastLegibleExplorer in types
+    assert [t for t in types if t in (LegibilityShaper, LeastLegibleExplorer)] == [
+        type(m) for m in tabular_policy.module if isinstance(m, (LegibilityShaper, LeastLegibleExplorer))
+    ]
+    assert "goal_action_value" in built.policy.out_keys
+
+
+def test_baseline_epsilon_anneals_by_frames_to_its_end_value():
+    training = train(TASK, _config(), SMALL, agent="dqn", seed=0, envs=4, max_frames=240)
+    # 240 frames > anneal_frames = 200: epsilon went linearly from 1.0 to its floor 0.05.
+    assert float(training.agent.egreedy.eps) == pytest.approx(SMALL.eps_end)
+
+
+def test_training_stops_once_every_grid_has_completed_its_episodes():
+    training = train(TASK, _config(episodes=3), SMALL, agent="legible_dqn", seed=0, envs=2)
+    assert training.agent.tabular.episode.tolist() == [3, 3]
+
+
+def test_unknown_agent_is_rejected():
+    with pytest.raises(ValueError, match="agent: expected one of dqn, legible_dqn"):
+        make_agent(TASK, _config(), SMALL, agent="ppo", seed=0, envs=1)
+
+
+@pytest.mark.parametrize("field, value", [("hidden", ()), ("learning_rate", 0.0), ("loss_function", "huber")])
+def test_bad_hyperparameters_are_rejected(field, value):
+    with pytest.raises(ValueError, match=field):
+        DQNConfig(**{field: value})
+
+
+def test_quick_run_writes_both_agents_cells_in_the_results_format(tmp_path):
+    assert main(["--quick", "--out", str(tmp_path), "--no-progress", "--hidden", "32"]) == 0
+    document = json.loads((tmp_path / "results.json").read_text())
+    assert [(c["task"], c["size"], c["algorithm"]) for c in document["cells"]] == [
+        ("classic", 3, "dqn"), ("classic", 3, "legible_dqn")]
+    for cell in document["cells"]:
+        assert cell["runs"] == 3 and cell["episodes"] == 20 and cell["dqn"]["hidden"] == [32]
+        assert set(cell["metrics"]) == {*LEGIBILITY_METRICS, "episode_all_goals_found", "reward_over_time"}
+        assert len(cell["metrics"]["reward_over_time"]) == 5
+        assert len(cell["metrics"]["mean_step_legibility"]["values"]) == 3  # one value per seed
+        assert 0.0 < cell["metrics"]["mean_step_legibility"]["mean"] <= 1.0
+        assert cell["frames_per_second"] > 0
+    assert document["comparisons"][0]["versus"] == "legible_dqn - dqn"
+    summary = (tmp_path / "DQN.md").read_text()
+    assert "| classic | 3 | legible_dqn | 3 |" in summary and "Legible DQN minus DQN" in summary
+
+
+def test_command_line_rejects_a_bad_hyperparameter(capsys):
+    with pytest.raises(SystemExit):
+        main(["--quick", "--learning-rate", "-1"])
+    assert "learning_rate: expected a finite number > 0" in capsys.readouterr().err
+
+
+def test_script_is_the_command_line(monkeypatch, capsys):
+    monkeypatch.setattr("sys.argv", ["dqn.py", "--help"])
+    with pytest.raises(SystemExit) as exit_info:
+        runpy.run_path(str(Path(__file__).parents[1] / "scripts" / "dqn.py"), run_name="__main__")
+    assert exit_info.value.code == 0
+    assert "--double-dqn" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--agents", "dqn,ppo"], "agents: expected some of dqn, legible_dqn, got dqn, ppo"),
+    (["--legibility-weight", "-1"], "legibility_weight: expected a finite number >= 0"),
+    (["--seeds", "0"], "seeds: expected an integer >= 1"),
+])
+def test_command_line_rejects_bad_run_arguments(flags, message, capsys):
+    with pytest.raises(SystemExit):
+        main(["--quick", *flags])
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_resumed_training_continues_as_the_uninterrupted_one(agent, tmp_path):
+    def trainer():
+        return DQNTrainer(TASK, _config(episodes=500), SMALL, agent=agent, seed=3, envs=2)
+
+    whole = trainer()
+    whole.run(batches=30)
+    torch.save(whole.state_dict(), tmp_path / "half.pt")
+    expected = whole.run(batches=30)
+    resumed = trainer()
+    resumed.load_state_dict(torch.load(tmp_path / "half.pt", weights_only=False))
+    got = resumed.run(batches=30)
+    assert got.frames == expected.frames == 60 * 2 * SMALL.steps_per_batch  # 60 batches of 2 grids
+    assert got.losses == expected.losses
+    for key, value in expected.records.items():  # gains of goals not yet known are nan
+        torch.testing.assert_close(got.records[key], value, rtol=0, atol=0, equal_nan=True)
+    for mine, theirs in [(resumed.built.policy, whole.built.policy), (resumed.built.tabular, whole.built.tabular),
+                         (resumed.built.loss, whole.built.loss)]:  # networks, epsilon, tables, target network
+        for a, b in zip(mine.state_dict().values(), theirs.state_dict().values()):
+            torch.testing.assert_close(a, b, rtol=0, atol=0, equal_nan=True)
+
+
+def test_the_policy_acts_with_the_weights_the_loss_trains():
+    trainer = DQNTrainer(TASK, _config(), SMALL, agent="legible_dqn", seed=0, envs=2, max_frames=400)
+    before = {k: v.clone() for k, v in trainer.built.policy.state_dict().items() if "body" in k}
+    trainer.run()
+    after = trainer.built.policy.state_dict()
+    assert before and all(not torch.equal(v, after[k]) for k, v in before.items())

@@ -28,8 +28,9 @@ import numpy as np
 
 from .config import LearnerConfig, paper_config
 from .dqn import AGENTS, DQNConfig, Training, train
-from .experiment import LEGIBILITY_METRICS, compare, versions
-from .metrics import SLICES, mean_ci, run_metrics
+from .experiment import versions
+from .metrics import LEGIBILITY_METRICS, SLICES, run_metrics
+from .statistics import summarize, welch
 from .options import check_integer
 from .outputs import write_json_atomic
 from .progress import progress_bar
@@ -77,21 +78,20 @@ def seed_values(training: Training) -> dict:
         finite = values[~np.isnan(values)]
         return float(finite.mean()) if finite.size else math.nan
 
-    learning = per_grid["learning"]
     return {
-        "observer": {m: mean(per_grid["observer"][m]) for m in LEGIBILITY_METRICS},
-        "agent": {m: mean(per_grid["agent"][m]) for m in LEGIBILITY_METRICS},
-        "episode_all_goals_found": mean(learning["episode_all_goals_found"]),
-        "censored": mean(learning["censored"]),
-        "reward_over_time": [mean(learning["reward_over_time"][:, j]) for j in range(SLICES)],
-        "no_goal_episode_fraction": mean(learning["no_goal_episode_fraction"]),
+        "observer": {m: mean(per_grid[f"observer/{m}"]) for m in LEGIBILITY_METRICS},
+        "agent": {m: mean(per_grid[f"agent/{m}"]) for m in LEGIBILITY_METRICS},
+        "episode_all_goals_found": mean(per_grid["episode_all_goals_found"]),
+        "censored": mean(per_grid["censored"]),
+        "reward_over_time": [mean(per_grid[f"reward_slice_{j + 1}"]) for j in range(SLICES)],
+        "no_goal_episode_fraction": mean(per_grid["no_goal_episode_fraction"]),
     }
 
 
 def make_cell(task: str, size: int, agent: str, seeds: list[dict], trainings: list[Training], dqn: DQNConfig) -> dict:
     """The results cell of one agent on one task and size, from its seeds' :func:`seed_values`."""
     config = trainings[0].agent.tabular.config
-    found = mean_ci([s["episode_all_goals_found"] for s in seeds])
+    found = summarize([s["episode_all_goals_found"] for s in seeds])
     found["censored_fraction"] = float(np.mean([s["censored"] for s in seeds]))
     frames = sum(t.frames for t in trainings)
     wall = sum(t.wall_seconds for t in trainings)
@@ -108,15 +108,31 @@ def make_cell(task: str, size: int, agent: str, seeds: list[dict], trainings: li
         "config": config.to_dict(),
         "dqn": dqn.to_dict(),
         "metrics": {
-            **{m: mean_ci([s["observer"][m] for s in seeds]) for m in LEGIBILITY_METRICS},
+            **{m: summarize([s["observer"][m] for s in seeds]) for m in LEGIBILITY_METRICS},
             "episode_all_goals_found": found,
-            "reward_over_time": [mean_ci([s["reward_over_time"][j] for s in seeds]) for j in range(SLICES)],
+            "reward_over_time": [summarize([s["reward_over_time"][j] for s in seeds]) for j in range(SLICES)],
         },
-        "agent_metrics": {m: mean_ci([s["agent"][m] for s in seeds]) for m in LEGIBILITY_METRICS},
-        "no_goal_episode_fraction": mean_ci([s["no_goal_episode_fraction"] for s in seeds]),
+        "agent_metrics": {m: summarize([s["agent"][m] for s in seeds]) for m in LEGIBILITY_METRICS},
+        "no_goal_episode_fraction": summarize([s["no_goal_episode_fraction"] for s in seeds]),
         "agent_steps": frames,
         "frames_per_second": frames / wall if wall > 0 else math.nan,
-        "final_loss": mean_ci(final_losses),
+        "final_loss": summarize(final_losses),
+    }
+
+
+def compare_agents(cell: dict, other: dict) -> dict:
+    """Welch comparisons ``cell - other`` of every metric of two agents' cells (one task and size)."""
+    metrics, agents = cell["metrics"], other["metrics"]
+    return {
+        "task": cell["task"],
+        "size": cell["size"],
+        "observer": {m: welch(metrics[m]["values"], agents[m]["values"]) for m in LEGIBILITY_METRICS},
+        "agent": {m: welch(cell["agent_metrics"][m]["values"], other["agent_metrics"][m]["values"])
+                  for m in LEGIBILITY_METRICS},
+        "episode_all_goals_found": welch(metrics["episode_all_goals_found"]["values"],
+                                         agents["episode_all_goals_found"]["values"]),
+        "reward_over_time": [welch(a["values"], b["values"])
+                             for a, b in zip(metrics["reward_over_time"], agents["reward_over_time"])],
     }
 
 
@@ -140,7 +156,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
             bar.update(1)
         cells.append(make_cell(task, size, agent, seeds, trainings, dqn))
         if agent == AGENTS[-1] and len(args.agents) == len(AGENTS):
-            comparison = compare(cells[-1], cells[-2])
+            comparison = compare_agents(cells[-1], cells[-2])
             comparison["versus"] = f"{AGENTS[-1]} - {AGENTS[0]}"
             comparisons.append(comparison)
     bar.close()
@@ -158,7 +174,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
 
 
 def _interval(summary: dict, digits: int = 3) -> str:
-    """``mean [lo, hi]`` of a :func:`~legiq_torch.metrics.mean_ci` or Welch summary."""
+    """``mean [lo, hi]`` of a :func:`~legiq_torch.statistics.summarize` or Welch summary."""
     value = summary["mean"] if "mean" in summary else summary["difference"]
     lo, hi = summary["ci95"]
     return f"{value:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"

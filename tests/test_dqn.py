@@ -15,7 +15,7 @@ from legiq_torch import LegibleAgent, paper_task
 from legiq_torch.config import paper_config
 from legiq_torch.dqn import DQNConfig, DQNTrainer, make_agent, train
 from legiq_torch.dqn_run import main
-from legiq_torch.experiment import LEGIBILITY_METRICS
+from legiq_torch.metrics import LEGIBILITY_METRICS
 from legiq_torch.modules import LeastLegibleExplorer, LegibilityShaper
 
 TASK = paper_task("classic", 3)

@@ -32,6 +32,7 @@ import hashlib
 import json
 import multiprocessing
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -153,14 +154,13 @@ class Checkpoints:
         write_json_atomic(output, self.path(index))
 
     def remove(self) -> None:
-        """Deletes this spec's checkpoints (and the work folder when it is left empty)."""
-        for path in self.folder.glob("loop-*.json"):
-            path.unlink(missing_ok=True)
-        for folder in (self.folder, self.folder.parent):
-            try:
-                folder.rmdir()
-            except OSError:
-                break
+        """Deletes this spec's checkpoints, with any temporary file a killed writer left
+        among them (the folder is this spec's alone), and the work folder when it is left empty."""
+        shutil.rmtree(self.folder, ignore_errors=True)
+        try:
+            self.folder.parent.rmdir()
+        except OSError:
+            pass
 
 
 def _exit_with_parent(parent: int) -> None:

@@ -46,8 +46,9 @@ def test_finished_loops_are_checkpointed_and_resumed_without_running_again(tmp_p
     assert outputs == ["A", "B"] and ran == [1]
     assert json.loads(checkpoints.path(0).read_text()) == "A"
     assert Checkpoints(work, {"spec": 2}).folder != checkpoints.folder  # another spec: other checkpoints
+    (checkpoints.folder / ".loop-001.json.x1y2.tmp").write_text('"B')  # a writer killed mid-write left this
     checkpoints.remove()
-    assert not work.exists()  # the work folder goes with its last checkpoints
+    assert not work.exists()  # the work folder goes with its last checkpoints and the stray temporary file
 
 
 def test_a_worker_killed_by_sigkill_is_named_with_a_memory_hint():

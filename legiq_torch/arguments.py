@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+import torch
+
 
 class Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose errors are one line on stderr, status 2."""
@@ -19,7 +21,6 @@ class Parser(argparse.ArgumentParser):
 
 def check_device(device: str) -> None:
     """Raises ``ValueError`` unless a tensor can be made, computed on and read back on ``device``."""
-    import torch  # deferred, as the CLI's imports are: a bad argument answers before torch loads
 
     try:
         value = torch.ones(1, device=device).add(1).cpu().item()

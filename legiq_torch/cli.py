@@ -7,11 +7,6 @@ and a one-line error, before any work and before anything is written.
 interrupt (status 130, SIGTERM 143) or a dead worker (status 1) loses only
 the loops that were running, and ``--resume`` picks them up.
 
-The commands import the experiment (and with it torch) only once their
-arguments are checked, inside the functions below, so that ``--help`` and a
-bad argument answer at once; these deferred imports are the package's only
-ones.
-
 Examples:
     $ legiq reproduce --runs 8 --sizes 3 5 --out my-reports --quiet
 """
@@ -23,10 +18,19 @@ import sys
 import time
 from pathlib import Path
 
+import torch
+
 from .arguments import Parser, check_device
+from .bench import main as bench_main
 from .config import BACKENDS
+from .dqn_run import main as dqn_main
+from .execution import Checkpoints, Interrupted, NotEnoughMemory, WorkerDied, raise_on_sigterm
+from .experiment import ExperimentSpec, checkpoint_spec, run_experiment
 from .options import add_option_arguments, options_from_arguments
-from .tasks import PAPER_SIZES, PAPER_TASKS
+from .outputs import OutputError, OutputFolder, work_dir, write_json_atomic
+from .plots import make_figures
+from .report import write_report
+from .tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, paper_task
 
 
 def _integer(low: int, high: int | None, expected: str):
@@ -86,10 +90,6 @@ def reproduce(argv: list[str] | None = None) -> int:
     """``legiq reproduce``: runs the experiment, writes results.json, figures and REPORT.md."""
     parser = reproduce_parser()
     args = parser.parse_args(argv)
-    from .execution import Checkpoints, NotEnoughMemory, WorkerDied, raise_on_sigterm
-    from .experiment import ExperimentSpec, checkpoint_spec
-    from .outputs import OutputError, OutputFolder, work_dir
-    from .tasks import LayoutError
 
     for flag, values in (("--tasks", args.tasks), ("--sizes", args.sizes)):
         if _duplicates(values):
@@ -117,8 +117,6 @@ def reproduce(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     except OSError as error:
         parser.error(f"--out: cannot write beside {args.out} ({error.strerror})")
-    import torch
-
     torch.set_num_threads(1)  # the batched step is overhead-bound; threads only contend
     raise_on_sigterm()
     with folder:
@@ -132,8 +130,6 @@ def reproduce(argv: list[str] | None = None) -> int:
 
 
 def _check_figure_layouts() -> None:
-    from .tasks import LayoutError, paper_task
-
     for name, size in FIGURE_LAYOUTS:
         try:
             paper_task(name, size)
@@ -142,18 +138,12 @@ def _check_figure_layouts() -> None:
 
 
 def _reproduce_into(folder, checkpoints, spec, args) -> int:
-    from .experiment import run_experiment
-    from .outputs import write_json_atomic
-
     began = time.perf_counter()
     results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
                              resume=args.resume, notice=lambda line: print(line, file=sys.stderr))
     write_json_atomic(results, folder.path / "results.json")
     figures = []
     if args.figures:
-        from .plots import make_figures
-        from .report import write_report
-
         figures = make_figures(results, folder.path / "figures")
         write_report(results, folder.path, figures)
     folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
@@ -166,8 +156,6 @@ def _reproduce_into(folder, checkpoints, spec, args) -> int:
 
 def _stopped(error: BaseException, folder, checkpoints) -> int:
     """One line for an interrupted run or a dead worker; the exit status."""
-    from .execution import Interrupted
-
     kept = len(list(checkpoints.folder.glob("loop-*.json")))
     what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
     state = "holds the new run" if folder.committed else "left as it was"
@@ -179,9 +167,9 @@ def _stopped(error: BaseException, folder, checkpoints) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``legiq {reproduce,bench} ...``."""
+    """``legiq {reproduce,bench,dqn} ...``."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"reproduce": reproduce, "bench": _bench, "dqn": _dqn}
+    commands = {"reproduce": reproduce, "bench": bench_main, "dqn": dqn_main}
     usage = ("usage: legiq {reproduce,bench,dqn} [options]; see legiq reproduce --help, legiq bench --help, "
              "legiq dqn --help\n")
     if argv[:1] in (["-h"], ["--help"]):
@@ -191,15 +179,3 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(usage)
         return 2
     return commands[argv[0]](argv[1:])
-
-
-def _dqn(argv: list[str]) -> int:
-    from .dqn_run import main as dqn_main
-
-    return dqn_main(argv)
-
-
-def _bench(argv: list[str]) -> int:
-    from .bench import main as bench_main
-
-    return bench_main(argv)

@@ -50,7 +50,9 @@ from .update import TabularUpdate
 # Buffers that hold the agent's per-run options (shaping and decay), rebuilt into
 # ShapingOptions / epsilon tables; they are configuration, not learned, so they
 # are not saved in the state dict.
-_OPTION_FIELDS = ("normalize", "q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature")
+_OPTION_FIELDS = (
+    "normalize", "q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature", "legibility_score",
+)
 
 
 class TabularAgent(nn.Module):

@@ -51,6 +51,7 @@ class LearnerConfig:
     q_squash: str = option("q_squash").default
     unknown_score: str = option("unknown_score").default
     min_goals: int = option("min_goals").default
+    legibility_score: str = option("legibility_score").default
     dtype: str = option("dtype").default
     # The shaped score beta * log L + log squash(Q / tau) (legiq_torch.policy.ShapingOptions);
     # beta = tau = 1 is Algorithm 1.
@@ -79,7 +80,7 @@ class LearnerConfig:
 
         Examples:
             >>> LearnerConfig(min_goals=1).shaping()
-            {'normalize': False, 'q_squash': 'logistic', 'unknown_score': 'prior', 'min_goals': 1}
+            {'normalize': False, 'q_squash': 'logistic', 'unknown_score': 'prior', 'min_goals': 1, 'legibility_score': 'paper'}
         """
         return {name: getattr(self, name) for name in SHAPING_OPTIONS}
 

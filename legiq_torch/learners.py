@@ -211,16 +211,14 @@ class TabularLearner(nn.Module):
             dtype = torch.int16 if small else torch.int32
             ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=dtype, device=self.device)
             gains = torch.empty(limit, batch, grid.num_goals, dtype=torch.float32, device=self.device)
-        options = self.agent.options
-        weighted = options.legibility_weight != 1.0 or options.q_temperature != 1.0
-        if backend == "auto" and weighted:
-            backend = "torch"  # the compiled kernel is Algorithm 1's score (beta = tau = 1)
+        unsupported = compiled_unsupported(self.agent.options)
+        if backend == "auto" and unsupported:
+            backend = "torch"
         if select_backend(backend, self.device) == "compiled":
             if first:
                 raise ValueError("backend: the compiled loop starts fresh learners only; resume with backend='torch'")
-            if weighted:
-                raise ValueError("backend: the compiled loop scores Algorithm 1 (legibility_weight = q_temperature = 1); "
-                                 "use backend='torch' for other weights")
+            if unsupported:
+                raise ValueError(f"backend: {unsupported}; use backend='torch'")
             k, wall = run_compiled(self, ints, gains, limit, sync_every)
             records = _records_tensordict(ints[:k], gains[:k]) if record else None
             return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
@@ -329,6 +327,29 @@ def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLe
     """The learner class that matches ``config.algorithm``."""
     cls = LegibleQLearner if config.algorithm == "modified" else OriginalQLearner
     return cls(tasks, config, runs, **kwargs)
+
+
+def compiled_unsupported(options: ShapingOptions) -> str | None:
+    """Why the compiled loop cannot run ``options`` (``None``: it can), for its
+    error message; ``backend="auto"`` runs the torch loop instead.
+
+    The compiled kernel scores Algorithm 1: ``legibility_weight = q_temperature = 1``
+    and the paper's legibility score.
+
+    Examples:
+        >>> compiled_unsupported(ShapingOptions()) is None
+        True
+        >>> compiled_unsupported(ShapingOptions(legibility_score="progress"))
+        "the compiled loop scores the paper's legibility, got legibility_score='progress'"
+    """
+    if options.legibility_weight != 1.0 or options.q_temperature != 1.0:
+        return (f"the compiled loop scores Algorithm 1 (legibility_weight = q_temperature = 1), got "
+                f"legibility_weight={options.legibility_weight:g}, q_temperature={options.q_temperature:g}")
+    if not options.paper_score:
+        score = options.legibility_score
+        named = repr(score) if isinstance(score, str) else f"indices {score.tolist()} per run"
+        return f"the compiled loop scores the paper's legibility, got legibility_score={named}"
+    return None
 
 
 def _records_tensordict(ints: torch.Tensor, gains: torch.Tensor) -> TensorDict:

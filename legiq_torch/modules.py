@@ -164,13 +164,14 @@ class LegibilityFeatures(_ReadsAgent):
             params.log_prior.index_select(0, known.sum(dim=-1)),
             params.options.normalize,
             params.index,
+            params.options.legibility_score,
         )
         for key, value in zip(self.out_keys, inputs):
             _set(tensordict, key, value)
         return tensordict
 
 
-# The shaping options the exploit score reads (normalize acts in LegibilityFeatures).
+# The shaping options the exploit score reads (normalize and legibility_score act in LegibilityFeatures).
 _SHAPER_OPTIONS = ("q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature")
 
 

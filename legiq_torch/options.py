@@ -157,6 +157,13 @@ OPTIONS: tuple[Option, ...] = (
         "shaping", minimum=1, flag="--min-goals", alternative=1,
     ),
     Option(
+        "legibility_score", "paper",
+        "score of a move s -> x: the paper's legibility of the cell x, or a direction-aware score of the move: "
+        "progress (the target's share of the move's progress over the known goals) or posterior_ratio "
+        "(the change of the observer's posterior of the target, P(E|path+x) / P(E|path))",
+        "shaping", choices=("paper", "progress", "posterior_ratio"), flag="--legibility-score",
+    ),
+    Option(
         "dtype", "float32", "float type of the Q and optimal-steps tables", "learner",
         choices=("float32", "float64"), flag="--dtype",
     ),

@@ -19,6 +19,11 @@ import torch
 
 from .agent_state import BatchIndex
 from .kernels import log_legibility, log_legibility_normalized, log_squash, log_squash_per_run, tie_break_argmax
+from .options import option
+
+# The legibility scores of option ``legibility_score``; a per-run ``[B]`` tensor
+# holds each run's index in this tuple.
+LEGIBILITY_SCORES = option("legibility_score").choices
 
 # Explore priorities (docs/algorithms.md section 3): unknown feedback first, then an
 # unknown distance, then the least legible action. Legibility log-scores are
@@ -51,6 +56,11 @@ class ShapingOptions:
             One value for the whole batch.
         q_temperature: ``tau > 0``, the temperature of Q in the squash; ``1`` is
             Algorithm 1. One value for the whole batch.
+        legibility_score: the score of a move ``s -> x`` (:data:`LEGIBILITY_SCORES`):
+            ``"paper"`` the section 3 score of the cell ``x``; ``"progress"``
+            and ``"posterior_ratio"`` the direction-aware scores of the move.
+            Per run: ``[B]`` int64, the index in :data:`LEGIBILITY_SCORES`
+            (:meth:`per_run` keeps one string where every run has the same).
     """
 
     normalize: bool | torch.Tensor = False
@@ -59,11 +69,13 @@ class ShapingOptions:
     min_goals: int | torch.Tensor = 2
     legibility_weight: float = 1.0
     q_temperature: float = 1.0
+    legibility_score: str | torch.Tensor = "paper"
 
     @classmethod
     def per_run(cls, options: list["ShapingOptions"], device: torch.device | str = "cpu") -> "ShapingOptions":
         """The options of a batch whose run ``b`` uses ``options[b]`` (all with
-        the same ``legibility_weight`` and ``q_temperature``)."""
+        the same ``legibility_weight`` and ``q_temperature``); a ``legibility_score``
+        shared by every run stays one string, so that the batch computes only that score."""
 
         def column(values, dtype):
             return torch.tensor(values, dtype=dtype, device=device)
@@ -74,6 +86,11 @@ class ShapingOptions:
                 raise ValueError(f"{name}: expected one value for the whole batch, got {sorted(values)}")
             return values.pop()
 
+        scores = [o.legibility_score for o in options]
+        if len(set(scores)) == 1:
+            score = scores[0]
+        else:
+            score = column([LEGIBILITY_SCORES.index(name) for name in scores], torch.int64)
         return cls(
             normalize=column([o.normalize for o in options], torch.bool),
             q_squash=column([o.q_squash == "paper" for o in options], torch.bool),
@@ -81,7 +98,14 @@ class ShapingOptions:
             min_goals=column([o.min_goals for o in options], torch.int64),
             legibility_weight=shared("legibility_weight"),
             q_temperature=shared("q_temperature"),
+            legibility_score=score,
         )
+
+    @property
+    def paper_score(self) -> bool:
+        """Every run scores legibility with the section 3 score (``legibility_score="paper"``)."""
+        score = self.legibility_score
+        return bool((score == 0).all()) if isinstance(score, torch.Tensor) else score == "paper"
 
 
 class LegibilityInputs(NamedTuple):
@@ -119,8 +143,9 @@ def legibility_inputs(
     steps_taken: torch.Tensor,
     start: torch.Tensor,
     log_prior: torch.Tensor,
-    normalize: bool,
+    normalize: bool | torch.Tensor,
     index: BatchIndex,
+    score: str | torch.Tensor = "paper",
 ) -> LegibilityInputs:
     """Legibility of each action's known next state, from the agent's own tables.
 
@@ -133,8 +158,10 @@ def legibility_inputs(
         steps_taken: ``[B]`` t, so the candidate is reached at step ``t + 1``.
         start: ``[B]`` the start cell S'.
         log_prior: ``[B]`` ``log P(E)``.
-        normalize: the ``normalize`` option.
+        normalize: the ``normalize`` option (of the ``"paper"`` score).
         index: the batch's :class:`~legiq_torch.agent_state.BatchIndex`.
+        score: the ``legibility_score`` option (:attr:`ShapingOptions.legibility_score`);
+            the direction-aware scores also need ``D[E, s]`` known.
     """
     num_goals = distances.shape[1]
     next_cells = feedback.view(-1, feedback.shape[2]).index_select(0, index.cell_rows + cell)  # [B, A]
@@ -142,18 +169,80 @@ def legibility_inputs(
     cells = next_cells.clamp(min=0)
     target_base = index.goal_cells.gather(1, target.clamp(min=0)[:, None])  # [B, 1] flat offset of D[E, 0]
     dist_next = distances.take(target_base + cells)  # [B, A] D[E, x]
-    gain_target = distances.take(target_base + start[:, None]) - dist_next
     computable = feedback_known & torch.isfinite(dist_next) & (target >= 0)[:, None]
-    per_run = isinstance(normalize, torch.Tensor)
-    if per_run or not normalize:
-        log_leg = log_legibility(gain_target, steps_taken + 1, log_prior)
-    if per_run or normalize:
-        all_next = distances.gather(2, cells[:, None, :].expand(-1, num_goals, -1))  # [B, G, A]
-        gain = distances.gather(2, start[:, None, None].expand(-1, num_goals, 1)) - all_next
-        usable = known[:, :, None] & torch.isfinite(all_next)
-        normalized = log_legibility_normalized(gain, gain_target, usable)
-        log_leg = torch.where(normalize[:, None], normalized, log_leg) if per_run else normalized
-    return LegibilityInputs(next_cells, feedback_known, log_leg, computable)
+    scores = LEGIBILITY_SCORES.index(score) if isinstance(score, str) else score  # int, or [B] int64
+    per_run_score = isinstance(scores, torch.Tensor)
+    if per_run_score or scores == 0:
+        gain_target = distances.take(target_base + start[:, None]) - dist_next
+        per_run = isinstance(normalize, torch.Tensor)
+        if per_run or not normalize:
+            log_leg = log_legibility(gain_target, steps_taken + 1, log_prior)
+        if per_run or normalize:
+            all_next = distances.gather(2, cells[:, None, :].expand(-1, num_goals, -1))  # [B, G, A]
+            gain = distances.gather(2, start[:, None, None].expand(-1, num_goals, 1)) - all_next
+            usable = known[:, :, None] & torch.isfinite(all_next)
+            normalized = log_legibility_normalized(gain, gain_target, usable)
+            log_leg = torch.where(normalize[:, None], normalized, log_leg) if per_run else normalized
+        if not per_run_score:
+            return LegibilityInputs(next_cells, feedback_known, log_leg, computable)
+    here = distances.take(target_base + cell[:, None])  # [B, 1] D[E, s]
+    direction = move_log_legibility(distances, known, target_base, cell, start, cells, scores)
+    if not per_run_score:
+        return LegibilityInputs(next_cells, feedback_known, direction, computable & torch.isfinite(here))
+    paper = (scores == 0)[:, None]
+    computable = computable & (paper | torch.isfinite(here))
+    return LegibilityInputs(next_cells, feedback_known, torch.where(paper, log_leg, direction), computable)
+
+
+def move_log_legibility(
+    distances: torch.Tensor,
+    known: torch.Tensor,
+    target_base: torch.Tensor,
+    cell: torch.Tensor,
+    start: torch.Tensor,
+    next_cells: torch.Tensor,
+    score: int | torch.Tensor,
+) -> torch.Tensor:
+    """``[B, A]`` the direction-aware ``log L`` of the moves ``s -> x`` (docs/algorithms.md
+    section 3, option ``legibility_score``), over the known goals ``g`` with
+    ``D[g, s]`` and ``D[g, x]`` known.
+
+    * ``progress`` (index 1): ``softmax_g(D[g, s] - D[g, x])[E]``, the
+      posterior of ``E`` for an observer who sees only the move;
+    * ``posterior_ratio`` (index 2): ``P(E | S' -> x) / P(E | S' -> s)``, how
+      much the move changes the posterior of ``E`` given the whole path
+      (``P(g | S' -> y) = softmax_g(D[g, S'] - D[g, y])``).
+
+    Args:
+        distances: ``[B, G, S]`` D.
+        known: ``[B, G]`` bool.
+        target_base: ``[B, 1]`` the flat offset of ``D[E, 0]``.
+        cell: ``[B]`` s.
+        start: ``[B]`` S'.
+        next_cells: ``[B, A]`` x (clamped to a cell where unknown).
+        score: 1 or 2, or ``[B]`` int64 per run (runs with 0 get ``progress``; the caller replaces them).
+    """
+    num_goals = distances.shape[1]
+    all_next = distances.gather(2, next_cells[:, None, :].expand(-1, num_goals, -1))  # [B, G, A] D[g, x]
+    all_here = distances.gather(2, cell[:, None, None].expand(-1, num_goals, 1))  # [B, G, 1] D[g, s]
+    usable = known[:, :, None] & torch.isfinite(all_next) & torch.isfinite(all_here)  # [B, G, A]
+    per_run = isinstance(score, torch.Tensor)
+    if per_run or score == 1:
+        progress = all_here - all_next  # [B, G, A]
+        progress_target = distances.take(target_base + cell[:, None]) - distances.take(target_base + next_cells)
+        log_progress = log_legibility_normalized(progress, progress_target, usable)
+        if not per_run:
+            return log_progress
+    all_start = distances.gather(2, start[:, None, None].expand(-1, num_goals, 1))  # [B, G, 1] D[g, S']
+    gain_next, gain_here = all_start - all_next, all_start - all_here
+    start_target = distances.take(target_base + start[:, None])  # [B, 1]
+    log_after = log_legibility_normalized(gain_next, start_target - distances.take(target_base + next_cells), usable)
+    log_before = log_legibility_normalized(
+        gain_here.expand_as(gain_next), (start_target - distances.take(target_base + cell[:, None])).expand_as(log_after),
+        usable,
+    )
+    log_ratio = log_after - log_before
+    return torch.where((score == 2)[:, None], log_ratio, log_progress) if per_run else log_ratio
 
 
 def legibility_gains(

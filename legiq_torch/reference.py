@@ -55,6 +55,7 @@ _CHOICES = {
     "distances": ("paper", "relaxed"),
     "q_squash": ("logistic", "paper"),
     "unknown_score": ("prior", "prior_times_q"),
+    "legibility_score": ("paper", "progress", "posterior_ratio"),
 }
 
 Decide = Callable[[int], "tuple[float, Sequence[int], Sequence[int]]"]
@@ -81,6 +82,9 @@ class ReferenceConfig:
     q_squash: str = "logistic"  # "logistic" 1/(1+exp(-q)) or "paper" 1/(1+exp(q)).
     unknown_score: str = "prior"  # Score of an action without a legibility: "prior" P or "prior_times_q" P*squash(Q).
     min_goals: int = 2  # Known goals needed before exploitation is legibility-shaped, >= 1.
+    # Score of a move s -> x: "paper" L(x, E); "progress" softmax_g(D[g, s] - D[g, x])[E];
+    # "posterior_ratio" P(E | S' -> x) / P(E | S' -> s) with P(g | S' -> y) = softmax_g(D[g, S'] - D[g, y]).
+    legibility_score: str = "paper"
 
     @classmethod
     def read(cls, config: Any) -> "ReferenceConfig":
@@ -287,6 +291,7 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
     modified = cfg.algorithm == "modified"
     relaxed = cfg.distances == "relaxed"
     normalize = cfg.normalize
+    score = cfg.legibility_score
     prior_only = cfg.unknown_score == "prior"
     sign = -1.0 if cfg.q_squash == "logistic" else 1.0  # squash(q) = 1 / (1 + exp(sign * q))
     alpha, gamma, min_goals = cfg.alpha, cfg.gamma, cfg.min_goals
@@ -304,24 +309,35 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
     preds: list[list[tuple[int, int]]] = [[] for _ in range(num_states)]
     goal_range = range(num_goals)
 
-    def legibility(x: int, target: int, t: int, p_goal: float) -> float | None:
-        """L(x, E) at step t, or None where it is not computable."""
+    def share(target: int, gain_of: Callable[[int], float], goals: list[int]) -> float:
+        """softmax_g(gain_of(g))[target] over ``goals``, as 1 / sum_g exp(gain_g - gain_E):
+        whole-number differences, so equal ratios are equal floats, as ties need."""
+        gain_target = gain_of(target)
+        total = 0.0
+        for g in goals:
+            total += math.exp(gain_of(g) - gain_target)
+        return 1.0 / total
+
+    def legibility(s: int, x: int, target: int, t: int, p_goal: float) -> float | None:
+        """The score of the move s -> x for the target at step t, or None where it is not computable."""
         if target < 0 or x < 0:
             return None
         d_x = dist[target][x]
         if d_x == _INF:
             return None
-        if not normalize:
-            return math.exp(-(t + 1) - d_x) / math.exp(-dist[target][start]) * p_goal
-        # L(x, E) / sum_g L(x, g) = 1 / sum_g exp(gain_g - gain_E) with the
-        # whole-number gain_g = D[g, S'] - D[g, x] (t and P cancel); written in
-        # these exact differences so equal ratios are equal floats, as ties need.
-        gain_target = dist[target][start] - d_x
-        total = 0.0
-        for g in goal_range:
-            if known[g] and dist[g][x] != _INF:
-                total += math.exp((dist[g][start] - dist[g][x]) - gain_target)
-        return 1.0 / total
+        if score == "paper":
+            if not normalize:
+                return math.exp(-(t + 1) - d_x) / math.exp(-dist[target][start]) * p_goal
+            # L(x, E) / sum_g L(x, g), with gain_g = D[g, S'] - D[g, x] (t and P cancel).
+            goals = [g for g in goal_range if known[g] and dist[g][x] != _INF]
+            return share(target, lambda g: dist[g][start] - dist[g][x], goals)
+        if dist[target][s] == _INF:
+            return None
+        goals = [g for g in goal_range if known[g] and dist[g][x] != _INF and dist[g][s] != _INF]
+        if score == "progress":
+            return share(target, lambda g: dist[g][s] - dist[g][x], goals)
+        after = share(target, lambda g: dist[g][start] - dist[g][x], goals)
+        return after / share(target, lambda g: dist[g][start] - dist[g][s], goals)
 
     run = ReferenceRun(q=q, feedback=feedback, distances=dist, known=known)
     rec_cells, rec_actions, rec_explore = run.cells, run.actions, run.explore
@@ -357,21 +373,20 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
                 elif target == -1:
                     a = _by_keys(_ALL_ACTIONS, action_keys)
                 else:
-                    d_target = dist[target]
-                    far = [b for b in _ALL_ACTIONS if d_target[row[b]] == _INF]
+                    p_goal = 1.0 / n_known
+                    values = [legibility(s, row[b], target, t, p_goal) for b in _ALL_ACTIONS]
+                    far = [b for b in _ALL_ACTIONS if values[b] is None]  # an unknown distance
                     if far:
                         a = _by_keys(far, action_keys)
                     else:
-                        p_goal = 1.0 / n_known
-                        least = [math.log(legibility(row[b], target, t, p_goal)) for b in _ALL_ACTIONS]
-                        a = _argmin_keys(least, action_keys)
+                        a = _argmin_keys([math.log(v) for v in values], action_keys)
             elif n_known >= min_goals and target >= 0:
                 p_goal = 1.0 / n_known
                 row = feedback[s]
                 q_row = q[target][s]
                 scores = []
                 for b in _ALL_ACTIONS:
-                    value = legibility(row[b], target, t, p_goal)
+                    value = legibility(s, row[b], target, t, p_goal)
                     if value is not None:
                         scores.append(math.log(value * (1.0 / (1.0 + math.exp(sign * q_row[b])))))
                     elif prior_only:

@@ -156,7 +156,7 @@ def choose_action(
         log_prior = params.log_prior.index_select(0, num_known)
         inputs = legibility_inputs(
             tables.feedback, tables.distances, context.known, context.target, cell, step, context.start,
-            log_prior, params.options.normalize, params.index,
+            log_prior, params.options.normalize, params.index, params.options.legibility_score,
         )
         exploit = exploit_scores(action_value, inputs, num_known, log_prior, params.options)
         explore_score = explore_scores(inputs, context.target >= 0)

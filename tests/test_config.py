@@ -154,6 +154,7 @@ def test_config_defaults_are_the_design_defaults():
         "q_squash": "logistic",
         "unknown_score": "prior",
         "min_goals": 2,
+        "legibility_score": "paper",
     }
     assert cfg.dtype == "float32"
 

@@ -81,6 +81,34 @@ def test_modified_learner_matches_reference_for_each_option_on_classic_9(variant
     _compare(paper_task("classic", 9), cfg, backend)
 
 
+# The direction-aware scores run in the torch loop only (the compiled loop refuses them).
+DIRECTION_VARIANTS = [
+    {"legibility_score": "progress"},
+    {"legibility_score": "posterior_ratio"},
+    {"legibility_score": "progress", "distances": "relaxed"},
+    {"legibility_score": "posterior_ratio", "unknown_score": "prior_times_q", "min_goals": 1},
+]
+
+
+@pytest.mark.parametrize("variant", DIRECTION_VARIANTS, ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
+@pytest.mark.parametrize("name", PAPER_TASKS)
+def test_modified_learner_matches_reference_for_each_direction_aware_score(variant, name):
+    cfg = paper_config("modified", 5, episodes=EPISODES[5], dtype="float64", **variant)
+    _compare(paper_task(name, 5), cfg, "torch")
+
+
+def test_direction_aware_comparison_is_not_vacuous():
+    """The scores change the runs: the same seeds take other actions than with the paper's score."""
+    task = paper_task("classic", 5)
+    actions = {}
+    for score in ("paper", "progress", "posterior_ratio"):
+        cfg = paper_config("modified", 5, episodes=EPISODES[5], dtype="float64", legibility_score=score)
+        records = make_learner(task, cfg, RUNS, seed=SEED).run(progress=False).records
+        actions[score] = records["action"][records["active"][:, 0], 0].tolist()
+    assert actions["progress"] != actions["paper"] and actions["posterior_ratio"] != actions["paper"]
+    assert actions["progress"] != actions["posterior_ratio"]
+
+
 def test_original_learner_matches_reference_with_relaxed_bookkeeping(backend):
     cfg = paper_config("original", 5, episodes=40, dtype="float64", distances="relaxed")
     _compare(paper_task("between", 5), cfg, backend)

@@ -17,6 +17,7 @@ from support import bfs_over_known
 from legiq_torch.agent_state import AgentState
 from legiq_torch.config import LearnerConfig, paper_config
 from legiq_torch.learners import RECORD_FIELDS, LegibleQLearner, OriginalQLearner, make_learner
+from legiq_torch.policy import ShapingOptions
 
 INF = math.inf
 ALGORITHMS = ["original", "modified"]
@@ -500,3 +501,23 @@ def test_learner_rejects_a_hand_built_task_without_goals():
     task = Task("empty", 3, 1, (), frozenset(), torch.empty(0, 9, dtype=torch.float64))
     with pytest.raises(ValueError, match=r"^tasks: expected tasks with at least one goal, got G = 0"):
         OriginalQLearner(task, paper_config("original", 3), runs=1)
+
+
+@pytest.mark.parametrize("score", ["progress", "posterior_ratio"])
+def test_compiled_loop_refuses_a_direction_aware_score_and_auto_runs_the_torch_loop(score):
+    cfg = paper_config("modified", 3, episodes=5, dtype="float64", legibility_score=score)
+    learner = make_learner(paper_task("classic", 3), cfg, 2, seed=4)
+    with pytest.raises(ValueError, match=rf"compiled loop scores the paper's legibility, got legibility_score='{score}'"):
+        learner.run(progress=False, backend="compiled")
+    auto = learner.run(progress=False, backend="auto")
+    torch_loop = make_learner(paper_task("classic", 3), cfg, 2, seed=4)
+    assert torch.equal(auto.records["action"], torch_loop.run(progress=False, backend="torch").records["action"])
+    assert torch.equal(learner.state.q, torch_loop.state.q)
+
+
+def test_compiled_loop_refuses_a_batch_that_mixes_legibility_scores():
+    cfg = paper_config("modified", 3, episodes=5)
+    shaping = ShapingOptions.per_run([ShapingOptions(), ShapingOptions(legibility_score="posterior_ratio")])
+    learner = make_learner(paper_task("classic", 3), cfg, 2, shaping=shaping)
+    with pytest.raises(ValueError, match=r"legibility_score=indices \[0, 2\] per run"):
+        learner.run(progress=False, backend="compiled")

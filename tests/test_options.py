@@ -44,16 +44,18 @@ def test_every_option_is_a_config_field_with_the_registry_default():
     assert {o.name: o.default for o in OPTIONS} == {o.name: defaults[o.name] for o in OPTIONS}
 
 
-def test_spec_options_are_the_five_recorded_options_and_shaping_the_four_of_the_action_choice():
-    assert SPEC_OPTIONS == ("distances", "normalize", "q_squash", "unknown_score", "min_goals")
-    assert SHAPING_OPTIONS == ("normalize", "q_squash", "unknown_score", "min_goals")
+def test_spec_options_are_the_six_recorded_options_and_shaping_the_five_of_the_action_choice():
+    assert SPEC_OPTIONS == ("distances", "normalize", "q_squash", "unknown_score", "min_goals", "legibility_score")
+    assert SHAPING_OPTIONS == ("normalize", "q_squash", "unknown_score", "min_goals", "legibility_score")
     assert tuple(LearnerConfig().options()) == SPEC_OPTIONS
     assert tuple(LearnerConfig().shaping()) == SHAPING_OPTIONS
 
 
 def test_config_shaping_builds_the_policys_shaping_options():
-    cfg = LearnerConfig(normalize=True, q_squash="paper", unknown_score="prior_times_q", min_goals=1)
-    assert ShapingOptions(**cfg.shaping()) == ShapingOptions(True, "paper", "prior_times_q", 1)
+    cfg = LearnerConfig(normalize=True, q_squash="paper", unknown_score="prior_times_q", min_goals=1,
+                        legibility_score="progress")
+    assert ShapingOptions(**cfg.shaping()) == ShapingOptions(True, "paper", "prior_times_q", 1,
+                                                             legibility_score="progress")
 
 
 def test_every_default_and_alternative_passes_its_own_check():
@@ -82,6 +84,7 @@ def test_config_choices_are_the_registry_choices():
         "distances": ("paper", "relaxed"),
         "q_squash": ("logistic", "paper"),
         "unknown_score": ("prior", "prior_times_q"),
+        "legibility_score": ("paper", "progress", "posterior_ratio"),
         "dtype": ("float32", "float64"),
     }
 
@@ -94,7 +97,7 @@ def test_unknown_option_name_raises_key_error_listing_the_known_ones():
 def test_flags_parse_every_option_and_leave_absent_ones_out():
     args = _parser().parse_args(
         ["--distances", "relaxed", "--normalize", "yes", "--q-squash", "paper", "--unknown-score", "prior_times_q",
-         "--min-goals", "3", "--dtype", "float64"]
+         "--min-goals", "3", "--legibility-score", "posterior_ratio", "--dtype", "float64"]
     )
     assert options_from_arguments(args) == {
         "distances": "relaxed",
@@ -102,6 +105,7 @@ def test_flags_parse_every_option_and_leave_absent_ones_out():
         "q_squash": "paper",
         "unknown_score": "prior_times_q",
         "min_goals": 3,
+        "legibility_score": "posterior_ratio",
         "dtype": "float64",
     }
     assert options_from_arguments(_parser().parse_args([])) == {}

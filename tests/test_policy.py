@@ -142,7 +142,8 @@ def test_normalised_ties_are_exact_for_equal_gains():
 # --------------------------------------------------------------------------- legibility_inputs, agent_legibility
 
 
-def _inputs_at_start(classic5, target, feedback_edit=None, dist_edit=None, normalize=False, steps=0, cell=2):
+def _inputs_at_start(classic5, target, feedback_edit=None, dist_edit=None, normalize=False, steps=0, cell=2,
+                     score="paper", known=(True, True)):
     feedback = classic5.transitions()[None].clone()  # [1, S, A] every transition known
     if feedback_edit:
         feedback_edit(feedback)
@@ -152,14 +153,15 @@ def _inputs_at_start(classic5, target, feedback_edit=None, dist_edit=None, norma
     return legibility_inputs(
         feedback,
         dist,
-        torch.tensor([[True, True]]),
+        torch.tensor([known]),
         torch.tensor([target]),
         torch.tensor([cell]),
         torch.tensor([steps]),
         torch.tensor([classic5.start]),
-        torch.tensor([-math.log(2)], dtype=F64),  # log P(E), two known goals
+        -torch.tensor([float(sum(known))], dtype=F64).log(),  # log P(E) = -log |known|
         normalize,
         _index(1, 25, 2),
+        score,
     )
 
 
@@ -209,6 +211,119 @@ def test_legibility_inputs_without_target_know_no_legibility(classic5):
     inputs = _inputs_at_start(classic5, -1)
     assert inputs.feedback_known.tolist() == [[True] * 4]
     assert inputs.legibility_known.tolist() == [[False] * 4]
+
+
+# --------------------------------------------------------------------------- option legibility_score
+# The direction-aware scores of the move s -> x, on classic 5 with true distances
+# (the cells' (D[goal 0], D[goal 1]) are in the module docstring and below).
+#
+# State A: s = 7 = (1,2) after t = 1 step, target E = 0. Moves: up -> 2 (6, 6),
+# down -> 12 = (2,2) (4, 4), left -> 6 = (1,1) (4, 6), right -> 8 = (1,3) (6, 4); D at 7 is (5, 5).
+#   paper:    exp(6 - (t+1) - D[0, x]) / 2 = exp(4 - D[0, x]) / 2:
+#             up e^-2/2 = 0.067668, down 0.5, left 0.5, right e^-2/2 (down and left tie).
+#   progress: prog_g = D[g, 7] - D[g, x]; L = 1 / (1 + exp(prog_1 - prog_0)):
+#             up (-1, -1) -> 1/2, down (+1, +1) -> 1/2,
+#             left (+1, -1) -> 1/(1 + e^-2) = 0.880797, right (-1, +1) -> 1/(1 + e^2) = 0.119203.
+#   posterior_ratio: P(0 | S' -> y) = 1 / (1 + exp(gain_1 - gain_0)), gain_g = D[g, S'] - D[g, y] = 6 - D[g, y]:
+#             before (y = 7): gains (1, 1) -> 1/2;
+#             up (0, 0) -> 1/2, ratio 1; down (2, 2) -> 1/2, ratio 1;
+#             left (2, 0) -> 0.880797, ratio 2/(1 + e^-2) = 1.761594; right (0, 2) -> 0.119203, ratio 0.238406.
+_STATE_A = dict(target=0, steps=1, cell=7)
+_STATE_A_WANT = {
+    "paper": [E**-2 / 2, 0.5, 0.5, E**-2 / 2],
+    "progress": [0.5, 0.5, 1 / (1 + E**-2), 1 / (1 + E**2)],
+    "posterior_ratio": [1.0, 1.0, 2 / (1 + E**-2), 2 / (1 + E**2)],
+}
+
+
+@pytest.mark.parametrize("score", list(_STATE_A_WANT))
+def test_legibility_score_golden_values_of_each_move_on_classic_5(classic5, score):
+    inputs = _inputs_at_start(classic5, score=score, **_STATE_A)
+    assert inputs.next_cells.tolist() == [[2, 12, 6, 8]]
+    assert inputs.legibility_known.tolist() == [[True] * 4]
+    got = inputs.log_legibility.exp()
+    assert torch.allclose(got, torch.tensor([_STATE_A_WANT[score]], dtype=F64), rtol=1e-12, atol=0)
+    rounded = {"paper": [0.067668, 0.5, 0.5, 0.067668], "progress": [0.5, 0.5, 0.880797, 0.119203],
+               "posterior_ratio": [1.0, 1.0, 1.761594, 0.238406]}[score]
+    assert got[0].tolist() == pytest.approx(rounded, abs=1e-6)
+
+
+def test_direction_aware_scores_see_a_move_towards_the_other_goal_deep_in_the_targets_region(classic5):
+    # State B: s = 15 = (3,0) after t = 5 steps (2 -> 1 -> 0 -> 5 -> 10 -> 15), target E = 0; D at 15 is (1, 5).
+    # right -> 16 = (3,1), D (2, 4), heads for goal 1, yet the cell is deep in goal 0's region:
+    #   normalised paper score P(0 | S' -> 16): gains (6-2, 6-4) = (4, 2) -> 1/(1 + e^-2) = 0.880797 (stays high);
+    #   progress: (1-2, 5-4) = (-1, +1) -> 1/(1 + e^2) = 0.119203 (low: the move heads for goal 1);
+    #   posterior_ratio: before, gains (5, 1) -> 1/(1 + e^-4) = 0.982014; ratio 0.880797 / 0.982014 = 0.896929 (< 1).
+    # up -> 10 = (2,0), D (2, 6): progress (-1, -1) -> 1/2; posterior (4, 0) -> 0.982014, ratio 1.
+    # down -> 20, goal 0 itself: D[goal 1, 20] = inf, so goal 1 leaves the sum and both scores are 1.
+    # left -> 15 (the wall of the grid, stays): progress (0, 0) -> 1/2; ratio 1.
+    state = dict(target=0, steps=5, cell=15)
+    normalized = _inputs_at_start(classic5, normalize=True, **state).log_legibility.exp()[0]
+    progress = _inputs_at_start(classic5, score="progress", **state).log_legibility.exp()[0]
+    ratio = _inputs_at_start(classic5, score="posterior_ratio", **state).log_legibility.exp()[0]
+    assert normalized[3].item() == pytest.approx(0.880797, abs=1e-6)
+    assert progress.tolist() == pytest.approx([0.5, 1.0, 0.5, 1 / (1 + E**2)], abs=1e-12)
+    assert ratio.tolist() == pytest.approx([1.0, 1.0, 1.0, (1 + E**-4) / (1 + E**-2)], abs=1e-12)
+    assert ratio[3].item() == pytest.approx(0.896929, abs=1e-6)
+
+
+def test_direction_aware_scores_break_the_papers_ties_in_the_exploit_and_explore_choices(classic5):
+    # State A with Q = 0 (log sigmoid(0) is the same for every action), keys (3, 2, 1, 0):
+    # exploit: the paper's score ties down and left at 0.5 and the keys pick down (2 > 1);
+    #          the direction-aware scores prefer left alone (0.880797, ratio 1.761594).
+    # explore (least legible): the paper ties up and right at e^-2/2 and the keys pick up (3 > 0);
+    #          the direction-aware scores have right alone (0.119203, ratio 0.238406), the move towards goal 1.
+    keys = torch.tensor([[3, 2, 1, 0]])
+    num_known, log_prior = torch.tensor([2]), torch.tensor([-math.log(2)], dtype=F64)
+    for score, exploit, explore in (("paper", 1, 0), ("progress", 2, 3), ("posterior_ratio", 2, 3)):
+        inputs = _inputs_at_start(classic5, score=score, **_STATE_A)
+        shaped = exploit_scores(torch.zeros(1, 4, dtype=F64), inputs, num_known, log_prior, ShapingOptions())
+        assert tie_break_argmax(shaped, keys).item() == exploit, score
+        assert tie_break_argmax(explore_scores(inputs, torch.tensor([True])), keys).item() == explore, score
+
+
+def test_direction_aware_scores_need_the_distance_at_the_current_cell(classic5):
+    # D[goal 0, 7] unknown: the move's progress towards the target is unknown, so no action has a
+    # direction-aware score (the default prior applies) while the paper's score, of x alone, stays computable.
+    def forget_cell_7_for_goal_0(d):
+        d[0, 0, 7] = INF
+
+    for score in ("progress", "posterior_ratio"):
+        inputs = _inputs_at_start(classic5, dist_edit=forget_cell_7_for_goal_0, score=score, **_STATE_A)
+        assert inputs.legibility_known.tolist() == [[False] * 4]
+    paper = _inputs_at_start(classic5, dist_edit=forget_cell_7_for_goal_0, **_STATE_A)
+    assert paper.legibility_known.tolist() == [[True] * 4]
+
+
+def test_direction_aware_scores_leave_out_goals_with_an_unknown_distance_and_are_one_alone(classic5):
+    # Goal 1 unknown (only goal 0 known): the sums hold the target alone, every score is exactly 1.
+    for score in ("progress", "posterior_ratio"):
+        inputs = _inputs_at_start(classic5, score=score, known=(True, False), **_STATE_A)
+        assert inputs.log_legibility.tolist() == [[0.0] * 4]
+
+
+def test_legibility_scores_are_per_run_in_a_batch(classic5):
+    # Three runs in state A with the scores paper, progress, posterior_ratio (indices 0, 1, 2) and
+    # normalize [False, True, False]: each row is the score of its own run (normalize acts on paper only).
+    options = ShapingOptions.per_run([ShapingOptions(legibility_score=name) for name in _STATE_A_WANT])
+    assert options.legibility_score.tolist() == [0, 1, 2]
+    assert ShapingOptions.per_run([ShapingOptions(legibility_score="progress")] * 2).legibility_score == "progress"
+    runs = 3
+    inputs = legibility_inputs(
+        classic5.transitions()[None].expand(runs, -1, -1).clone(),
+        classic5.distances[None].expand(runs, -1, -1).clone(),
+        torch.ones(runs, 2, dtype=torch.bool),
+        torch.zeros(runs, dtype=torch.int64),
+        torch.full((runs,), 7),
+        torch.ones(runs, dtype=torch.int64),
+        torch.full((runs,), classic5.start),
+        torch.full((runs,), -math.log(2), dtype=F64),
+        torch.tensor([False, True, False]),
+        _index(runs, 25, 2),
+        options.legibility_score,
+    )
+    want = torch.tensor(list(_STATE_A_WANT.values()), dtype=F64)
+    assert torch.allclose(inputs.log_legibility.exp(), want, rtol=1e-12, atol=0)
 
 
 def _agent_legibility(dist, next_cell, steps_taken, normalize):

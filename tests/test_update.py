@@ -96,6 +96,18 @@ def test_collector_batches_then_update_learn_the_fast_loops_tables(algorithm):
     assert_same_tables(fast.agent, agent)
 
 
+@pytest.mark.parametrize("score", ["progress", "posterior_ratio"])
+def test_online_rollout_with_a_direction_aware_score_learns_the_fast_loops_tables(score):
+    # The TorchRL modules (LegibilityFeatures) and the fast loop share the policy functions.
+    task = paper_task("classic", 5)
+    fast = small_learner("modified", runs=3, episodes=30, task=task, legibility_score=score)
+    fast.run(record=False, progress=False)
+    rolled = small_learner("modified", runs=3, episodes=30, task=task, legibility_score=score)
+    rolled.run_rollout()
+    assert_same_tables(fast.agent, rolled.agent)
+    assert fast.agent.known.all(dim=1).any()  # a run that shaped with both goals known
+
+
 def test_online_rollout_on_a_mixed_task_batch_matches_the_fast_loop():
     tasks = [paper_task(n, 3) for n in ("classic", "behind", "between")]
     cfg = config("modified", episodes=8)

@@ -14,7 +14,7 @@ from .kernels import GridParams, grid_step
 from .learners import LegibleQLearner, OriginalQLearner, make_learner
 from .transforms import CellFeatures, EpisodePath, OnlineUpdate
 from .update import TabularUpdate
-from .tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, Task, load_task, paper_task, parse_layout
+from .tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, Task, layout_task, load_task, paper_task, parse_layout
 
 __version__ = "0.1.0"
 

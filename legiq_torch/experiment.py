@@ -50,7 +50,7 @@ from .random_streams import run_key
 from .results_schema import ROLES as ROLE_ORDER
 from .results_schema import SCHEMA, cell_id
 from .structure import claim_a_check
-from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
+from .tasks import PAPER_SIZES, PAPER_TASKS, layout_task
 
 # Each specification option's alternative to the default, for the ablation at
 # the largest size; ``normalize=True`` also runs at every size (a control).
@@ -88,9 +88,11 @@ class ExperimentSpec:
                             ("replicates", self.replicates)):
             if value < 0:
                 raise ValueError(f"{name}: expected an integer >= 0, got {value}")
-        for name in self.tasks:
-            for size in self.sizes:
-                paper_task(name, size)  # raises LayoutError naming the missing layout
+        for size in self.sizes:
+            goals = {name: layout_task(name, size).num_goals for name in self.tasks}  # LayoutError: a missing layout
+            if len(set(goals.values())) > 1:
+                raise ValueError(f"tasks: the tasks of one experiment share a batch at each size, so they need the "
+                                 f"same number of goals, got {goals} at size {size}")
         LearnerConfig(**self.options)  # raises ValueError naming a bad option
         run_key(self.seed, 0)  # raises ValueError for a seed outside [0, 2**32)
         select_backend(self.backend, self.device)  # raises ValueError naming a bad backend or device
@@ -145,10 +147,12 @@ def run_size(spec: ExperimentSpec, size: int, configurations: list[Configuration
 
     Run ``r`` of a task has the same stream under every configuration.
     """
-    tasks = [paper_task(name, size) for name in spec.tasks]
+    tasks = [layout_task(name, size) for name in spec.tasks]
     config = configurations[0].config
     blocks = [(c, i) for c in configurations for i in range(len(tasks))]
-    task_index = [PAPER_TASKS.index(name) if name in PAPER_TASKS else i for i, name in enumerate(spec.tasks)]
+    # The paper's tasks keep their streams in any spec; other layouts take the indices after them.
+    task_index = [PAPER_TASKS.index(name) if name in PAPER_TASKS else len(PAPER_TASKS) + i
+                  for i, name in enumerate(spec.tasks)]
     task_id = torch.tensor([i for c, i in blocks for _ in range(c.runs)])
     run_ids = [run_id(task_index[i], size, c.first_run + r) for c, i in blocks for r in range(c.runs)]
     per_run = [c for c, _ in blocks for _ in range(c.runs)]
@@ -323,7 +327,7 @@ def loop_peak_bytes(spec: ExperimentSpec, job: Job) -> int:
     config = configurations[0].config
     steps = config.episodes * config.max_steps  # the record buffer's rows
     itemsize = 2 if max(size * size, config.episodes, config.max_steps) < 1 << 15 else 4  # as the learner packs them
-    per_step = sum(len(RECORD_FIELDS) * itemsize + 4 * paper_task(name, size).num_goals for name in spec.tasks)
+    per_step = sum(len(RECORD_FIELDS) * itemsize + 4 * layout_task(name, size).num_goals for name in spec.tasks)
     return int(METRICS_PEAK * steps * per_step * sum(c.runs for c in configurations))
 
 
@@ -336,7 +340,7 @@ def checkpoint_spec(spec: ExperimentSpec) -> dict:
     """What identifies the experiment's work: the spec (but its worker count) and the layouts read."""
     document = {**asdict(spec), "tasks": list(spec.tasks), "sizes": list(spec.sizes)}
     del document["workers"]
-    document["layouts"] = [repr(paper_task(name, size)) for name in spec.tasks for size in spec.sizes]
+    document["layouts"] = [repr(layout_task(name, size)) for name in spec.tasks for size in spec.sizes]
     return document
 
 

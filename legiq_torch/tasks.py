@@ -245,17 +245,43 @@ def paper_task(name: str, size: int) -> Task:
     """
     if name not in PAPER_TASKS:
         raise LayoutError(f"unknown task {name!r}; expected one of {', '.join(PAPER_TASKS)}")
+    return layout_task(name, size)
+
+
+def layout_task(name: str, size: int) -> Task:
+    """The task of any layout file ``{name}_{size}.txt`` in :func:`envs_dir`: the paper's
+    tasks, and the others there (``classic3goals``, ``corners``, the generated
+    ``edge{G}goals`` and ``ring{G}goals`` of :mod:`legiq_torch.goal_layouts`).
+
+    Examples:
+        >>> layout_task("ring4goals", 9).num_goals
+        4
+    """
     path = envs_dir() / f"{name}_{size}.txt"
     if not path.is_file():
+        names = layout_names()
+        if name not in names:
+            raise LayoutError(f"unknown task {name!r}; expected one of {', '.join(names)}")
         raise LayoutError(f"{path}: no layout for task {name!r} at size {size}")
     return load_task(path)
 
 
-def available_sizes(name: str) -> list[int]:
-    """The sizes with a layout file for task ``name``."""
-    sizes = []
+def _layout_files() -> list[tuple[str, int]]:
+    """``(task name, size)`` of every ``{name}_{size}.txt`` in :func:`envs_dir`."""
+    found = []
     for path in envs_dir().iterdir():
         stem, _, suffix = Path(path.name).stem.rpartition("_")
-        if path.name.endswith(".txt") and stem == name and suffix.isdigit():
-            sizes.append(int(suffix))
-    return sorted(sizes)
+        if path.name.endswith(".txt") and stem and suffix.isdigit():
+            found.append((stem, int(suffix)))
+    return found
+
+
+def layout_names() -> list[str]:
+    """The task names with a layout file, the paper's first, then the others sorted."""
+    others = sorted({name for name, _ in _layout_files()} - set(PAPER_TASKS))
+    return list(PAPER_TASKS) + others
+
+
+def available_sizes(name: str) -> list[int]:
+    """The sizes with a layout file for task ``name``."""
+    return sorted(size for stem, size in _layout_files() if stem == name)

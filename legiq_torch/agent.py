@@ -214,10 +214,12 @@ class TabularAgent(nn.Module):
 
     # -- TorchRL -----------------------------------------------------------------
 
-    def policy(self, q_module=None) -> AgentPolicy:
+    def policy(self, q_module=None, features=None, network=None) -> AgentPolicy:
         """The agent's policy, a ``TensorDictSequential`` of TorchRL modules
-        (see :mod:`legiq_torch.modules`); ``q_module`` replaces the Q-table."""
-        return make_policy(self, q_module)
+        (see :mod:`legiq_torch.modules`); ``q_module`` replaces the Q-table,
+        ``features`` the legibility features, ``network`` runs first
+        (:func:`~legiq_torch.modules.make_policy`)."""
+        return make_policy(self, q_module, features, network)
 
     def make_tensordict_primer(self) -> TensorDictPrimer:
         """The primer of the policy's episode context: ``target_goal`` (``-1``)

@@ -48,7 +48,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import TransformedEnv
+from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.modules import MLP, EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, SoftUpdate
 
@@ -56,6 +56,7 @@ from .agent import TabularAgent
 from .config import LearnerConfig
 from .dqn_loss import LOSS_FUNCTIONS, AllGoalsDQNLoss
 from .env import GridWorldEnv
+from .network_distances import DISTANCE_SOURCES, legibility_features
 from .networks import goal_q_module
 from .options import check_integer, check_real
 from .policy import legibility_gains
@@ -88,6 +89,7 @@ class DQNConfig:
     eps_init: float = 1.0  # the baseline's EGreedyModule: epsilon at frame 0
     eps_end: float = 0.05  # the baseline's epsilon after annealing
     anneal_frames: int = 3000  # frames over which the baseline's epsilon anneals linearly
+    distances: str = "tables"  # legible DQN's legibility distances: the agent's tables, or the network's own
 
     def __post_init__(self) -> None:
         if not self.hidden or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in self.hidden):
@@ -101,6 +103,8 @@ class DQNConfig:
         check_real("target_update", self.target_update, 0.0, 1.0, low_open=True)
         check_real("eps_init", self.eps_init, 0.0, 1.0)
         check_real("eps_end", self.eps_end, 0.0, 1.0)
+        if self.distances not in DISTANCE_SOURCES:
+            raise ValueError(f"distances: expected one of {', '.join(DISTANCE_SOURCES)}, got {self.distances!r}")
         if self.loss_function not in LOSS_FUNCTIONS:
             raise ValueError(f"loss_function: expected one of {', '.join(LOSS_FUNCTIONS)}, got {self.loss_function!r}")
 
@@ -132,10 +136,15 @@ def make_agent(task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, se
     features = CellFeatures(task.size, 1)
     env = TransformedEnv(base, tabular.env_transforms())
     env.append_transform(features)
+    env.append_transform(RewardSum(in_keys=["reward"], out_keys=["reward_sum"]))  # what TorchRL's trainers log
     if legible:
         q = goal_q_module(features.num_features, tabular.num_goals, dqn.hidden)
-        policy = tabular.policy(q_module=q)
-        loss = AllGoalsDQNLoss(q[0], dqn.gamma, dqn.loss_function, dqn.double_dqn)
+        heads, head_of_target = q[0], q[1]
+        # The heads run first, so the policy's module.0 is the loss's TensorDictSequential(heads): TorchRL's
+        # weight sync (DQNTrainer pushes the loss's value network to the collector) finds its keys.
+        policy = tabular.policy(q_module=head_of_target, network=heads,
+                                features=legibility_features(dqn.distances, tabular, heads, features, dqn.gamma))
+        loss = AllGoalsDQNLoss(TensorDictSequential(heads), dqn.gamma, dqn.loss_function, dqn.double_dqn)
         return DQNAgent(agent, tabular, env, policy, loss, None)
     spec = env.action_spec_unbatched
     network = TensorDictModule(MLP(in_features=features.num_features, out_features=NUM_ACTIONS, num_cells=list(dqn.hidden)),

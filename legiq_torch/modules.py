@@ -341,17 +341,31 @@ class AgentPolicy(TensorDictSequential):
         )
 
 
-def make_policy(agent, q_module: TensorDictModuleBase | None = None) -> AgentPolicy:
+def make_policy(
+    agent,
+    q_module: TensorDictModuleBase | None = None,
+    features: TensorDictModuleBase | None = None,
+    network: TensorDictModuleBase | None = None,
+) -> AgentPolicy:
     """The policy of ``agent`` (an ``OriginalAgent`` or ``LegibleAgent``).
 
     Args:
         agent: the agent whose tables the policy reads.
         q_module: a module writing ``action_value`` to use instead of the
             agent's :class:`QTable` (e.g. a Q-network).
+        features: a module writing the :class:`LegibilityFeatures` keys to use
+            instead of it (modified agent), e.g. distances from a network.
+        network: a module run first, before the episode context (so it may
+            read only the env's keys), e.g. the goal heads of a Q-network that
+            ``q_module`` reads. Its parameters are then the policy's
+            ``module.0``, where TorchRL's weight sync looks for a value
+            network laid out as ``TensorDictSequential(network)``.
     """
     q_module = q_module if q_module is not None else QTable(agent)
     if agent.modified:
-        scoring = [LegibilityFeatures(agent), LegibilityShaper(agent.options), LeastLegibleExplorer()]
+        features = features if features is not None else LegibilityFeatures(agent)
+        scoring = [features, LegibilityShaper(agent.options), LeastLegibleExplorer()]
     else:
         scoring = [GreedyExploit(), UniformExplorer()]
-    return AgentPolicy(agent, EpisodeContextModule(agent), q_module, *scoring, ExploreOrExploit())
+    first = [network] if network is not None else []
+    return AgentPolicy(agent, *first, EpisodeContextModule(agent), q_module, *scoring, ExploreOrExploit())

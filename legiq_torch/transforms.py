@@ -123,7 +123,8 @@ class CellFeatures(Transform):
     def num_features(self) -> int:
         return self.size * self.size + 2 + self.num_tasks
 
-    def _features(self, cell: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+    def encode(self, cell: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+        """``[*, S + 2 + T]`` the features of ``cell`` ``[*]`` in task ``task`` ``[*]``."""
         num_states = self.size * self.size
         coords = torch.stack([cell // self.size, cell % self.size], dim=-1).to(torch.float32) / (self.size - 1)
         one_hot = torch.nn.functional.one_hot(cell, num_states).to(torch.float32)
@@ -131,7 +132,7 @@ class CellFeatures(Transform):
         return torch.cat([one_hot, coords, task_hot], dim=-1)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        features = self._features(next_tensordict.get("observation"), next_tensordict.get("task_id"))
+        features = self.encode(next_tensordict.get("observation"), next_tensordict.get("task_id"))
         next_tensordict.set(self.out_keys[0], features)
         return next_tensordict
 

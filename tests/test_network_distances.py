@@ -1,0 +1,114 @@
+"""Legibility features from a Q-network's own distances: with the exact optimal Q of a
+task they equal the tables' distances, and the shaped choice equals the tabular one."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from legiq_torch import GridWorldEnv, LegibleAgent, paper_task
+from legiq_torch.config import paper_config
+from legiq_torch.kernels import GOAL_REWARD
+from legiq_torch.modules import LegibilityFeatures, LegibilityShaper
+from legiq_torch.network_distances import NetworkLegibilityFeatures, legibility_features, network_distances
+from legiq_torch.policy import explore_or_exploit
+from legiq_torch.transforms import CellFeatures
+
+GAMMA = 0.85
+TASK = paper_task("classic", 3)  # .S. / ... / G.G: start 1, goal 0 at cell 6, goal 1 at cell 8
+CELLS = [0, 1, 2, 3, 4, 5, 7]  # the cells that are not goals
+
+
+def optimal_q() -> torch.Tensor:
+    """``[G, S, A]`` float64 ``Q*_g(s, a) = R * gamma ** d_g(T[s, a])`` (0 where ``d`` is inf)."""
+    next_cells = TASK.transitions()  # [S, A]
+    return GOAL_REWARD * GAMMA ** TASK.distances[:, next_cells]  # gamma ** inf = 0
+
+
+class HandSetHeads(nn.Module):
+    """``[*, G, A]`` the rows of a fixed Q table, looked up by the one-hot cell of the features."""
+
+    def __init__(self, table: torch.Tensor) -> None:
+        super().__init__()
+        self.register_buffer("table", table.transpose(0, 1))  # [S, G, A]
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.table[features[..., : self.table.shape[0]].argmax(dim=-1)]
+
+
+def test_distances_of_the_optimal_q_are_the_true_next_cell_distances():
+    # Q*_g(s, a) = 10 * 0.85 ** d  ->  log_0.85(Q / 10) = d; d = inf (through the other goal) gives Q = 0 -> inf.
+    got = network_distances(optimal_q().transpose(0, 1), GAMMA, max_distance=TASK.num_states - 1)  # [S, G, A]
+    expected = TASK.distances[:, TASK.transitions()].transpose(0, 1)
+    torch.testing.assert_close(got[CELLS], expected[CELLS], rtol=0, atol=1e-12)
+
+
+def test_distances_are_clipped_to_the_documented_range():
+    # Q >= R -> 0; R * 0.85 ** 8 = 2.72 -> 8; just below it, 0 and negative Q -> inf (unknown).
+    q = torch.tensor([15.0, 10.0, 10 * GAMMA**8, 10 * GAMMA**8 - 1e-3, 0.0, -1.0], dtype=torch.float64)
+    got = network_distances(q, GAMMA, max_distance=8)
+    torch.testing.assert_close(got, torch.tensor([0.0, 0.0, 8.0, math.inf, math.inf, math.inf], dtype=torch.float64))
+
+
+def _agent_with_true_tables(runs: int, normalize: bool) -> LegibleAgent:
+    env = GridWorldEnv(TASK, batch_size=runs)
+    agent = LegibleAgent.from_env(env, paper_config("modified", 3, normalize=normalize, dtype="float64"))
+    agent.feedback.copy_(TASK.transitions().expand(runs, -1, -1))
+    agent.distances.copy_(TASK.distances.expand(runs, -1, -1))
+    agent.known.fill_(True)
+    return agent
+
+
+@pytest.mark.parametrize("normalize", [False, True])
+def test_exact_q_gives_the_tabular_legibility_and_shaped_choice(normalize):
+    # Every non-goal cell, both targets, at episode step t = 2, both goals known, start S' = 1.
+    cells = torch.tensor(CELLS).repeat(2)
+    target = torch.arange(2).repeat_interleave(len(CELLS))
+    runs = cells.numel()
+    agent = _agent_with_true_tables(runs, normalize)
+    q = optimal_q()  # [G, S, A]
+    goal_action_value = q[:, cells].transpose(0, 1)  # [R, G, A]
+    td = TensorDict(observation=cells, step_count=torch.full((runs, 1), 2), target_goal=target,
+                    known_goals=torch.ones(runs, 2, dtype=torch.bool), start_cell=torch.full((runs,), TASK.start),
+                    task_id=torch.zeros(runs, dtype=torch.int64), goal_action_value=goal_action_value,
+                    action_value=goal_action_value[torch.arange(runs), target], batch_size=[runs])
+    features = CellFeatures(3, 1)
+    heads = TensorDictModule(HandSetHeads(q), in_keys=["cell_features"], out_keys=["goal_action_value"])
+    tabular = LegibilityFeatures(agent)(td.clone())
+    network = NetworkLegibilityFeatures(agent, heads, features, GAMMA)(td.clone())
+    assert torch.equal(network["legibility_known"], tabular["legibility_known"])
+    assert torch.equal(network["next_cells"], tabular["next_cells"])
+    known = tabular["legibility_known"]
+    assert not bool(known.all())  # the moves into the other goal: unknown distance in both (inf; Q* = 0)
+    torch.testing.assert_close(network["log_legibility"][known], tabular["log_legibility"][known], rtol=0, atol=1e-9)
+    shaper = LegibilityShaper(agent.options)
+    keys = torch.randint(0, 2**31, (runs, 4), generator=torch.Generator().manual_seed(0))
+    no_explore = torch.zeros(runs, dtype=torch.bool)
+    scores = [shaper(td_)["exploit_score"] for td_ in (tabular, network)]
+    torch.testing.assert_close(scores[1], scores[0], rtol=0, atol=1e-9)
+    choices = [explore_or_exploit(no_explore, torch.zeros_like(score), score, keys) for score in scores]
+    assert torch.equal(choices[0], choices[1])
+    # Written out (normalize=False) for the centre, cell 4, target goal 0 (cell 6), t = 2:
+    # up -> 1, down -> 7, left -> 3, right -> 5, d_0 = 3, 1, 1, 3, so Q*_0 = 10 * 0.85 ** d = 6.141, 8.5, 8.5, 6.141;
+    # D̂_0(S') = 1 + min over the start's moves (up 1: 3, down 4: 2, left 0: 2, right 2: 4) = 3;
+    # log L = (3 - d) - (t + 1) + log(1/2) = -3.693, -1.693, -1.693, -3.693.
+    centre = CELLS.index(4)
+    if not normalize:
+        torch.testing.assert_close(network["log_legibility"][centre],
+                                   torch.tensor([-3.0, -1.0, -1.0, -3.0], dtype=torch.float64) - math.log(2))
+
+
+def test_distance_source_is_selectable_and_checked():
+    agent = _agent_with_true_tables(1, False)
+    heads = TensorDictModule(HandSetHeads(optimal_q()), in_keys=["cell_features"], out_keys=["goal_action_value"])
+    assert legibility_features("tables", agent, heads, CellFeatures(3, 1), GAMMA) is None
+    assert isinstance(legibility_features("network", agent, heads, CellFeatures(3, 1), GAMMA), NetworkLegibilityFeatures)
+    with pytest.raises(ValueError, match="distances: expected one of tables, network, got 'model'"):
+        legibility_features("model", agent, heads, CellFeatures(3, 1), GAMMA)
+    with pytest.raises(ValueError, match=r"gamma: network distances need a discount in \(0, 1\), got 1.0"):
+        NetworkLegibilityFeatures(agent, heads, CellFeatures(3, 1), 1.0)

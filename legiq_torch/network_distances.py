@@ -18,9 +18,13 @@ read off the ``goal_action_value`` ``[*, G, A]`` the policy already computes,
 and ``D̂_g(s) = 1 + min_a D̂_g(s, a)`` (``V = max_a Q``) that of a cell that is
 not a goal, used for the episode's start cell ``S'``
 (:func:`network_distances`). The estimate is clipped to ``[0, max_distance]``:
-``Q >= R`` gives ``0``, and ``Q < R * gamma ** max_distance`` (never rewarded,
-or not positive, where ``log`` fails) gives ``inf``, the table's "unknown".
-The default ``max_distance`` is ``S - 1``, the longest shortest path.
+``Q >= R`` gives ``0``, and ``Q <= R * gamma ** max_distance`` (never rewarded,
+or not positive, where ``log`` fails) gives ``max_distance``: "far", never the
+table's "unknown". A network has an estimate everywhere, and ``Q_g = 0`` is
+what it learns for a move into another goal (the episode ends there without
+``g``'s reward), where the paper's default score for unknown legibility,
+``P(E)``, would beat every known move. The default ``max_distance`` is
+``S - 1``, the longest shortest path.
 
 :class:`NetworkLegibilityFeatures` writes the keys
 :class:`~legiq_torch.modules.LegibilityFeatures` writes, so the unchanged
@@ -28,7 +32,7 @@ The default ``max_distance`` is ``S - 1``, the longest shortest path.
 :class:`~legiq_torch.modules.LeastLegibleExplorer` read them:
 ``log_legibility`` from ``gain = D̂_E(S') - D̂_E(s, a)`` by the same
 :func:`~legiq_torch.kernels.log_legibility` (or its normalised form), known
-where ``D̂_E(S')`` and ``D̂_E(s, a)`` are finite and a target is set. The next cells
+wherever a target is set. The next cells
 (``next_cells``, ``feedback_known``) still come from the agent's feedback
 table ``F``: they are the explorer's "untried actions first", and legibility
 itself no longer needs them.
@@ -36,7 +40,7 @@ itself no longer needs them.
 Examples:
     >>> q = torch.tensor([[[10.0, 8.5, 0.0, 20.0]]], dtype=torch.float64)  # [1, G=1, A=4]: R, R * 0.85, 0, above R
     >>> network_distances(q, gamma=0.85, max_distance=8)[0, 0].tolist()
-    [0.0, 1.0, inf, 0.0]
+    [0.0, 1.0, 8.0, 0.0]
 """
 
 from __future__ import annotations
@@ -59,8 +63,7 @@ DISTANCE_SOURCES = ("tables", "network")  # where legible DQN's legibility dista
 def network_distances(
     goal_action_value: torch.Tensor, gamma: float, max_distance: float, reward: float = GOAL_REWARD
 ) -> torch.Tensor:
-    """``[*, G, A]`` ``D̂_g(s, a) = log_gamma(Q_g(s, a) / R)``, clipped to ``[0, max_distance]``
-    and ``inf`` below ``Q = R * gamma ** max_distance``.
+    """``[*, G, A]`` ``D̂_g(s, a) = log_gamma(Q_g(s, a) / R)``, clipped to ``[0, max_distance]``.
 
     Args:
         goal_action_value: ``[*, G, A]`` ``Q_g(s, a)``.
@@ -68,10 +71,8 @@ def network_distances(
         max_distance: the largest distance the estimate may take.
         reward: ``R``, the reward on entering a goal.
     """
-    ratio = goal_action_value / reward
-    # Q >= R clips to 0 (abs: no -0.0); Q <= 0 gives nan, masked below.
-    distance = (ratio.clamp(max=1.0).log() / math.log(gamma)).abs()
-    return torch.where(ratio >= gamma**max_distance, distance, math.inf)
+    ratio = (goal_action_value / reward).clamp(min=gamma**max_distance, max=1.0)  # Q <= 0 included
+    return (ratio.log() / math.log(gamma)).abs()  # abs: log 1 / log gamma is -0.0
 
 
 class NetworkLegibilityFeatures(TensorDictModuleBase):
@@ -126,14 +127,14 @@ class NetworkLegibilityFeatures(TensorDictModuleBase):
         gain = start_distance[:, :, None] - next_distance  # [R, G, A]
         target_column = target.clamp(min=0)[:, None, None].expand(runs, 1, values.shape[-1])
         gain_target = gain.gather(1, target_column).squeeze(1)  # [R, A]
-        computable = torch.isfinite(gain_target) & (target >= 0)[:, None]
+        computable = (target >= 0)[:, None].expand_as(gain_target)
         normalize = agent.options.normalize
         per_run = isinstance(normalize, torch.Tensor)
         if per_run or not normalize:
             log_prior = agent.step_params().log_prior.index_select(0, known.sum(dim=-1))
             log_leg = log_legibility(gain_target, steps + 1, log_prior)
         if per_run or normalize:
-            usable = known[:, :, None] & torch.isfinite(gain)
+            usable = known[:, :, None].expand_as(gain)
             normalized = log_legibility_normalized(gain, gain_target, usable)
             log_leg = torch.where(normalize[:, None], normalized, log_leg) if per_run else normalized
         next_cells = agent.feedback.view(-1, agent.feedback.shape[-1]).index_select(0, index.cell_rows + cell)

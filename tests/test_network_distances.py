@@ -1,5 +1,6 @@
 """Legibility features from a Q-network's own distances: with the exact optimal Q of a
-task they equal the tables' distances, and the shaped choice equals the tabular one."""
+task they equal the tables' distances, and the shaped choice equals the tabular one
+wherever the tables know every move's distance."""
 
 from __future__ import annotations
 
@@ -42,17 +43,17 @@ class HandSetHeads(nn.Module):
 
 
 def test_distances_of_the_optimal_q_are_the_true_next_cell_distances():
-    # Q*_g(s, a) = 10 * 0.85 ** d  ->  log_0.85(Q / 10) = d; d = inf (through the other goal) gives Q = 0 -> inf.
+    # Q*_g(s, a) = 10 * 0.85 ** d  ->  log_0.85(Q / 10) = d; d = inf (into the other goal) gives Q = 0 -> S - 1 = 8.
     got = network_distances(optimal_q().transpose(0, 1), GAMMA, max_distance=TASK.num_states - 1)  # [S, G, A]
-    expected = TASK.distances[:, TASK.transitions()].transpose(0, 1)
+    expected = TASK.distances[:, TASK.transitions()].transpose(0, 1).clamp(max=TASK.num_states - 1)
     torch.testing.assert_close(got[CELLS], expected[CELLS], rtol=0, atol=1e-12)
 
 
 def test_distances_are_clipped_to_the_documented_range():
-    # Q >= R -> 0; R * 0.85 ** 8 = 2.72 -> 8; just below it, 0 and negative Q -> inf (unknown).
+    # Q >= R -> 0; R * 0.85 ** 8 = 2.72 -> 8; below it, 0 and negative Q -> 8 too (far, never unknown).
     q = torch.tensor([15.0, 10.0, 10 * GAMMA**8, 10 * GAMMA**8 - 1e-3, 0.0, -1.0], dtype=torch.float64)
     got = network_distances(q, GAMMA, max_distance=8)
-    torch.testing.assert_close(got, torch.tensor([0.0, 0.0, 8.0, math.inf, math.inf, math.inf], dtype=torch.float64))
+    torch.testing.assert_close(got, torch.tensor([0.0, 0.0, 8.0, 8.0, 8.0, 8.0], dtype=torch.float64))
 
 
 def _agent_with_true_tables(runs: int, normalize: bool) -> LegibleAgent:
@@ -81,18 +82,29 @@ def test_exact_q_gives_the_tabular_legibility_and_shaped_choice(normalize):
     heads = TensorDictModule(HandSetHeads(q), in_keys=["cell_features"], out_keys=["goal_action_value"])
     tabular = LegibilityFeatures(agent)(td.clone())
     network = NetworkLegibilityFeatures(agent, heads, features, GAMMA)(td.clone())
-    assert torch.equal(network["legibility_known"], tabular["legibility_known"])
+    assert bool(network["legibility_known"].all())  # a network has a distance for every move
     assert torch.equal(network["next_cells"], tabular["next_cells"])
     known = tabular["legibility_known"]
-    assert not bool(known.all())  # the moves into the other goal: unknown distance in both (inf; Q* = 0)
-    torch.testing.assert_close(network["log_legibility"][known], tabular["log_legibility"][known], rtol=0, atol=1e-9)
+    # Where the tables know every goal's distance of the move (normalize sums over the goals), the same number.
+    every_goal_finite = torch.isfinite(TASK.distances[:, TASK.transitions()[cells]]).all(dim=0)  # [R, A]
+    torch.testing.assert_close(network["log_legibility"][every_goal_finite],
+                               tabular["log_legibility"][every_goal_finite], rtol=0, atol=1e-9)
     shaper = LegibilityShaper(agent.options)
     keys = torch.randint(0, 2**31, (runs, 4), generator=torch.Generator().manual_seed(0))
     no_explore = torch.zeros(runs, dtype=torch.bool)
     scores = [shaper(td_)["exploit_score"] for td_ in (tabular, network)]
-    torch.testing.assert_close(scores[1], scores[0], rtol=0, atol=1e-9)
+    every_move_known = known.all(dim=1)  # all but the cells beside the other goal (5 and 7; 3 and 7)
+    assert int(every_move_known.sum()) == runs - 4
     choices = [explore_or_exploit(no_explore, torch.zeros_like(score), score, keys) for score in scores]
-    assert torch.equal(choices[0], choices[1])
+    assert torch.equal(choices[0][every_move_known], choices[1][every_move_known])
+    # Beside the other goal the tables know no distance for the move into it, and Algorithm 1's score for
+    # an unknown legibility, P(E), beats every known one. Cell 7, target 0 (cell 6), t = 2:
+    # left enters goal 0: gain 3 - 0 = 3, log L = 3 - 3 + log(1/2), plus log sigma(Q = 10) = -4.5e-5;
+    # right enters goal 1: unknown, log(1/2). The tables go right, into the wrong goal; the network
+    # gives that move D̂ = 8 (Q*_0 = 0): log L = (3 - 8) - 3 + log(1/2), so it goes left, into its target.
+    # (normalize=True: left's posterior of goal 0 is 1, log L = 0 > log(1/2), and both go left.)
+    beside = CELLS.index(7)
+    assert (choices[0][beside], choices[1][beside]) == ((2, 2) if normalize else (3, 2))  # 2 left, 3 right
     # Written out (normalize=False) for the centre, cell 4, target goal 0 (cell 6), t = 2:
     # up -> 1, down -> 7, left -> 3, right -> 5, d_0 = 3, 1, 1, 3, so Q*_0 = 10 * 0.85 ** d = 6.141, 8.5, 8.5, 6.141;
     # D̂_0(S') = 1 + min over the start's moves (up 1: 3, down 4: 2, left 0: 2, right 2: 4) = 3;

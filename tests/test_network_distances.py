@@ -14,6 +14,7 @@ from torch import nn
 
 from legiq_torch import GridWorldEnv, LegibleAgent, paper_task
 from legiq_torch.config import paper_config
+from legiq_torch.dqn import DQNConfig, train
 from legiq_torch.kernels import GOAL_REWARD
 from legiq_torch.modules import LegibilityFeatures, LegibilityShaper
 from legiq_torch.network_distances import NetworkLegibilityFeatures, legibility_features, network_distances
@@ -124,3 +125,17 @@ def test_distance_source_is_selectable_and_checked():
         legibility_features("model", agent, heads, CellFeatures(3, 1), GAMMA)
     with pytest.raises(ValueError, match=r"gamma: network distances need a discount in \(0, 1\), got 1.0"):
         NetworkLegibilityFeatures(agent, heads, CellFeatures(3, 1), 1.0)
+
+
+def test_legible_dqn_trains_through_the_collector_with_the_networks_distances():
+    dqn = DQNConfig(hidden=(32,), batch_size=32, learning_starts=32, distances="network")
+    training = train(TASK, paper_config("modified", 3, episodes=20), dqn, agent="legible_dqn", seed=0, envs=4,
+                     max_frames=400)
+    types = [type(m) for m in training.agent.policy.module]
+    assert NetworkLegibilityFeatures in types and LegibilityFeatures not in types
+    assert len(training.losses) > 20 and all(math.isfinite(v) for v in training.losses)
+
+
+def test_an_unknown_distance_source_is_rejected_by_the_config():
+    with pytest.raises(ValueError, match="distances: expected one of tables, network, got 'model'"):
+        DQNConfig(distances="model")

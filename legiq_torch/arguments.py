@@ -3,6 +3,9 @@
 Examples:
     >>> Parser(prog="legiq x").parse_args([])
     Namespace()
+    >>> parser = Parser(prog="legiq x"); add_engine_arguments(parser)
+    >>> parser.parse_args(["--engine", "ray", "--ray-address", "auto"])
+    Namespace(engine='ray', ray_address='auto')
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ from __future__ import annotations
 import argparse
 
 import torch
+
+from .execution import ENGINES
 
 
 class Parser(argparse.ArgumentParser):
@@ -28,3 +33,14 @@ def check_device(device: str) -> None:
         raise ValueError(f"--device: cannot use {device!r} ({str(error).splitlines()[0]})") from None
     if value != 2:
         raise ValueError(f"--device: {device!r} computes 1 + 1 = {value}")
+
+
+def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--engine`` and ``--ray-address``: where a sweep's batched loops run
+    (``ExperimentSpec(engine=args.engine, ray_address=args.ray_address)``)."""
+    parser.add_argument("--engine", choices=ENGINES, default="local",
+                        help="where the batched loops run: local worker processes, or Ray tasks "
+                             "(pip install 'legiq-torch[ray]')")
+    parser.add_argument("--ray-address", default=None, metavar="ADDR",
+                        help="with --engine ray: the cluster, 'auto' (this node's, after ray start) or "
+                             "ray://host:10001; default RAY_ADDRESS, else a Ray instance on this machine")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from .arguments import Parser, check_device
+from .arguments import Parser, add_engine_arguments, check_device
 from .bench import main as bench_main
 from .config import BACKENDS
 from .dqn_run import main as dqn_main
@@ -73,6 +73,7 @@ def reproduce_parser() -> argparse.ArgumentParser:
     add_option_arguments(parser)  # --distances ... --dtype, from the options registry
     parser.add_argument("--backend", choices=BACKENDS, default="auto",
                         help="learning loop (auto: the compiled one on the CPU when numba imports)")
+    add_engine_arguments(parser)
     return parser
 
 
@@ -108,6 +109,8 @@ def reproduce(argv: list[str] | None = None) -> int:
             workers=args.workers,
             replicates=args.replicates,
             backend=args.backend,
+            engine=args.engine,
+            ray_address=args.ray_address,
         )
         check_device(args.device)
         if args.figures:

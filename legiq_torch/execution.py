@@ -50,6 +50,9 @@ WORKER_BASE_BYTES = 500 * 2**20
 # Memory kept free for the parent and the rest of the machine.
 HEADROOM = 0.9
 _PR_SET_PDEATHSIG = 1
+# Where the loops run: worker processes of this machine (the default), or Ray
+# tasks (:mod:`legiq_torch.ray_engine`, the optional extra ``ray``).
+ENGINES = ("local", "ray")
 
 
 class Interrupted(KeyboardInterrupt):
@@ -217,8 +220,14 @@ def run_loops(
     resume: bool = False,
     labels: Sequence[str] = (),
     on_done: Callable[[int], None] | None = None,
+    engine=None,
 ) -> tuple[list, int]:
     """``[function(job) for job in jobs]`` in ``workers`` processes; returns it and the workers used.
+
+    ``engine`` runs the loops elsewhere instead: an object with the
+    :meth:`legiq_torch.ray_engine.RayEngine.run` method (``workers`` is then
+    unused and the count it returns is reported); checkpoints, resume and
+    ``on_done`` are this function's, the same for every engine.
 
     With ``checkpoints`` each output is saved as it arrives and returned as
     read back from its JSON (so resumed and fresh outputs are equal);
@@ -226,7 +235,7 @@ def run_loops(
     ``on_done(index)`` is called as each loop finishes.
 
     Raises:
-        WorkerDied: a worker process ended during a loop.
+        WorkerDied: a worker process ended during a loop (or the engine lost one).
         RuntimeError: a loop raised in a worker (its traceback in the message).
     """
     outputs: list = [None] * len(jobs)
@@ -243,6 +252,8 @@ def run_loops(
         if on_done is not None:
             on_done(index)
 
+    if engine is not None:
+        return outputs, engine.run(function, jobs, pending, initializer, finish, labels)
     workers = max(1, min(workers, len(pending)))
     if workers == 1:
         if initializer is not None and pending:

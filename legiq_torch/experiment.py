@@ -38,15 +38,16 @@ import torchrl
 
 from . import __version__
 from .cells import cell_values, compare_cells, summarize_cell
-from .compiled import select_backend
+from .compiled import select_backend, set_threads
 from .config import ALGORITHMS, LearnerConfig, paper_config
-from .execution import Checkpoints, available_bytes, fit_workers, run_loops
+from .execution import ENGINES, Checkpoints, available_bytes, fit_workers, run_loops
 from .learners import RECORD_FIELDS, make_learner
 from .metrics import run_episodes, run_metrics
 from .options import ablation_alternatives
 from .policy import ShapingOptions
 from .progress import progress_bar
 from .random_streams import run_key
+from .ray_engine import RayEngine, require_ray
 from .results_schema import ROLES as ROLE_ORDER
 from .results_schema import SCHEMA, cell_id
 from .structure import claim_a_check
@@ -75,6 +76,8 @@ class ExperimentSpec:
     sweep_runs: int = 30  # runs per task of each decay-sweep rate (0: no sweep)
     replicates: int = 0  # extra replicates of the paper's cells on disjoint runs (verdict stability)
     backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU) or "auto" (compiled where it runs)
+    engine: str = "local"  # where the batched loops run: "local" (worker processes) or "ray" (Ray tasks)
+    ray_address: str | None = None  # the Ray cluster of engine="ray": None, "auto" or "ray://host:10001"
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -94,6 +97,16 @@ class ExperimentSpec:
         LearnerConfig(**self.options)  # raises ValueError naming a bad option
         run_key(self.seed, 0)  # raises ValueError for a seed outside [0, 2**32)
         select_backend(self.backend, self.device)  # raises ValueError naming a bad backend or device
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine: expected one of {', '.join(map(repr, ENGINES))}, got {self.engine!r}")
+        if self.engine == "ray":
+            require_ray()  # raises ValueError naming the extra to install
+            if self.workers:
+                raise ValueError(f"workers: the ray engine runs as many loops at once as the cluster has CPUs; "
+                                 f"expected 0 with engine='ray', got {self.workers}")
+        elif self.ray_address is not None:
+            raise ValueError(f"ray_address: only engine='ray' connects to a cluster, got {self.ray_address!r} "
+                             f"with engine={self.engine!r}")
 
     def config(self, algorithm: str, size: int, **extra) -> LearnerConfig:
         return paper_config(algorithm, size, **{**self.options, **extra})
@@ -305,6 +318,12 @@ def _init_worker() -> None:
     torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
 
 
+def _init_ray_worker() -> None:
+    """A Ray task asks for one CPU: the compiled loop, too, uses one thread."""
+    _init_worker()
+    set_threads(1)
+
+
 def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None = False) -> tuple[list[dict], float]:
     size, configurations = job
     return run_size(spec, size, configurations, progress)
@@ -332,10 +351,30 @@ def _label(job: Job) -> str:
     return f"the {configurations[0].config.algorithm} loop at N={size} (x{len(configurations)} configurations)"
 
 
+# The spec's fields that say where the loops run, not what they compute.
+WHERE_IT_RAN = ("workers", "engine", "ray_address")
+
+
+def what_ran(results: dict) -> dict:
+    """The results document less where and how fast it ran (the timings, the engine and
+    its workers): equal for equal specs whichever engine and worker count ran them.
+
+    Examples:
+        >>> what_ran({"wall_seconds": 2.0, "engine": "ray", "workers": 2, "spec": {"runs": 4, "engine": "ray"},
+        ...           "loops": [{"runs": 8, "wall_seconds": 1.5}], "cells": []})
+        {'spec': {'runs': 4}, 'loops': [{'runs': 8}], 'cells': []}
+    """
+    kept = {k: v for k, v in results.items() if k not in ("wall_seconds", "engine", "workers")}
+    kept["spec"] = {k: v for k, v in results["spec"].items() if k not in WHERE_IT_RAN}
+    kept["loops"] = [{k: v for k, v in loop.items() if k != "wall_seconds"} for loop in results["loops"]]
+    return kept
+
+
 def checkpoint_spec(spec: ExperimentSpec) -> dict:
-    """What identifies the experiment's work: the spec (but its worker count) and the layouts read."""
+    """What identifies the experiment's work: the spec (but where it runs: workers, engine) and the layouts read."""
     document = {**asdict(spec), "tasks": list(spec.tasks), "sizes": list(spec.sizes)}
-    del document["workers"]
+    for name in WHERE_IT_RAN:
+        del document[name]
     document["layouts"] = [repr(paper_task(name, size)) for name in spec.tasks for size in spec.sizes]
     return document
 
@@ -349,10 +388,13 @@ def run_experiment(
 ) -> dict:
     """Runs the experiment of ``spec``; returns the ``results.json`` document.
 
-    The batched loops run in ``spec.workers`` processes (each single-threaded),
-    fewer when their estimated memory would not fit; every loop is a
-    deterministic function of its inputs, so the results do not depend on the
-    number of workers.
+    With ``spec.engine="local"`` the batched loops run in ``spec.workers``
+    processes (each single-threaded), fewer when their estimated memory would
+    not fit; with ``"ray"`` each loop is a Ray task (:mod:`legiq_torch.ray_engine`).
+    Every loop is a deterministic function of its inputs, so the results do
+    not depend on the engine or the number of workers (only ``wall_seconds``,
+    the loops' ``wall_seconds``, ``engine``, ``workers`` and the spec's
+    ``engine``, ``ray_address`` and ``workers`` differ: see :func:`what_ran`).
 
     Args:
         spec: what to run.
@@ -364,16 +406,20 @@ def run_experiment(
 
     Raises:
         NotEnoughMemory: one loop alone would exceed the available memory.
-        WorkerDied: a worker process died; finished loops stay checkpointed.
+        WorkerDied: a worker process died (or Ray lost a loop); finished loops stay checkpointed.
     """
     began = time.perf_counter()
     jobs = _jobs(spec)
     labels = [_label(job) for job in jobs]
     # The compiled loops are threaded and finish in about the time a worker takes to import
     # torch: by default they run in this process (measured faster, see reports/BENCH.md).
-    in_process = select_backend(spec.backend, spec.device) == "compiled"
-    wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
-    workers = fit_workers([loop_peak_bytes(spec, job) for job in jobs], wanted, available_bytes(), labels)
+    peaks = [loop_peak_bytes(spec, job) for job in jobs]
+    if spec.engine == "ray":  # the cluster decides how many run at once (workers=0: not one, no per-loop bars)
+        engine, workers, initializer = RayEngine(spec.ray_address, peaks, spec.device), 0, _init_ray_worker
+    else:
+        in_process = select_backend(spec.backend, spec.device) == "compiled"
+        wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
+        engine, workers, initializer = None, fit_workers(peaks, wanted, available_bytes(), labels), _init_worker
     if checkpoints is not None and notice is not None:
         found = len(checkpoints.finished(len(jobs)))
         if found and resume:
@@ -384,10 +430,10 @@ def run_experiment(
             notice(f"{found} of {len(jobs)} loops of this spec finished earlier ({checkpoints.folder}); "
                    "--resume reuses them")
     show = sys.stderr.isatty() if progress is None else progress
-    bar = progress_bar(len(jobs), show and workers > 1, "batched loops", unit="loop", leave=True)
+    bar = progress_bar(len(jobs), show and workers != 1, "batched loops", unit="loop", leave=True)
     outputs, workers = run_loops(partial(_run_job, spec, progress=progress if workers == 1 else False), jobs,
-                                 workers, initializer=_init_worker, checkpoints=checkpoints, resume=resume,
-                                 labels=labels, on_done=lambda index: bar.update(1))
+                                 workers, initializer=initializer, checkpoints=checkpoints, resume=resume,
+                                 labels=labels, on_done=lambda index: bar.update(1), engine=engine)
     bar.close()
     cells, loops = [], []
     for (size, configurations), (job_cells, wall) in zip(jobs, outputs):
@@ -404,6 +450,7 @@ def run_experiment(
         "seed": spec.seed,
         "spec": {**asdict(spec), "tasks": list(spec.tasks), "sizes": list(spec.sizes)},
         "device": spec.device,
+        "engine": spec.engine,
         "workers": workers,
         "loops": loops,
         "cells": cells,

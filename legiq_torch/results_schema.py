@@ -105,7 +105,8 @@ class Document(TypedDict):
     seed: int
     spec: dict
     device: str
-    workers: int
+    engine: str  # where the loops ran: "local" | "ray" (legiq_torch.execution.ENGINES)
+    workers: int  # loops run at once
     loops: list[dict]  # size, algorithm, configurations (cell-id suffixes), runs, wall_seconds
     cells: list[Cell]
     comparisons: list[ComparisonSet]

@@ -15,7 +15,7 @@ import torch
 from legiq_torch import paper_task
 from legiq_torch.cells import merge_cells
 from legiq_torch.experiment import (DECAY_SWEEP, MAX_BATCH_RUNS, Configuration, ExperimentSpec, _jobs, run_experiment,
-                                    run_size)
+                                    run_size, what_ran)
 from legiq_torch.results_schema import SCHEMA, cell_id, find_cell, find_comparison
 from legiq_torch.statistics import paired, welch
 
@@ -41,8 +41,7 @@ def _same(a, b) -> bool:
 
 
 def _without_timings(results: dict) -> str:
-    kept = {k: v for k, v in results.items() if k not in ("wall_seconds", "loops", "workers", "spec")}
-    return json.dumps(kept, sort_keys=True)
+    return json.dumps(what_ran(results), sort_keys=True)
 
 
 def test_main_cells_carry_per_run_values_and_their_summaries(small_results):

@@ -22,11 +22,13 @@ whichever engine ran them. What Ray adds:
   :class:`~legiq_torch.execution.WorkerDied`; a loop that raises ends the run
   with ``RuntimeError``. On an error or an interrupt the loops still queued or
   running are cancelled.
-* **Connection.** ``address`` is Ray's: ``None`` connects where ``RAY_ADDRESS``
-  points, else starts a Ray instance on this machine for the run; ``"auto"``
-  joins the cluster this machine belongs to (``ray start``); ``"ray://host:10001"``
-  connects from outside it (Ray Client). A Ray session already open in this
-  process (``ray.init`` called by the caller) is used as it is and left open.
+* **Connection.** ``address`` is ``ray.init``'s: ``None`` connects where
+  ``RAY_ADDRESS`` points, else to the cluster ``ray start`` made on this
+  machine, else starts a Ray instance here for the run (and stops it after);
+  ``"auto"`` is the same but refuses to start one; ``"host:6379"`` joins a
+  cluster's head from one of its nodes; ``"ray://host:10001"`` connects from
+  outside it (Ray Client). A Ray session already open in this process
+  (``ray.init`` called by the caller) is used as it is and left open.
 
 Examples:
     >>> RayEngine(address="auto").address

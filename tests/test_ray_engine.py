@@ -28,7 +28,8 @@ TINY = dict(runs=3, tasks=("classic",), sizes=(3,), ablation=False, sweep_runs=2
 
 @pytest.fixture(scope="module")
 def ray_instance():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    # address="local": a new instance of its own, whatever cluster runs on the machine or RAY_ADDRESS names.
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     yield
     ray.shutdown()
 

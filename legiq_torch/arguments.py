@@ -42,5 +42,6 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where the batched loops run: local worker processes, or Ray tasks "
                              "(pip install 'legiq-torch[ray]')")
     parser.add_argument("--ray-address", default=None, metavar="ADDR",
-                        help="with --engine ray: the cluster, 'auto' (this node's, after ray start) or "
-                             "ray://host:10001; default RAY_ADDRESS, else a Ray instance on this machine")
+                        help="with --engine ray: the cluster, 'auto' (this node's, after ray start), HEAD:6379 "
+                             "or ray://HEAD:10001; default: RAY_ADDRESS, else this node's cluster, else a new "
+                             "Ray instance on this machine")

@@ -84,6 +84,8 @@ class RayEngine:
             finish: Callable, labels: Sequence[str]) -> int:
         """Runs ``function(jobs[i])`` for each ``i`` in ``pending`` as Ray tasks, calling
         ``finish(i, output)`` as each arrives; returns how many could run at once (the cluster's CPUs)."""
+        if not pending:  # every loop resumed from its checkpoint: no cluster needed
+            return 1
         require_ray()
         import ray  # the optional extra: imported only when this engine runs
 
@@ -98,7 +100,7 @@ class RayEngine:
 
     def _submit(self, ray, function, jobs, pending, initializer, finish, labels) -> int:
         label = (lambda i: labels[i]) if labels else (lambda i: f"loop {i}")
-        if self.peaks and pending:
+        if self.peaks:
             room = max(node["Resources"].get("memory", 0.0) for node in ray.nodes() if node["Alive"])
             fit_workers([self.peaks[i] for i in pending], 1, int(room), [label(i) for i in pending])
         at_once = max(1, min(int(ray.cluster_resources().get("CPU", 1)), len(pending)))
@@ -119,7 +121,7 @@ class RayEngine:
                     remote = _COLOUR.sub("", str(error))  # Ray's traceback, pid and node, without its colours
                     raise RuntimeError(f"loop {label(index)} failed on a Ray worker:\n{remote}") from None
                 except ray.exceptions.RayError as error:
-                    raise WorkerDied(f"Ray lost {label(index)} {RETRIES + 1} times "
+                    raise WorkerDied(f"Ray lost {label(index)}, rerun {RETRIES} times "
                                      f"({type(error).__name__}: {str(error).splitlines()[0]})") from None
                 finish(index, output)
         finally:

@@ -7,6 +7,8 @@ it the module fails to import, loudly.
 from __future__ import annotations
 
 import json
+import os
+import re
 import sys
 
 import pytest
@@ -17,7 +19,8 @@ except ImportError as error:  # never skipped: the test extra installs ray
     raise ImportError("the ray engine's tests need ray: pip install -e '.[test]'") from error
 
 from legiq_torch.cli import reproduce
-from legiq_torch.execution import Checkpoints, NotEnoughMemory, run_loops
+from legiq_torch import ray_engine
+from legiq_torch.execution import Checkpoints, NotEnoughMemory, WorkerDied, run_loops
 from legiq_torch.experiment import ExperimentSpec, _jobs, checkpoint_spec, run_experiment, what_ran
 from legiq_torch.ray_engine import RayEngine
 
@@ -38,11 +41,12 @@ def test_the_tiny_sweep_is_two_jobs():
     assert len(_jobs(ExperimentSpec(**TINY))) == 2
 
 
-def test_ray_and_local_engines_write_the_same_results_document(ray_instance, tmp_path):
+def test_ray_and_local_engines_write_the_same_results_document(ray_instance, tmp_path, capsys):
     local = run_experiment(ExperimentSpec(workers=1, **TINY), progress=False)
     spec = ExperimentSpec(engine="ray", **TINY)
     checkpoints = Checkpoints(tmp_path, checkpoint_spec(spec))
-    on_ray = run_experiment(spec, progress=False, checkpoints=checkpoints)
+    on_ray = run_experiment(spec, progress=True, checkpoints=checkpoints)
+    assert re.search(r"batched loops: 100%\|.*\| 2/2 ", capsys.readouterr().err)  # one bar over the finished jobs
     assert (local["engine"], local["workers"]) == ("local", 1)
     assert (on_ray["engine"], on_ray["workers"]) == ("ray", 2)  # two jobs at once on the two CPUs
     assert on_ray["spec"]["engine"] == "ray" and len(on_ray["loops"]) == 2
@@ -66,6 +70,12 @@ def test_a_loop_no_ray_node_can_hold_is_refused_before_it_runs(ray_instance):
     # 2**50 bytes of peak and the 500 MiB of a worker: 2**20 GiB + 500/1024 GiB = 1048576.5 GiB.
     with pytest.raises(NotEnoughMemory, match=r"the largest loop \(the huge one\) needs about 1048576\.5 GiB"):
         run_loops(int, ["1"], 0, engine=RayEngine(peaks=[2**50]), labels=["the huge one"])
+
+
+def test_a_loop_whose_worker_dies_raises_worker_died(ray_instance, monkeypatch):
+    monkeypatch.setattr(ray_engine, "RETRIES", 0)  # no rerun: the first death ends the run
+    with pytest.raises(WorkerDied, match=r"^Ray lost the dying one, rerun 0 times \(WorkerCrashedError: "):
+        run_loops(os._exit, [1], 0, engine=RayEngine(), labels=["the dying one"])
 
 
 def test_engine_ray_without_ray_installed_names_the_extra(monkeypatch, capsys, tmp_path):

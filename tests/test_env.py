@@ -18,6 +18,10 @@ from legiq_torch import (
     load_task,
     paper_task,
 )
+from support import ANY_GOALS, goals_task
+
+# Every paper layout, then the layouts with more goals (support.ANY_GOALS after its G = 2 classic).
+KERNEL_LAYOUTS = [f"{name}_{size}" for name in PAPER_TASKS for size in PAPER_SIZES] + list(ANY_GOALS[1:])
 
 
 def step_from(env, cells, actions):
@@ -31,9 +35,10 @@ def step_from(env, cells, actions):
 # --------------------------------------------------------------------------- specs
 
 
+@pytest.mark.parametrize("layout", ["between_5", *ANY_GOALS[1:]])
 @pytest.mark.parametrize("batch_size", [1, 7])
-def test_check_env_specs_passes_for_single_task(batch_size):
-    env = GridWorldEnv(paper_task("between", 5), batch_size=batch_size)
+def test_check_env_specs_passes_for_single_task(batch_size, layout):
+    env = GridWorldEnv(goals_task(layout), batch_size=batch_size)
     assert env.batch_size == torch.Size([batch_size])
     check_env_specs(env, seed=0)
 
@@ -416,10 +421,9 @@ def expected_step(task, cells, actions):
     return nxt, goal
 
 
-@pytest.mark.parametrize("size", PAPER_SIZES)
-@pytest.mark.parametrize("name", PAPER_TASKS)
-def test_grid_step_matches_next_cell_for_every_cell_and_action(name, size):
-    task = paper_task(name, size)
+@pytest.mark.parametrize("layout", KERNEL_LAYOUTS)
+def test_grid_step_matches_next_cell_for_every_cell_and_action(layout):
+    task = goals_task(layout)
     cells, actions = all_cells_and_actions(task.num_states)
     params = GridParams.build(task, batch_size=cells.numel())
     nxt, goal = grid_step(params, cells, actions)
@@ -447,10 +451,9 @@ def test_grid_step_mixed_task_batch_uses_each_elements_task(size):
         assert goal[i * n : (i + 1) * n].tolist() == exp_goal
 
 
-@pytest.mark.parametrize("size", PAPER_SIZES)
-@pytest.mark.parametrize("name", PAPER_TASKS)
-def test_env_step_uses_the_grid_step_kernel(name, size):
-    task = paper_task(name, size)
+@pytest.mark.parametrize("layout", KERNEL_LAYOUTS)
+def test_env_step_uses_the_grid_step_kernel(layout):
+    task = goals_task(layout)
     cells, actions = all_cells_and_actions(task.num_states)
     env = GridWorldEnv(task, batch_size=cells.numel())
     out = step_from(env, cells, actions)
@@ -471,6 +474,23 @@ def test_goal_reward_is_each_goals_own_reward_and_reward_their_sum():
     assert nxt["goal_reward"].tolist() == [[10.0, 0.0], [0.0, 10.0], [0.0, 0.0]]
     assert nxt["reward"].flatten().tolist() == [10.0, 10.0, 0.0]
     assert nxt["task_id"].tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("layout", ANY_GOALS)
+def test_entering_each_goal_rewards_its_own_column_for_any_goal_count(layout):
+    # One move into each goal g from a free neighbour: goal_reward is 10 in column g alone
+    # (10 * identity over the G goals), reward 10, terminated; then a move from the start, no goal.
+    task = goals_task(layout)
+    moves = [next((s, a) for s in range(task.num_states) for a in range(4)
+                  if s not in task.goals and task.next_cell(s, a) == goal) for goal in task.goals]
+    moves.append(next((task.start, a) for a in range(4) if task.next_cell(task.start, a) not in task.goals))
+    env = GridWorldEnv(task, batch_size=len(moves))
+    nxt = step_from(env, [s for s, _ in moves], [a for _, a in moves])
+    num_goals = task.num_goals
+    assert nxt["goal_reward"].tolist() == (10.0 * torch.eye(num_goals + 1, num_goals)).tolist()
+    assert nxt["goal_id"].tolist() == list(range(num_goals)) + [-1]
+    assert nxt["reward"].flatten().tolist() == [10.0] * num_goals + [0.0]
+    assert nxt["terminated"].flatten().tolist() == [True] * num_goals + [False]
 
 
 def test_set_seed_seeds_the_envs_own_generator_not_torchs_global_one():

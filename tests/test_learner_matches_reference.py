@@ -15,6 +15,7 @@ from legiq_torch import PAPER_SIZES, PAPER_TASKS, paper_task
 from legiq_torch.config import paper_config
 from legiq_torch.learners import make_learner
 from legiq_torch.reference import run_reference_batch
+from support import ANY_GOALS, goals_task
 
 SEED = 11
 RUNS = 3
@@ -38,6 +39,7 @@ def backend(request) -> str:
 
 
 def _compare(task, cfg, backend):
+    """Compares the runs step by step and table by table; returns the learner."""
     learner = make_learner(task, cfg, RUNS, seed=SEED)
     result = learner.run(progress=False, backend=backend)
     references = run_reference_batch(task, cfg, SEED, range(RUNS))
@@ -54,6 +56,7 @@ def _compare(task, cfg, backend):
         assert state.feedback[b].tolist() == ref.feedback
         assert torch.equal(state.distances[b], torch.tensor(ref.distances, dtype=torch.float64))
         assert state.known[b].tolist() == ref.known
+    return learner
 
 
 @pytest.mark.slow
@@ -107,6 +110,30 @@ def test_direction_aware_comparison_is_not_vacuous():
         actions[score] = records["action"][records["active"][:, 0], 0].tolist()
     assert actions["progress"] != actions["paper"] and actions["posterior_ratio"] != actions["paper"]
     assert actions["progress"] != actions["posterior_ratio"]
+
+
+# More goals than two (walls too, classic3goals_9): priors 1 / |known|, sums over the known goals.
+GOAL_LAYOUTS = [*ANY_GOALS[1:], "classic3goals_9"]
+GOAL_EPISODES = {5: 30, 9: 12}
+
+
+@pytest.mark.parametrize("layout", GOAL_LAYOUTS)
+@pytest.mark.parametrize("algorithm", ["original", "modified"])
+def test_learner_matches_reference_for_any_goal_count(algorithm, layout, backend):
+    task = goals_task(layout)
+    cfg = paper_config(algorithm, task.size, episodes=GOAL_EPISODES[task.size], dtype="float64")
+    learner = _compare(task, cfg, backend)
+    if algorithm == "modified":  # a run that shaped with more than two goals known
+        assert learner.state.known.sum(dim=1).max() > 2
+
+
+@pytest.mark.parametrize("variant", [{"normalize": True}, *DIRECTION_VARIANTS[:2]],
+                         ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
+@pytest.mark.parametrize("layout", GOAL_LAYOUTS)
+def test_modified_learner_matches_reference_for_any_goal_count_with_the_scores_over_known_goals(variant, layout):
+    task = goals_task(layout)
+    cfg = paper_config("modified", task.size, episodes=GOAL_EPISODES[task.size], dtype="float64", **variant)
+    _compare(task, cfg, "torch")
 
 
 def test_original_learner_matches_reference_with_relaxed_bookkeeping(backend):

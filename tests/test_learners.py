@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from legiq_torch import LayoutError, Task, paper_task, parse_layout
-from support import bfs_over_known
+from support import ANY_GOALS, bfs_over_known, goals_task
 from legiq_torch.agent_state import AgentState
 from legiq_torch.config import LearnerConfig, paper_config
 from legiq_torch.learners import RECORD_FIELDS, LegibleQLearner, OriginalQLearner, make_learner
@@ -204,9 +204,10 @@ def test_masked_updates_for_other_devices_equal_the_cpu_compaction(distances):
 # --------------------------------------------------------------------------- determinism
 
 
+@pytest.mark.parametrize("layout", ANY_GOALS)
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
-def test_same_seed_gives_bitwise_identical_tables_and_records(algorithm):
-    task = paper_task("classic", 5)
+def test_same_seed_gives_bitwise_identical_tables_and_records(algorithm, layout):
+    task = goals_task(layout)
     results = [make_learner(task, _cfg(algorithm, 5, episodes=20), 4, seed=7).run(progress=False) for _ in range(2)]
     for name in STATE_FIELDS:
         assert torch.equal(getattr(results[0].state, name), getattr(results[1].state, name)), name
@@ -250,9 +251,10 @@ def _assert_batch_equals_singles(tasks, cfg, runs, seed, task_id=None, fields_to
             assert torch.equal(result.records[key][taken, i], single_result.records[key][single_taken, 0]), (i, key)
 
 
+@pytest.mark.parametrize("layout", ANY_GOALS)
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
-def test_a_batch_of_runs_equals_batches_of_one_run(algorithm):
-    _assert_batch_equals_singles(paper_task("classic", 5), _cfg(algorithm, 5, episodes=15), 4, seed=9)
+def test_a_batch_of_runs_equals_batches_of_one_run(algorithm, layout):
+    _assert_batch_equals_singles(goals_task(layout), _cfg(algorithm, 5, episodes=15), 4, seed=9)
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
@@ -279,10 +281,12 @@ def test_finished_runs_state_does_not_depend_on_their_batch(algorithm):
 # --------------------------------------------------------------------------- records
 
 
+# Goals within 4 steps of the start, so that the short limit ends episodes both ways (edge4goals_5's are 5+ away).
+@pytest.mark.parametrize("layout", ["classic_3", "ring3goals_5", "ring4goals_5", "ring6goals_5"])
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 @pytest.mark.parametrize("max_steps", [25, 4])
-def test_records_are_consistent_step_by_step(algorithm, max_steps):
-    task = paper_task("classic", 3)
+def test_records_are_consistent_step_by_step(algorithm, max_steps, layout):
+    task = goals_task(layout)
     cfg = _cfg(algorithm, 3, episodes=30, max_steps=max_steps)
     runs = 6
     result = make_learner(task, cfg, runs, seed=12).run(progress=False)
@@ -335,11 +339,13 @@ def test_records_are_consistent_step_by_step(algorithm, max_steps):
         assert reasons == {"goal", "limit"}  # both ways of ending an episode were exercised
 
 
-def test_modified_records_pick_both_goals_as_targets():
-    result = make_learner(paper_task("classic", 3), _cfg("modified", 3), 8, seed=13).run(progress=False)
+@pytest.mark.parametrize("layout", ["classic_3", *ANY_GOALS[1:]])
+def test_modified_records_pick_every_goal_as_a_target(layout):
+    task = goals_task(layout)
+    result = make_learner(task, _cfg("modified", 3), 8, seed=13).run(progress=False)
     taken = result.records["active"]
     targets = result.records["target_goal"][taken]
-    assert (targets == 0).any() and (targets == 1).any() and (targets == -1).any()
+    assert set(targets.tolist()) == {-1, *range(task.num_goals)}
 
 
 def test_result_counts_steps():

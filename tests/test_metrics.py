@@ -11,7 +11,10 @@ from tensordict import TensorDict
 
 from legiq_torch import paper_task
 from legiq_torch.kernels import GridParams
+from legiq_torch.config import paper_config
+from legiq_torch.learners import make_learner
 from legiq_torch.metrics import run_episodes, run_metrics
+from support import ANY_GOALS, goals_task
 
 FIELDS = ("active", "episode", "step", "cell", "action", "explore", "target_goal", "known_goals", "next_cell",
           "goal_entered", "run")
@@ -86,13 +89,74 @@ def test_target_reading_keeps_the_episodes_that_reached_no_goal():
         float(post[0, 0] + post[3, 0] + post[6, 0] + post[2, 1] + post[5, 1] + post[8, 1] + post[4, 0]) / 7)
 
 
-def test_run_metrics_counts_runs_that_never_find_every_goal_as_censored():
-    task = paper_task("classic", 3)
-    rows = [dict(k=0, b=0, episode=0, step=0, cell=1, next_cell=0, goal_entered=-1),
-            dict(k=1, b=0, episode=0, step=1, cell=0, next_cell=3, goal_entered=-1),
-            dict(k=2, b=0, episode=0, step=2, cell=3, next_cell=6, goal_entered=0)]
-    metrics = run_metrics(records(rows, 1), GridParams.build(task, 1), episodes=4)
-    assert metrics["censored"][0] and metrics["episode_all_goals_found"][0] == 4.0
+@pytest.mark.parametrize("layout", ["classic_3", *ANY_GOALS[1:]])
+def test_run_metrics_counts_runs_that_never_find_every_goal_as_censored(layout):
+    # Episode e enters goal e (one recorded move from the start): G - 1 episodes leave a goal unfound
+    # (censored, counted as the episode count G + 1); one more episode entering the last goal finds
+    # them all by episode G (from 1).
+    task = goals_task(layout)
+    num_goals = task.num_goals
+    rows = [dict(k=g, b=0, episode=g, step=0, cell=task.start, next_cell=goal, goal_entered=g, known_goals=g)
+            for g, goal in enumerate(task.goals)]
+    params = GridParams.build(task, 1)
+    missing_one = run_metrics(records(rows[:-1], 1, num_goals), params, episodes=num_goals + 1)
+    assert missing_one["censored"][0] and missing_one["episode_all_goals_found"][0] == num_goals + 1
+    every = run_metrics(records(rows, 1, num_goals), params, episodes=num_goals + 1)
+    assert not every["censored"][0] and every["episode_all_goals_found"][0] == num_goals
+
+
+@pytest.mark.parametrize("layout", ANY_GOALS)
+def test_observer_posterior_is_a_distribution_over_every_goal(layout):
+    # softmax_g over all G goals: rows sum to 1; at a goal cell that goal has probability 1.
+    # At the start the path is empty: the posterior is softmax_g(0) = 1/G for every goal.
+    task = goals_task(layout)
+    post = task.observer_posterior().to(torch.float64)  # [S, G]
+    free = [s for s in range(task.num_states) if s not in task.walls]
+    assert torch.allclose(post[free].sum(dim=1), torch.ones(len(free), dtype=torch.float64))
+    assert torch.equal(post[list(task.goals)], torch.eye(task.num_goals, dtype=torch.float64))
+    assert post[task.start].tolist() == pytest.approx([1 / task.num_goals] * task.num_goals)
+
+
+def _plain_metrics(task, records_, episodes):
+    """Per run, in plain Python: the episode (from 1) by which every goal was found, and the observer
+    exploitation legibility with every goal known minus with one known (episodes that ended in a goal)."""
+    post = task.observer_posterior().tolist()
+    found, both_minus_one = [], []
+    for b in range(records_.batch_size[1]):
+        taken = records_["active"][:, b]
+        keys = ("episode", "next_cell", "explore", "known_goals", "goal_entered")
+        columns = [records_[key][taken, b].tolist() for key in keys]
+        rows = [dict(zip(keys, values)) for values in zip(*columns)]
+        ending = {r["episode"]: r["goal_entered"] for r in rows if r["goal_entered"] >= 0}
+        seen, when = set(), episodes
+        for e in range(episodes):
+            if e in ending:
+                seen.add(ending[e])
+            if len(seen) == task.num_goals:
+                when = e + 1
+                break
+        found.append(when)
+        means = []
+        for count in (task.num_goals, 1):
+            values = [post[r["next_cell"]][ending[r["episode"]]] for r in rows
+                      if not r["explore"] and r["known_goals"] == count and r["episode"] in ending]
+            means.append(sum(values) / len(values) if values else math.nan)
+        both_minus_one.append(means[0] - means[1])
+    return found, both_minus_one
+
+
+@pytest.mark.parametrize("layout", ANY_GOALS)
+def test_run_metrics_of_a_learner_equal_a_plain_recount_for_any_goal_count(layout):
+    task = goals_task(layout)
+    episodes = 30
+    cfg = paper_config("modified", 5, episodes=episodes, dtype="float64")
+    result = make_learner(task, cfg, 4, seed=3).run(progress=False)
+    metrics = run_metrics(result.records, GridParams.build(task, 4), episodes)
+    found, both_minus_one = _plain_metrics(task, result.records, episodes)
+    assert metrics["episode_all_goals_found"].tolist() == found
+    assert np.allclose(metrics["observer/exploit_legibility_both_minus_one"], both_minus_one, equal_nan=True)
+    assert np.isfinite(both_minus_one).any()  # some run exploited with every goal known and with one
+    assert not metrics["censored"].all()
 
 
 def test_metrics_of_a_column_slice_equal_those_of_the_whole_batch():

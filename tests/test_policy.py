@@ -20,6 +20,7 @@ import torch
 
 from legiq_torch import paper_task
 from legiq_torch.agent_state import BatchIndex
+from legiq_torch.goal_layouts import generated_task
 from legiq_torch.kernels import TIE_TOLERANCE, log_legibility, log_legibility_normalized, tie_break_argmax
 from legiq_torch.policy import (
     LegibilityInputs,
@@ -365,6 +366,40 @@ def test_agent_legibility_prior_where_distance_unknown_and_nan_for_unknown_goals
     _, got2 = _agent_legibility(dist2, 7, 0, normalize=False)
     assert got2[0, 0].item() == 0.5
     assert got2[0, 1].item() == pytest.approx(0.5, abs=1e-12)
+
+
+def test_legibility_with_three_goals_takes_the_prior_of_the_known_and_sums_over_them():
+    # ring3goals at size 5: start 12 = (2,2); goals 0 at 2 = (0,2), 1 at 16 = (3,1), 2 at 18 = (3,3), each 2 away.
+    # Up from the start reaches 7 = (1,2) at t+1 = 1, D = (1, 3, 3): gains D[g, 12] - D[g, 7] = (1, -1, -1).
+    #   paper, target 0: exp(1 - 1) * P(E) = 1/3 with all three known, 1/2 with goal 2 unknown;
+    #   normalised (and progress, s = S' here): 1 / (1 + 2 e^-2) = 0.786986 with three, 1/(1 + e^-2) with two.
+    task = generated_task("ring3goals", 5)
+    assert (task.start, task.goals) == (12, (2, 16, 18))
+    index = BatchIndex.build(1, 3, 25, 3)
+    feedback, dist = task.transitions()[None], task.distances[None]
+
+    def up_score(known, normalize=False, score="paper"):
+        known = torch.tensor([known])
+        log_prior = -known.sum(dim=1).to(F64).log()
+        inputs = legibility_inputs(feedback, dist, known, torch.tensor([0]), torch.tensor([12]), torch.tensor([0]),
+                                   torch.tensor([12]), log_prior, normalize, index, score)
+        return inputs.log_legibility[0, 0].exp().item()
+
+    assert up_score((True, True, True)) == pytest.approx(1 / 3, abs=1e-12)
+    assert up_score((True, True, False)) == pytest.approx(1 / 2, abs=1e-12)
+    for options in (dict(normalize=True), dict(score="progress")):
+        assert up_score((True, True, True), **options) == pytest.approx(1 / (1 + 2 * E**-2), abs=1e-12)
+        assert up_score((True, True, True), **options) == pytest.approx(0.786986, abs=1e-6)
+        assert up_score((True, True, False), **options) == pytest.approx(1 / (1 + E**-2), abs=1e-12)
+    # The agent's recorded score of entering 7 for goal 0: 1/3 (three known), and the prior 1/3 where D is unknown.
+    start_cells = index.goal_cells + 12
+    gains = legibility_gains(dist, start_cells, torch.tensor([7]), index)  # [1, 3]
+    assert gains.tolist() == [[1.0, -1.0, -1.0]]
+    assert agent_legibility(gains, torch.tensor([1]), False)[0].tolist() == pytest.approx([1 / 3, E**-2 / 3, E**-2 / 3])
+    unknown = dist.clone()
+    unknown[0, 0, 7] = INF
+    assert agent_legibility(legibility_gains(unknown, start_cells, torch.tensor([7]), index), torch.tensor([1]),
+                            False)[0, 0].item() == pytest.approx(1 / 3)
 
 
 # --------------------------------------------------------------------------- q_values

@@ -11,6 +11,7 @@ from agents import ALGORITHMS, assert_same_tables, config, small_learner
 from legiq_torch import GridWorldEnv, OriginalAgent, TabularAgent, TabularUpdate, paper_task
 from legiq_torch.learners import make_learner
 from legiq_torch.step_rule import learn
+from support import ANY_GOALS, goals_task
 
 def replay_into_state(task, cfg, rollouts, runs, seed):
     """The fast loop's state fed the rollouts' transitions through the step rule, with a
@@ -55,11 +56,12 @@ def test_two_rollouts_with_a_reset_between_learn_only_legal_moves_and_the_fast_l
     assert_same_tables(agent, replayed)
 
 
+@pytest.mark.parametrize("layout", ["classic_3", *ANY_GOALS[1:]])
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
-def test_online_rollout_learns_the_same_tables_and_actions_as_the_fast_loop(algorithm):
-    fast = small_learner(algorithm)
+def test_online_rollout_learns_the_same_tables_and_actions_as_the_fast_loop(algorithm, layout):
+    fast = small_learner(algorithm, task=goals_task(layout))
     result = fast.run(progress=False)
-    rolled = small_learner(algorithm)
+    rolled = small_learner(algorithm, task=goals_task(layout))
     rollout = rolled.run_rollout()
     assert_same_tables(fast.agent, rolled.agent)
     assert not (rolled.agent.episode < 12).any()

@@ -100,6 +100,9 @@ class NetworkLegibilityFeatures(TensorDictModuleBase):
         check_real("gamma", gamma, 0.0, 1.0)
         if not 0.0 < gamma < 1.0:
             raise ValueError(f"gamma: network distances need a discount in (0, 1), got {gamma}")
+        if not agent.options.paper_score:
+            raise ValueError(f"legibility_score: network distances score the paper's legibility only, "
+                             f"got {agent.options.legibility_score!r}; use distances='tables'")
         max_distance = agent.num_states - 1 if max_distance is None else check_real("max_distance", max_distance, 0.0)
         object.__setattr__(self, "agent", agent)  # registered once, by the policy
         object.__setattr__(self, "heads", heads)

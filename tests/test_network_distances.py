@@ -127,6 +127,15 @@ def test_distance_source_is_selectable_and_checked():
         NetworkLegibilityFeatures(agent, heads, CellFeatures(3, 1), 1.0)
 
 
+def test_network_distances_refuse_a_direction_aware_legibility_score():
+    env = GridWorldEnv(TASK, batch_size=1)
+    agent = LegibleAgent.from_env(env, paper_config("modified", 3, legibility_score="progress"))
+    heads = TensorDictModule(HandSetHeads(optimal_q()), in_keys=["cell_features"], out_keys=["goal_action_value"])
+    with pytest.raises(ValueError, match="legibility_score: network distances score the paper's legibility only, "
+                                         "got 'progress'"):
+        NetworkLegibilityFeatures(agent, heads, CellFeatures(3, 1), GAMMA)
+
+
 def test_legible_dqn_trains_through_the_collector_with_the_networks_distances():
     dqn = DQNConfig(hidden=(32,), batch_size=32, learning_starts=32, distances="network")
     training = train(TASK, paper_config("modified", 3, episodes=20), dqn, agent="legible_dqn", seed=0, envs=4,

@@ -33,7 +33,7 @@ from matplotlib.patches import Rectangle
 from .cells import FOUND
 from .claims import evaluate_claims, load_claims
 from .results_schema import cell_id, find_cell, find_comparison, main_comparison, tasks_and_sizes
-from .tasks import NUM_ACTIONS, PAPER_TASKS, Task, paper_task
+from .tasks import NUM_ACTIONS, PAPER_TASKS, Task, layout_task, paper_task
 
 ALGORITHMS = ("original", "modified")
 COLORS = {"original": "#1f77b4", "modified": "#ff7f0e"}
@@ -273,6 +273,8 @@ def plot_forest_claims(results: dict, out_dir) -> list[Path]:
                 "episode all goals found (mod / orig - 1)"
             panels[panel].append((f"{row.id} {item['label']}", mean, lo, hi, value))
     panels = {k: p for k, p in panels.items() if p}
+    if not panels:  # no cell of the paper's claims was run (other layouts)
+        return []
     height = max(4.0, 0.18 * max(len(p) for p in panels.values()) + 1.5)
     fig, axes = _figure(5.0 * len(panels) + 1.5, height, 1, len(panels))
     for ax, (title, items) in zip(axes[0], panels.items()):
@@ -530,7 +532,7 @@ def plot_layouts(out_dir, sizes: Sequence[int] = (3, 5, 9), tasks: Sequence[str]
     fig, axes = _figure(3.2 * len(sizes), 3.2 * len(tasks), len(tasks), len(sizes))
     for r, name in enumerate(tasks):
         for c, size in enumerate(sizes):
-            _draw_grid(axes[r][c], paper_task(name, size))
+            _draw_grid(axes[r][c], layout_task(name, size))
             axes[r][c].set_title(f"{name} {size}", fontsize=9)
     return [_save(fig, out_dir, "fig03_05_layouts.png")]
 
@@ -543,7 +545,7 @@ def plot_policy(results: dict, out_dir, task_name: str = "classic", size: int = 
     cells = [find_cell(results, task_name, size, a) for a in ALGORITHMS]
     if not all(c and "policy" in c for c in cells):
         return []
-    task = paper_task(task_name, size)
+    task = layout_task(task_name, size)
     panels = [(c["algorithm"], g, c["policy"]) for c in cells for g in range(len(c["policy"]["value"]))]
     fig, axes = _figure(4.6 * len(panels), 4.4, 1, len(panels))
     values = np.asarray([p["value"][g] for _, g, p in panels], dtype=float)
@@ -567,7 +569,7 @@ def plot_heatmaps(results: dict, out_dir, task_name: str = "classic", size: int 
     cells = [find_cell(results, task_name, size, a) for a in ALGORITHMS]
     if not all(c and "grid" in c for c in cells):
         return []
-    task = paper_task(task_name, size)
+    task = layout_task(task_name, size)
     kinds = [("visits_exploit", "visits per run, exploitation"), ("visits_explore", "visits per run, exploration"),
              ("legibility_exploit", "legibility, exploitation"), ("legibility_explore", "legibility, exploration")]
     fig, axes = _figure(4.2 * len(kinds), 8.4, 2, len(kinds))
@@ -585,7 +587,7 @@ def plot_trajectories(results: dict, out_dir, task_name: str = "classic", size: 
     cells = [find_cell(results, task_name, size, a) for a in ALGORITHMS]
     if not all(c and c.get("trajectory") for c in cells):
         return []
-    task = paper_task(task_name, size)
+    task = layout_task(task_name, size)
     fig, axes = _figure(10, 10, 2, 2)
     for row, c in enumerate(cells):
         episodes = c["trajectory"]
@@ -618,7 +620,7 @@ def animate_episodes(results: dict, out_dir, task_name: str = "classic", size: i
     cells = [find_cell(results, task_name, size, a) for a in ALGORITHMS]
     if not all(c and c.get("trajectory") for c in cells):
         return []
-    task = paper_task(task_name, size)
+    task = layout_task(task_name, size)
     shown = [(c["algorithm"], phase, ep) for c in cells
              for phase, ep in (("early", c["trajectory"][0]), ("late", c["trajectory"][-1]))]
     fig, axes = _figure(3.0 * len(shown), 3.4, 1, len(shown))

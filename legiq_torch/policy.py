@@ -163,7 +163,6 @@ def legibility_inputs(
         score: the ``legibility_score`` option (:attr:`ShapingOptions.legibility_score`);
             the direction-aware scores also need ``D[E, s]`` known.
     """
-    num_goals = distances.shape[1]
     next_cells = feedback.view(-1, feedback.shape[2]).index_select(0, index.cell_rows + cell)  # [B, A]
     feedback_known = next_cells >= 0
     cells = next_cells.clamp(min=0)
@@ -173,25 +172,35 @@ def legibility_inputs(
     scores = LEGIBILITY_SCORES.index(score) if isinstance(score, str) else score  # int, or [B] int64
     per_run_score = isinstance(scores, torch.Tensor)
     if per_run_score or scores == 0:
-        gain_target = distances.take(target_base + start[:, None]) - dist_next
-        per_run = isinstance(normalize, torch.Tensor)
-        if per_run or not normalize:
-            log_leg = log_legibility(gain_target, steps_taken + 1, log_prior)
-        if per_run or normalize:
-            all_next = distances.gather(2, cells[:, None, :].expand(-1, num_goals, -1))  # [B, G, A]
-            gain = distances.gather(2, start[:, None, None].expand(-1, num_goals, 1)) - all_next
-            usable = known[:, :, None] & torch.isfinite(all_next)
-            normalized = log_legibility_normalized(gain, gain_target, usable)
-            log_leg = torch.where(normalize[:, None], normalized, log_leg) if per_run else normalized
+        log_leg = _cell_log_legibility(distances, known, target_base, start, cells, dist_next, steps_taken, log_prior,
+                                       normalize)
         if not per_run_score:
             return LegibilityInputs(next_cells, feedback_known, log_leg, computable)
-    here = distances.take(target_base + cell[:, None])  # [B, 1] D[E, s]
+    here_known = torch.isfinite(distances.take(target_base + cell[:, None]))  # [B, 1] D[E, s] known
     direction = move_log_legibility(distances, known, target_base, cell, start, cells, scores)
     if not per_run_score:
-        return LegibilityInputs(next_cells, feedback_known, direction, computable & torch.isfinite(here))
+        return LegibilityInputs(next_cells, feedback_known, direction, computable & here_known)
     paper = (scores == 0)[:, None]
-    computable = computable & (paper | torch.isfinite(here))
+    computable = computable & (paper | here_known)
     return LegibilityInputs(next_cells, feedback_known, torch.where(paper, log_leg, direction), computable)
+
+
+def _cell_log_legibility(distances, known, target_base, start, cells, dist_next, steps_taken, log_prior, normalize):
+    """``[B, A]`` the section 3 ``log L(x, E)`` of the cells ``x`` (``legibility_score="paper"``),
+    normalised where ``normalize``; the arguments are :func:`legibility_inputs`' (``cells`` ``[B, A]``
+    the next cells, ``dist_next`` ``[B, A]`` their ``D[E, x]``)."""
+    num_goals = distances.shape[1]
+    gain_target = distances.take(target_base + start[:, None]) - dist_next
+    per_run = isinstance(normalize, torch.Tensor)
+    if per_run or not normalize:
+        log_leg = log_legibility(gain_target, steps_taken + 1, log_prior)
+    if per_run or normalize:
+        all_next = distances.gather(2, cells[:, None, :].expand(-1, num_goals, -1))  # [B, G, A]
+        gain = distances.gather(2, start[:, None, None].expand(-1, num_goals, 1)) - all_next
+        usable = known[:, :, None] & torch.isfinite(all_next)
+        normalized = log_legibility_normalized(gain, gain_target, usable)
+        log_leg = torch.where(normalize[:, None], normalized, log_leg) if per_run else normalized
+    return log_leg
 
 
 def move_log_legibility(

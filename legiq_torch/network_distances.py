@@ -91,6 +91,10 @@ class NetworkLegibilityFeatures(TensorDictModuleBase):
         features: the :class:`~legiq_torch.transforms.CellFeatures` the heads read.
         gamma: the discount the network is trained with, in ``(0, 1)``.
         max_distance: the clip of :func:`network_distances`; default ``S - 1``.
+
+    Raises:
+        ValueError: the agent's ``legibility_score`` is not ``"paper"`` (the
+            direction-aware scores are computed from the tables only).
     """
 
     def __init__(
@@ -100,6 +104,9 @@ class NetworkLegibilityFeatures(TensorDictModuleBase):
         check_real("gamma", gamma, 0.0, 1.0)
         if not 0.0 < gamma < 1.0:
             raise ValueError(f"gamma: network distances need a discount in (0, 1), got {gamma}")
+        if not agent.options.paper_score:
+            raise ValueError(f"legibility_score: network distances support the 'paper' score only, "
+                             f"got {agent.options.legibility_score!r}")
         max_distance = agent.num_states - 1 if max_distance is None else check_real("max_distance", max_distance, 0.0)
         object.__setattr__(self, "agent", agent)  # registered once, by the policy
         object.__setattr__(self, "heads", heads)

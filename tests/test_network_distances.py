@@ -139,3 +139,11 @@ def test_legible_dqn_trains_through_the_collector_with_the_networks_distances():
 def test_an_unknown_distance_source_is_rejected_by_the_config():
     with pytest.raises(ValueError, match="distances: expected one of tables, network, got 'model'"):
         DQNConfig(distances="model")
+
+
+def test_network_distances_refuse_the_direction_aware_legibility_scores():
+    env = GridWorldEnv(TASK, batch_size=1)
+    agent = LegibleAgent.from_env(env, paper_config("modified", 3, legibility_score="progress"))
+    heads = TensorDictModule(HandSetHeads(optimal_q()), in_keys=["cell_features"], out_keys=["goal_action_value"])
+    with pytest.raises(ValueError, match="legibility_score: network distances support the 'paper' score only"):
+        NetworkLegibilityFeatures(agent, heads, CellFeatures(3, 1), GAMMA)

@@ -10,47 +10,51 @@ its target goal's head and explores uniformly at the paper's per-episode
 epsilon: the original algorithm's choice rule on the modified agent's
 episode context (per-goal heads and a target goal).
 
-:func:`make_potential_dqn` has the signature of :func:`~legiq_torch.dqn.make_agent`
-without the agent's name, so an agent registry can hold it beside the others.
+:func:`with_potential_shaping` turns a built legible DQN agent into it. This
+module does not import :mod:`legiq_torch.dqn`, so an agent registry there can
+hold ``lambda ...: with_potential_shaping(<legible DQN agent>, gamma)``.
 
 Examples:
     >>> from legiq_torch import paper_task
     >>> from legiq_torch.config import paper_config
-    >>> from legiq_torch.dqn import DQNConfig
-    >>> agent = make_potential_dqn(paper_task("classic", 3), paper_config("modified", 3), DQNConfig(hidden=(8,)),
-    ...                            seed=0, envs=2)
+    >>> from legiq_torch.dqn import DQNConfig, make_agent
+    >>> dqn = DQNConfig(hidden=(8,))
+    >>> legible = make_agent(paper_task("classic", 3), paper_config("modified", 3), dqn, "legible_dqn", seed=0, envs=2)
+    >>> agent = with_potential_shaping(legible, dqn.gamma)
     >>> agent.name, [type(m).__name__ for m in agent.policy.module][2:]
     ('potential_dqn', ['TensorDictModule', 'GreedyExploit', 'UniformExplorer', 'ExploreOrExploit'])
 """
 
 from __future__ import annotations
 
-from .config import LearnerConfig
-from .dqn import DQNAgent, DQNConfig, make_agent
+from dataclasses import replace
+
 from .kernels import GOAL_REWARD
 from .modules import AgentPolicy, EpisodeContextModule, ExploreOrExploit, GreedyExploit, UniformExplorer
 from .potential_shaping import LegibilityPotentialShaping
-from .tasks import Task
 
 NAME = "potential_dqn"
 
 
-def make_potential_dqn(
-    task: Task, config: LearnerConfig, dqn: DQNConfig, seed: int, envs: int, weight: float = GOAL_REWARD
-) -> DQNAgent:
-    """Builds ``potential_dqn`` on ``envs`` grids of ``task``.
+def with_potential_shaping(legible, gamma: float, weight: float = GOAL_REWARD):
+    """``potential_dqn`` from a legible DQN agent (a :class:`~legiq_torch.dqn.DQNAgent`
+    named ``"legible_dqn"``), which it takes over: its env gains the shaping
+    transform, its network, loss and tables are kept, and the policy becomes
+    greedy on the target goal's head with uniform exploration.
 
     Args:
-        task, config, dqn, seed, envs: as for :func:`~legiq_torch.dqn.make_agent`.
+        legible: the legible DQN agent.
+        gamma: its loss's discount (the shaping's ``gamma``).
         weight: the potential's scale in reward units
             (:class:`~legiq_torch.potential_shaping.LegibilityPotentialShaping`).
     """
-    built = make_agent(task, config, dqn, "legible_dqn", seed, envs)
-    tabular = built.tabular
+    if legible.name != "legible_dqn":
+        raise ValueError(f"legible: expected a legible_dqn agent to shape, got {legible.name!r}")
+    tabular = legible.tabular
     # Legible DQN's goal heads and their target-goal selection (the modules writing these keys).
-    heads, head_of_target = (next(m for m in built.policy.module if key in m.out_keys)
+    heads, head_of_target = (next(m for m in legible.policy.module if key in m.out_keys)
                              for key in ("goal_action_value", "action_value"))
-    built.env.append_transform(LegibilityPotentialShaping(tabular, dqn.gamma, weight))
+    legible.env.append_transform(LegibilityPotentialShaping(tabular, gamma, weight))
     policy = AgentPolicy(tabular, heads, EpisodeContextModule(tabular), head_of_target, GreedyExploit(),
                          UniformExplorer(), ExploreOrExploit())
-    return DQNAgent(NAME, tabular, built.env, policy, built.loss, None)
+    return replace(legible, name=NAME, policy=policy)

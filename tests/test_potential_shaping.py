@@ -11,8 +11,8 @@ import torch
 
 from legiq_torch import GridWorldEnv, LegibleAgent, paper_task
 from legiq_torch.config import paper_config
-from legiq_torch.dqn import DQNConfig
-from legiq_torch.potential_dqn import NAME, make_potential_dqn
+from legiq_torch.dqn import DQNConfig, make_agent
+from legiq_torch.potential_dqn import NAME, with_potential_shaping
 from legiq_torch.potential_shaping import LegibilityPotentialShaping, observer_potential
 from legiq_torch.torchrl_trainer import make_trainer
 
@@ -79,7 +79,7 @@ def test_bad_shaping_arguments_are_rejected():
 def test_potential_dqn_trains_under_torchrls_trainer_on_shaped_goal_rewards():
     dqn = DQNConfig(hidden=(32,), batch_size=32)
     config = paper_config("modified", 3, episodes=20)
-    built = make_potential_dqn(TASK, config, dqn, seed=0, envs=4)
+    built = with_potential_shaping(make_agent(TASK, config, dqn, "legible_dqn", seed=0, envs=4), dqn.gamma)
     assert built.name == NAME and built.egreedy is None
     trainer = make_trainer(built, dqn, total_frames=320)
     losses, shaped = [], []
@@ -95,3 +95,10 @@ def test_potential_dqn_trains_under_torchrls_trainer_on_shaped_goal_rewards():
     rewards = torch.cat(shaped)
     assert bool(((rewards != 0) & (rewards != 10)).any())  # the buffer holds shaped, not plain, goal rewards
     assert int(built.tabular.episode.min()) > 0
+
+
+def test_only_a_legible_dqn_agent_is_shaped():
+    dqn = DQNConfig(hidden=(8,))
+    baseline = make_agent(TASK, paper_config("modified", 3), dqn, "dqn", seed=0, envs=1)
+    with pytest.raises(ValueError, match="legible: expected a legible_dqn agent to shape, got 'dqn'"):
+        with_potential_shaping(baseline, GAMMA)

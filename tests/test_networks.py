@@ -120,7 +120,7 @@ def _probes(agent):
                 target_goal=torch.full((agent.runs,), goal),
                 known_goals=torch.ones(agent.runs, agent.num_goals, dtype=torch.bool),
                 start_cell=torch.full((agent.runs,), 1),  # classic 3 starts at cell 1
-                cell_features=features._features(observation, torch.zeros_like(observation)),
+                cell_features=features.encode(observation, torch.zeros_like(observation)),
                 batch_size=[agent.runs],
             )
 

@@ -91,6 +91,10 @@ class NetworkLegibilityFeatures(TensorDictModuleBase):
         features: the :class:`~legiq_torch.transforms.CellFeatures` the heads read.
         gamma: the discount the network is trained with, in ``(0, 1)``.
         max_distance: the clip of :func:`network_distances`; default ``S - 1``.
+
+    Raises:
+        ValueError: the agent's ``legibility_score`` is not ``"paper"`` (the
+            direction-aware scores are computed from the tables only).
     """
 
     def __init__(

@@ -148,3 +148,4 @@ def test_legible_dqn_trains_through_the_collector_with_the_networks_distances():
 def test_an_unknown_distance_source_is_rejected_by_the_config():
     with pytest.raises(ValueError, match="distances: expected one of tables, network, got 'model'"):
         DQNConfig(distances="model")
+

@@ -52,17 +52,39 @@ from .tasks import NUM_ACTIONS
 try:
     import numba
     from numba import njit
+    from numba.core.extending import overload
 except ImportError:  # the optional extra "compiled" is not installed
     numba = None
 
 _SOFTPLUS_THRESHOLD = 20.0  # torch's softplus returns x itself above it
 _MASK32 = 0xFFFFFFFF
-_threads: int | None = None  # set_threads; None: one per CPU core
+_threads: int | None = None  # set_threads; None: numba's thread count
 
 
 def threads() -> int:
-    """The threads the compiled loops use (default: one per CPU core)."""
-    return _threads or os.cpu_count() or 1
+    """The threads the compiled CPU loop uses by default: :func:`set_threads`'s count, else
+    every core numba sees (``numba.config.NUMBA_NUM_THREADS``: the CPU count unless the
+    ``NUMBA_NUM_THREADS`` environment variable says otherwise)."""
+    if _threads is not None:
+        return _threads
+    return numba.config.NUMBA_NUM_THREADS if numba is not None else os.cpu_count() or 1
+
+
+def thread_count(count: int | None) -> int:
+    """``count`` checked (an integer >= 1), or :func:`threads` for ``None``.
+
+    Raises:
+        ValueError: ``count`` is not an integer >= 1.
+
+    Examples:
+        >>> thread_count(2)
+        2
+    """
+    if count is None:
+        return threads()
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ValueError(f"threads: expected an integer >= 1, got {count!r}")
+    return count
 
 
 def set_threads(count: int) -> None:
@@ -74,9 +96,7 @@ def set_threads(count: int) -> None:
         >>> set_threads(previous)
     """
     global _threads
-    if count < 1:
-        raise ValueError(f"threads: expected an integer >= 1, got {count}")
-    _threads = count
+    _threads = thread_count(count)
 
 
 def available() -> bool:
@@ -84,13 +104,28 @@ def available() -> bool:
     return numba is not None
 
 
-def select_backend(backend: str, device: torch.device | str) -> str:
-    """The backend that runs: ``"torch"`` or ``"compiled"``.
+def cuda_available() -> bool:
+    """Whether the ``cuda`` backend can run: numba's CUDA target imports and finds a GPU
+    (or its simulator is on). Imports ``numba.cuda`` (about 0.1 s), so only asked for
+    when a backend on a GPU is wanted."""
+    if numba is None:
+        return False
+    try:
+        from . import compiled_cuda
+    except ImportError:  # a numba without its CUDA target
+        return False
+    return compiled_cuda.available()
 
-    ``"auto"`` picks ``"compiled"`` on the CPU when numba imports, else ``"torch"``.
+
+def select_backend(backend: str, device: torch.device | str) -> str:
+    """The backend that runs: ``"torch"``, ``"compiled"`` or ``"cuda"``.
+
+    ``"auto"`` picks ``"compiled"`` on the CPU when numba imports, ``"cuda"`` on a CUDA
+    device when numba's CUDA target finds the GPU, else ``"torch"``. ``"cuda"`` also
+    runs CPU learners under numba's CUDA simulator (``NUMBA_ENABLE_CUDASIM=1``, tests).
 
     Raises:
-        ValueError: an unknown name, or ``"compiled"`` off the CPU or without numba.
+        ValueError: an unknown name, or a backend that cannot run on ``device`` here.
 
     Examples:
         >>> select_backend("torch", torch.device("cpu"))
@@ -103,81 +138,138 @@ def select_backend(backend: str, device: torch.device | str) -> str:
     except RuntimeError:
         raise ValueError(f"device: expected a torch device such as 'cpu' or 'cuda', got {device!r}") from None
     if backend == "auto":
-        return "compiled" if available() and device.type == "cpu" else "torch"
+        if device.type == "cpu":
+            return "compiled" if available() else "torch"
+        return "cuda" if device.type == "cuda" and cuda_available() else "torch"
     if backend == "compiled":
         if not available():
             raise ValueError("backend='compiled' needs numba: pip install 'legiq-torch[compiled]' (or pip install numba)")
         if device.type != "cpu":
-            raise ValueError(f"backend='compiled' runs on the CPU, got device {str(device)!r}; use backend='torch'")
+            raise ValueError(f"backend='compiled' runs on the CPU, got device {str(device)!r}; use backend='cuda'")
+    if backend == "cuda":
+        if not cuda_available():
+            raise ValueError("backend='cuda' needs numba's CUDA target and a GPU: pip install 'legiq-torch[gpu]'")
+        simulated = numba.config.ENABLE_CUDASIM
+        if device.type != "cuda" and not simulated:
+            raise ValueError(f"backend='cuda' runs on a CUDA device, got device {str(device)!r}; "
+                             "use backend='compiled' on the CPU")
     return backend
 
 
-def run_compiled(learner, ints: torch.Tensor | None, gains: torch.Tensor | None, limit: int, sync_every: int):
-    """Runs every run of ``learner`` to the end of its episodes (or ``limit`` steps).
+def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | None, as_array) -> tuple:
+    """``(tables, statics, flags, outputs)``: :func:`run_one`'s inputs for the runs of ``learner``.
+
+    ``tables`` are views of the learner's state (the kernel writes them in place),
+    ``statics`` its grids, streams, schedules, options and constants, ``flags``
+    ``(modified, relaxed, episodes, max_steps)``, ``outputs`` ``(record, ints, gains)``.
+    ``as_array`` maps a tensor on the learner's device to the kernel's array type:
+    ``Tensor.numpy`` on the CPU, ``numba.cuda.as_cuda_array`` on a GPU (no copies of
+    the tables either way).
+
+    Args:
+        learner: a fresh :class:`~legiq_torch.learners.TabularLearner`.
+        ints: ``[limit, B, len(RECORD_FIELDS)]`` int16/int32 buffer, or ``None`` (no records).
+        gains: ``[limit, B, G]`` float32 buffer, or ``None``.
+        as_array: ``torch.Tensor -> array``.
+    """
+    state, params, cfg, agent = learner.state, learner.params, learner.config, learner.agent
+    if NUM_ACTIONS != 4:
+        raise NotImplementedError(f"the compiled kernel is written for 4 actions, got NUM_ACTIONS = {NUM_ACTIONS}")
+    tables = tuple(as_array(getattr(state, name)) for name in (
+        "q", "feedback", "distances", "known", "target", "cell", "step", "episode", "clock", "episode_start",
+        "visit_clock"))
+    dtype, device, batch = state.q.dtype, state.q.device, state.batch_size
+    options = agent.options
+
+    def per_run(value, dtype_) -> torch.Tensor:  # [B]
+        return torch.as_tensor(value).to(device=device, dtype=dtype_).expand(batch).contiguous()
+
+    options_arrays = (
+        per_run(options.normalize, torch.bool),
+        per_run(options.q_squash if isinstance(options.q_squash, torch.Tensor) else options.q_squash == "paper",
+                torch.bool),
+        per_run(options.unknown_score if isinstance(options.unknown_score, torch.Tensor)
+                else options.unknown_score == "prior_times_q", torch.bool),
+        per_run(options.min_goals, torch.int64),
+    )
+    # Every float constant in the tables' dtype, so float32 tables get float32 arithmetic.
+    constants = torch.tensor([GOAL_REWARD, 0.0, cfg.alpha, cfg.gamma, TIE_TOLERANCE, _UNKNOWN_DISTANCE,
+                              _UNKNOWN_FEEDBACK, _SOFTPLUS_THRESHOLD, 1.0, math.inf], dtype=dtype, device=device)
+    counts = torch.arange(cfg.max_steps + 2, dtype=dtype, device=device)  # whole numbers 0 .. max_steps + 1
+    statics = tuple(as_array(tensor) for tensor in (
+        params.transitions,
+        params.goal_index,
+        params.start,
+        params.row_offset,
+        agent.decision_stream().keys.to(torch.int64) & _MASK32,
+        agent.epsilon.flatten(),
+        agent.epsilon_rows,
+        agent.log_prior,
+        *options_arrays,
+        constants,
+        counts,
+    ))
+    record = ints is not None
+    if not record:  # never written
+        ints = torch.zeros((0, 0, 0), dtype=torch.int16, device=device)
+        gains = torch.zeros((0, 0, 0), dtype=torch.float32, device=device)
+    flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
+    return tables, statics, flags, (record, as_array(ints), as_array(gains))
+
+
+def run_kernel(learner, ints: torch.Tensor | None, gains: torch.Tensor | None, limit: int, sync_every: int,
+               as_array, launch) -> tuple[int, float]:
+    """Runs every run of ``learner`` to the end of its episodes (or ``limit`` steps) with a
+    backend's ``launch`` of :func:`run_one` over all runs.
 
     Mutates ``learner.state`` in place and fills the record buffers as the
     torch loop does, so the returned ``K`` (batched steps) equals its.
 
     Args:
-        learner: a fresh :class:`~legiq_torch.learners.TabularLearner` on the CPU.
+        learner: a fresh :class:`~legiq_torch.learners.TabularLearner`.
         ints: ``[limit, B, len(RECORD_FIELDS)]`` int16/int32 buffer, or ``None`` (no records).
         gains: ``[limit, B, G]`` float32 buffer, or ``None``.
         limit: the most batched steps.
         sync_every: the torch loop's check interval; ``K`` is rounded up to it
             as that loop's is (rows past a run's end record its frozen state).
+        as_array: as :func:`kernel_arguments`'.
+        launch: ``(arguments, limit, learning) -> None``, returning when every run is done.
 
     Returns:
         ``(K, wall_seconds)``.
     """
-    state, params, cfg = learner.state, learner.params, learner.config
-    if NUM_ACTIONS != 4:
-        raise NotImplementedError(f"the compiled kernel is written for 4 actions, got NUM_ACTIONS = {NUM_ACTIONS}")
-    tables = tuple(getattr(state, name).numpy() for name in (  # views: the kernel writes the learner's buffers
-        "q", "feedback", "distances", "known", "target", "cell", "step", "episode", "clock", "episode_start",
-        "visit_clock"))
-    dtype = tables[0].dtype
-    batch = state.batch_size
-    agent = learner.agent
-    options = agent.options
-
-    def per_run(value, dtype_):
-        return np.ascontiguousarray(torch.as_tensor(value).expand(batch).cpu().numpy().astype(dtype_))
-
-    options_arrays = (
-        per_run(options.normalize, np.bool_),
-        per_run(options.q_squash if isinstance(options.q_squash, torch.Tensor) else options.q_squash == "paper", np.bool_),
-        per_run(options.unknown_score if isinstance(options.unknown_score, torch.Tensor)
-                else options.unknown_score == "prior_times_q", np.bool_),
-        per_run(options.min_goals, np.int64),
-    )
-    # Every float constant in the tables' dtype, so float32 tables get float32 arithmetic.
-    constants = np.array([GOAL_REWARD, 0.0, cfg.alpha, cfg.gamma, TIE_TOLERANCE, _UNKNOWN_DISTANCE,
-                          _UNKNOWN_FEEDBACK, _SOFTPLUS_THRESHOLD, 1.0, math.inf], dtype=dtype)
-    counts = np.arange(cfg.max_steps + 2, dtype=dtype)  # whole numbers 0 .. max_steps + 1 in the dtype
-    statics = (
-        params.transitions.numpy(),
-        params.goal_index.numpy(),
-        params.start.numpy(),
-        params.row_offset.numpy(),
-        agent.decision_stream().keys.numpy().astype(np.int64) & _MASK32,
-        agent.epsilon.flatten().numpy(),
-        agent.epsilon_rows.numpy(),
-        agent.log_prior.numpy(),
-        *options_arrays,
-        constants,
-        counts,
-    )
-    record = ints is not None
-    ints_view = ints.numpy() if record else np.zeros((0, 0, 0), np.int16)  # never written
-    gains_view = gains.numpy() if record else np.zeros((0, 0, 0), np.float32)
-    flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
-    count = max(1, min(threads(), batch))
-    bounds = [batch * i // count for i in range(count + 1)]
+    arguments = kernel_arguments(learner, ints, gains, as_array)
     began = time.perf_counter()
+    launch(arguments, limit, True)
+    steps = int(learner.state.clock.max())  # the longest run's clock
+    steps = min(limit, -(-steps // sync_every) * sync_every)
+    if ints is not None:
+        launch(arguments, steps, False)
+    wall = time.perf_counter() - began
+    learner.agent.decision_step.fill_(steps)
+    return steps, wall
 
-    def call(steps: int, learning: bool) -> None:
+
+def run_compiled(learner, ints: torch.Tensor | None, gains: torch.Tensor | None, limit: int, sync_every: int,
+                 threads: int | None = None) -> tuple[int, float]:
+    """:func:`run_kernel` on the CPU, the runs split over ``threads`` threads
+    (default :func:`threads`); the results do not depend on the count.
+
+    Examples:
+        >>> from legiq_torch import paper_task
+        >>> from legiq_torch.config import paper_config
+        >>> from legiq_torch.learners import make_learner
+        >>> learner = make_learner(paper_task("classic", 3), paper_config("original", 3, episodes=2), 2)
+        >>> run_compiled(learner, None, None, limit=500, sync_every=64, threads=2)[0] > 0
+        True
+    """
+    batch = learner.state.batch_size
+    count = min(thread_count(threads), batch)
+    bounds = [batch * i // count for i in range(count + 1)]
+
+    def launch(arguments, limit_: int, learning: bool) -> None:
         def part(i: int) -> None:
-            _runs(*tables, *statics, *flags, bounds[i], bounds[i + 1], steps, learning, record, ints_view, gains_view)
+            _runs(bounds[i], bounds[i + 1], *arguments, limit_, learning)
 
         if count == 1:
             part(0)
@@ -185,18 +277,24 @@ def run_compiled(learner, ints: torch.Tensor | None, gains: torch.Tensor | None,
         with ThreadPoolExecutor(count) as pool:  # the kernel releases the GIL
             list(pool.map(part, range(count)))
 
-    call(limit, True)
-    steps = int(tables[8].max())  # the longest run's clock
-    steps = min(limit, -(-steps // sync_every) * sync_every)
-    if record:
-        call(steps, False)
-    wall = time.perf_counter() - began
-    agent.decision_step.fill_(steps)
-    return steps, wall
+    return run_kernel(learner, ints, gains, limit, sync_every, torch.Tensor.numpy, launch)
 
+
+def rounded_product(a, b):
+    """``a * b`` rounded to the type, never fused with a following add (kernels only).
+
+    The CPU code generator never fuses without fast-math; the GPU's does unless told,
+    which would change the last bit of a Q update: :mod:`legiq_torch.compiled_cuda`
+    overloads this with the round-to-nearest product intrinsics.
+    """
+    return a * b
 
 
 if numba is not None:
+
+    @overload(rounded_product, target="generic")
+    def _rounded_product_generic(a, b):
+        return lambda a, b: a * b
 
     @njit(cache=True, inline="always")
     def _mix32(x):
@@ -305,7 +403,8 @@ if numba is not None:
                 for a in range(1, num_actions):
                     next_best = max(next_best, q[g, next_cell, a])
             current = q[g, s, action]
-            q[g, s, action] = current + alpha * (((reward if hit else zero) + gamma * next_best) - current)
+            learned = (reward if hit else zero) + rounded_product(gamma, next_best)
+            q[g, s, action] = current + rounded_product(alpha, learned - current)
         new_transition = feedback[s, action] < 0
         feedback[s, action] = next_cell
         visit_clock[s] = clock
@@ -349,69 +448,79 @@ if numba is not None:
                         distances[g, s] = best
                         changed = True
 
-    @njit(cache=True, nogil=True)
-    def _runs(q, feedback, distances, known, target, cell, step, episode, clock, episode_start, visit_clock,
-              transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows, log_prior, normalize,
-              paper_squash, times_q, min_goals, constants, counts, modified, relaxed, episodes, max_steps,
-              first, last, limit, learning, record, ints, gains):
-        """Runs ``first .. last - 1`` up to batched step ``limit``: to the end of their episodes when
-        ``learning``, else (records only) their frozen state's decisions from their clock on.
+    @njit(cache=True, inline="always")
+    def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen):
+        """Run ``b`` up to batched step ``limit``: to the end of its episodes when ``learning``,
+        else (records only) its frozen state's decisions from its clock on.
 
-        A run's scalars live in locals for the whole loop (written back at its end), so that
-        the compiler need not reload them after every table store."""
+        The step rule of every backend that compiles it: the CPU loop :func:`_runs` and the
+        GPU kernel of :mod:`legiq_torch.compiled_cuda` (numba compiles this one function for
+        either target). ``tables``, ``statics``, ``flags`` and ``outputs`` are
+        :func:`kernel_arguments`'; ``scores`` ``[4]`` and ``frozen`` ``[2, 4]`` (a finished
+        run's exploit and explore scores) are scratch. The run's scalars live in locals for
+        the whole loop (written back at its end), so that the compiler need not reload them
+        after every table store."""
+        q, feedback, distances, known, target, cell, step, episode, clock, episode_start, visit_clock = tables
+        (transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows, log_prior, normalize, paper_squash,
+         times_q, min_goals, constants, counts) = statics
+        modified, relaxed, episodes, max_steps = flags
+        record, ints, gains = outputs
         num_actions, num_goals = q.shape[3], known.shape[1]
         slots = 1 + num_actions + num_goals
-        scores = np.empty(4, q.dtype)
-        frozen = np.empty((2, 4), q.dtype)  # a finished run's exploit and explore scores
         constants = (constants[0], constants[1], constants[2], constants[3], constants[4], constants[5],
                      constants[6], constants[7], constants[8], constants[9])  # scalars: never reloaded
-        for b in range(first, last):
-            q_b, feedback_b, distances_b, known_b, visit_b = q[b], feedback[b], distances[b], known[b], visit_clock[b]
-            key, home, offset, eps_row = keys[b], start[b], row_offset[b], epsilon_rows[b]
-            normalize_b, paper_b, times_q_b, min_goals_b = normalize[b], paper_squash[b], times_q[b], min_goals[b]
-            s, t, e, k, began, goal = cell[b], step[b], episode[b], clock[b], episode_start[b], target[b]
-            num_known = 0
-            for g in range(num_goals):
-                if known_b[g]:
-                    num_known += 1
-            if not learning and k < limit:  # a finished run's scores are the same at every step
-                for explore in (False, True):
-                    _score_actions(s, t, goal, num_known, explore, modified, q_b, feedback_b, distances_b, known_b,
-                                   home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants, counts,
-                                   frozen[int(explore)])
-            while k < limit and (e < episodes or not learning):
-                if modified and learning and t == 0:  # a new episode's target: the known goal with the largest key
-                    goal, best = -1, -1
-                    for g in range(num_goals):
-                        if known_b[g]:
-                            word = _word(key, k * slots + 1 + num_actions + g)
-                            if word > best:
-                                goal, best = g, word
-                explore = _word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
-                if learning:
-                    _score_actions(s, t, goal, num_known, explore, modified, q_b, feedback_b, distances_b, known_b,
-                                   home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants, counts,
-                                   scores)
-                action = _pick(scores if learning else frozen[int(explore)], constants[4], key, k * slots)
-                next_cell = transitions[(offset + s) * num_actions + action]
-                goal_id = goal_index[offset + next_cell]
-                if record:
-                    row = ints[k, b]
-                    row[0], row[1], row[2], row[3], row[4] = learning, e, t, s, action
-                    row[5], row[6], row[7], row[8], row[9] = explore, goal, num_known, next_cell, goal_id
-                    for g in range(num_goals):
-                        gains[k, b, g] = distances_b[g, home] - distances_b[g, next_cell]
-                k += 1
-                if not learning:
-                    continue
-                if goal_id >= 0 and not known_b[goal_id]:
-                    num_known += 1
-                _observe(s, action, next_cell, goal_id, k - 1, began, modified, relaxed, q_b, feedback_b,
-                         distances_b, known_b, visit_b, constants, counts)
-                if goal_id >= 0 or t + 1 >= max_steps:
-                    e, t, began, s = e + 1, 0, k, home
-                else:
-                    t, s = t + 1, next_cell
+        q_b, feedback_b, distances_b, known_b, visit_b = q[b], feedback[b], distances[b], known[b], visit_clock[b]
+        key, home, offset, eps_row = keys[b], start[b], row_offset[b], epsilon_rows[b]
+        normalize_b, paper_b, times_q_b, min_goals_b = normalize[b], paper_squash[b], times_q[b], min_goals[b]
+        s, t, e, k, began, goal = cell[b], step[b], episode[b], clock[b], episode_start[b], target[b]
+        num_known = 0
+        for g in range(num_goals):
+            if known_b[g]:
+                num_known += 1
+        if not learning and k < limit:  # a finished run's scores are the same at every step
+            for which in range(2):
+                _score_actions(s, t, goal, num_known, which == 1, modified, q_b, feedback_b, distances_b, known_b,
+                               home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants, counts,
+                               frozen[which])
+        while k < limit and (e < episodes or not learning):
+            if modified and learning and t == 0:  # a new episode's target: the known goal with the largest key
+                goal, best = -1, -1
+                for g in range(num_goals):
+                    if known_b[g]:
+                        word = _word(key, k * slots + 1 + num_actions + g)
+                        if word > best:
+                            goal, best = g, word
+            explore = _word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
             if learning:
-                cell[b], step[b], episode[b], clock[b], episode_start[b], target[b] = s, t, e, k, began, goal
+                _score_actions(s, t, goal, num_known, explore, modified, q_b, feedback_b, distances_b, known_b,
+                               home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants, counts,
+                               scores)
+            action = _pick(scores if learning else frozen[int(explore)], constants[4], key, k * slots)
+            next_cell = transitions[(offset + s) * num_actions + action]
+            goal_id = goal_index[offset + next_cell]
+            if record:
+                row = ints[k, b]
+                row[0], row[1], row[2], row[3], row[4] = learning, e, t, s, action
+                row[5], row[6], row[7], row[8], row[9] = explore, goal, num_known, next_cell, goal_id
+                for g in range(num_goals):
+                    gains[k, b, g] = distances_b[g, home] - distances_b[g, next_cell]
+            k += 1
+            if not learning:
+                continue
+            if goal_id >= 0 and not known_b[goal_id]:
+                num_known += 1
+            _observe(s, action, next_cell, goal_id, k - 1, began, modified, relaxed, q_b, feedback_b,
+                     distances_b, known_b, visit_b, constants, counts)
+            if goal_id >= 0 or t + 1 >= max_steps:
+                e, t, began, s = e + 1, 0, k, home
+            else:
+                t, s = t + 1, next_cell
+        if learning:
+            cell[b], step[b], episode[b], clock[b], episode_start[b], target[b] = s, t, e, k, began, goal
 
+    @njit(cache=True, nogil=True)
+    def _runs(first, last, tables, statics, flags, outputs, limit, learning):
+        """:func:`run_one` for runs ``first .. last - 1``: one CPU thread's share."""
+        scratch = np.empty((3, 4), tables[0].dtype)  # run_one's scores and frozen scores
+        for b in range(first, last):
+            run_one(b, tables, statics, flags, outputs, limit, learning, scratch[0], scratch[1:])

@@ -24,8 +24,9 @@ from .options import OPTIONS, SHAPING_OPTIONS, SPEC_OPTIONS, check_integer, chec
 ALGORITHMS = option("algorithm").choices
 # The allowed values of each choice option, by field name.
 CHOICES = {o.name: o.choices for o in OPTIONS if o.choices and not o.is_bool}
-# The learning loops of TabularLearner.run: "auto" picks "compiled" on the CPU when numba imports.
-BACKENDS = ("auto", "torch", "compiled")
+# The learning loops of TabularLearner.run: "auto" picks "compiled" on the CPU when numba
+# imports and "cuda" on a CUDA device when numba's CUDA target finds the GPU.
+BACKENDS = ("auto", "torch", "compiled", "cuda")
 # The paper's table (section V.D): episodes, step limit, decay of each algorithm.
 PAPER_SCHEDULE = {
     3: dict(episodes=50, max_steps=25, original=0.025, modified=0.05),

@@ -74,7 +74,7 @@ class ExperimentSpec:
     controls: bool = True  # the 2x2 algorithm x decay design, normalize=True at every size, the decay sweep
     sweep_runs: int = 30  # runs per task of each decay-sweep rate (0: no sweep)
     replicates: int = 0  # extra replicates of the paper's cells on disjoint runs (verdict stability)
-    backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU) or "auto" (compiled where it runs)
+    backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU), "cuda" (numba, GPU) or "auto"
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -369,9 +369,9 @@ def run_experiment(
     began = time.perf_counter()
     jobs = _jobs(spec)
     labels = [_label(job) for job in jobs]
-    # The compiled loops are threaded and finish in about the time a worker takes to import
-    # torch: by default they run in this process (measured faster, see reports/BENCH.md).
-    in_process = select_backend(spec.backend, spec.device) == "compiled"
+    # The compiled loops are threaded (or on the GPU) and finish in about the time a worker takes
+    # to import torch: by default they run in this process (measured faster, see reports/BENCH.md).
+    in_process = select_backend(spec.backend, spec.device) in ("compiled", "cuda")
     wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
     workers = fit_workers([loop_peak_bytes(spec, job) for job in jobs], wanted, available_bytes(), labels)
     if checkpoints is not None and notice is not None:

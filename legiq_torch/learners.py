@@ -36,7 +36,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 
 from .agent import TabularAgent, agent_class
 from .agent_state import AgentState, mark_visit
-from .compiled import run_compiled, select_backend
+from .compiled import run_compiled, select_backend, thread_count
 from .config import LearnerConfig
 from .env import GridWorldEnv
 from .kernels import GOAL_REWARD, GridParams, episode_end, goal_reward, goal_rewards, grid_step
@@ -171,6 +171,7 @@ class TabularLearner(nn.Module):
         label: str | None = None,
         max_batched_steps: int | None = None,
         backend: str = "torch",
+        threads: int | None = None,
     ) -> LearningResult:
         """Runs every run to the end of its episodes with the fast loop
         (or resumes it, from a learner that stopped early or was loaded from a
@@ -186,8 +187,13 @@ class TabularLearner(nn.Module):
             max_batched_steps: stop after this many batched steps (benchmarks,
                 checkpoints); by default the runs learn to the end of their episodes.
             backend: ``"torch"`` (this loop), ``"compiled"`` (:mod:`legiq_torch.compiled`,
-                CPU, needs numba, no progress bar, a fresh learner only) or ``"auto"``
-                (compiled where it can run).
+                CPU, needs numba), ``"cuda"`` (:mod:`legiq_torch.compiled_cuda`, one GPU
+                thread per run, needs numba's CUDA target) or ``"auto"`` (``"compiled"`` on
+                the CPU, ``"cuda"`` on a GPU, where they can run). The compiled backends
+                show no progress bar and start fresh learners only.
+            threads: the ``"compiled"`` backend's CPU threads (the runs are split
+                between them; the results do not depend on the count); by default
+                :func:`legiq_torch.compiled.threads`, every core numba sees.
 
         Raises:
             RuntimeError: every run has already completed its episodes.
@@ -195,6 +201,7 @@ class TabularLearner(nn.Module):
         """
         if isinstance(sync_every, bool) or not isinstance(sync_every, int) or sync_every < 1:
             raise ValueError(f"sync_every: expected an integer >= 1, got {sync_every!r}")
+        threads = thread_count(threads)
         agent, grid, cfg = self.agent, self.params, self.config
         params, tables = agent.step_params(), agent.tables()
         first = int(agent.decision_step)
@@ -215,13 +222,19 @@ class TabularLearner(nn.Module):
         weighted = options.legibility_weight != 1.0 or options.q_temperature != 1.0
         if backend == "auto" and weighted:
             backend = "torch"  # the compiled kernel is Algorithm 1's score (beta = tau = 1)
-        if select_backend(backend, self.device) == "compiled":
+        selected = select_backend(backend, self.device)
+        if selected != "torch":
             if first:
-                raise ValueError("backend: the compiled loop starts fresh learners only; resume with backend='torch'")
+                raise ValueError(f"backend: the {selected} loop starts fresh learners only; resume with backend='torch'")
             if weighted:
-                raise ValueError("backend: the compiled loop scores Algorithm 1 (legibility_weight = q_temperature = 1); "
-                                 "use backend='torch' for other weights")
-            k, wall = run_compiled(self, ints, gains, limit, sync_every)
+                raise ValueError(f"backend: the {selected} loop scores Algorithm 1 (legibility_weight = q_temperature "
+                                 "= 1); use backend='torch' for other weights")
+            if selected == "compiled":
+                k, wall = run_compiled(self, ints, gains, limit, sync_every, threads)
+            else:
+                from .compiled_cuda import run_cuda  # here: numba.cuda takes 0.1 s to import
+
+                k, wall = run_cuda(self, ints, gains, limit, sync_every)
             records = _records_tensordict(ints[:k], gains[:k]) if record else None
             return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
         bar = progress_bar(limit, progress, label or f"{cfg.algorithm} x{batch}")

@@ -9,7 +9,11 @@ ids), more goals than the paper's two, a step limit and threads.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from dataclasses import fields
+from pathlib import Path
 
 import pytest
 import torch
@@ -21,13 +25,13 @@ from legiq_torch.policy import ShapingOptions
 from legiq_torch.tasks import envs_dir
 
 
-def _both(tasks, cfg, runs, **kwargs):
-    """``(torch learner, result), (compiled learner, result)`` of the same batch."""
+def _both(tasks, cfg, runs, backends=("torch", "compiled"), threads=(None, None), **kwargs):
+    """``(learner, result)`` of the same batch on each of ``backends`` (the compiled one on ``threads``)."""
     limit = kwargs.pop("max_batched_steps", None)
     out = []
-    for backend in ("torch", "compiled"):
+    for backend, count in zip(backends, threads):
         learner = make_learner(tasks, cfg, runs, **kwargs)
-        out.append((learner, learner.run(progress=False, backend=backend, max_batched_steps=limit)))
+        out.append((learner, learner.run(progress=False, backend=backend, max_batched_steps=limit, threads=count)))
     return out
 
 
@@ -37,9 +41,10 @@ def _assert_identical(pair) -> None:
     assert left_result.agent_steps == right_result.agent_steps
     assert int(right.agent.decision_step) == int(left.agent.decision_step)
     for field in fields(left.state):
-        assert torch.equal(getattr(left.state, field.name), getattr(right.state, field.name)), field.name
+        a, b = getattr(left.state, field.name).cpu(), getattr(right.state, field.name).cpu()
+        assert torch.equal(a, b), field.name
     for key in left_result.records.keys():
-        a, b = left_result.records[key], right_result.records[key]
+        a, b = left_result.records[key].cpu(), right_result.records[key].cpu()
         if a.is_floating_point():  # nan where a goal is unknown on both sides
             assert torch.equal(a.isnan(), b.isnan()) and torch.equal(a.nan_to_num(), b.nan_to_num()), key
         else:
@@ -72,20 +77,24 @@ def test_compiled_equals_the_torch_loop_with_four_goals_and_a_step_limit():
     _assert_identical(_both(task, cfg, 4, seed=2, max_batched_steps=300))
 
 
-def test_compiled_results_do_not_depend_on_the_thread_count():
+def test_compiled_tables_and_records_are_the_same_on_one_thread_and_two():
     task, cfg = paper_task("classic", 5), paper_config("modified", 5, episodes=30, dtype="float64")
-    finals = []
+    pair = _both(task, cfg, 7, backends=("compiled", "compiled"), threads=(1, 2), seed=3)  # 7: uneven halves 3 + 4
+    _assert_identical(pair)
     previous = compiled.threads()
-    for threads in (1, 2):
-        compiled.set_threads(threads)
-        try:
-            learner = make_learner(task, cfg, 7, seed=3)
-            learner.run(progress=False, backend="compiled", record=False)
-        finally:
-            compiled.set_threads(previous)
-        finals.append(learner.state)
-    for field in fields(finals[0]):
-        assert torch.equal(getattr(finals[0], field.name), getattr(finals[1], field.name)), field.name
+    compiled.set_threads(2)  # the default count the learners use when threads is None
+    try:
+        _assert_identical([pair[0], _both(task, cfg, 7, backends=("compiled",), seed=3)[0]])
+    finally:
+        compiled.set_threads(previous)
+
+
+def test_the_thread_count_must_be_a_positive_integer():
+    learner = make_learner(paper_task("classic", 3), paper_config("original", 3), 2)
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match=f"threads: expected an integer >= 1, got {bad!r}"):
+            learner.run(progress=False, backend="compiled", threads=bad)
+    assert compiled.threads() >= 1
 
 
 def test_compiled_float32_agrees_with_the_torch_loop_on_most_runs_and_in_distribution():
@@ -102,14 +111,15 @@ def test_compiled_float32_agrees_with_the_torch_loop_on_most_runs_and_in_distrib
     assert abs(steps[0] - steps[1]) <= 0.03 * steps[0]
 
 
-def test_select_backend_auto_picks_compiled_on_the_cpu_and_torch_elsewhere():
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present: auto picks the cuda backend there")
+def test_select_backend_auto_picks_compiled_on_the_cpu_and_torch_on_a_cuda_device_without_a_gpu():
     assert compiled.select_backend("auto", torch.device("cpu")) == "compiled"
     assert compiled.select_backend("auto", torch.device("cuda")) == "torch"
     assert compiled.select_backend("torch", torch.device("cuda")) == "torch"
 
 
 def test_bad_backends_fail_with_one_line_naming_the_problem(monkeypatch):
-    with pytest.raises(ValueError, match="backend: expected one of 'auto', 'torch', 'compiled', got 'numba'"):
+    with pytest.raises(ValueError, match="backend: expected one of 'auto', 'torch', 'compiled', 'cuda', got 'numba'"):
         compiled.select_backend("numba", torch.device("cpu"))
     with pytest.raises(ValueError, match="runs on the CPU, got device 'cuda'"):
         compiled.select_backend("compiled", torch.device("cuda"))
@@ -175,3 +185,78 @@ def test_compiled_loop_refuses_legibility_weights_other_than_algorithm_1_and_aut
     with pytest.raises(ValueError, match="compiled loop scores Algorithm 1"):
         learner.run(progress=False, backend="compiled")
     assert learner.run(progress=False, backend="auto").steps > 0  # the torch loop ran instead
+
+
+# -- the GPU backend (legiq_torch.compiled_cuda) ------------------------------------------------
+
+
+def _gpu_batch(algorithm: str, device: str = "cpu"):
+    """A small mixed batch for the GPU backend: two tasks, per-run shaping options and decays."""
+    tasks = [paper_task(name, 5) for name in ("classic", "behind")]
+    distances = "relaxed" if algorithm == "modified" else "paper"
+    cfg = paper_config(algorithm, 5, episodes=12, dtype="float64", distances=distances)
+    runs = 6
+    shaping = ShapingOptions.per_run(
+        [ShapingOptions(normalize=b % 2 == 1, q_squash="paper" if b % 3 == 0 else "logistic",
+                        unknown_score="prior_times_q" if b % 4 == 1 else "prior") for b in range(runs)]
+    )
+    return dict(tasks=tasks, cfg=cfg, runs=runs, seed=4, shaping=shaping, decays=[0.05 * (b % 3) for b in range(runs)],
+                device=device)
+
+
+def _simulated_gpu_run(out: str) -> None:
+    """In a process with ``NUMBA_ENABLE_CUDASIM=1``: each algorithm's batch with ``backend="cuda"``, saved to ``out``."""
+    saved = {}
+    for algorithm in ("original", "modified"):
+        batch = _gpu_batch(algorithm)
+        learner = make_learner(batch.pop("tasks"), batch.pop("cfg"), batch.pop("runs"), **batch)
+        result = learner.run(progress=False, backend="cuda")
+        saved[algorithm] = (result.steps, result.agent_steps, int(learner.agent.decision_step),
+                            {f.name: getattr(learner.state, f.name) for f in fields(learner.state)},
+                            result.records.to_dict())
+    torch.save(saved, out)
+
+
+@pytest.mark.slow
+def test_the_gpu_kernel_under_numbas_cuda_simulator_equals_the_compiled_cpu_loop(tmp_path):
+    """The simulator runs the kernel's launch, indexing and table views (one simulated thread
+    per run, calling the CPU build of run_one); the GPU's own build is the next test's."""
+    out = tmp_path / "simulated.pt"
+    code = f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_compiled; " \
+           f"test_compiled._simulated_gpu_run({str(out)!r})"
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    simulated = torch.load(out)
+    for algorithm in ("original", "modified"):
+        batch = _gpu_batch(algorithm)
+        learner = make_learner(batch.pop("tasks"), batch.pop("cfg"), batch.pop("runs"), **batch)
+        result = learner.run(progress=False, backend="compiled")
+        steps, agent_steps, decision_step, state, records = simulated[algorithm]
+        assert (steps, agent_steps, decision_step) == (result.steps, result.agent_steps, int(learner.agent.decision_step))
+        for field in fields(learner.state):
+            assert torch.equal(state[field.name], getattr(learner.state, field.name)), (algorithm, field.name)
+        for key, value in result.records.items():
+            assert torch.equal(records[key].nan_to_num(), value.nan_to_num()), (algorithm, key)
+            assert torch.equal(records[key].isnan(), value.isnan()), (algorithm, key)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device: the GPU backend's build runs on a GPU only")
+@pytest.mark.parametrize("algorithm", ["original", "modified"])
+def test_the_gpu_backend_on_a_gpu_equals_the_compiled_cpu_loop(algorithm):
+    cpu, gpu = _gpu_batch(algorithm), _gpu_batch(algorithm, device="cuda")
+    pair = [_both(batch.pop("tasks"), batch.pop("cfg"), batch.pop("runs"), backends=(backend,), **batch)[0]
+            for batch, backend in ((cpu, "compiled"), (gpu, "cuda"))]
+    assert pair[1][0].state.q.device.type == "cuda"
+    _assert_identical(pair)
+    assert compiled.select_backend("auto", torch.device("cuda")) == "cuda"
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present: the cuda backend runs")
+def test_the_cuda_backend_without_a_gpu_fails_naming_the_extra():
+    with pytest.raises(ValueError, match=r"backend='cuda' needs numba's CUDA target and a GPU: "
+                                         r"pip install 'legiq-torch\[gpu\]'"):
+        compiled.select_backend("cuda", torch.device("cpu"))
+    learner = make_learner(paper_task("classic", 3), paper_config("original", 3), 2)
+    with pytest.raises(ValueError, match="backend='cuda' needs numba's CUDA target"):
+        learner.run(progress=False, backend="cuda")

@@ -7,7 +7,9 @@ The fast loop runs without per-step records (``record=False``) unless stated;
 the reproduction is timed end to end, metrics included. Each learning loop
 (``backend``: the eager torch loop, the compiled one at 1 and 2 threads) is
 measured side by side; the compiled backend's JIT cost is measured cold (an
-empty numba cache, in a fresh process) and from the on-disk cache.
+empty numba cache, in a fresh process) and from the on-disk cache. The GPU
+backend (``cuda``, one thread per run) gets its rows when a CUDA device is
+present, with its first call (JIT) timed; without one the report says so.
 
 Examples:
     $ legiq bench --quick --out my-bench
@@ -54,6 +56,7 @@ class BenchSpec:
     reference_reproduction: bool = True  # also time the reference on the same 18 cells
     device: str = "cpu"  # torch device of the learners
     backends: tuple[str, ...] = ("torch", "compiled")  # learning loops measured side by side
+    gpu_batches: tuple[int, ...] = (1024, 16384, 65536, 262144)  # B of the cuda backend on classic 9, if a GPU
     torch_compile: bool = True  # also measure the rejected candidate: torch.compile of the batched step
 
 
@@ -67,6 +70,7 @@ QUICK = BenchSpec(
     reference_runs=2,
     reproduction_runs=2,
     torch_compile=False,
+    gpu_batches=(64,),
 )
 
 
@@ -86,13 +90,11 @@ def fast_loop_throughput(algorithm: str, task, batch: int, steps: int, device: s
                          threads: int = 1) -> dict:
     """Agent-steps/s of the fast loop over ``steps`` batched steps (paper config of the task's size)."""
     learner = make_learner(task, paper_config(algorithm, task.size), batch, seed=0, device=device)
-    if backend == "compiled":
-        compiled.set_threads(threads)
-    result = learner.run(record=False, progress=False, max_batched_steps=steps, backend=backend)
+    result = learner.run(record=False, progress=False, max_batched_steps=steps, backend=backend, threads=threads)
     if learner.device.type == "cuda":
         torch.cuda.synchronize()
     return {
-        "backend": backend if backend == "torch" else f"{backend} x{threads}",
+        "backend": f"{backend} x{threads}" if backend == "compiled" else backend,
         "algorithm": algorithm,
         "size": task.size,
         "batch": batch,
@@ -226,13 +228,31 @@ def _loops(spec: BenchSpec) -> list[tuple[str, int]]:
     return loops
 
 
+def gpu_rows(spec: BenchSpec, log=print) -> dict:
+    """The cuda backend on classic 9 at ``spec.gpu_batches``: its first call (JIT, this process)
+    and each row; ``{"missing": reason}`` without a CUDA device."""
+    if not torch.cuda.is_available():
+        return {"missing": "no CUDA device"}
+    if not compiled.cuda_available():
+        return {"missing": "numba's CUDA target does not find the GPU (pip install 'legiq-torch[gpu]')"}
+    began = time.perf_counter()
+    fast_loop_throughput("modified", paper_task("classic", 3), 1, 1, "cuda", "cuda")
+    out = {"jit_seconds": time.perf_counter() - began, "rows": [], "device": torch.cuda.get_device_name()}
+    log(f"cuda backend first call (JIT, {out['device']}): {out['jit_seconds']:.2f} s")
+    for algorithm in ("original", "modified"):
+        for batch in spec.gpu_batches:
+            row = fast_loop_throughput(algorithm, paper_task("classic", 9), batch, spec.steps, "cuda", "cuda")
+            out["rows"].append(row)
+            log(f"cuda       {algorithm:8s} N=9  B={batch:6d}: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
+    return out
+
+
 def run_bench(spec: BenchSpec, log=print) -> dict:
     """Every measurement of ``spec``; ``log`` gets a line per measurement."""
     torch.manual_seed(0)
     out: dict = {"spec": spec.__dict__, "throughput": [], "scaling": [], "rollout": [], "reference": [],
                  "reproduction": [], "threads": {"torch": torch.get_num_threads()}, "load_average": [os.getloadavg()[0]]}
     if "compiled" in spec.backends:
-        default_threads = compiled.threads()
         out["jit_seconds"] = jit_seconds()
         log(f"compiled backend JIT, fresh process: {out['jit_seconds']['cold']:.2f} s with an empty cache, "
             f"{out['jit_seconds']['cached']:.2f} s from the cache")
@@ -261,8 +281,9 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
         row = reference_throughput(algorithm, classic9, spec.reference_runs)
         out["reference"].append(row)
         log(f"reference  {algorithm:8s} N=9  {spec.reference_runs} runs: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
-    if "compiled" in spec.backends:
-        compiled.set_threads(default_threads)
+    out["gpu"] = gpu_rows(spec, log)
+    if "missing" in out["gpu"]:
+        log(f"cuda backend: not measured: {out['gpu']['missing']}")
     for backend in spec.backends:
         for workers in (0, 2) if backend == "compiled" else (0,):  # compiled: 0 means in-process
             began = time.perf_counter()
@@ -319,6 +340,14 @@ def ratios(out: dict) -> list[tuple[str, float | None]]:
             if fast and eager:
                 rows.append((f"modified {backend} / eager torch loop, classic 9, B={batch}",
                              fast["steps_per_second"] / eager["steps_per_second"]))
+    for row in out.get("gpu", {}).get("rows", []):
+        if row["algorithm"] == "modified":
+            rows.append((f"modified cuda (GPU) / plain Python (CPU), classic 9, B={row['batch']}",
+                         row["steps_per_second"] / ref["modified"]))
+            eager = _find(throughput, backend="torch", algorithm="modified", batch=row["batch"])
+            if eager:
+                rows.append((f"modified cuda (GPU) / eager torch loop ({out['spec']['device']}), classic 9, "
+                             f"B={row['batch']}", row["steps_per_second"] / eager["steps_per_second"]))
     mod = _find(throughput, backend="torch", algorithm="modified", batch=1024)
     orig = _find(throughput, backend="torch", algorithm="original", batch=1024)
     if mod and orig:
@@ -370,6 +399,16 @@ def write_bench_report(out: dict, folder: Path) -> Path:
     for r in out["scaling"]:
         lines.append(f"| {r['backend']} | {r['algorithm']} | {r['size']} | {r['steps_per_second']:,.0f} "
                      f"| {r['state_bytes_per_run']} |")
+    lines += ["", "## GPU backend (`cuda`, one CUDA thread per run), classic 9", ""]
+    gpu = out.get("gpu", {"missing": "not run"})
+    if "missing" in gpu:
+        lines.append(f"Not measured: {gpu['missing']}.")
+    else:
+        lines += [f"Device: {gpu['device']}; first call (JIT, in this process): {gpu['jit_seconds']:.2f} s.", "",
+                  "| algorithm | B | agent-steps/s | us per batched step |", "|---|---|---|---|"]
+        for r in gpu["rows"]:
+            lines.append(f"| {r['algorithm']} | {r['batch']} | {r['steps_per_second']:,.0f} "
+                         f"| {r['us_per_batched_step']:.1f} |")
     lines += ["", "## TorchRL `env.rollout(policy=...)`, classic 9", "", "| algorithm | B | agent-steps/s |", "|---|---|---|"]
     for r in out["rollout"]:
         lines.append(f"| {r['algorithm']} | {r['batch']} | {r['steps_per_second']:,.0f} |")
@@ -429,6 +468,14 @@ def _targets(out: dict) -> list[str]:
                      f"{best['steps_per_second'] / 1e6:.2f} M ({best['backend']}, B={best['batch']})"))
         rows.append(("same, against the plain-Python reference", ">= 50x",
                      f"{best['steps_per_second'] / reference:.1f}x"))
+    gpu = out.get("gpu", {"missing": "not run"})
+    gpu_modified = [r for r in gpu.get("rows", []) if r["algorithm"] == "modified"]
+    if gpu_modified:
+        best = max(gpu_modified, key=lambda r: r["steps_per_second"])
+        gpu_value = f"{best['steps_per_second'] / 1e6:.1f} M ({gpu['device']}, B={best['batch']})"
+    else:
+        gpu_value = f"not measured: {gpu.get('missing', 'no modified row')}"
+    rows.append(("one H100, large B (modified classic 9, cuda backend)", ">= 100 M agent-steps/s", gpu_value))
     per_run = {r["state_bytes_per_run"] for r in out["throughput"] if r["algorithm"] == "modified"}
     rows.append(("memory per run (modified, classic 9)", "unchanged or lower",
                  "the same tensors on every backend: " + ", ".join(f"{b} B" for b in sorted(per_run))))
@@ -447,15 +494,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_device(args.device)
         check_target(args.out, {"BENCH.md": False, "figures": True}, swapped=False)
+        selected = compiled.select_backend(args.backend, args.device)
     except (OutputError, ValueError) as error:
         parser.error(str(error))
     torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound
     spec = QUICK if args.quick else BenchSpec()
     if args.backend == "auto":
-        backends = ("torch", "compiled") if compiled.select_backend("auto", args.device) == "compiled" else ("torch",)
+        backends = ("torch", selected) if selected != "torch" else ("torch",)
     else:
-        compiled.select_backend(args.backend, args.device)
-        backends = (args.backend,)
+        backends = (selected,)
     spec = BenchSpec(**{**spec.__dict__, "device": args.device, "backends": backends})
     out = run_bench(spec)
     path = write_bench_report(out, args.out)

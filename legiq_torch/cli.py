@@ -72,7 +72,8 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
     add_option_arguments(parser)  # --distances ... --dtype, from the options registry
     parser.add_argument("--backend", choices=BACKENDS, default="auto",
-                        help="learning loop (auto: the compiled one on the CPU when numba imports)")
+                        help="learning loop (auto: compiled on the CPU when numba imports, cuda on a GPU "
+                             "when numba's CUDA target finds it)")
     return parser
 
 

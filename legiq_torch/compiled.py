@@ -210,9 +210,9 @@ def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | N
         counts,
     ))
     record = ints is not None
-    if not record:  # never written
-        ints = torch.zeros((0, 0, 0), dtype=torch.int16, device=device)
-        gains = torch.zeros((0, 0, 0), dtype=torch.float32, device=device)
+    if not record:  # never written (one element, not none: a GPU array view needs memory behind it)
+        ints = torch.zeros((1, 1, 1), dtype=torch.int16, device=device)
+        gains = torch.zeros((1, 1, 1), dtype=torch.float32, device=device)
     flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
     return tables, statics, flags, (record, as_array(ints), as_array(gains))
 
@@ -296,6 +296,16 @@ if numba is not None:
     def _rounded_product_generic(a, b):
         return lambda a, b: a * b
 
+    # max and min as Python's builtins define them (the first of equal values); numba's CUDA
+    # target of numba 0.68 cannot type the two-argument builtins in a kernel.
+    @njit(cache=True, inline="always")
+    def _larger(a, b):
+        return b if b > a else a
+
+    @njit(cache=True, inline="always")
+    def _smaller(a, b):
+        return b if b < a else a
+
     @njit(cache=True, inline="always")
     def _mix32(x):
         """:func:`legiq_torch.random_streams.mix32_int` on an int64 holding a 32-bit word."""
@@ -328,12 +338,12 @@ if numba is not None:
                 scores[a] = zero if explore else q[0, s, a]
         else:
             prior = log_prior[num_known]
-            here = max(goal, 0)
+            here = _larger(goal, 0)
             from_start = distances[here, start]
             for a in range(4):
                 x = feedback[s, a]
                 seen = x >= 0
-                dist_next = distances[here, max(x, 0)]
+                dist_next = distances[here, _larger(x, 0)]
                 computable = seen and dist_next != inf and goal >= 0
                 legibility = zero
                 if computable:
@@ -343,7 +353,7 @@ if numba is not None:
                         top = -inf
                         for g in range(num_goals):
                             if known[g] and distances[g, x] != inf:
-                                top = max(top, (distances[g, start] - distances[g, x]) - gain_target)
+                                top = _larger(top, (distances[g, start] - distances[g, x]) - gain_target)
                         total = zero
                         for g in range(num_goals):
                             if known[g] and distances[g, x] != inf:
@@ -373,7 +383,7 @@ if numba is not None:
     def _pick(scores, tolerance, key, base):
         """:func:`legiq_torch.kernels.tie_break_argmax`: the best of ``scores`` ``[4]``, ties within
         ``tolerance`` to the largest key (words ``base + 1 .. base + 4`` of the stream)."""
-        floor = max(max(scores[0], scores[1]), max(scores[2], scores[3])) - tolerance
+        floor = _larger(_larger(scores[0], scores[1]), _larger(scores[2], scores[3])) - tolerance
         action, ties = 0, 0
         for a in range(4):
             if scores[a] >= floor:
@@ -401,7 +411,7 @@ if numba is not None:
             if not entered:
                 next_best = q[g, next_cell, 0]
                 for a in range(1, num_actions):
-                    next_best = max(next_best, q[g, next_cell, a])
+                    next_best = _larger(next_best, q[g, next_cell, a])
             current = q[g, s, action]
             learned = (reward if hit else zero) + rounded_product(gamma, next_best)
             q[g, s, action] = current + rounded_product(alpha, learned - current)
@@ -443,7 +453,7 @@ if numba is not None:
                     for a in range(num_actions):
                         x = feedback[s, a]
                         if x >= 0:
-                            best = min(best, distances[g, x] + one)
+                            best = _smaller(best, distances[g, x] + one)
                     if best < distances[g, s]:
                         distances[g, s] = best
                         changed = True

@@ -5,10 +5,17 @@ runs together, about 150 small torch ops per batched step; at the paper's
 batch sizes that is dispatcher overhead, not arithmetic. Here the same step
 rule runs per run in machine code: a run's tables (a few KB) stay in L1 and a
 step is a few dozen scalar operations. Runs are independent, so the loop over
-runs is split over :func:`threads` threads (Python threads: the kernel
-releases the GIL; the experiment's worker processes set 1). numba's own
-threading layer is never started: its OpenMP runtime, once launched, was
-measured to slow torch's CPU kernels in the same process about sixfold.
+runs is split over ``threads`` threads (``TabularLearner.run(threads=...)``,
+default :func:`threads`: every core numba sees; Python threads, as the kernel
+releases the GIL). numba's own threading layers were measured and rejected:
+its OpenMP runtime, once launched, slowed torch's CPU kernels in the same
+process about sixfold, and a ``parallel=True`` build of this kernel (numba
+0.68, any layer) lost the per-run scalar write-backs at the end of
+:func:`run_one`.
+
+:func:`run_one`, one run's whole loop, is the step rule of both compiled
+backends: this module's CPU loop and the GPU kernel of
+:mod:`legiq_torch.compiled_cuda`, for which numba compiles the same function.
 
 It reads and writes the learner's torch tables in place through ``.numpy()``
 views and writes the same per-step records as the torch loop, with the same

@@ -305,11 +305,11 @@ if numba is not None:
 
     # max and min as Python's builtins define them (the first of equal values); numba's CUDA
     # target of numba 0.68 cannot type the two-argument builtins in a kernel.
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def _larger(a, b):
         return b if b > a else a
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def _smaller(a, b):
         return b if b < a else a
 
@@ -465,7 +465,7 @@ if numba is not None:
                         distances[g, s] = best
                         changed = True
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen):
         """Run ``b`` up to batched step ``limit``: to the end of its episodes when ``learning``,
         else (records only) its frozen state's decisions from its clock on.

@@ -75,7 +75,7 @@ class ExperimentSpec:
     controls: bool = True  # the 2x2 algorithm x decay design, normalize=True at every size, the decay sweep
     sweep_runs: int = 30  # runs per task of each decay-sweep rate (0: no sweep)
     replicates: int = 0  # extra replicates of the paper's cells on disjoint runs (verdict stability)
-    backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU) or "auto" (compiled where it runs)
+    backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU), "cuda" (numba, GPU) or "auto"
     engine: str = "local"  # where the batched loops run: "local" (worker processes) or "ray" (Ray tasks)
     ray_address: str | None = None  # the Ray cluster of engine="ray": None, "auto" or "ray://host:10001"
 
@@ -415,13 +415,13 @@ def run_experiment(
     began = time.perf_counter()
     jobs = _jobs(spec)
     labels = [_label(job) for job in jobs]
-    # The compiled loops are threaded and finish in about the time a worker takes to import
-    # torch: by default they run in this process (measured faster, see reports/BENCH.md).
+    # The compiled loops are threaded (or on the GPU) and finish in about the time a worker takes
+    # to import torch: by default they run in this process (measured faster, see reports/BENCH.md).
     peaks = [loop_peak_bytes(spec, job) for job in jobs]
     if spec.engine == "ray":  # the cluster decides how many run at once (workers=0: not one, no per-loop bars)
         engine, workers, initializer = RayEngine(spec.ray_address, peaks, spec.device), 0, _init_ray_worker
     else:
-        in_process = select_backend(spec.backend, spec.device) == "compiled"
+        in_process = select_backend(spec.backend, spec.device) in ("compiled", "cuda")
         wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
         engine, workers, initializer = None, fit_workers(peaks, wanted, available_bytes(), labels), _init_worker
     if checkpoints is not None and notice is not None:

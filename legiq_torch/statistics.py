@@ -25,6 +25,7 @@ Examples:
 
 from __future__ import annotations
 
+import gc
 import math
 import warnings
 from typing import Sequence
@@ -193,7 +194,13 @@ def holm(pvalues: Sequence[float]) -> list[float]:
     out = np.full(p.shape, NAN)
     finite = ~np.isnan(p)
     if finite.any():
-        out[finite] = multipletests(p[finite], method="holm")[1]
+        # statsmodels' Holm ends with a full gc.collect(), which walks every live object
+        # (0.3 s per call with a results document in memory); frozen objects are skipped.
+        gc.freeze()
+        try:
+            out[finite] = multipletests(p[finite], method="holm")[1]
+        finally:
+            gc.unfreeze()
     return out.tolist()
 
 

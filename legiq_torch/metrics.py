@@ -27,9 +27,15 @@ Examples:
 from __future__ import annotations
 
 import math
+
 import numpy as np
 import torch
 from tensordict import TensorDict
+
+try:
+    import numba
+except ImportError:  # the optional extra "compiled" is not installed: numpy sums the same floats
+    numba = None
 
 from .kernels import GOAL_REWARD, GridParams
 from .policy import agent_legibility
@@ -61,18 +67,67 @@ def taken_steps(records: TensorDict) -> TensorDict:
 def episode_goals(steps: TensorDict, runs: int, episodes: int) -> torch.Tensor:
     """``[B, E]`` the goal each episode ended in (-1 none), from taken steps."""
     column = steps["column"] if "column" in steps.keys() else steps["run"].long()
-    slot = column * episodes + steps["episode"].long()
+    entered = steps["goal_entered"].long()
+    hit = entered >= 0  # the steps that entered a goal: the only ones that raise the maximum
     goal = torch.full((runs * episodes,), -1, dtype=torch.int64)
-    goal.scatter_reduce_(0, slot, steps["goal_entered"].long(), "amax")
+    goal.scatter_reduce_(0, column[hit] * episodes + steps["episode"][hit].long(), entered[hit], "amax")
     return goal.view(runs, episodes)
 
 
-def _per_run_mean(values: torch.Tensor, mask: torch.Tensor, run: torch.Tensor, runs: int) -> torch.Tensor:
-    """``[B]`` mean of ``values[N]`` where ``mask`` per run; nan where a run has none."""
-    mask = mask & ~torch.isnan(values)
-    total = torch.zeros(runs, dtype=torch.float64).index_add_(0, run, torch.where(mask, values, 0.0).to(torch.float64))
-    count = torch.zeros(runs, dtype=torch.float64).index_add_(0, run, mask.to(torch.float64))
-    return torch.where(count > 0, total / count.clamp(min=1), math.nan)
+def masked_group_sums(group: np.ndarray, groups: int, values: np.ndarray,
+                      masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per group, the sum and the count of the ``values[N]`` selected by each
+    mask of ``masks`` ``[M, N]`` (bool), ``group[N]`` in ``[0, groups)``; each
+    sum adds its values in step order (so every path gives the same floats).
+
+    Returns:
+        ``([M, groups], [M, groups])`` float64 sums and counts; one compiled
+        pass over the steps when numba imports, numpy's ``bincount`` per mask else.
+
+    Examples:
+        >>> sums, counts = masked_group_sums(np.array([0, 2, 0]), 3, np.array([0.5, 1.0, 2.0]),
+        ...                                  np.array([[True, True, True], [False, True, True]]))
+        >>> sums.tolist(), counts.tolist()
+        ([[2.5, 0.0, 1.0], [2.0, 0.0, 1.0]], [[2.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
+    """
+    group, values = np.ascontiguousarray(group, dtype=np.int64), np.ascontiguousarray(values, dtype=np.float64)
+    if numba is None:
+        return numpy_group_sums(group, groups, values, masks)
+    selected = np.zeros(group.shape, dtype=np.uint8)  # [N] bit m: mask m selects the step
+    for m, mask in enumerate(masks):
+        selected |= mask.astype(np.uint8) << m
+    sums, counts = _compiled_group_sums(group, groups, values, selected, len(masks))  # [groups, M]
+    return sums.T, counts.T
+
+
+def numpy_group_sums(group: np.ndarray, groups: int, values: np.ndarray,
+                     masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`masked_group_sums` with numpy alone (``bincount`` adds in step order, as the compiled pass)."""
+    sums = np.stack([np.bincount(group[m], values[m], minlength=groups) for m in masks]).astype(np.float64)
+    counts = np.stack([np.bincount(group[m], minlength=groups) for m in masks]).astype(np.float64)
+    return sums.reshape(len(masks), groups), counts.reshape(len(masks), groups)
+
+
+if numba is not None:
+
+    @numba.njit(cache=True)
+    def _compiled_group_sums(group, groups, values, selected, num_masks):
+        sums = np.zeros((groups, num_masks))
+        counts = np.zeros((groups, num_masks))
+        for i in range(group.shape[0]):
+            g, bits = group[i], selected[i]
+            for m in range(num_masks):
+                if bits >> m & 1:
+                    sums[g, m] += values[i]
+                    counts[g, m] += 1.0
+        return sums, counts
+
+
+def _per_run_means(values: np.ndarray, masks: np.ndarray, run: np.ndarray, runs: int) -> np.ndarray:
+    """``[M, B]`` mean of ``values[N]`` per run where each mask of ``masks`` ``[M, N]``
+    (and ``values`` is not nan); nan where a run has none."""
+    total, count = masked_group_sums(run, runs, values, masks & ~np.isnan(values))
+    return np.where(count > 0, total / np.maximum(count, 1.0), math.nan)
 
 
 def step_legibility(
@@ -93,29 +148,29 @@ def step_legibility(
     aim = torch.where(target >= 0, target, gstar)
     chance = 1.0 / posterior.shape[1]
     on_target = torch.where(aim >= 0, posterior.gather(1, aim.clamp(min=0)[:, None]).squeeze(1), chance)
-    normalize = normalize.cpu()[run] if isinstance(normalize, torch.Tensor) else normalize
+    if isinstance(normalize, torch.Tensor):
+        normalize = normalize.cpu()[run]
+        if normalize.numel() and bool((normalize == normalize[0]).all()):
+            normalize = bool(normalize[0])  # one option for every step: score it once, not both ways
     agent = agent_legibility(steps["legibility_gain"], steps["step"].long() + 1, normalize, goal=gstar.clamp(min=0))
     agent = torch.where(ended, agent, math.nan)
     return {"observer": observer, "target": on_target, "agent": agent, "ended": ended}
 
 
-def _legibility_metrics(values: torch.Tensor, steps: TensorDict, num_goals: int, runs: int) -> dict[str, np.ndarray]:
-    """The :data:`LEGIBILITY_METRICS` ``[B]`` of one reading's step scores ``values[N]``."""
-    run = steps["column"]
-    explore = steps["explore"]
+def _legibility_metrics(values: np.ndarray, run: np.ndarray, explore: np.ndarray, known: np.ndarray,
+                        num_goals: int, runs: int) -> dict[str, np.ndarray]:
+    """The :data:`LEGIBILITY_METRICS` ``[B]`` of one reading's step scores ``values[N]``
+    (``run`` ``[N]`` the step's batch column, ``explore`` ``[N]`` bool, ``known`` ``[N]`` goals known)."""
     exploit = ~explore
-    known = steps["known_goals"].long()
-
-    def mean(mask: torch.Tensor) -> torch.Tensor:
-        return _per_run_mean(values, mask, run, runs)
-
-    exploit_mean, explore_mean = mean(exploit), mean(explore)
+    masks = np.stack([exploit & (known == num_goals), exploit & (known == 1), exploit, explore,
+                      np.ones_like(explore)])
+    both, one, exploit_mean, explore_mean, every = _per_run_means(values, masks, run, runs)
     return {
-        "exploit_legibility_both_minus_one": (mean(exploit & (known == num_goals)) - mean(exploit & (known == 1))).numpy(),
-        "exploit_minus_explore_legibility": (exploit_mean - explore_mean).numpy(),
-        "mean_step_legibility": mean(torch.ones_like(explore)).numpy(),
-        "exploit_legibility": exploit_mean.numpy(),
-        "explore_legibility": explore_mean.numpy(),
+        "exploit_legibility_both_minus_one": both - one,
+        "exploit_minus_explore_legibility": exploit_mean - explore_mean,
+        "mean_step_legibility": every,
+        "exploit_legibility": exploit_mean,
+        "explore_legibility": explore_mean,
     }
 
 
@@ -144,9 +199,12 @@ def run_metrics(
     goals = episode_goals(steps, runs, episodes)  # [B, E]
     legibility = step_legibility(steps, params, goals, normalize)
     num_goals = params.num_goals
+    run, episode = steps["column"].numpy(), steps["episode"].numpy().astype(np.int64)
+    explore, known = steps["explore"].numpy(), steps["known_goals"].numpy()
     out: dict[str, np.ndarray] = {}
     for reading in READINGS:
-        for name, values in _legibility_metrics(legibility[reading], steps, num_goals, runs).items():
+        for name, values in _legibility_metrics(legibility[reading].numpy(), run, explore, known, num_goals,
+                                                runs).items():
             out[f"{reading}/{name}"] = values
     episode_index = torch.arange(episodes).expand_as(goals)
     found_at = torch.stack([torch.where(goals == g, episode_index, episodes).amin(dim=1) for g in range(num_goals)], 1)
@@ -156,28 +214,26 @@ def run_metrics(
     bounds = [episodes * i // SLICES for i in range(SLICES + 1)]
     for j, (lo, hi) in enumerate(zip(bounds, bounds[1:]), start=1):
         out[f"reward_slice_{j}"] = returns[:, lo:hi].mean(dim=1).numpy()
-    run, episode = steps["column"], steps["episode"].long()
-    per_episode = torch.zeros(runs * episodes, dtype=torch.float64).index_add_(
-        0, run * episodes + episode, torch.ones(run.shape, dtype=torch.float64))
+    _, (per_episode,) = masked_group_sums(run * episodes + episode, runs * episodes, np.zeros(run.shape),
+                                          np.ones((1, run.size), dtype=bool))
     num_states = params.num_states
-    cell = run * num_states + steps["next_cell"].long()
+    cell = run * num_states + steps["next_cell"].numpy()
+    observer, scored = legibility["observer"].numpy(), legibility["ended"].numpy()
+    sums, counts = masked_group_sums(cell, runs * num_states, observer,
+                                     np.stack([~explore & scored, explore & scored, ~explore, explore]))
     grid = {}
-    for phase, mask in (("exploit", ~steps["explore"]), ("explore", steps["explore"])):
-        ended = mask & legibility["ended"]
-        grid[f"visits_{phase}"] = torch.zeros(runs * num_states, dtype=torch.float64).index_add_(
-            0, cell, mask.to(torch.float64))
-        grid[f"legibility_{phase}"] = torch.zeros(runs * num_states, dtype=torch.float64).index_add_(
-            0, cell[ended], legibility["observer"][ended])
-        grid[f"scored_{phase}"] = torch.zeros(runs * num_states, dtype=torch.float64).index_add_(
-            0, cell, ended.to(torch.float64))
+    for j, phase in enumerate(("exploit", "explore")):
+        grid[f"visits_{phase}"] = counts[2 + j]
+        grid[f"legibility_{phase}"] = sums[j]
+        grid[f"scored_{phase}"] = counts[j]
     out.update({
         "episode_all_goals_found": torch.where(censored, episodes, last_found + 1).to(torch.float64).numpy(),
         "censored": censored.numpy(),
         "reward_mean": returns.mean(dim=1).numpy(),
         "no_goal_episode_fraction": (goals < 0).to(torch.float64).mean(dim=1).numpy(),
         "episode_return": returns.numpy(),
-        "episode_steps": per_episode.view(runs, episodes).numpy(),
-        **{key: value.view(runs, num_states).numpy() for key, value in grid.items()},
+        "episode_steps": per_episode.reshape(runs, episodes),
+        **{key: value.reshape(runs, num_states) for key, value in grid.items()},
     })
     return out
 

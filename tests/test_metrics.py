@@ -9,8 +9,9 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from legiq_torch import paper_task
+from legiq_torch import make_learner, metrics, paper_config, paper_task
 from legiq_torch.kernels import GridParams
+from legiq_torch.policy import ShapingOptions
 from legiq_torch.metrics import run_episodes, run_metrics
 
 FIELDS = ("active", "episode", "step", "cell", "action", "explore", "target_goal", "known_goals", "next_cell",
@@ -110,3 +111,21 @@ def test_run_episodes_lists_each_episode_from_its_first_cell():
     assert [e["cells"] for e in episodes] == [[1, 0, 3, 6], [1, 2, 5, 8], [1, 4]]
     assert [e["goal"] for e in episodes] == [0, 1, -1]
     assert episodes[0]["explore"] == [True, True, True]
+
+
+def test_compiled_and_numpy_sums_give_the_same_metrics_bit_for_bit_on_a_learners_records(monkeypatch):
+    assert metrics.numba is not None  # the test extra installs numba: the compiled pass is the default
+    config = paper_config("modified", 5, episodes=30)
+    runs = 6
+    shaping = ShapingOptions.per_run([ShapingOptions(**{**config.shaping(), "normalize": b % 2 == 0})
+                                      for b in range(runs)], "cpu")
+    learner = make_learner([paper_task("classic", 5), paper_task("behind", 5)], config, runs, seed=4, shaping=shaping)
+    records = learner.run(progress=False, backend="torch").records
+    for columns in (slice(0, runs), slice(1, 4)):
+        compiled = run_metrics(records[:, columns], learner.params, config.episodes, shaping.normalize)
+        monkeypatch.setattr(metrics, "numba", None)
+        plain = run_metrics(records[:, columns], learner.params, config.episodes, shaping.normalize)
+        monkeypatch.undo()
+        assert compiled.keys() == plain.keys()
+        for key, values in compiled.items():
+            assert values.dtype == plain[key].dtype and values.tobytes() == plain[key].tobytes(), key

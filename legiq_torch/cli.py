@@ -14,6 +14,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -21,15 +22,11 @@ from pathlib import Path
 import torch
 
 from .arguments import Parser, check_device
-from .bench import main as bench_main
 from .config import BACKENDS
-from .dqn_run import main as dqn_main
 from .execution import Checkpoints, Interrupted, NotEnoughMemory, WorkerDied, raise_on_sigterm
 from .experiment import ExperimentSpec, checkpoint_spec, run_experiment
 from .options import add_option_arguments, options_from_arguments
 from .outputs import OutputError, OutputFolder, work_dir, write_json_atomic
-from .plots import make_figures
-from .report import write_report
 from .tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, paper_task
 
 
@@ -144,7 +141,12 @@ def _reproduce_into(folder, checkpoints, spec, args) -> int:
     write_json_atomic(results, folder.path / "results.json")
     figures = []
     if args.figures:
-        figures = make_figures(results, folder.path / "figures")
+        # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
+        # so that ``--no-figures`` runs (and bench, dqn) start without it.
+        from .plots import make_figures
+        from .report import write_report
+
+        figures = make_figures(results, folder.path / "figures", workers=min(4, os.cpu_count() or 1))
         write_report(results, folder.path, figures)
     folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
     checkpoints.remove()
@@ -166,10 +168,26 @@ def _stopped(error: BaseException, folder, checkpoints) -> int:
     return EXIT_SIGNALLED["SIGINT"] if isinstance(error, KeyboardInterrupt) else 1
 
 
+def bench(argv: list[str]) -> int:
+    """``legiq bench``: :func:`legiq_torch.bench.main`."""
+    # Imported on use, as dqn below: bench loads matplotlib and dqn TorchRL's collectors,
+    # which ``legiq reproduce`` does not need.
+    from .bench import main as bench_main
+
+    return bench_main(argv)
+
+
+def dqn(argv: list[str]) -> int:
+    """``legiq dqn``: :func:`legiq_torch.dqn_run.main`."""
+    from .dqn_run import main as dqn_main
+
+    return dqn_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``legiq {reproduce,bench,dqn} ...``."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"reproduce": reproduce, "bench": bench_main, "dqn": dqn_main}
+    commands = {"reproduce": reproduce, "bench": bench, "dqn": dqn}
     usage = ("usage: legiq {reproduce,bench,dqn} [options]; see legiq reproduce --help, legiq bench --help, "
              "legiq dqn --help\n")
     if argv[:1] in (["-h"], ["--help"]):

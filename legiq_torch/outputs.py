@@ -303,8 +303,35 @@ class OutputFolder:
         self.close()
 
 
+def json_text(document, level: int = 0) -> str:
+    """``document`` as JSON indented by one space per level, but a list of
+    scalars (the per-run values) on one line; NaN as ``NaN``.
+
+    Examples:
+        >>> print(json_text({"values": [1.5, float("nan")], "cells": [{"id": "a"}]}))
+        {
+         "values": [1.5, NaN],
+         "cells": [
+          {
+           "id": "a"
+          }
+         ]
+        }
+    """
+    inner = " " * (level + 1)
+    if isinstance(document, dict) and document:
+        items = (f"{inner}{json.dumps(k if isinstance(k, str) else json.dumps(k))}: {json_text(v, level + 1)}"
+                 for k, v in document.items())
+    elif isinstance(document, (list, tuple)) and any(isinstance(v, (dict, list, tuple)) for v in document):
+        items = (f"{inner}{json_text(v, level + 1)}" for v in document)
+    else:
+        return json.dumps(document, allow_nan=True)
+    brackets = "{}" if isinstance(document, dict) else "[]"
+    return f"{brackets[0]}\n" + ",\n".join(items) + f"\n{' ' * level}{brackets[1]}"
+
+
 def write_json_atomic(document, path: str | os.PathLike) -> None:
-    """Writes ``document`` to ``path`` through a unique temporary file and a rename.
+    """Writes ``document`` to ``path`` (as :func:`json_text`) through a unique temporary file and a rename.
 
     NaN is written as JSON ``NaN`` (Python's ``json`` reads it back). The
     file gets the umask's ordinary mode (``0o644`` under ``022``), not
@@ -315,8 +342,7 @@ def write_json_atomic(document, path: str | os.PathLike) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as handle:
-            json.dump(document, handle, indent=1, allow_nan=True)
-            handle.write("\n")
+            handle.write(json_text(document) + "\n")
         os.chmod(tmp, file_mode())
         os.replace(tmp, path)
     except BaseException:

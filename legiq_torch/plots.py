@@ -22,6 +22,8 @@ Examples:
 from __future__ import annotations
 
 import math
+import multiprocessing
+from functools import partial
 from pathlib import Path
 from typing import Sequence
 
@@ -692,31 +694,47 @@ def plot_bench_throughput(out: dict, path) -> Path:
 # -- all figures -----------------------------------------------------------------------------------
 
 
+# The drawings of make_figures, costliest first (measured on the paper's results), so that
+# workers that take them in this order finish together.
+_COSTLIEST_FIRST = ("animate_episodes", "plot_trajectories", "plot_learning_curves", "plot_heatmaps",
+                    "plot_kaplan_meier", "plot_reward_over_time", "plot_layouts", "plot_forest_claims")
+_drawings: list[partial] = []  # the drawings a forked worker draws (inherited, not pickled)
+
+
+def _draw(index: int) -> list[Path]:
+    return _drawings[index]()
+
+
 def make_figures(results: dict, out_dir, *, detail_task: tuple[str, int] = ("classic", 9),
-                 animate: bool = True) -> list[Path]:
+                 animate: bool = True, workers: int = 1) -> list[Path]:
     """Draws every figure of ``results`` into ``out_dir``; returns the written paths.
 
     ``detail_task`` is the cell of the per-cell figures (policy, heat maps,
-    trajectories, the GIF); they are skipped when it was not run.
+    trajectories, the GIF); they are skipped when it was not run. With
+    ``workers > 1`` (and the ``fork`` start method) the figures are drawn in
+    that many forked processes, the same files in the same order.
     """
+    global _drawings
     out_dir = Path(out_dir)
     tasks, sizes = tasks_and_sizes(results)
-    paths: list[Path] = []
-    paths += plot_layouts(out_dir, sizes, tasks)
-    paths += plot_optimal_paths(out_dir)
-    paths += plot_fig6(results, out_dir)
-    paths += plot_fig7(results, out_dir)
-    paths += plot_reward_over_time(results, out_dir)
-    paths += plot_forest_claims(results, out_dir)
-    paths += plot_forest_ablation(results, out_dir)
-    paths += plot_kaplan_meier(results, out_dir)
-    paths += plot_learning_curves(results, out_dir)
-    paths += plot_violins(results, out_dir)
-    paths += plot_agent_scores(results, out_dir)
     task, size = detail_task
-    paths += plot_policy(results, out_dir, task, size)
-    paths += plot_heatmaps(results, out_dir, task, size)
-    paths += plot_trajectories(results, out_dir, task, size)
-    if animate:
-        paths += animate_episodes(results, out_dir, task, size)
-    return paths
+    drawings = [partial(plot_layouts, out_dir, sizes, tasks), partial(plot_optimal_paths, out_dir)]
+    drawings += [partial(plot, results, out_dir) for plot in (
+        plot_fig6, plot_fig7, plot_reward_over_time, plot_forest_claims, plot_forest_ablation, plot_kaplan_meier,
+        plot_learning_curves, plot_violins, plot_agent_scores)]
+    drawings += [partial(plot, results, out_dir, task, size) for plot in (
+        (plot_policy, plot_heatmaps, plot_trajectories) + ((animate_episodes,) if animate else ()))]
+    if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [path for draw in drawings for path in draw()]
+    order = sorted(range(len(drawings)), key=lambda i: _cost_rank(drawings[i].func.__name__))
+    _drawings = drawings
+    try:
+        with multiprocessing.get_context("fork").Pool(min(workers, len(drawings))) as pool:
+            drawn = dict(zip(order, pool.map(_draw, order, chunksize=1)))
+    finally:
+        _drawings = []
+    return [path for i in range(len(drawings)) for path in drawn[i]]
+
+
+def _cost_rank(name: str) -> int:
+    return _COSTLIEST_FIRST.index(name) if name in _COSTLIEST_FIRST else len(_COSTLIEST_FIRST)

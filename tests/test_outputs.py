@@ -9,7 +9,8 @@ import threading
 
 import pytest
 
-from legiq_torch.outputs import MANIFEST, OutputError, OutputFolder, check_target, verify_output, write_json_atomic
+from legiq_torch.outputs import (MANIFEST, OutputError, OutputFolder, check_target, json_text, verify_output,
+                                 write_json_atomic)
 
 
 def _write_run(target, files: dict[str, str], seed: int = 0):
@@ -151,3 +152,12 @@ def test_write_json_atomic_keeps_the_old_file_when_writing_fails(tmp_path):
         write_json_atomic({"bad": object()}, path)
     assert json.loads(path.read_text()) == {"old": True}
     assert [p.name for p in tmp_path.iterdir()] == ["results.json"]
+
+
+def test_json_text_reads_back_as_json_does_with_each_list_of_scalars_on_one_line():
+    document = {"values": [1.5, 2, None, True, "a"], "empty": {}, "none": [], 3: {"nested": [[1, 2], [3]]},
+                "cells": [{"id": "classic 3 original", "per_run": [0.25, -1.0]}]}
+    text = json_text(document)
+    assert json.loads(text) == json.loads(json.dumps(document))
+    assert ' "values": [1.5, 2, null, true, "a"],' in text.splitlines()  # one line, one space per level
+    assert '   "per_run": [0.25, -1.0]' in text.splitlines()

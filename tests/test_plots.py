@@ -19,14 +19,25 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def figures(tmp_path_factory) -> list[Path]:
+def results() -> dict:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        results = small_results()
+        return small_results()
     finally:
         torch.set_num_threads(threads)
-    return make_figures(results, tmp_path_factory.mktemp("figures"), detail_task=("classic", 5))
+
+
+@pytest.fixture(scope="module")
+def figures(results, tmp_path_factory) -> list[Path]:
+    return make_figures(results, tmp_path_factory.mktemp("figures"), detail_task=("classic", 5), workers=2)
+
+
+def test_figures_drawn_by_two_workers_are_those_drawn_by_one_byte_for_byte(results, figures, tmp_path):
+    serial = make_figures(results, tmp_path, detail_task=("classic", 5), animate=False)
+    assert [p.name for p in serial] == [p.name for p in figures if p.suffix == ".png"]
+    for one, two in zip(serial, figures):
+        assert one.read_bytes() == two.read_bytes(), one.name
 
 
 def test_make_figures_writes_every_figure_as_a_nonempty_file(figures):

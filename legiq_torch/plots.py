@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import signal
 from functools import partial
 from pathlib import Path
 from typing import Sequence
@@ -728,12 +729,22 @@ def make_figures(results: dict, out_dir, *, detail_task: tuple[str, int] = ("cla
         return [path for draw in drawings for path in draw()]
     order = sorted(range(len(drawings)), key=lambda i: _cost_rank(drawings[i].func.__name__))
     _drawings = drawings
+    pool = multiprocessing.get_context("fork").Pool(min(workers, len(drawings)), initializer=_default_signals)
     try:
-        with multiprocessing.get_context("fork").Pool(min(workers, len(drawings))) as pool:
-            drawn = dict(zip(order, pool.map(_draw, order, chunksize=1)))
+        drawn = dict(zip(order, pool.map(_draw, order, chunksize=1)))
+        pool.close()
+        pool.join()
     finally:
+        pool.terminate()
         _drawings = []
     return [path for i in range(len(drawings)) for path in drawn[i]]
+
+
+def _default_signals() -> None:
+    """A figure worker leaves interrupts to its parent and ends quietly on SIGTERM
+    (a fork inherits the parent's handlers, such as the CLI's SIGTERM -> exception)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _cost_rank(name: str) -> int:

@@ -139,19 +139,16 @@ def step_legibility(
     steps of episodes that ended in a goal. ``normalize`` is the agent's option
     (or ``[B]``, each run's), used for its own score."""
     run, column = steps["run"].long(), steps["column"]
-    gstar = goals.view(-1)[column * goals.shape[1] + steps["episode"].long()]  # [N]
+    gstar = goals.view(-1).index_select(0, column * goals.shape[1] + steps["episode"].long())  # [N]
     ended = gstar >= 0
-    cells = params.row_offset.cpu()[run] + steps["next_cell"].long()
-    posterior = params.observer_posterior.cpu().to(torch.float64)[cells]  # [N, G]
+    cells = params.row_offset.cpu().index_select(0, run) + steps["next_cell"].long()
+    posterior = params.observer_posterior.cpu().to(torch.float64).index_select(0, cells)  # [N, G]
     observer = torch.where(ended, posterior.gather(1, gstar.clamp(min=0)[:, None]).squeeze(1), math.nan)
     target = steps["target_goal"].long()
     aim = torch.where(target >= 0, target, gstar)
     chance = 1.0 / posterior.shape[1]
     on_target = torch.where(aim >= 0, posterior.gather(1, aim.clamp(min=0)[:, None]).squeeze(1), chance)
-    if isinstance(normalize, torch.Tensor):
-        normalize = normalize.cpu()[run]
-        if normalize.numel() and bool((normalize == normalize[0]).all()):
-            normalize = bool(normalize[0])  # one option for every step: score it once, not both ways
+    normalize = normalize.cpu().index_select(0, run) if isinstance(normalize, torch.Tensor) else normalize
     agent = agent_legibility(steps["legibility_gain"], steps["step"].long() + 1, normalize, goal=gstar.clamp(min=0))
     agent = torch.where(ended, agent, math.nan)
     return {"observer": observer, "target": on_target, "agent": agent, "ended": ended}
@@ -195,7 +192,12 @@ def run_metrics(
     """
     runs = records.batch_size[1]
     steps = taken_steps(records)
-    steps["column"] = steps["run"].long() - int(records["run"][0, 0])  # the run's column in ``records``
+    first = int(records["run"][0, 0])
+    steps["column"] = steps["run"].long() - first  # the run's column in ``records``
+    if isinstance(normalize, torch.Tensor):
+        mine = normalize[first : first + runs]
+        if bool((mine == mine[0]).all()):
+            normalize = bool(mine[0])  # one option for every run here: the agent's score computed once, not both ways
     goals = episode_goals(steps, runs, episodes)  # [B, E]
     legibility = step_legibility(steps, params, goals, normalize)
     num_goals = params.num_goals
@@ -243,13 +245,14 @@ def run_episodes(records: TensorDict, run: int) -> list[dict]:
     ``episode``, ``cells`` (its first cell, then each cell entered), ``explore``
     (a flag per move) and ``goal`` (-1 none)."""
     mine = taken_steps(records[:, run : run + 1])
-    episodes: dict[int, dict] = {}
-    rows = zip(mine["episode"].tolist(), mine["cell"].tolist(), mine["next_cell"].tolist(),
-               mine["explore"].tolist(), mine["goal_entered"].tolist())
-    for e, cell, entered, explore, goal in rows:
-        ep = episodes.setdefault(int(e), {"episode": int(e), "cells": [int(cell)], "explore": [], "goal": -1})
-        ep["cells"].append(int(entered))
-        ep["explore"].append(bool(explore))
-        if goal >= 0:
-            ep["goal"] = int(goal)
-    return [episodes[e] for e in sorted(episodes)]
+    episode = mine["episode"].numpy()
+    order = np.argsort(episode, kind="stable")  # [N] each episode's steps together, in step order
+    cell, entered = mine["cell"].numpy()[order], mine["next_cell"].numpy()[order]
+    explore, goal = mine["explore"].numpy()[order], mine["goal_entered"].numpy()[order]
+    starts = np.flatnonzero(np.diff(episode[order], prepend=-1))  # each episode's first step
+    out = []
+    for lo, hi in zip(starts, [*starts[1:], order.size]):
+        reached = goal[lo:hi][goal[lo:hi] >= 0]
+        out.append({"episode": int(episode[order[lo]]), "cells": [int(cell[lo]), *entered[lo:hi].tolist()],
+                    "explore": explore[lo:hi].tolist(), "goal": int(reached[-1]) if reached.size else -1})
+    return out

@@ -141,13 +141,17 @@ def step_legibility(
     run, column = steps["run"].long(), steps["column"]
     gstar = goals.view(-1).index_select(0, column * goals.shape[1] + steps["episode"].long())  # [N]
     ended = gstar >= 0
-    cells = params.row_offset.cpu().index_select(0, run) + steps["next_cell"].long()
-    posterior = params.observer_posterior.cpu().to(torch.float64).index_select(0, cells)  # [N, G]
-    observer = torch.where(ended, posterior.gather(1, gstar.clamp(min=0)[:, None]).squeeze(1), math.nan)
+    posterior = params.observer_posterior.cpu().to(torch.float64)  # [cells of every grid, G]
+    num_goals = posterior.shape[1]
+    rows = (params.row_offset.cpu().index_select(0, run) + steps["next_cell"].long()) * num_goals  # [N]
+
+    def on_goal(goal: torch.Tensor) -> torch.Tensor:  # [N] P(goal | S' -> x) of each step's cell x
+        return posterior.take(rows + goal.clamp(min=0))
+
+    observer = torch.where(ended, on_goal(gstar), math.nan)
     target = steps["target_goal"].long()
     aim = torch.where(target >= 0, target, gstar)
-    chance = 1.0 / posterior.shape[1]
-    on_target = torch.where(aim >= 0, posterior.gather(1, aim.clamp(min=0)[:, None]).squeeze(1), chance)
+    on_target = torch.where(aim >= 0, on_goal(aim), 1.0 / num_goals)
     normalize = normalize.cpu().index_select(0, run) if isinstance(normalize, torch.Tensor) else normalize
     agent = agent_legibility(steps["legibility_gain"], steps["step"].long() + 1, normalize, goal=gstar.clamp(min=0))
     agent = torch.where(ended, agent, math.nan)

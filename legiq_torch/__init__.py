@@ -7,16 +7,27 @@ Examples:
     4
 """
 
+from importlib import import_module
+
 from .agent import LegibleAgent, OriginalAgent, TabularAgent
 from .config import LearnerConfig, paper_config
-from .env import GridWorldEnv
 from .kernels import GridParams, grid_step
 from .learners import LegibleQLearner, OriginalQLearner, make_learner
-from .transforms import CellFeatures, EpisodePath, OnlineUpdate
 from .update import TabularUpdate
 from .tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, Task, load_task, paper_task, parse_layout
 
 __version__ = "0.1.0"
+
+# The TorchRL classes, imported on first use (PEP 562): the fast loop and the
+# reproduction never load TorchRL.
+_TORCHRL_EXPORTS = {"GridWorldEnv": ".env", "CellFeatures": ".transforms", "EpisodePath": ".transforms",
+                    "OnlineUpdate": ".transforms"}
+
+
+def __getattr__(name: str):
+    if name in _TORCHRL_EXPORTS:
+        return getattr(import_module(_TORCHRL_EXPORTS[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "CellFeatures",

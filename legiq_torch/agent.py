@@ -30,22 +30,23 @@ Examples:
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import torch
 from torch import nn
-from torchrl.data import Bounded, Categorical, Composite
-from torchrl.envs import Compose, EnvBase, InitTracker, TensorDictPrimer
 
 from .agent_state import BatchIndex
 from .config import LearnerConfig
-from .modules import AgentPolicy, make_policy
 from .policy import ShapingOptions, epsilon_table, log_prior_table
 from .random_streams import DecisionStream, Draws
 from .step_rule import StepParams, Tables
 from .tasks import NUM_ACTIONS
-from .transforms import EpisodePath, OnlineUpdate
 from .update import TabularUpdate
+
+if TYPE_CHECKING:
+    from torchrl.envs import Compose, EnvBase, TensorDictPrimer
+
+    from .modules import AgentPolicy
 
 # Buffers that hold the agent's per-run options (shaping and decay), rebuilt into
 # ShapingOptions / epsilon tables; they are configuration, not learned, so they
@@ -217,11 +218,18 @@ class TabularAgent(nn.Module):
     def policy(self, q_module=None) -> AgentPolicy:
         """The agent's policy, a ``TensorDictSequential`` of TorchRL modules
         (see :mod:`legiq_torch.modules`); ``q_module`` replaces the Q-table."""
+    # TorchRL is imported where it is used: the fast loop and the reproduction never load it
+    # (its import is about 0.4 s of every `legiq reproduce`).
+        from .modules import make_policy
+
         return make_policy(self, q_module)
 
     def make_tensordict_primer(self) -> TensorDictPrimer:
         """The primer of the policy's episode context: ``target_goal`` (``-1``)
         and ``known_goals`` (none), set at every reset of a run."""
+        from torchrl.data import Bounded, Categorical, Composite
+        from torchrl.envs import TensorDictPrimer
+
         specs = Composite(
             target_goal=Bounded(-1, self.num_goals - 1, shape=(), dtype=torch.int64),
             known_goals=Categorical(2, shape=(self.num_goals,), dtype=torch.bool),
@@ -235,6 +243,10 @@ class TabularAgent(nn.Module):
         policy with a primer); with ``online_update``, also
         :class:`~legiq_torch.transforms.OnlineUpdate` (the agent learns from
         every step the env takes)."""
+        from torchrl.envs import Compose, InitTracker
+
+        from .transforms import EpisodePath, OnlineUpdate
+
         parts = [EpisodePath(self.num_states), self.make_tensordict_primer(), InitTracker()]
         if online_update:
             parts.append(OnlineUpdate(self))

@@ -30,11 +30,10 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
 from functools import partial
+from importlib import metadata
 
 import numpy as np
-import tensordict
 import torch
-import torchrl
 
 from . import __version__
 from .cells import cell_values, compare_cells, summarize_cell
@@ -295,8 +294,8 @@ def versions() -> dict:
         "legiq_torch": __version__,
         "python": platform.python_version(),
         "torch": torch.__version__,
-        "torchrl": torchrl.__version__,
-        "tensordict": tensordict.__version__,
+        "torchrl": metadata.version("torchrl"),  # read, not imported: the reproduction does not load TorchRL
+        "tensordict": metadata.version("tensordict"),
         "numpy": np.__version__,
     }
 

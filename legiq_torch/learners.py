@@ -27,24 +27,26 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import torch
 from tensordict import TensorDict
 from torch import nn
-from torchrl.envs import EnvBase, TransformedEnv
 
 from .agent import TabularAgent, agent_class
 from .agent_state import AgentState, mark_visit
 from .compiled import run_compiled, select_backend
 from .config import LearnerConfig
-from .env import GridWorldEnv
 from .kernels import GOAL_REWARD, GridParams, episode_end, goal_reward, goal_rewards, grid_step
-from .modules import AgentPolicy
 from .policy import ShapingOptions, legibility_gains
 from .progress import progress_bar
 from .step_rule import EpisodeContext, choose_action, learn
 from .tasks import Task
+
+if TYPE_CHECKING:
+    from torchrl.envs import EnvBase
+
+    from .modules import AgentPolicy
 
 # Integer per-step record fields, in the column order of the packed buffer.
 RECORD_FIELDS = (
@@ -298,6 +300,12 @@ class TabularLearner(nn.Module):
     def make_env(self, online_update: bool = True) -> EnvBase:
         """The learner's grids with their step limit and the agent's env transforms;
         with ``online_update`` (the default) the agent learns on every ``env.step``."""
+    # TorchRL is imported where it is used: the fast loop and the reproduction never load it
+    # (its import is about 0.4 s of every `legiq reproduce`).
+        from torchrl.envs import TransformedEnv
+
+        from .env import GridWorldEnv
+
         base = GridWorldEnv(
             self.params.tasks, self.params.batch_size, self.config.max_steps, task_id=self.params.task_id,
             device=self.device, validate_actions=False,

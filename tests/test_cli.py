@@ -6,6 +6,9 @@ Every case fails before the experiment, so the commands run in this process
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -135,3 +138,13 @@ def test_no_controls_and_backend_flags_reach_the_spec():
     args = reproduce_parser().parse_args(["--no-controls", "--backend", "torch"])
     assert args.controls is False and args.backend == "torch"
     assert reproduce_parser().parse_args([]).controls is True
+
+
+def test_reproduce_without_figures_never_imports_torchrl_nor_matplotlib(tmp_path):
+    probe = ("import sys; from legiq_torch.cli import main; "
+             f"status = main(['reproduce', '--runs', '2', '--sizes', '3', '--no-figures', '--quiet', '--out', {str(tmp_path / 'out')!r}]); "
+             "print(status, sorted({m.split('.')[0] for m in sys.modules} & {'torchrl', 'matplotlib'}))")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[-2] == "0 []"  # the command's status, then the modules it loaded

@@ -196,11 +196,13 @@ def holm(pvalues: Sequence[float]) -> list[float]:
     if finite.any():
         # statsmodels' Holm ends with a full gc.collect(), which walks every live object
         # (0.3 s per call with a results document in memory); frozen objects are skipped.
+        frozen_before = gc.get_freeze_count()
         gc.freeze()
         try:
             out[finite] = multipletests(p[finite], method="holm")[1]
         finally:
-            gc.unfreeze()
+            if not frozen_before:  # a caller's own frozen objects stay frozen
+                gc.unfreeze()
     return out.tolist()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import math
 
 import numpy as np
@@ -18,6 +19,19 @@ def test_holm_matches_the_textbook_example_of_four_hypotheses():
     adjusted = holm([0.01, 0.04, 0.03, 0.005])
     assert adjusted == pytest.approx([0.03, 0.06, 0.06, 0.02])
     assert [p < 0.05 for p in adjusted] == [True, False, False, True]
+
+
+def test_holm_leaves_the_garbage_collector_as_it_found_it():
+    assert gc.get_freeze_count() == 0
+    holm([0.01, 0.04])
+    assert gc.get_freeze_count() == 0  # nothing left frozen
+    gc.freeze()  # a caller that froze its own objects keeps them frozen
+    try:
+        frozen = gc.get_freeze_count()
+        holm([0.01, 0.04])
+        assert gc.get_freeze_count() >= frozen > 0
+    finally:
+        gc.unfreeze()
 
 
 def test_holm_leaves_nan_out_of_the_family():

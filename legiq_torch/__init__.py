@@ -47,6 +47,7 @@ __all__ = [
     "TabularUpdate",
     "Task",
     "grid_step",
+    "layout_task",
     "load_task",
     "make_learner",
     "paper_config",

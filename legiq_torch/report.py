@@ -254,7 +254,7 @@ def _controls_matched(results: dict, tasks: list[str], sizes: list[int]) -> list
     if not rows:
         return lines + ["No matched-decay cells in these results (controls off, or equal decays).", ""]
     lines += _matched_summary(results, tasks, max(sizes))
-    lines += table(["cell", "metric", "paper design", f"both at the original's decay", "share remaining",
+    lines += table(["cell", "metric", "paper design", "both at the original's decay", "share remaining",
                     "both at the modified's decay", "share remaining"], rows)
     lines += ["", "Decay effect within each algorithm (paired: the same seeds), the other algorithm's decay minus "
               "its own:", ""]

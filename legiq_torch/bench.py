@@ -441,6 +441,8 @@ def write_bench_report(out: dict, folder: Path) -> Path:
         lines.append(f"| {name} | {value:.2f} |")
     lines += _targets(out)
     lines += ["", f"Process peak RSS at the end: {out['peak_rss_bytes'] / 2**20:.0f} MiB.", "",
+              "Timings measured by hand, apart from this script (the reproduction as a user times it): "
+              "[TIMINGS.md](TIMINGS.md).", "",
               "![throughput](figures/bench_throughput.png)", ""]
     path = folder / "BENCH.md"
     path.write_text("\n".join(lines))

@@ -1,4 +1,5 @@
-"""Console commands: ``legiq reproduce`` (the paper's experiment) and ``legiq bench``.
+"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq bench``, ``legiq dqn`` and
+``legiq scaling`` (:mod:`legiq_torch.scaling_run`).
 
 Bad arguments (the output folder and the device included) exit with status 2
 and a one-line error, before any work and before anything is written.
@@ -30,6 +31,7 @@ from .options import add_option_arguments, options_from_arguments
 from .outputs import OutputError, OutputFolder, work_dir, write_json_atomic
 from .plots import make_figures
 from .report import write_report
+from .scaling_run import main as scaling_main
 from .tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, paper_task
 
 
@@ -167,11 +169,11 @@ def _stopped(error: BaseException, folder, checkpoints) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``legiq {reproduce,bench,dqn} ...``."""
+    """``legiq {reproduce,bench,dqn,scaling} ...``."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"reproduce": reproduce, "bench": bench_main, "dqn": dqn_main}
-    usage = ("usage: legiq {reproduce,bench,dqn} [options]; see legiq reproduce --help, legiq bench --help, "
-             "legiq dqn --help\n")
+    commands = {"reproduce": reproduce, "bench": bench_main, "dqn": dqn_main, "scaling": scaling_main}
+    usage = ("usage: legiq {reproduce,bench,dqn,scaling} [options]; see legiq reproduce --help, legiq bench --help, "
+             "legiq dqn --help, legiq scaling --help\n")
     if argv[:1] in (["-h"], ["--help"]):
         sys.stdout.write(usage)
         return 0

@@ -21,11 +21,12 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from dataclasses import MISSING, asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 
+from .arguments import add_dataclass_flags
 from .config import LearnerConfig, paper_config
 from .dqn import AGENTS, DQNConfig, Training, train
 from .experiment import versions
@@ -222,28 +223,11 @@ def summary_markdown(document: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _add_flags(parser: argparse.ArgumentParser, cls) -> None:
-    """One ``--flag`` per field of the dataclass ``cls`` (tuples as comma lists, booleans as ``--x``/``--no-x``)."""
-    for f in fields(cls):
-        default = f.default if f.default is not MISSING else f.default_factory()
-        flag = "--" + f.name.replace("_", "-")
-        if isinstance(default, bool):
-            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None,
-                                help=f"(default: {default})")
-            continue
-        if isinstance(default, tuple):
-            item = type(default[0])
-            kind = lambda text, item=item: tuple(item(v) for v in text.split(","))  # noqa: E731
-        else:
-            kind = type(default)
-        parser.add_argument(flag, dest=f.name, type=kind, default=None, help=f"(default: {default})")
-
-
 def main(argv: list[str] | None = None) -> int:
     """The command line of the DQN run (``python scripts/dqn.py --quick``)."""
     parser = argparse.ArgumentParser(prog="legiq dqn", description=__doc__.splitlines()[0])
-    _add_flags(parser, DQNRunArgs)
-    _add_flags(parser, DQNConfig)
+    add_dataclass_flags(parser, DQNRunArgs)
+    add_dataclass_flags(parser, DQNConfig)
     given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
     try:
         args = DQNRunArgs(**{k: v for k, v in given.items() if k in {f.name for f in fields(DQNRunArgs)}})

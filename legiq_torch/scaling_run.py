@@ -1,0 +1,158 @@
+"""The scaling study as a command (``legiq scaling``, ``python scripts/scaling.py``).
+
+What it runs is :class:`ScalingArgs`, one flag per field. :func:`run` reads
+top to bottom: the study's loops (:mod:`legiq_torch.scaling`), its
+differences and costs, then the reading search's loops and ranking; it
+returns the ``scaling.json`` document, which :func:`main` writes with the
+figures and ``SCALING.md`` (:mod:`legiq_torch.scaling_report`).
+
+Runs per cell (the defaults) keep the full run within 15 minutes on 2 cores:
+a run at N = 51 costs about 2 s (its loop 0.5 s, the metrics of its 780k
+step records the rest) and a reading's scoring about 0.5 s, so N = 51 gets 16
+runs per cell, N = 25 30, N = 15 50 and the paper's sizes 100; the reading
+search draws 240 of the 800 readings (seed 0) at 20 runs per cell.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import torch
+
+from .arguments import Parser, add_dataclass_flags
+from .experiment import ExperimentSpec, versions
+from .outputs import write_json_atomic
+from .scaling_report import write_scaling_report
+from .scaling import (READING_DECAYS, SCALING_SIZES, SCHEDULES, STUDY_METRICS, numeric_claims, rank_readings,
+                      reading_jobs, reading_space, run_jobs, sample_readings, scaled_schedule, scaling_costs,
+                      scaling_differences, scaling_jobs, schedule_decay, slim_cell, unreproduced_claims)
+from .tasks import PAPER_SIZES, PAPER_TASKS
+
+# Readings kept whole in scaling.json (the rest keep their distance and tally only).
+KEPT_READINGS = 20
+
+
+@dataclass(frozen=True)
+class ScalingArgs:
+    """What the scaling study and the reading search run."""
+
+    sizes: tuple[int, ...] = SCALING_SIZES  # grid sides N of the study (layouts envs/{task}_{N}.txt)
+    runs: tuple[int, ...] = (100, 100, 100, 50, 30, 16)  # runs per task, algorithm and schedule, one per size
+    tasks: tuple[str, ...] = PAPER_TASKS  # the tasks of both the study and the search
+    reading_sizes: tuple[int, ...] = PAPER_SIZES  # the sizes the reading search runs (the paper's figures')
+    readings: int = 240  # readings drawn from the space (fixed seed); the default reading is always one
+    reading_runs: int = 20  # runs per task of each distinct configuration of the readings
+    seed: int = 0  # the learners' streams and the draw of the readings
+    out: str = "reports"  # folder of scaling.json, SCALING.md and figures/scaling_*.png
+    quick: bool = False  # the smoke run: sizes 3 5 9 at 4 runs, 4 readings at 3 and 5, 4 runs (seconds)
+    progress: bool = True  # progress bars over the loops and the readings
+
+    def resolved(self) -> "ScalingArgs":
+        """The arguments as run (``quick`` replaces the sizes, runs and readings)."""
+        if self.quick:
+            return replace(self, sizes=(3, 5, 9), runs=(4, 4, 4), reading_sizes=(3, 5), readings=4, reading_runs=4)
+        return self
+
+    def __post_init__(self) -> None:
+        if len(self.runs) != len(self.sizes):
+            raise ValueError(f"runs: expected one count per size ({len(self.sizes)}), got {len(self.runs)}")
+        for name in ("readings", "reading_runs"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected an integer >= 1, got {getattr(self, name)}")
+        for count in self.runs:
+            if count < 2:
+                raise ValueError(f"runs: expected integers >= 2 (an interval needs two runs), got {count}")
+        for size in self.sizes:
+            scaled_schedule(size)  # raises naming a bad size
+        ExperimentSpec(runs=1, tasks=self.tasks, sizes=self.sizes + self.reading_sizes, seed=self.seed,
+                       controls=False, ablation=False)  # raises naming a missing layout or a bad seed
+
+
+def _spec(args: ScalingArgs, sizes: tuple[int, ...]) -> ExperimentSpec:
+    return ExperimentSpec(runs=1, tasks=args.tasks, sizes=sizes, seed=args.seed, controls=False, ablation=False,
+                          workers=1, backend="auto")
+
+
+def _rule(sizes: tuple[int, ...]) -> dict:
+    """The scaling rule and the schedule it gives at each size (what scaling.json records)."""
+    return {"episodes": "25 (N - 1)", "max_steps": "ceil(12.5 (N - 1))",
+            "decays": "paper: the paper's (size-9 beyond 9); matched: both algorithms at the modified's",
+            "sizes": [{"size": n, **scaled_schedule(n),
+                       **{f"decay_{a}_{s}": schedule_decay(a, n, s) for s in SCHEDULES
+                          for a in ("original", "modified")}} for n in sizes]}
+
+
+def run(args: ScalingArgs) -> dict:
+    """The study and the search; the ``scaling.json`` document."""
+    args = args.resolved()
+    load_start, began = os.getloadavg(), time.perf_counter()
+
+    # 1. The scaling study: every task, size, algorithm and schedule, in batched loops.
+    study = _spec(args, args.sizes)
+    runs = dict(zip(args.sizes, args.runs))
+    cells, loops = run_jobs(study, scaling_jobs(study, runs), args.progress, "scaling loops")
+    differences = scaling_differences(cells, args.tasks, args.sizes)
+    costs = scaling_costs(cells, loops, args.sizes)
+    study_seconds = time.perf_counter() - began
+
+    # 2. The reading search: the drawn readings' configurations share batched loops, each
+    #    reading is decided against the paper's claims and ranked by its distance to the paper.
+    search = _spec(args, args.reading_sizes)
+    readings = sample_readings(args.readings, args.seed)
+    reading_cells, reading_loops = run_jobs(search, reading_jobs(search, readings, args.reading_runs),
+                                            args.progress, "reading loops")
+    ranked = rank_readings(reading_cells, readings, args.tasks, args.reading_sizes, args.progress)
+    search_seconds = time.perf_counter() - began - study_seconds
+
+    return {
+        "schema": 1,
+        "versions": versions(),
+        "args": {**asdict(args), "out": str(args.out)},
+        "rule": _rule(args.sizes),
+        "metrics": list(STUDY_METRICS),
+        "runs": [{"size": n, "runs": r} for n, r in runs.items()],
+        "cells": [slim_cell(c) for c in cells],
+        "differences": differences,
+        "costs": costs,
+        "readings": {
+            "space": len(reading_space()), "drawn": len(readings), "decays": list(READING_DECAYS),
+            "sizes": list(args.reading_sizes), "runs": args.reading_runs,
+            "loops": len(reading_loops), "cells": len(reading_cells),
+            "numeric_claims": [{k: c[k] for k in ("id", "cells", "metric", "value", "margin")} |
+                               {"relative": c.get("relative", False)} for c in numeric_claims()],
+            "ranked": ranked[:KEPT_READINGS],
+            "all": [{"reading": r["reading"], "score": r["score"], "distance": r["distance"], "agrees": r["agrees"]}
+                    for r in ranked],
+            "default": next(r for r in ranked if r["reading"] == readings[0] and r["score"] == "observer"),
+            "unreproduced": unreproduced_claims(ranked),
+        },
+        "timing": {"wall_seconds": time.perf_counter() - began, "study_seconds": study_seconds,
+                   "search_seconds": search_seconds, "loadavg_start": list(load_start),
+                   "loadavg_end": list(os.getloadavg()), "cpus": os.cpu_count(),
+                   "torch_threads": torch.get_num_threads()},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line (``legiq scaling``, ``python scripts/scaling.py --quick``)."""
+    parser = Parser(prog="legiq scaling", description=__doc__.splitlines()[0])
+    add_dataclass_flags(parser, ScalingArgs)
+    given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
+    try:
+        args = ScalingArgs(**given)
+        args.resolved()
+    except ValueError as error:
+        parser.error(str(error))
+    torch.set_num_threads(1)
+    document = run(args)
+    out = Path(args.out)
+    write_json_atomic(document, out / "scaling.json")
+    report = write_scaling_report(document, out)
+    timing = document["timing"]
+    print(f"wrote {out / 'scaling.json'}, {report} and its figures; {timing['wall_seconds']:.0f} s "
+          f"(load average {timing['loadavg_start'][0]:.2f} -> {timing['loadavg_end'][0]:.2f} on {timing['cpus']} cores)")
+    return 0
+

@@ -110,13 +110,14 @@ def scaling_config(algorithm: str, size: int, schedule: str = "paper", **overrid
                                             **overrides})
 
 
-def scaling_configurations(size: int, algorithm: str, runs: int) -> list[Configuration]:
+def scaling_configurations(size: int, algorithm: str, runs: int,
+                           schedules: tuple[str, ...] = SCHEDULES) -> list[Configuration]:
     """The study's configurations of ``algorithm`` at ``size``: its paper schedule (role main) and,
     where the matched decay differs from it, the matched one (variant ``decay``)."""
     own = scaling_config(algorithm, size)
     out = [Configuration(own, runs=runs)]
     matched = schedule_decay(algorithm, size, "matched")
-    if matched != own.decay:
+    if "matched" in schedules and matched != own.decay:
         out.append(Configuration(own.replace(decay=matched), (("decay", matched),), runs, "variant"))
     return out
 
@@ -178,10 +179,38 @@ def run_jobs(spec: ExperimentSpec, jobs: list[Job], progress: bool | None = None
     return merged, loops
 
 
-def scaling_jobs(spec: ExperimentSpec, runs: dict[int, int]) -> list[Job]:
+def scaling_jobs(spec: ExperimentSpec, runs: dict[int, int], schedules: tuple[str, ...] = SCHEDULES) -> list[Job]:
     """Every loop of the study: ``runs[N]`` runs per task, algorithm and schedule at each size."""
     return [job for size in runs for algorithm in ALGORITHMS
-            for job in pack_jobs(spec, size, scaling_configurations(size, algorithm, runs[size]))]
+            for job in pack_jobs(spec, size, scaling_configurations(size, algorithm, runs[size], schedules))]
+
+
+def option_jobs(spec: ExperimentSpec, runs: dict[int, int], name: str, values: tuple) -> list[Job]:
+    """The loops of an option comparison: at each size the original and the modified at their paper
+    schedule (scaled), and the modified with option ``name`` at each of ``values`` (variant
+    ``name=value``, the same seeds), ``runs[N]`` runs per task and configuration."""
+    jobs = scaling_jobs(spec, runs, ("paper",))
+    for size, count in runs.items():
+        jobs += pack_jobs(spec, size, [Configuration(scaling_config("modified", size, **{name: v}), ((name, v),),
+                                                     count, "variant") for v in values])
+    return jobs
+
+
+def option_differences(cells: list[dict], tasks: tuple[str, ...], sizes: tuple[int, ...], name: str,
+                       values: tuple, metrics: tuple[str, ...] = STUDY_METRICS) -> list[dict]:
+    """For each value of option ``name``: the modified with it minus the original (Welch) and minus
+    the modified at the option's default (paired: the runs share their seeds)."""
+    by_id = {c["id"]: c for c in cells}
+    out = []
+    for task in tasks:
+        for size in sizes:
+            orig, default = by_id[cell_id(task, size, "original")], by_id[cell_id(task, size, "modified")]
+            for value in values:
+                mine = by_id[cell_id(task, size, "modified", {name: value})]
+                out += difference_rows(mine, orig, metrics, task=task, size=size, value=value, versus="original")
+                out += difference_rows(mine, default, metrics, True, task=task, size=size, value=value,
+                                       versus=f"{name}={getattr(LearnerConfig, name)}")
+    return out
 
 
 def slim_cell(cell: dict) -> dict:
@@ -199,25 +228,28 @@ def restricted(cell: dict, metrics: tuple[str, ...]) -> dict:
     return {**cell, "values": {k: cell["values"][k] for k in metrics + ("censored",)}}
 
 
-def scaling_differences(cells: list[dict], tasks: tuple[str, ...], sizes: tuple[int, ...]) -> list[dict]:
-    """mod - orig of every study metric, per schedule, task and size (Welch, 95%; relative for the
-    episode all goals were found: the ratio of means minus 1)."""
+def difference_rows(a: dict, b: dict, metrics: tuple[str, ...], pairs: bool = False, **labels) -> list[dict]:
+    """``a - b`` of each of ``metrics`` (Welch, or paired when the runs share their seeds; 95%;
+    ``relative``: the ratio of means minus 1), one row each with ``labels``."""
+    comparison = compare_cells(restricted(a, metrics), restricted(b, metrics), "scaling", pairs)
+    keys = ("difference", "ci95", "p", "relative", "relative_ci95", "n")
+    return [{**labels, "metric": metric, "a": a["id"], "b": b["id"], **{k: comparison["metrics"][metric][k]
+                                                                          for k in keys}} for metric in metrics]
+
+
+def scaling_differences(cells: list[dict], tasks: tuple[str, ...], sizes: tuple[int, ...],
+                        schedules: tuple[str, ...] = SCHEDULES) -> list[dict]:
+    """mod - orig of every study metric, per schedule, task and size (Welch, 95%)."""
     by_id = {c["id"]: c for c in cells}
     out = []
-    for schedule in SCHEDULES:
+    for schedule in schedules:
         for task in tasks:
             for size in sizes:
                 matched = schedule_decay("original", size, "matched")
                 variant = {"decay": matched} if schedule == "matched" and \
                     matched != schedule_decay("original", size, "paper") else {}
                 mod, orig = by_id[cell_id(task, size, "modified")], by_id[cell_id(task, size, "original", variant)]
-                comparison = compare_cells(*(restricted(c, STUDY_METRICS) for c in (mod, orig)), "scaling", False)
-                for metric in STUDY_METRICS:
-                    item = comparison["metrics"][metric]
-                    out.append({"schedule": schedule, "task": task, "size": size, "metric": metric,
-                                "a": mod["id"], "b": orig["id"], "difference": item["difference"],
-                                "ci95": item["ci95"], "p": item["p"], "relative": item.get("relative"),
-                                "relative_ci95": item.get("relative_ci95"), "n": item.get("n")})
+                out += difference_rows(mod, orig, STUDY_METRICS, schedule=schedule, task=task, size=size)
     return out
 
 

@@ -145,7 +145,8 @@ def section_run(document: dict) -> list[str]:
     lines = ["## The run", "",
              f"Sizes N = {', '.join(str(r['size']) for r in document['runs'])}, tasks {', '.join(args['tasks'])}, "
              f"seed {args['seed']}, the compiled (numba) loop where it runs. Wall time **{timing['wall_seconds']:.0f} s** "
-             f"(study {timing['study_seconds']:.0f} s, reading search {timing['search_seconds']:.0f} s) on "
+             f"(study {timing['study_seconds']:.0f} s, reading search {timing['search_seconds']:.0f} s), "
+             f"{timing['cpu_seconds']:.0f} s of CPU time over all threads, on "
              f"{timing['cpus']} cores, torch threads {timing['torch_threads']}; load average (1, 5, 15 min) "
              f"{', '.join(f'{x:.2f}' for x in timing['loadavg_start'])} at the start and "
              f"{', '.join(f'{x:.2f}' for x in timing['loadavg_end'])} at the end (above the core count: other "
@@ -157,7 +158,8 @@ def section_run(document: dict) -> list[str]:
                    [[s["size"], s["episodes"], s["max_steps"], s["decay_original_paper"], s["decay_modified_paper"],
                      runs[s["size"]]] for s in rule["sizes"]])
     return lines + ["", "Runs per cell fall with N so that the whole run fits 15 minutes on 2 cores: a run at "
-                    "N = 51 costs about 2 s (its step records, up to 780k steps, dominate); see the cost table.", ""]
+                    "N = 51 costs about 2 s on an idle core (the metrics of its step records, up to 780k steps, dominate); see "
+                    "the cost table.", ""]
 
 
 def section_sizes(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:

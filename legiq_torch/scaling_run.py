@@ -6,11 +6,12 @@ differences and costs, then the reading search's loops and ranking; it
 returns the ``scaling.json`` document, which :func:`main` writes with the
 figures and ``SCALING.md`` (:mod:`legiq_torch.scaling_report`).
 
-Runs per cell (the defaults) keep the full run within 15 minutes on 2 cores:
-a run at N = 51 costs about 2 s (its loop 0.5 s, the metrics of its 780k
-step records the rest) and a reading's scoring about 0.5 s, so N = 51 gets 16
-runs per cell, N = 25 30, N = 15 50 and the paper's sizes 100; the reading
-search draws 240 of the 800 readings (seed 0) at 20 runs per cell.
+Runs per cell (the defaults) keep the full run within 15 minutes on 2 cores
+shared with other work: a run at N = 51 costs about 2 s on an idle core (its
+loop 0.5 s, the metrics of its 780k step records the rest) and scoring one
+reading with its three legibility scores about 0.5 s, so N = 51 gets 10 runs
+per cell, N = 25 20, N = 15 40 and the paper's sizes 100; the reading search
+draws 160 of the 800 readings (seed 0) at 20 runs per configuration.
 """
 
 from __future__ import annotations
@@ -40,10 +41,10 @@ class ScalingArgs:
     """What the scaling study and the reading search run."""
 
     sizes: tuple[int, ...] = SCALING_SIZES  # grid sides N of the study (layouts envs/{task}_{N}.txt)
-    runs: tuple[int, ...] = (100, 100, 100, 50, 30, 16)  # runs per task, algorithm and schedule, one per size
+    runs: tuple[int, ...] = (100, 100, 100, 40, 20, 10)  # runs per task, algorithm and schedule, one per size
     tasks: tuple[str, ...] = PAPER_TASKS  # the tasks of both the study and the search
     reading_sizes: tuple[int, ...] = PAPER_SIZES  # the sizes the reading search runs (the paper's figures')
-    readings: int = 240  # readings drawn from the space (fixed seed); the default reading is always one
+    readings: int = 160  # readings drawn from the space (fixed seed); the default reading is always one
     reading_runs: int = 20  # runs per task of each distinct configuration of the readings
     seed: int = 0  # the learners' streams and the draw of the readings
     out: str = "reports"  # folder of scaling.json, SCALING.md and figures/scaling_*.png
@@ -88,7 +89,7 @@ def _rule(sizes: tuple[int, ...]) -> dict:
 def run(args: ScalingArgs) -> dict:
     """The study and the search; the ``scaling.json`` document."""
     args = args.resolved()
-    load_start, began = os.getloadavg(), time.perf_counter()
+    load_start, began, cpu_began = os.getloadavg(), time.perf_counter(), time.process_time()
 
     # 1. The scaling study: every task, size, algorithm and schedule, in batched loops.
     study = _spec(args, args.sizes)
@@ -129,7 +130,8 @@ def run(args: ScalingArgs) -> dict:
             "default": next(r for r in ranked if r["reading"] == readings[0] and r["score"] == "observer"),
             "unreproduced": unreproduced_claims(ranked),
         },
-        "timing": {"wall_seconds": time.perf_counter() - began, "study_seconds": study_seconds,
+        "timing": {"wall_seconds": time.perf_counter() - began, "cpu_seconds": time.process_time() - cpu_began,
+                   "study_seconds": study_seconds,
                    "search_seconds": search_seconds, "loadavg_start": list(load_start),
                    "loadavg_end": list(os.getloadavg()), "cpus": os.cpu_count(),
                    "torch_threads": torch.get_num_threads()},

@@ -119,3 +119,9 @@ def test_equivalence_of_groups_without_spread_is_exact():
     assert equivalence([10.0] * 5, [9.0] * 5, margin=0.5)["p"] == 1.0
     with pytest.raises(ValueError, match="margin"):
         equivalence([1.0, 2.0], [1.0, 2.0], margin=0.0)
+
+
+def test_welch_relative_interval_of_huge_means_is_not_an_overflow_error():
+    # means 2e200 and 1.5e200 (their squares overflow a float): relative 2 / 1.5 - 1 = 1/3
+    out = welch([1e200, 3e200], [1e200, 2e200])
+    assert out["relative"] == pytest.approx(1 / 3)

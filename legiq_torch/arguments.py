@@ -55,7 +55,8 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls) -> None:
                                 help=f"(default: {default})")
             continue
         if isinstance(default, tuple):
-            item = type(default[0])
+            # the item type of an empty default from the annotation (a string under postponed evaluation)
+            item = type(default[0]) if default else (int if str(f.type).startswith("tuple[int") else str)
             kind = lambda text, item=item: tuple(item(v) for v in text.split(","))  # noqa: E731
         else:
             kind = type(default)

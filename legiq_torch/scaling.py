@@ -63,10 +63,14 @@ from .verdicts import AGREES
 
 SCALING_SIZES = (3, 5, 9, 15, 25, 51)
 SCHEDULES = ("paper", "matched")
+# The grid side of the goals section (the layouts with more goals are 9 x 9).
+GOALS_SIZE = 9
 # The paper's four metrics (docs/metrics.md): the two legibility objectives (observer score),
 # the episode by which every goal was found, and the mean reward over the learning phase.
 STUDY_METRICS = ("observer/exploit_legibility_both_minus_one", "observer/exploit_minus_explore_legibility",
                  FOUND, "reward_mean")
+# The goals and direction sections add the per-step mean legibility (the paper's alternative reading).
+SECTION_METRICS = STUDY_METRICS[:2] + ("observer/mean_step_legibility",) + STUDY_METRICS[2:]
 # The most a batched loop's step records and metrics may take (the machine is shared);
 # larger configurations are split into run chunks.
 MAX_LOOP_BYTES = 2 * 2**30
@@ -218,7 +222,7 @@ def slim_cell(cell: dict) -> dict:
     keep = ("id", "task", "size", "algorithm", "variant", "runs", "episodes", "max_steps", "decay",
             "state_bytes_per_run", "agent_steps")
     out = {k: cell[k] for k in keep}
-    out["metrics"] = {k: cell["metrics"][k] for k in STUDY_METRICS + ("no_goal_episode_fraction",)}
+    out["metrics"] = {k: cell["metrics"][k] for k in SECTION_METRICS + ("no_goal_episode_fraction",)}
     out["survival"] = {k: cell["survival"][k] for k in ("median", "censored_fraction") if k in cell["survival"]}
     return out
 
@@ -238,8 +242,8 @@ def difference_rows(a: dict, b: dict, metrics: tuple[str, ...], pairs: bool = Fa
 
 
 def scaling_differences(cells: list[dict], tasks: tuple[str, ...], sizes: tuple[int, ...],
-                        schedules: tuple[str, ...] = SCHEDULES) -> list[dict]:
-    """mod - orig of every study metric, per schedule, task and size (Welch, 95%)."""
+                        schedules: tuple[str, ...] = SCHEDULES, metrics: tuple[str, ...] = STUDY_METRICS) -> list[dict]:
+    """mod - orig of each of ``metrics``, per schedule, task and size (Welch, 95%)."""
     by_id = {c["id"]: c for c in cells}
     out = []
     for schedule in schedules:
@@ -249,7 +253,7 @@ def scaling_differences(cells: list[dict], tasks: tuple[str, ...], sizes: tuple[
                 variant = {"decay": matched} if schedule == "matched" and \
                     matched != schedule_decay("original", size, "paper") else {}
                 mod, orig = by_id[cell_id(task, size, "modified")], by_id[cell_id(task, size, "original", variant)]
-                out += difference_rows(mod, orig, STUDY_METRICS, schedule=schedule, task=task, size=size)
+                out += difference_rows(mod, orig, metrics, schedule=schedule, task=task, size=size)
     return out
 
 

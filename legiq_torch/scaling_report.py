@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import NullLocator
 
 from .cells import FOUND
 from .claims import fmt, fmt_effect, load_claims
@@ -25,6 +26,11 @@ SCALING_CAPTIONS = {
     "side N, per task; solid: the paper's decays, dashed: both algorithms at the modified's decay.",
     "scaling_cost.png": "Cost per run against N: seconds (learning loop, and loop with the metrics, amortised over "
     "the batch) and bytes (the agent's state, and the estimated peak of its step records and metrics).",
+    "scaling_goals.png": "More goals, N = 9: each metric of each algorithm (mean over runs, 95% interval) against "
+    "the number of goals G.",
+    "scaling_direction.png": "Direction-aware legibility, classic: the modified with each legibility score minus "
+    "the original (solid, Welch) and minus the modified with the paper's score (dashed, paired), 95% intervals, "
+    "against N.",
     "scaling_readings.png": "The reading search: the distance to the paper of every reading and legibility score, "
     "ranked (left), and the closest reading's deviation from each numeric figure in units of the paper's margin "
     "(right).",
@@ -54,6 +60,7 @@ def plot_differences(document: dict, out_dir) -> Path:
                             label=f"{task}, {schedule} decays")
         ax.axhline(0.0, color="black", lw=0.8)
         ax.set_xscale("log")
+        ax.xaxis.set_minor_locator(NullLocator())
         ax.set_xticks(sizes)
         ax.set_xticklabels([str(s) for s in sizes])
         ax.set_title(_label(metric), fontsize=9)
@@ -122,9 +129,64 @@ def plot_readings(document: dict, out_dir) -> Path:
     return _save(fig, out_dir, "scaling_readings.png")
 
 
+def plot_goals(document: dict, out_dir) -> Path:
+    goals = document["goals"]
+    metrics = list(goals["cells"][0]["metrics"])[:-1]  # the section's metrics, not the no-goal share
+    count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
+    fig, axes = _figure(12, 6, 2, 3)
+    for ax, metric in zip(axes.ravel(), metrics):
+        for algorithm in ("original", "modified"):
+            cells = sorted((c for c in goals["cells"] if c["algorithm"] == algorithm), key=lambda c: count[c["task"]])
+            points = [_difference_errors({"difference": c["metrics"][metric]["mean"],
+                                          "ci95": c["metrics"][metric]["ci95"]}) for c in cells]
+            ax.errorbar([count[c["task"]] for c in cells], [p[0] for p in points],
+                        yerr=[[p[1] for p in points], [p[2] for p in points]], fmt="o-", capsize=3,
+                        color=COLORS[algorithm], label=algorithm)
+        ax.set_title(_label(metric), fontsize=9)
+        ax.set_xlabel("goals G")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    for ax in axes.ravel()[len(metrics):]:
+        ax.set_visible(False)
+    return _save(fig, out_dir, "scaling_goals.png")
+
+
+def plot_direction(document: dict, out_dir) -> Path:
+    direction = document["direction"]
+    rows = direction["differences"]
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    fig, axes = _figure(12, 6, 2, 3)
+    for ax, metric in zip(axes.ravel(), metrics):
+        for k, (score, versus) in enumerate((s, v) for s in direction["scores"]
+                                            for v in dict.fromkeys(r["versus"] for r in rows)):
+            mine = [r for r in rows if r["metric"] == metric and r["versus"] == versus and r["value"] == score]
+            points = [_difference_errors(r) for r in mine]
+            ax.errorbar([r["size"] * (1 + 0.03 * k) for r in mine], [p[0] for p in points],
+                        yerr=[[p[1] for p in points], [p[2] for p in points]], marker="o", capsize=3,
+                        ls="-" if versus == "original" else "--", label=f"{score} - {versus}")
+        ax.axhline(0.0, color="black", lw=0.8)
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.set_xticks(direction["sizes"])
+        ax.set_xticklabels([str(n) for n in direction["sizes"]])
+        ax.set_title(_label(metric), fontsize=9)
+        ax.set_ylabel("difference")
+        ax.set_xlabel("grid side N")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    for ax in axes.ravel()[len(metrics):]:
+        ax.set_visible(False)
+    return _save(fig, out_dir, "scaling_direction.png")
+
+
 def make_scaling_figures(document: dict, out_dir) -> list[Path]:
     """Every figure of ``SCALING.md`` into ``out_dir``."""
-    return [plot_differences(document, out_dir), plot_cost(document, out_dir), plot_readings(document, out_dir)]
+    figures = [plot_differences(document, out_dir), plot_cost(document, out_dir), plot_readings(document, out_dir)]
+    if document.get("goals"):
+        figures.append(plot_goals(document, out_dir))
+    if document.get("direction"):
+        figures.append(plot_direction(document, out_dir))
+    return figures
 
 
 def _figure_lines(out_dir: Path, path: Path) -> list[str]:
@@ -254,20 +316,73 @@ def section_readings(document: dict, out_dir: Path, figures: list[Path]) -> list
               "*agrees*):", ""]
     lines += [f"* {i}: {claims[i]['claim']}" for i in missing] or ["* none"]
     lines += [""]
-    for path in figures[2:]:
-        lines += _figure_lines(out_dir, path)
-    return lines
+    return lines + [line for path in figures if path.name == "scaling_readings.png"
+                    for line in _figure_lines(out_dir, path)]
+
+
+def section_goals(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    goals = document.get("goals")
+    lines = ["## More than two goals", ""]
+    if not goals:
+        return lines + ["Not run (no `goal_tasks` given).", ""]
+    count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
+    lines += [f"Each layout at N = {goals['size']} with the paper's size-{goals['size']} schedule, "
+              f"{goals['runs']} runs per algorithm. *both - one* reads *all goals known - one known*; the "
+              "observer's prior is uniform over the goals; *all goals found* needs every goal.", ""]
+    metrics = list(goals["cells"][0]["metrics"])[:-1]
+    rows = []
+    for task in sorted(count, key=count.get):
+        for algorithm in ("original", "modified"):
+            cell = next(c for c in goals["cells"] if c["task"] == task and c["algorithm"] == algorithm)
+            rows.append([count[task], task, algorithm] + [
+                f"{fmt(cell['metrics'][m]['mean'], _digits(m))} [{fmt(cell['metrics'][m]['ci95'][0], _digits(m))}, "
+                f"{fmt(cell['metrics'][m]['ci95'][1], _digits(m))}]" for m in metrics]
+                + [fmt(cell["survival"].get("censored_fraction"), 2)])
+    lines += table(["G", "layout", "algorithm"] + [_label(m) for m in metrics] + ["share never finding all goals"],
+                   rows) + ["", "mod - orig:", ""]
+    rows = []
+    for task in sorted(count, key=count.get):
+        by_metric = {d["metric"]: d for d in goals["differences"] if d["task"] == task}
+        rows.append([count[task], task] + [_effect(by_metric[m], m) for m in metrics])
+    lines += table(["G", "layout"] + [_label(m) for m in metrics], rows) + [""]
+    return lines + [line for path in figures if path.name == "scaling_goals.png"
+                    for line in _figure_lines(out_dir, path)]
+
+
+def section_direction(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    direction = document.get("direction")
+    lines = ["## Direction-aware legibility", ""]
+    if not direction:
+        return lines + ["Not run (no `direction_scores` given).", ""]
+    lines += ["The modified with each direction-aware legibility score (option `legibility_score`, "
+              "docs/algorithms.md) on classic at N = " + ", ".join(map(str, direction["sizes"])) + " (runs: "
+              + ", ".join(f"{r['runs']} at {r['size']}" for r in direction["runs"]) + "), against the original "
+              "(Welch) and against the modified with the paper's score (paired: the same seeds).", ""]
+    rows = direction["differences"]
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    table_rows = []
+    for score in direction["scores"]:
+        for versus in dict.fromkeys(r["versus"] for r in rows):
+            for size in direction["sizes"]:
+                by_metric = {r["metric"]: r for r in rows if r["value"] == score and r["versus"] == versus
+                             and r["size"] == size}
+                table_rows.append([score, versus, size] + [_effect(by_metric[m], m) for m in metrics])
+    lines += table(["score", "minus", "N"] + [_label(m) for m in metrics], table_rows) + [""]
+    return lines + [line for path in figures if path.name == "scaling_direction.png"
+                    for line in _figure_lines(out_dir, path)]
 
 
 def render_scaling_report(document: dict, out_dir, figures: list[Path]) -> str:
     """The text of ``SCALING.md`` (figure links relative to ``out_dir``)."""
     out_dir = Path(out_dir)
-    lines = ["# Beyond the paper: larger worlds and the reading that reproduces the paper", "",
+    lines = ["# Beyond the paper: larger worlds, the reading that reproduces the paper, more goals, direction", "",
              "Generated by `legiq_torch.scaling_report` from `scaling.json` (`legiq scaling`, "
              "`python scripts/scaling.py`). Every number below comes from that document.", ""]
     lines += section_run(document)
     lines += section_sizes(document, out_dir, figures)
     lines += section_readings(document, out_dir, figures)
+    lines += section_goals(document, out_dir, figures)
+    lines += section_direction(document, out_dir, figures)
     return "\n".join(lines).rstrip() + "\n"
 
 

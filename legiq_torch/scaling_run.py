@@ -27,10 +27,12 @@ from .arguments import Parser, add_dataclass_flags
 from .experiment import ExperimentSpec, versions
 from .outputs import write_json_atomic
 from .scaling_report import write_scaling_report
-from .scaling import (READING_DECAYS, SCALING_SIZES, SCHEDULES, STUDY_METRICS, numeric_claims, rank_readings,
-                      reading_jobs, reading_space, run_jobs, sample_readings, scaled_schedule, scaling_costs,
-                      scaling_differences, scaling_jobs, schedule_decay, slim_cell, unreproduced_claims)
-from .tasks import PAPER_SIZES, PAPER_TASKS
+from .options import option
+from .scaling import (GOALS_SIZE, READING_DECAYS, SCALING_SIZES, SCHEDULES, SECTION_METRICS, STUDY_METRICS,
+                      numeric_claims, option_differences, option_jobs, rank_readings, reading_jobs, reading_space,
+                      run_jobs, sample_readings, scaled_schedule, scaling_costs, scaling_differences, scaling_jobs,
+                      schedule_decay, slim_cell, unreproduced_claims)
+from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
 
 # Readings kept whole in scaling.json (the rest keep their distance and tally only).
 KEPT_READINGS = 20
@@ -46,6 +48,10 @@ class ScalingArgs:
     reading_sizes: tuple[int, ...] = PAPER_SIZES  # the sizes the reading search runs (the paper's figures')
     readings: int = 160  # readings drawn from the space (fixed seed); the default reading is always one
     reading_runs: int = 20  # runs per task of each distinct configuration of the readings
+    goal_tasks: tuple[str, ...] = ()  # layouts envs/{task}_9.txt for the goals section, by goal count (empty: none)
+    goal_runs: int = 100  # runs per layout and algorithm of the goals section
+    direction_scores: tuple[str, ...] = ()  # legibility_score values set against the paper's (empty: no section)
+    direction_sizes: tuple[int, ...] = (9, 15, 25)  # classic sizes of the direction section (runs: the study's)
     seed: int = 0  # the learners' streams and the draw of the readings
     out: str = "reports"  # folder of scaling.json, SCALING.md and figures/scaling_*.png
     quick: bool = False  # the smoke run: sizes 3 5 9 at 4 runs, 4 readings at 3 and 5, 4 runs (seconds)
@@ -54,7 +60,8 @@ class ScalingArgs:
     def resolved(self) -> "ScalingArgs":
         """The arguments as run (``quick`` replaces the sizes, runs and readings)."""
         if self.quick:
-            return replace(self, sizes=(3, 5, 9), runs=(4, 4, 4), reading_sizes=(3, 5), readings=4, reading_runs=4)
+            return replace(self, sizes=(3, 5, 9), runs=(4, 4, 4), reading_sizes=(3, 5), readings=4, reading_runs=4,
+                           goal_runs=4, direction_sizes=tuple(s for s in self.direction_sizes if s <= 9))
         return self
 
     def __post_init__(self) -> None:
@@ -68,13 +75,17 @@ class ScalingArgs:
                 raise ValueError(f"runs: expected integers >= 2 (an interval needs two runs), got {count}")
         for size in self.sizes:
             scaled_schedule(size)  # raises naming a bad size
+        if self.direction_scores and not set(self.direction_sizes) <= set(self.sizes):
+            raise ValueError(f"direction_sizes: expected sizes of the study ({self.sizes}), got {self.direction_sizes}")
+        for score in self.direction_scores:
+            option("legibility_score").check(score)
         ExperimentSpec(runs=1, tasks=self.tasks, sizes=self.sizes + self.reading_sizes, seed=self.seed,
                        controls=False, ablation=False)  # raises naming a missing layout or a bad seed
 
 
-def _spec(args: ScalingArgs, sizes: tuple[int, ...]) -> ExperimentSpec:
-    return ExperimentSpec(runs=1, tasks=args.tasks, sizes=sizes, seed=args.seed, controls=False, ablation=False,
-                          workers=1, backend="auto")
+def _spec(args: ScalingArgs, sizes: tuple[int, ...], tasks: tuple[str, ...] | None = None) -> ExperimentSpec:
+    return ExperimentSpec(runs=1, tasks=tasks or args.tasks, sizes=sizes, seed=args.seed, controls=False,
+                          ablation=False, workers=1, backend="auto")
 
 
 def _rule(sizes: tuple[int, ...]) -> dict:
@@ -108,6 +119,31 @@ def run(args: ScalingArgs) -> dict:
     ranked = rank_readings(reading_cells, readings, args.tasks, args.reading_sizes, args.progress)
     search_seconds = time.perf_counter() - began - study_seconds
 
+    # 3. More goals: each layout's original and modified at N = 9 (the paper's schedule).
+    goals = None
+    if args.goal_tasks:
+        spec = _spec(args, (GOALS_SIZE,), args.goal_tasks)
+        goal_cells, _ = run_jobs(spec, scaling_jobs(spec, {GOALS_SIZE: args.goal_runs}, ("paper",)), args.progress,
+                                 "goal loops")
+        goals = {"size": GOALS_SIZE, "runs": args.goal_runs,
+                 "layouts": [{"task": t, "goals": paper_task(t, GOALS_SIZE).num_goals} for t in args.goal_tasks],
+                 "cells": [slim_cell(c) for c in goal_cells],
+                 "differences": scaling_differences(goal_cells, args.goal_tasks, (GOALS_SIZE,), ("paper",),
+                                                    SECTION_METRICS)}
+
+    # 4. Direction-aware legibility: the modified with each score against the original and the paper's score.
+    direction = None
+    if args.direction_scores:
+        spec = _spec(args, args.direction_sizes, ("classic",))
+        direction_cells, _ = run_jobs(spec, option_jobs(spec, {n: runs[n] for n in args.direction_sizes},
+                                                        "legibility_score", args.direction_scores),
+                                      args.progress, "direction loops")
+        direction = {"sizes": list(args.direction_sizes), "scores": list(args.direction_scores),
+                     "runs": [{"size": n, "runs": runs[n]} for n in args.direction_sizes],
+                     "differences": option_differences(direction_cells, ("classic",), args.direction_sizes,
+                                                       "legibility_score", args.direction_scores, SECTION_METRICS)}
+    sections_seconds = time.perf_counter() - began - study_seconds - search_seconds
+
     return {
         "schema": 1,
         "versions": versions(),
@@ -130,9 +166,11 @@ def run(args: ScalingArgs) -> dict:
             "default": next(r for r in ranked if r["reading"] == readings[0] and r["score"] == "observer"),
             "unreproduced": unreproduced_claims(ranked),
         },
+        "goals": goals,
+        "direction": direction,
         "timing": {"wall_seconds": time.perf_counter() - began, "cpu_seconds": time.process_time() - cpu_began,
                    "study_seconds": study_seconds,
-                   "search_seconds": search_seconds, "loadavg_start": list(load_start),
+                   "search_seconds": search_seconds, "sections_seconds": sections_seconds, "loadavg_start": list(load_start),
                    "loadavg_end": list(os.getloadavg()), "cpus": os.cpu_count(),
                    "torch_threads": torch.get_num_threads()},
     }

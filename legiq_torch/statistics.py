@@ -78,7 +78,8 @@ def _relative(ma: float, mb: float, var_a: float, var_b: float, cov: float = 0.0
     if ma > 0 and mb > 0:
         # products, not ``**``: a float power raises OverflowError where a product gives inf
         half = Z95 * math.sqrt(max(var_a / (ma * ma) + var_b / (mb * mb) - 2 * cov / (ma * mb), 0.0))
-        return ratio - 1.0, [ratio * math.exp(-half) - 1.0, ratio * math.exp(half) - 1.0]
+        low, high = np.exp([-half, half])  # inf, not OverflowError, for a huge half-width
+        return ratio - 1.0, [float(ratio * low - 1.0), float(ratio * high - 1.0)]
     half = Z95 * math.sqrt(max(var_a - 2 * ratio * cov + ratio * ratio * var_b, 0.0)) / abs(mb)
     return ratio - 1.0, [ratio - 1.0 - half, ratio - 1.0 + half]
 

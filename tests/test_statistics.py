@@ -125,3 +125,7 @@ def test_welch_relative_interval_of_huge_means_is_not_an_overflow_error():
     # means 2e200 and 1.5e200 (their squares overflow a float): relative 2 / 1.5 - 1 = 1/3
     out = welch([1e200, 3e200], [1e200, 2e200])
     assert out["relative"] == pytest.approx(1 / 3)
+    # b's mean 5e-10 is positive but its spread is not: the log ratio's half-width (about 1e9) is too
+    # large for exp: an infinite upper bound, no OverflowError
+    out = welch([1.0, 2.0], [-1.0, 1.0 + 1e-9])
+    assert out["relative_ci95"][1] == math.inf

@@ -16,7 +16,7 @@ from matplotlib.ticker import NullLocator
 from .cells import FOUND
 from .claims import fmt, fmt_effect, load_claims
 from .plots import COLORS, _difference_errors, _figure, _legend_outside, _save
-from .report import _label, table
+from .report import _label, fmt_summary, table
 from .scaling import SCHEDULES
 
 TASK_MARKERS = {"classic": "o", "behind": "s", "between": "^"}
@@ -195,6 +195,10 @@ def _figure_lines(out_dir: Path, path: Path) -> list[str]:
     return [f"**{caption}**", "", f"![{caption}]({rel})", ""]
 
 
+def _figure_named(out_dir: Path, figures: list[Path], name: str) -> list[str]:
+    return [line for path in figures if path.name == name for line in _figure_lines(out_dir, path)]
+
+
 def _effect(row: dict, metric: str) -> str:
     if metric == FOUND:
         return fmt_effect(row, 1) + " (" + fmt_effect(row, relative=True) + ")"
@@ -316,8 +320,7 @@ def section_readings(document: dict, out_dir: Path, figures: list[Path]) -> list
               "*agrees*):", ""]
     lines += [f"* {i}: {claims[i]['claim']}" for i in missing] or ["* none"]
     lines += [""]
-    return lines + [line for path in figures if path.name == "scaling_readings.png"
-                    for line in _figure_lines(out_dir, path)]
+    return lines + _figure_named(out_dir, figures, "scaling_readings.png")
 
 
 def section_goals(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
@@ -334,10 +337,8 @@ def section_goals(document: dict, out_dir: Path, figures: list[Path]) -> list[st
     for task in sorted(count, key=count.get):
         for algorithm in ("original", "modified"):
             cell = next(c for c in goals["cells"] if c["task"] == task and c["algorithm"] == algorithm)
-            rows.append([count[task], task, algorithm] + [
-                f"{fmt(cell['metrics'][m]['mean'], _digits(m))} [{fmt(cell['metrics'][m]['ci95'][0], _digits(m))}, "
-                f"{fmt(cell['metrics'][m]['ci95'][1], _digits(m))}]" for m in metrics]
-                + [fmt(cell["survival"].get("censored_fraction"), 2)])
+            rows.append([count[task], task, algorithm] + [fmt_summary(cell["metrics"][m], _digits(m)) for m in metrics]
+                        + [fmt(cell["survival"].get("censored_fraction"), 2)])
     lines += table(["G", "layout", "algorithm"] + [_label(m) for m in metrics] + ["share never finding all goals"],
                    rows) + ["", "mod - orig:", ""]
     rows = []
@@ -345,8 +346,7 @@ def section_goals(document: dict, out_dir: Path, figures: list[Path]) -> list[st
         by_metric = {d["metric"]: d for d in goals["differences"] if d["task"] == task}
         rows.append([count[task], task] + [_effect(by_metric[m], m) for m in metrics])
     lines += table(["G", "layout"] + [_label(m) for m in metrics], rows) + [""]
-    return lines + [line for path in figures if path.name == "scaling_goals.png"
-                    for line in _figure_lines(out_dir, path)]
+    return lines + _figure_named(out_dir, figures, "scaling_goals.png")
 
 
 def section_direction(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
@@ -368,8 +368,7 @@ def section_direction(document: dict, out_dir: Path, figures: list[Path]) -> lis
                              and r["size"] == size}
                 table_rows.append([score, versus, size] + [_effect(by_metric[m], m) for m in metrics])
     lines += table(["score", "minus", "N"] + [_label(m) for m in metrics], table_rows) + [""]
-    return lines + [line for path in figures if path.name == "scaling_direction.png"
-                    for line in _figure_lines(out_dir, path)]
+    return lines + _figure_named(out_dir, figures, "scaling_direction.png")
 
 
 def render_scaling_report(document: dict, out_dir, figures: list[Path]) -> str:

@@ -2,7 +2,9 @@
 
 What it runs is :class:`ScalingArgs`, one flag per field. :func:`run` reads
 top to bottom: the study's loops (:mod:`legiq_torch.scaling`), its
-differences and costs, then the reading search's loops and ranking; it
+differences and costs; the reading search's loops and ranking; the goals
+section (layouts with G = 2, 3, 4 and 6 goals at N = 9) and the
+direction-aware section (the option ``legibility_score`` on classic). It
 returns the ``scaling.json`` document, which :func:`main` writes with the
 figures and ``SCALING.md`` (:mod:`legiq_torch.scaling_report`).
 
@@ -11,7 +13,10 @@ shared with other work: a run at N = 51 costs about 2 s on an idle core (its
 loop 0.5 s, the metrics of its 780k step records the rest) and scoring one
 reading with its three legibility scores about 0.5 s, so N = 51 gets 10 runs
 per cell, N = 25 20, N = 15 40 and the paper's sizes 100; the reading search
-draws 160 of the 800 readings (seed 0) at 20 runs per configuration.
+draws 120 of the 800 readings (seed 0) at 20 runs per configuration. The
+direction-aware scores run in the torch loop (the compiled one scores only
+the paper's legibility), whose cost is its sequential steps (61k at N = 15,
+180k at N = 25), so that section stops at N = 15.
 """
 
 from __future__ import annotations
@@ -28,11 +33,11 @@ from .experiment import ExperimentSpec, versions
 from .outputs import write_json_atomic
 from .scaling_report import write_scaling_report
 from .options import option
-from .scaling import (GOALS_SIZE, READING_DECAYS, SCALING_SIZES, SCHEDULES, SECTION_METRICS, STUDY_METRICS,
+from .scaling import (GOAL_TASKS, GOALS_SIZE, READING_DECAYS, SCALING_SIZES, SCHEDULES, SECTION_METRICS, STUDY_METRICS,
                       numeric_claims, option_differences, option_jobs, rank_readings, reading_jobs, reading_space,
                       run_jobs, sample_readings, scaled_schedule, scaling_costs, scaling_differences, scaling_jobs,
                       schedule_decay, slim_cell, unreproduced_claims)
-from .tasks import PAPER_SIZES, PAPER_TASKS, paper_task
+from .tasks import PAPER_SIZES, PAPER_TASKS, layout_task
 
 # Readings kept whole in scaling.json (the rest keep their distance and tally only).
 KEPT_READINGS = 20
@@ -46,12 +51,12 @@ class ScalingArgs:
     runs: tuple[int, ...] = (100, 100, 100, 40, 20, 10)  # runs per task, algorithm and schedule, one per size
     tasks: tuple[str, ...] = PAPER_TASKS  # the tasks of both the study and the search
     reading_sizes: tuple[int, ...] = PAPER_SIZES  # the sizes the reading search runs (the paper's figures')
-    readings: int = 160  # readings drawn from the space (fixed seed); the default reading is always one
+    readings: int = 120  # readings drawn from the space (fixed seed); the default reading is always one
     reading_runs: int = 20  # runs per task of each distinct configuration of the readings
-    goal_tasks: tuple[str, ...] = ()  # layouts envs/{task}_9.txt for the goals section, by goal count (empty: none)
+    goal_tasks: tuple[str, ...] = GOAL_TASKS  # layouts envs/{task}_9.txt of the goals section (empty: none)
     goal_runs: int = 100  # runs per layout and algorithm of the goals section
-    direction_scores: tuple[str, ...] = ()  # legibility_score values set against the paper's (empty: no section)
-    direction_sizes: tuple[int, ...] = (9, 15, 25)  # classic sizes of the direction section (runs: the study's)
+    direction_scores: tuple[str, ...] = ("progress", "posterior_ratio")  # legibility_score values against the paper's
+    direction_sizes: tuple[int, ...] = (9, 15)  # classic sizes of the direction section (runs: the study's)
     seed: int = 0  # the learners' streams and the draw of the readings
     out: str = "reports"  # folder of scaling.json, SCALING.md and figures/scaling_*.png
     quick: bool = False  # the smoke run: sizes 3 5 9 at 4 runs, 4 readings at 3 and 5, 4 runs (seconds)
@@ -61,7 +66,7 @@ class ScalingArgs:
         """The arguments as run (``quick`` replaces the sizes, runs and readings)."""
         if self.quick:
             return replace(self, sizes=(3, 5, 9), runs=(4, 4, 4), reading_sizes=(3, 5), readings=4, reading_runs=4,
-                           goal_runs=4, direction_sizes=tuple(s for s in self.direction_sizes if s <= 9))
+                           goal_runs=4, direction_sizes=(5,))
         return self
 
     def __post_init__(self) -> None:
@@ -81,6 +86,8 @@ class ScalingArgs:
             option("legibility_score").check(score)
         ExperimentSpec(runs=1, tasks=self.tasks, sizes=self.sizes + self.reading_sizes, seed=self.seed,
                        controls=False, ablation=False)  # raises naming a missing layout or a bad seed
+        for task in self.goal_tasks:
+            layout_task(task, GOALS_SIZE)  # raises naming a missing layout
 
 
 def _spec(args: ScalingArgs, sizes: tuple[int, ...], tasks: tuple[str, ...] | None = None) -> ExperimentSpec:
@@ -120,16 +127,22 @@ def run(args: ScalingArgs) -> dict:
     search_seconds = time.perf_counter() - began - study_seconds
 
     # 3. More goals: each layout's original and modified at N = 9 (the paper's schedule).
+    #    The layouts of one goal count share a batch (an experiment's tasks must agree on it).
     goals = None
     if args.goal_tasks:
-        spec = _spec(args, (GOALS_SIZE,), args.goal_tasks)
-        goal_cells, _ = run_jobs(spec, scaling_jobs(spec, {GOALS_SIZE: args.goal_runs}, ("paper",)), args.progress,
-                                 "goal loops")
+        counts = {t: layout_task(t, GOALS_SIZE).num_goals for t in args.goal_tasks}
+        goal_cells, differences_by_goals = [], []
+        for count in sorted(set(counts.values())):
+            tasks = tuple(t for t in args.goal_tasks if counts[t] == count)
+            spec = _spec(args, (GOALS_SIZE,), tasks)
+            cells_of_count, _ = run_jobs(spec, scaling_jobs(spec, {GOALS_SIZE: args.goal_runs}, ("paper",)),
+                                         args.progress, f"loops with {count} goals")
+            goal_cells += cells_of_count
+            differences_by_goals += scaling_differences(cells_of_count, tasks, (GOALS_SIZE,), ("paper",),
+                                                        SECTION_METRICS)
         goals = {"size": GOALS_SIZE, "runs": args.goal_runs,
-                 "layouts": [{"task": t, "goals": paper_task(t, GOALS_SIZE).num_goals} for t in args.goal_tasks],
-                 "cells": [slim_cell(c) for c in goal_cells],
-                 "differences": scaling_differences(goal_cells, args.goal_tasks, (GOALS_SIZE,), ("paper",),
-                                                    SECTION_METRICS)}
+                 "layouts": [{"task": t, "goals": counts[t]} for t in args.goal_tasks],
+                 "cells": [slim_cell(c) for c in goal_cells], "differences": differences_by_goals}
 
     # 4. Direction-aware legibility: the modified with each score against the original and the paper's score.
     direction = None

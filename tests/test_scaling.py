@@ -104,7 +104,7 @@ def test_arguments_reject_a_runs_list_that_does_not_match_the_sizes():
 def test_quick_script_writes_the_document_the_figures_and_the_report(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
     done = subprocess.run([sys.executable, str(ROOT / "scripts" / "scaling.py"), "--quick", "--no-progress",
-                           "--goal-tasks", "classic,behind", "--out", str(tmp_path)], capture_output=True, text=True, env=env, timeout=300)
+                           "--out", str(tmp_path)], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     document = json.loads((tmp_path / "scaling.json").read_text())
     assert [r["size"] for r in document["runs"]] == [3, 5, 9]
@@ -117,7 +117,10 @@ def test_quick_script_writes_the_document_the_figures_and_the_report(tmp_path):
     distances = [r["distance"] for r in readings["all"] if math.isfinite(r["distance"])]
     assert distances == sorted(distances)
     report = (tmp_path / "SCALING.md").read_text()
-    assert [layout["goals"] for layout in document["goals"]["layouts"]] == [2, 2]
+    assert [layout["goals"] for layout in document["goals"]["layouts"]] == [2, 3, 3, 4, 4, 6, 6]
+    # per layout: 5 metrics mod - orig; per direction score and size: 5 metrics against the original and the paper's
+    assert len(document["goals"]["differences"]) == 7 * 5
+    assert len(document["direction"]["differences"]) == 2 * 1 * 2 * 5
     for heading in ("## The run", "## Larger worlds", "## The reading that reproduces the paper",
                     "## More than two goals", "## Direction-aware legibility"):
         assert heading in report

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,7 @@ SCALING_CAPTIONS = {
     "scaling_cost.png": "Cost per run against N: seconds (learning loop, and loop with the metrics, amortised over "
     "the batch) and bytes (the agent's state, and the estimated peak of its step records and metrics).",
     "scaling_goals.png": "More goals, N = 9: each metric of each algorithm (mean over runs, 95% interval) against "
-    "the number of goals G.",
+    "the number of goals G, one line per layout family (edge, ring; classic is G = 2).",
     "scaling_direction.png": "Direction-aware legibility, classic: the modified with each legibility score minus "
     "the original (solid, Welch) and minus the modified with the paper's score (dashed, paired), 95% intervals, "
     "against N.",
@@ -39,6 +40,20 @@ SCALING_CAPTIONS = {
 
 def _digits(metric: str) -> int:
     return 2 if metric in (FOUND, "reward_mean") else 3
+
+
+def _errorbar(ax, xs: list[float], items: list[dict], **style) -> None:
+    """Differences (or summaries as ``{"difference": mean, "ci95"}``) with their 95% intervals at ``xs``."""
+    points = [_difference_errors(item) for item in items]
+    ax.errorbar(xs, [p[0] for p in points], yerr=[[p[1] for p in points], [p[2] for p in points]], capsize=3,
+                **style)
+
+
+def _legend_and_hide(axes, used: int) -> None:
+    """The legend on the first panel; the panels after the first ``used`` hidden."""
+    axes[0][0].legend(fontsize=7)
+    for ax in axes.ravel()[used:]:
+        ax.set_visible(False)
 
 
 def plot_differences(document: dict, out_dir) -> Path:
@@ -53,11 +68,8 @@ def plot_differences(document: dict, out_dir) -> Path:
                 if not rows:
                     continue
                 shift = 1 + 0.03 * (k - 1) + (0.012 if schedule == "matched" else 0.0)  # apart on the log axis
-                points = [_difference_errors(d) for d in rows]
-                ax.errorbar([d["size"] * shift for d in rows], [p[0] for p in points],
-                            yerr=[[p[1] for p in points], [p[2] for p in points]], capsize=2,
-                            marker=TASK_MARKERS[task], ls=SCHEDULE_LINES[schedule], ms=4, lw=1,
-                            label=f"{task}, {schedule} decays")
+                _errorbar(ax, [d["size"] * shift for d in rows], rows, marker=TASK_MARKERS[task],
+                          ls=SCHEDULE_LINES[schedule], ms=4, lw=1, label=f"{task}, {schedule} decays")
         ax.axhline(0.0, color="black", lw=0.8)
         ax.set_xscale("log")
         ax.xaxis.set_minor_locator(NullLocator())
@@ -129,25 +141,32 @@ def plot_readings(document: dict, out_dir) -> Path:
     return _save(fig, out_dir, "scaling_readings.png")
 
 
+def _family(task: str) -> str:
+    """A layout's family: ``ring6goals`` -> ``ring``; a paper task is its own."""
+    return re.sub(r"\d+goals$", "", task)
+
+
 def plot_goals(document: dict, out_dir) -> Path:
     goals = document["goals"]
     metrics = list(goals["cells"][0]["metrics"])[:-1]  # the section's metrics, not the no-goal share
     count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
-    fig, axes = _figure(12, 6, 2, 3)
+    families = list(dict.fromkeys(_family(t) for t in count))
+    fig, axes = _figure(12, 7, 2, 3)
     for ax, metric in zip(axes.ravel(), metrics):
         for algorithm in ("original", "modified"):
-            cells = sorted((c for c in goals["cells"] if c["algorithm"] == algorithm), key=lambda c: count[c["task"]])
-            points = [_difference_errors({"difference": c["metrics"][metric]["mean"],
-                                          "ci95": c["metrics"][metric]["ci95"]}) for c in cells]
-            ax.errorbar([count[c["task"]] for c in cells], [p[0] for p in points],
-                        yerr=[[p[1] for p in points], [p[2] for p in points]], fmt="o-", capsize=3,
-                        color=COLORS[algorithm], label=algorithm)
+            for k, family in enumerate(families):
+                cells = sorted((c for c in goals["cells"] if c["algorithm"] == algorithm and
+                                _family(c["task"]) == family), key=lambda c: count[c["task"]])
+                _errorbar(ax, [count[c["task"]] + 0.06 * (k - 1) for c in cells],
+                          [{"difference": c["metrics"][metric]["mean"], "ci95": c["metrics"][metric]["ci95"]}
+                           for c in cells], marker="osv^D"[k % 5], ls=("-", "--", ":")[k % 3],
+                          color=COLORS[algorithm], label=f"{algorithm}, {family}")
         ax.set_title(_label(metric), fontsize=9)
-        ax.set_xlabel("goals G")
+        ax.set_xticks(sorted(set(count.values())))
         ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7)
-    for ax in axes.ravel()[len(metrics):]:
-        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("goals G")
+    _legend_and_hide(axes, len(metrics))
     return _save(fig, out_dir, "scaling_goals.png")
 
 
@@ -160,10 +179,8 @@ def plot_direction(document: dict, out_dir) -> Path:
         for k, (score, versus) in enumerate((s, v) for s in direction["scores"]
                                             for v in dict.fromkeys(r["versus"] for r in rows)):
             mine = [r for r in rows if r["metric"] == metric and r["versus"] == versus and r["value"] == score]
-            points = [_difference_errors(r) for r in mine]
-            ax.errorbar([r["size"] * (1 + 0.03 * k) for r in mine], [p[0] for p in points],
-                        yerr=[[p[1] for p in points], [p[2] for p in points]], marker="o", capsize=3,
-                        ls="-" if versus == "original" else "--", label=f"{score} - {versus}")
+            _errorbar(ax, [r["size"] * (1 + 0.03 * k) for r in mine], mine, marker="o",
+                      ls="-" if versus == "original" else "--", label=f"{score} - {versus}")
         ax.axhline(0.0, color="black", lw=0.8)
         ax.set_xscale("log")
         ax.xaxis.set_minor_locator(NullLocator())
@@ -173,9 +190,7 @@ def plot_direction(document: dict, out_dir) -> Path:
         ax.set_ylabel("difference")
         ax.set_xlabel("grid side N")
         ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7)
-    for ax in axes.ravel()[len(metrics):]:
-        ax.set_visible(False)
+    _legend_and_hide(axes, len(metrics))
     return _save(fig, out_dir, "scaling_direction.png")
 
 
@@ -323,13 +338,9 @@ def section_readings(document: dict, out_dir: Path, figures: list[Path]) -> list
     return lines + _figure_named(out_dir, figures, "scaling_readings.png")
 
 
-def section_goals(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
-    goals = document.get("goals")
-    lines = ["## More than two goals", ""]
-    if not goals:
-        return lines + ["Not run (no `goal_tasks` given).", ""]
+def section_goals(goals: dict, out_dir: Path, figures: list[Path]) -> list[str]:
     count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
-    lines += [f"Each layout at N = {goals['size']} with the paper's size-{goals['size']} schedule, "
+    lines = [f"Each layout at N = {goals['size']} with the paper's size-{goals['size']} schedule, "
               f"{goals['runs']} runs per algorithm. *both - one* reads *all goals known - one known*; the "
               "observer's prior is uniform over the goals; *all goals found* needs every goal.", ""]
     metrics = list(goals["cells"][0]["metrics"])[:-1]
@@ -349,12 +360,8 @@ def section_goals(document: dict, out_dir: Path, figures: list[Path]) -> list[st
     return lines + _figure_named(out_dir, figures, "scaling_goals.png")
 
 
-def section_direction(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
-    direction = document.get("direction")
-    lines = ["## Direction-aware legibility", ""]
-    if not direction:
-        return lines + ["Not run (no `direction_scores` given).", ""]
-    lines += ["The modified with each direction-aware legibility score (option `legibility_score`, "
+def section_direction(direction: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    lines = ["The modified with each direction-aware legibility score (option `legibility_score`, "
               "docs/algorithms.md) on classic at N = " + ", ".join(map(str, direction["sizes"])) + " (runs: "
               + ", ".join(f"{r['runs']} at {r['size']}" for r in direction["runs"]) + "), against the original "
               "(Welch) and against the modified with the paper's score (paired: the same seeds).", ""]
@@ -380,8 +387,12 @@ def render_scaling_report(document: dict, out_dir, figures: list[Path]) -> str:
     lines += section_run(document)
     lines += section_sizes(document, out_dir, figures)
     lines += section_readings(document, out_dir, figures)
-    lines += section_goals(document, out_dir, figures)
-    lines += section_direction(document, out_dir, figures)
+    for title, key, flag, section in (("More than two goals", "goals", "goal_tasks", section_goals),
+                                      ("Direction-aware legibility", "direction", "direction_scores",
+                                       section_direction)):
+        lines += [f"## {title}", ""]
+        lines += section(document[key], out_dir, figures) if document.get(key) else \
+            [f"Not run (no `{flag}` given).", ""]
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -17,7 +17,7 @@ from legiq_torch.config import PAPER_SCHEDULE
 from legiq_torch.experiment import Configuration, ExperimentSpec, loop_peak_bytes
 from legiq_torch.scaling import (MODIFIED_ONLY, pack_jobs, paper_distance, reading_space, reading_variant, run_jobs,
                                  sample_readings, scaled_schedule, scaling_config, schedule_decay)
-from legiq_torch.scaling_run import ScalingArgs
+from legiq_torch.scaling_run import ScalingArgs, main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -98,6 +98,13 @@ def test_run_chunks_keep_their_seeds_and_merge_into_the_unchunked_cell():
 def test_arguments_reject_a_runs_list_that_does_not_match_the_sizes():
     with pytest.raises(ValueError, match=r"runs: expected one count per size \(2\), got 3"):
         ScalingArgs(sizes=(3, 5), runs=(4, 4, 4))
+
+
+def test_command_line_exits_2_with_one_line_for_a_bad_argument(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["--sizes", "3,5", "--runs", "4"])
+    assert stop.value.code == 2
+    assert capsys.readouterr().err == "legiq scaling: error: runs: expected one count per size (2), got 1\n"
 
 
 @pytest.mark.slow

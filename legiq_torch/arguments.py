@@ -4,6 +4,9 @@
 Examples:
     >>> Parser(prog="legiq x").parse_args([])
     Namespace()
+    >>> parser = Parser(prog="legiq x"); add_engine_arguments(parser)
+    >>> parser.parse_args(["--engine", "ray", "--ray-address", "auto"])
+    Namespace(engine='ray', ray_address='auto')
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ import argparse
 from dataclasses import MISSING, fields
 
 import torch
+
+from .execution import ENGINES
 
 
 class Parser(argparse.ArgumentParser):
@@ -61,3 +66,15 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls) -> None:
         else:
             kind = type(default)
         parser.add_argument(flag, dest=f.name, type=kind, default=None, help=f"(default: {default})")
+
+
+def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--engine`` and ``--ray-address``: where a sweep's batched loops run
+    (``ExperimentSpec(engine=args.engine, ray_address=args.ray_address)``)."""
+    parser.add_argument("--engine", choices=ENGINES, default="local",
+                        help="where the batched loops run: local worker processes, or Ray tasks "
+                             "(pip install 'legiq-torch[ray]')")
+    parser.add_argument("--ray-address", default=None, metavar="ADDR",
+                        help="with --engine ray: the cluster, 'auto' (this node's, after ray start), HEAD:6379 "
+                             "or ray://HEAD:10001; default: RAY_ADDRESS, else this node's cluster, else a new "
+                             "Ray instance on this machine")

@@ -30,6 +30,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
 from functools import partial
+from typing import Callable
 
 import numpy as np
 import tensordict
@@ -328,6 +329,19 @@ def _init_ray_worker() -> None:
     set_threads(1)
 
 
+def loop_engine(spec: ExperimentSpec, peaks: list[int], labels: list[str]) -> tuple[RayEngine | None, int, Callable]:
+    """Where the loops of ``spec`` run, as :func:`~legiq_torch.execution.run_loops` takes it:
+    ``(engine, workers, initializer)``. Ray: the cluster decides how many run at once (workers 0:
+    not one, no per-loop bars). Local: ``spec.workers`` processes (by default this process for the
+    compiled loops, which are threaded and finish in about the time a worker takes to import torch,
+    see reports/BENCH.md), fewer when the loops' estimated ``peaks`` would not fit in memory."""
+    if spec.engine == "ray":
+        return RayEngine(spec.ray_address, peaks, spec.device), 0, _init_ray_worker
+    in_process = select_backend(spec.backend, spec.device) == "compiled"
+    wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
+    return None, fit_workers(peaks, wanted, available_bytes(), labels), _init_worker
+
+
 def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None = False) -> tuple[list[dict], float]:
     size, configurations = job
     return run_size(spec, size, configurations, progress)
@@ -350,7 +364,8 @@ def loop_peak_bytes(spec: ExperimentSpec, job: Job) -> int:
     return int(METRICS_PEAK * steps * per_step * sum(c.runs for c in configurations))
 
 
-def _label(job: Job) -> str:
+def loop_label(job: Job) -> str:
+    """How errors and progress name a loop."""
     size, configurations = job
     return f"the {configurations[0].config.algorithm} loop at N={size} (x{len(configurations)} configurations)"
 
@@ -414,16 +429,8 @@ def run_experiment(
     """
     began = time.perf_counter()
     jobs = _jobs(spec)
-    labels = [_label(job) for job in jobs]
-    # The compiled loops are threaded and finish in about the time a worker takes to import
-    # torch: by default they run in this process (measured faster, see reports/BENCH.md).
-    peaks = [loop_peak_bytes(spec, job) for job in jobs]
-    if spec.engine == "ray":  # the cluster decides how many run at once (workers=0: not one, no per-loop bars)
-        engine, workers, initializer = RayEngine(spec.ray_address, peaks, spec.device), 0, _init_ray_worker
-    else:
-        in_process = select_backend(spec.backend, spec.device) == "compiled"
-        wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
-        engine, workers, initializer = None, fit_workers(peaks, wanted, available_bytes(), labels), _init_worker
+    labels = [loop_label(job) for job in jobs]
+    engine, workers, initializer = loop_engine(spec, [loop_peak_bytes(spec, job) for job in jobs], labels)
     if checkpoints is not None and notice is not None:
         found = len(checkpoints.finished(len(jobs)))
         if found and resume:

@@ -54,7 +54,7 @@ from .cells import FOUND, compare_cells, merge_cells
 from .claims import evaluate_claims, load_claims
 from .config import ALGORITHMS, LearnerConfig, paper_config
 from .execution import run_loops
-from .experiment import Configuration, ExperimentSpec, Job, loop_peak_bytes, run_size
+from .experiment import Configuration, ExperimentSpec, Job, loop_engine, loop_label, loop_peak_bytes, run_size
 from .metrics import LEGIBILITY_METRICS, SLICES
 from .options import option
 from .progress import progress_bar
@@ -166,11 +166,14 @@ def _timed_loop(spec: ExperimentSpec, job: Job) -> tuple[list[dict], float, floa
 
 def run_jobs(spec: ExperimentSpec, jobs: list[Job], progress: bool | None = None,
              label: str = "batched loops") -> tuple[list[dict], list[dict]]:
-    """Runs ``jobs`` (in this process: the compiled loop is threaded) through
-    :func:`legiq_torch.execution.run_loops`; returns the cells, run chunks merged, and one
+    """Runs ``jobs`` through :func:`legiq_torch.execution.run_loops` on the spec's engine
+    (:func:`~legiq_torch.experiment.loop_engine`: local, by default in this process, or Ray); returns the cells, run chunks merged, and one
     cost row per loop (size, algorithm, runs over all tasks, seconds)."""
+    labels = [loop_label(job) for job in jobs]
+    engine, workers, initializer = loop_engine(spec, [loop_peak_bytes(spec, job) for job in jobs], labels)
     bar = progress_bar(len(jobs), progress, label, unit="loop", leave=True)
-    outputs, _ = run_loops(partial(_timed_loop, spec), jobs, 1, on_done=lambda index: bar.update(1))
+    outputs, _ = run_loops(partial(_timed_loop, spec), jobs, workers, initializer=initializer, labels=labels,
+                           on_done=lambda index: bar.update(1), engine=engine)
     bar.close()
     chunks: dict[str, list[dict]] = {}
     loops = []

@@ -58,6 +58,8 @@ class ScalingArgs:
     direction_scores: tuple[str, ...] = ("progress", "posterior_ratio")  # legibility_score values against the paper's
     direction_sizes: tuple[int, ...] = (9, 15)  # classic sizes of the direction section (runs: the study's)
     seed: int = 0  # the learners' streams and the draw of the readings
+    engine: str = "local"  # where the batched loops run: "local" (this process) or "ray" (Ray tasks)
+    ray_address: str = ""  # with engine "ray": the cluster ("auto", HEAD:6379, ray://HEAD:10001); "": Ray's default
     out: str = "reports"  # folder of scaling.json, SCALING.md and figures/scaling_*.png
     quick: bool = False  # the smoke run: sizes 3 5 9 at 4 runs, 4 readings at 3 and 5, 4 runs (seconds)
     progress: bool = True  # progress bars over the loops and the readings
@@ -84,15 +86,16 @@ class ScalingArgs:
             raise ValueError(f"direction_sizes: expected sizes of the study ({self.sizes}), got {self.direction_sizes}")
         for score in self.direction_scores:
             option("legibility_score").check(score)
-        ExperimentSpec(runs=1, tasks=self.tasks, sizes=self.sizes + self.reading_sizes, seed=self.seed,
-                       controls=False, ablation=False)  # raises naming a missing layout or a bad seed
+        _spec(self, self.sizes + self.reading_sizes)  # raises naming a missing layout, a bad seed or engine
         for task in self.goal_tasks:
             layout_task(task, GOALS_SIZE)  # raises naming a missing layout
 
 
 def _spec(args: ScalingArgs, sizes: tuple[int, ...], tasks: tuple[str, ...] | None = None) -> ExperimentSpec:
+    """The experiment spec of one part's jobs (the engine's: Ray sizes its own workers)."""
     return ExperimentSpec(runs=1, tasks=tasks or args.tasks, sizes=sizes, seed=args.seed, controls=False,
-                          ablation=False, workers=1, backend="auto")
+                          ablation=False, workers=0 if args.engine == "ray" else 1, backend="auto",
+                          engine=args.engine, ray_address=args.ray_address or None)
 
 
 def _rule(sizes: tuple[int, ...]) -> dict:

@@ -8,6 +8,7 @@ import math
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,8 @@ import pytest
 from legiq_torch.config import PAPER_SCHEDULE
 from legiq_torch.experiment import Configuration, ExperimentSpec, loop_peak_bytes
 from legiq_torch.scaling import (MODIFIED_ONLY, pack_jobs, paper_distance, reading_space, reading_variant, run_jobs,
-                                 sample_readings, scaled_schedule, scaling_config, schedule_decay)
+                                 sample_readings, scaled_schedule, scaling_config, scaling_jobs,
+                                 schedule_decay)
 from legiq_torch.scaling_run import ScalingArgs, main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,3 +136,19 @@ def test_quick_script_writes_the_document_the_figures_and_the_report(tmp_path):
     for name in ("scaling_differences.png", "scaling_cost.png", "scaling_readings.png"):
         assert (tmp_path / "figures" / name).stat().st_size > 1000
         assert f"figures/{name}" in report
+
+
+@pytest.mark.slow
+def test_ray_engine_runs_the_studys_jobs_to_the_same_cells():
+    import ray  # the test extra installs it
+
+    local_spec = ExperimentSpec(runs=1, tasks=("classic",), sizes=(3,), controls=False, ablation=False, workers=1)
+    jobs = scaling_jobs(local_spec, {3: 3})
+    local, _ = run_jobs(local_spec, jobs, progress=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        on_ray, loops = run_jobs(replace(local_spec, workers=0, engine="ray"), jobs, progress=False)
+    finally:
+        ray.shutdown()
+    assert [c["id"] for c in on_ray] == [c["id"] for c in local] and len(loops) == len(jobs)
+    np.testing.assert_equal([c["values"] for c in on_ray], [c["values"] for c in local])

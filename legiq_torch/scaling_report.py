@@ -174,7 +174,7 @@ def plot_direction(document: dict, out_dir) -> Path:
     direction = document["direction"]
     rows = direction["differences"]
     metrics = list(dict.fromkeys(r["metric"] for r in rows))
-    fig, axes = _figure(12, 6, 2, 3)
+    fig, axes = _figure(12, 7.5, 2, 3)
     for ax, metric in zip(axes.ravel(), metrics):
         for k, (score, versus) in enumerate((s, v) for s in direction["scores"]
                                             for v in dict.fromkeys(r["versus"] for r in rows)):
@@ -187,9 +187,11 @@ def plot_direction(document: dict, out_dir) -> Path:
         ax.set_xticks(direction["sizes"])
         ax.set_xticklabels([str(n) for n in direction["sizes"]])
         ax.set_title(_label(metric), fontsize=9)
-        ax.set_ylabel("difference")
-        ax.set_xlabel("grid side N")
         ax.grid(alpha=0.3)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("difference")
+    for ax in axes[-1]:
+        ax.set_xlabel("grid side N")
     _legend_and_hide(axes, len(metrics))
     return _save(fig, out_dir, "scaling_direction.png")
 
@@ -226,7 +228,8 @@ def section_run(document: dict) -> list[str]:
     lines = ["## The run", "",
              f"Sizes N = {', '.join(str(r['size']) for r in document['runs'])}, tasks {', '.join(args['tasks'])}, "
              f"seed {args['seed']}, the compiled (numba) loop where it runs. Wall time **{timing['wall_seconds']:.0f} s** "
-             f"(study {timing['study_seconds']:.0f} s, reading search {timing['search_seconds']:.0f} s), "
+             f"(study {timing['study_seconds']:.0f} s, reading search {timing['search_seconds']:.0f} s, goals and "
+             f"direction {timing.get('sections_seconds', 0.0):.0f} s), "
              f"{timing['cpu_seconds']:.0f} s of CPU time over all threads, on "
              f"{timing['cpus']} cores, torch threads {timing['torch_threads']}; load average (1, 5, 15 min) "
              f"{', '.join(f'{x:.2f}' for x in timing['loadavg_start'])} at the start and "
@@ -238,9 +241,10 @@ def section_run(document: dict) -> list[str]:
     lines += table(["N", "episodes", "step limit", "decay original (paper)", "decay modified", "runs per cell"],
                    [[s["size"], s["episodes"], s["max_steps"], s["decay_original_paper"], s["decay_modified_paper"],
                      runs[s["size"]]] for s in rule["sizes"]])
-    return lines + ["", "Runs per cell fall with N so that the whole run fits 15 minutes on 2 cores: a run at "
-                    "N = 51 costs about 2 s on an idle core (the metrics of its step records, up to 780k steps, dominate); see "
-                    "the cost table.", ""]
+    return lines + ["", "Runs per cell fall with N to bound the compute: a run at N = 51 costs about 2 s on an "
+                    "idle core (the metrics of its step records, up to 780k steps, dominate; see the cost table). "
+                    "The direction-aware scores run in the torch loop (the compiled one scores only the paper's "
+                    "legibility), whose cost is its sequential steps.", ""]
 
 
 def section_sizes(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:

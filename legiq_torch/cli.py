@@ -1,4 +1,5 @@
-"""Console commands: ``legiq reproduce`` (the paper's experiment) and ``legiq bench``.
+"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq bench``, ``legiq dqn`` and
+``legiq scaling`` (:mod:`legiq_torch.scaling_run`).
 
 Bad arguments (the output folder and the device included) exit with status 2
 and a one-line error, before any work and before anything is written.
@@ -174,7 +175,7 @@ def _stopped(error: BaseException, folder, checkpoints) -> int:
 
 def bench(argv: list[str]) -> int:
     """``legiq bench``: :func:`legiq_torch.bench.main`."""
-    # Imported on use, as dqn below: bench loads matplotlib and dqn TorchRL's collectors,
+    # Imported on use, as dqn and scaling below: bench loads matplotlib and dqn TorchRL's collectors,
     # which ``legiq reproduce`` does not need.
     from .bench import main as bench_main
 
@@ -188,12 +189,19 @@ def dqn(argv: list[str]) -> int:
     return dqn_main(argv)
 
 
+def scaling(argv: list[str]) -> int:
+    """``legiq scaling``: :func:`legiq_torch.scaling_run.main` (its report draws with matplotlib)."""
+    from .scaling_run import main as scaling_main
+
+    return scaling_main(argv)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``legiq {reproduce,bench,dqn} ...``."""
+    """``legiq {reproduce,bench,dqn,scaling} ...``."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"reproduce": reproduce, "bench": bench, "dqn": dqn}
-    usage = ("usage: legiq {reproduce,bench,dqn} [options]; see legiq reproduce --help, legiq bench --help, "
-             "legiq dqn --help\n")
+    commands = {"reproduce": reproduce, "bench": bench, "dqn": dqn, "scaling": scaling}
+    usage = ("usage: legiq {reproduce,bench,dqn,scaling} [options]; see legiq reproduce --help, legiq bench --help, "
+             "legiq dqn --help, legiq scaling --help\n")
     if argv[:1] in (["-h"], ["--help"]):
         sys.stdout.write(usage)
         return 0

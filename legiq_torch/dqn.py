@@ -21,49 +21,66 @@ Both run through a TorchRL ``Collector`` over a ``GridWorldEnv`` with the
 tabular agent's transforms (for the baseline, an
 :class:`~legiq_torch.agent.OriginalAgent` keeps the same tables as
 bookkeeping for the agent-legibility metric and counts its episodes), a
-``TensorDictReplayBuffer`` with ``LazyTensorStorage``, a ``SoftUpdate``
-target network and Adam. Every step is recorded as the learners' fast loop
-records it, so :func:`legiq_torch.metrics.run_metrics` scores both agents
-with the paper's metrics.
+``SoftUpdate`` target network and Adam. Every step is recorded as the
+learners' fast loop records it, so :func:`legiq_torch.metrics.run_metrics`
+scores both agents with the paper's metrics.
 
-The ``envs`` grids of one training share its network: they are one learner
-acting in parallel, not independent runs; independent runs are separate seeds.
+**Seeds and tasks run batched.** One training holds ``M = T * S``
+independent runs, one per task (of ``T``, one size) and seed (of ``S``),
+each with its own network (a :class:`~legiq_torch.networks.SeedBatchedMLP`
+member), target network, replay buffer
+(:class:`~legiq_torch.seed_replay.SeedReplayBuffer`), tables and ``envs``
+grids: member ``m = t * S + s`` is seed ``seeds[s]`` on task ``t``, its grids
+``m * envs .. m * envs + envs - 1`` of one batched env; it draws its
+network, replay samples and decisions (run stream ``seeds[s] * envs + e``,
+:mod:`legiq_torch.random_streams`) from its seed, the same on every task.
+Adam and ``SoftUpdate`` act element by element and the losses sum each
+member's mean, so one optimiser over the stacked parameters is ``M``
+optimisers. A legible DQN seed in a batch
+therefore trains as it would alone (tested); the baseline's exploration
+draws come from torch's global generator over the whole batch
+(``EGreedyModule``), so its seeds are independent but not batch-invariant.
+The ``envs`` grids of one seed share its network: they are one learner
+acting in parallel.
+
+New agents: :data:`AGENT_BUILDERS` maps a name to a builder
+(:class:`AgentParts` to :class:`DQNAgent`); adding an agent is adding an entry.
 
 Examples:
     >>> from legiq_torch import paper_task
     >>> from legiq_torch.config import paper_config
-    >>> agent = make_agent(paper_task("classic", 3), paper_config("modified", 3), DQNConfig(hidden=(8,)),
-    ...                    agent="legible_dqn", seed=0, envs=2)
-    >>> agent.env.rollout(5, agent.policy, break_when_any_done=False)["goal_action_value"].shape
-    torch.Size([2, 5, 2, 4])
+    >>> agent = make_agent([paper_task("classic", 3), paper_task("behind", 3)], paper_config("modified", 3),
+    ...                    DQNConfig(hidden=(8,)), agent="legible_dqn", seeds=(0, 1), envs=2)
+    >>> agent.env.rollout(5, agent.policy, break_when_any_done=False)["goal_action_value"].shape  # 2 tasks x 2 seeds x 2
+    torch.Size([8, 5, 2, 4])
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass
+from typing import Callable, Sequence
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
-from torchrl.modules import MLP, EGreedyModule, QValueModule
+from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, SoftUpdate
 
 from .agent import TabularAgent
 from .config import LearnerConfig
-from .dqn_loss import LOSS_FUNCTIONS, AllGoalsDQNLoss
+from .dqn_loss import LOSS_FUNCTIONS, AllGoalsDQNLoss, seed_means
 from .env import GridWorldEnv
-from .networks import goal_q_module
+from .networks import goal_q_module, seed_batched_mlp
 from .options import check_integer, check_real
 from .policy import legibility_gains
+from .seed_replay import SeedReplayBuffer
 from .tasks import NUM_ACTIONS, Task
 from .transforms import CellFeatures
 from .update import TabularUpdate
 
-AGENTS = ("dqn", "legible_dqn")
 # What a transition in the replay buffer keeps (both losses' inputs).
 _BUFFER_KEYS = ("cell_features", "action", ("next", "cell_features"), ("next", "reward"), ("next", "goal_reward"),
                 ("next", "done"), ("next", "terminated"))
@@ -111,7 +128,7 @@ class DQNConfig:
 @dataclass
 class DQNAgent:
     """The pieces of one agent: its tabular agent, env, policy, loss and the
-    baseline's ``EGreedyModule`` (``None`` for legible DQN)."""
+    baseline's ``EGreedyModule`` (``None`` for an agent whose policy writes ``explore``)."""
 
     name: str
     tabular: TabularAgent
@@ -119,32 +136,88 @@ class DQNAgent:
     policy: TensorDictSequential
     loss: torch.nn.Module
     egreedy: EGreedyModule | None
+    members: tuple[int, ...]  # the seed of each member (task and seed) of the batch, one network each
+
+    def seed_loss(self, sample: TensorDictBase) -> torch.Tensor:
+        """``[M]`` each member's loss on a member-major ``sample``; their sum is the training loss, so each
+        member's gradient is its own (``DQNLoss`` runs with ``reduction="none"`` to allow it)."""
+        out = self.loss(sample)
+        return out["seed_loss"] if "seed_loss" in out.keys() else seed_means(out["loss"], len(self.members))
 
 
-def make_agent(task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, seed: int, envs: int) -> DQNAgent:
-    """Builds ``agent`` (``"dqn"`` or ``"legible_dqn"``) on ``envs`` grids of ``task``."""
-    if agent not in AGENTS:
-        raise ValueError(f"agent: expected one of {', '.join(AGENTS)}, got {agent!r}")
-    torch.manual_seed(seed)
-    legible = agent == "legible_dqn"
-    base = GridWorldEnv(task, envs, max_steps=config.max_steps)
-    tabular = TabularAgent.from_env(base, config.replace(algorithm="modified" if legible else "original"), seed=seed)
-    features = CellFeatures(task.size, 1)
-    env = TransformedEnv(base, tabular.env_transforms())
-    env.append_transform(features)
-    if legible:
-        q = goal_q_module(features.num_features, tabular.num_goals, dqn.hidden)
-        policy = tabular.policy(q_module=q)
-        loss = AllGoalsDQNLoss(q[0], dqn.gamma, dqn.loss_function, dqn.double_dqn)
-        return DQNAgent(agent, tabular, env, policy, loss, None)
+@dataclass
+class AgentParts:
+    """What an agent builder gets: the run's settings, the batched grids and their features."""
+
+    tasks: tuple[Task, ...]
+    config: LearnerConfig
+    dqn: "DQNConfig"
+    seeds: tuple[int, ...]
+    envs: int
+    base: GridWorldEnv
+    features: CellFeatures
+
+    @property
+    def members(self) -> tuple[int, ...]:
+        """The seed of each member ``t * S + s`` (one network each)."""
+        return self.seeds * len(self.tasks)
+
+    def tabular(self, algorithm: str) -> TabularAgent:
+        """The tabular agent of ``algorithm`` on the batched grids: member ``m``'s grid ``e`` is run stream
+        ``members[m] * envs + e`` of experiment seed 0."""
+        run_ids = torch.tensor([seed * self.envs + e for seed in self.members for e in range(self.envs)])
+        return TabularAgent.from_env(self.base, self.config.replace(algorithm=algorithm), seed=0, run_ids=run_ids)
+
+    def env(self, tabular: TabularAgent) -> TransformedEnv:
+        """The batched grids with ``tabular``'s transforms, then the ``CellFeatures`` the networks read."""
+        env = TransformedEnv(self.base, tabular.env_transforms())
+        env.append_transform(self.features)
+        return env
+
+
+def build_dqn(parts: AgentParts) -> DQNAgent:
+    """The baseline: a seed-batched MLP, ``QValueModule``, ``EGreedyModule`` and ``DQNLoss``."""
+    tabular, dqn = parts.tabular("original"), parts.dqn
+    env = parts.env(tabular)
     spec = env.action_spec_unbatched
-    network = TensorDictModule(MLP(in_features=features.num_features, out_features=NUM_ACTIONS, num_cells=list(dqn.hidden)),
+    network = TensorDictModule(seed_batched_mlp(parts.features.num_features, NUM_ACTIONS, dqn.hidden, parts.members),
                                in_keys=["cell_features"], out_keys=["action_value"])
     actor = TensorDictSequential(network, QValueModule(spec=spec))
     egreedy = EGreedyModule(spec, eps_init=dqn.eps_init, eps_end=dqn.eps_end, annealing_num_steps=dqn.anneal_frames)
-    loss = DQNLoss(actor, action_space=spec, loss_function=dqn.loss_function, delay_value=True, double_dqn=dqn.double_dqn)
+    loss = DQNLoss(actor, action_space=spec, loss_function=dqn.loss_function, delay_value=True,
+                   double_dqn=dqn.double_dqn, reduction="none")
     loss.make_value_estimator(gamma=dqn.gamma)
-    return DQNAgent(agent, tabular, env, TensorDictSequential(actor, egreedy), loss, egreedy)
+    return DQNAgent("dqn", tabular, env, TensorDictSequential(actor, egreedy), loss, egreedy, parts.members)
+
+
+def build_legible_dqn(parts: AgentParts) -> DQNAgent:
+    """Legible DQN: the modified agent's policy over a seed-batched goal-conditioned network, the all-goals loss."""
+    tabular, dqn = parts.tabular("modified"), parts.dqn
+    q = goal_q_module(parts.features.num_features, tabular.num_goals, dqn.hidden, seeds=parts.members)
+    loss = AllGoalsDQNLoss(q[0], dqn.gamma, dqn.loss_function, dqn.double_dqn, seeds=len(parts.members))
+    return DQNAgent("legible_dqn", tabular, parts.env(tabular), tabular.policy(q_module=q), loss, None,
+                    parts.members)
+
+
+# The agents by name; the first is the baseline the others are compared with.
+AGENT_BUILDERS: dict[str, Callable[[AgentParts], DQNAgent]] = {"dqn": build_dqn, "legible_dqn": build_legible_dqn}
+AGENTS = tuple(AGENT_BUILDERS)
+
+
+def make_agent(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
+               seeds: Sequence[int] = (0,), envs: int = 4) -> DQNAgent:
+    """Builds ``agent`` (a key of :data:`AGENT_BUILDERS`) for every task (one size) and seed, ``envs`` grids each."""
+    if agent not in AGENT_BUILDERS:
+        raise ValueError(f"agent: expected one of {', '.join(AGENT_BUILDERS)}, got {agent!r}")
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"seeds: expected distinct seeds >= 0, got {seeds!r}")
+    check_integer("envs", envs, minimum=1)
+    tasks = (tasks,) if isinstance(tasks, Task) else tuple(tasks)
+    task_id = torch.arange(len(tasks)).repeat_interleave(len(seeds) * envs)  # task-major grids
+    base = GridWorldEnv(tasks, len(tasks) * len(seeds) * envs, max_steps=config.max_steps, task_id=task_id)
+    features = CellFeatures(tasks[0].size, len(tasks))
+    return AGENT_BUILDERS[agent](AgentParts(tasks, config, dqn, seeds, envs, base, features))
 
 
 @dataclass
@@ -153,16 +226,17 @@ class Training:
 
     Attributes:
         agent: the trained :class:`DQNAgent`.
-        records: ``[K, envs]`` per-step records in the learners' format
-            (:func:`legiq_torch.metrics.run_metrics` reads them).
-        losses: the loss of each gradient step.
-        frames: env steps taken (all grids).
-        wall_seconds: the training's wall time.
+        records: ``[K, M * envs]`` per-step records in the learners' format
+            (:func:`legiq_torch.metrics.run_metrics` reads them); member ``m``'s
+            grids are columns ``m * envs .. m * envs + envs - 1``.
+        losses: ``[updates, M]`` each member's loss at each gradient step.
+        frames: env steps taken by each member (over its grids).
+        wall_seconds: the training's wall time (all members).
     """
 
     agent: DQNAgent
     records: TensorDict
-    losses: list[float]
+    losses: torch.Tensor
     frames: int
     wall_seconds: float
 
@@ -201,34 +275,39 @@ def record_and_learn(agent: DQNAgent, batch: TensorDictBase) -> TensorDict:
 
 
 class DQNTrainer:
-    """One training of a DQN agent, batch by batch, that can be checkpointed and resumed.
+    """One training of a DQN agent over a batch of tasks and seeds, batch by batch, that can be checkpointed and resumed.
 
-    Holds the agent, a ``SoftUpdate`` target network, Adam, the replay buffer
-    and the ``Collector``; :meth:`run` trains until every grid has completed
-    ``config.episodes`` episodes or ``max_frames`` env steps in all. Only the
-    steps of grids still within their episodes enter the replay buffer.
+    Holds the agent, a ``SoftUpdate`` target network, Adam, the per-seed replay
+    buffers and the ``Collector``; :meth:`run` trains until every grid has
+    completed ``config.episodes`` episodes or each seed has taken
+    ``max_frames`` env steps (over its grids). Only the steps of grids still
+    within their episodes enter their seed's buffer. Gradient steps start
+    once every seed holds ``learning_starts`` transitions; as every grid is
+    active until it completes its episodes, all seeds reach it at the same
+    batch, the one a seed alone would.
 
     :meth:`state_dict` holds everything a resumed training needs, as TorchRL
     and PyTorch state dicts: the networks (online and target, in the loss),
-    the optimiser, the replay buffer (storage and write position), the tabular
-    agent's tables and counters, the baseline's epsilon, torch's random state
-    (buffer sampling, epsilon-greedy draws), the episode in progress of every
-    grid (the collector's current tensordict) and the records so far. A trainer
-    built the same way and given it with :meth:`load_state_dict` continues as
-    the original would have.
+    the optimiser, the replay buffers (storage, write positions, generators),
+    the tabular agent's tables and counters, the baseline's epsilon, torch's
+    random state (epsilon-greedy draws), the episode in progress of every
+    grid (the collector's current tensordict) and the records so far. A
+    trainer built the same way and given it with :meth:`load_state_dict`
+    continues as the original would have.
     """
 
-    def __init__(self, task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, seed: int = 0,
-                 envs: int = 4, max_frames: int | None = None) -> None:
-        self.built = built = make_agent(task, config, dqn, agent, seed, envs)
-        self.dqn, self.episodes = dqn, config.episodes
+    def __init__(self, tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
+                 seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None) -> None:
+        self.built = built = make_agent(tasks, config, dqn, agent, seeds, envs)
+        self.dqn, self.episodes, self.envs = dqn, config.episodes, envs
         self.updater = SoftUpdate(built.loss, eps=dqn.target_update)
         self.optimizer = torch.optim.Adam(built.loss.parameters(), lr=dqn.learning_rate)
-        self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(dqn.buffer_size), batch_size=dqn.batch_size)
-        self.collector = Collector(built.env, built.policy, frames_per_batch=envs * dqn.steps_per_batch, total_frames=-1)
+        self.buffer = SeedReplayBuffer(dqn.buffer_size, built.members, dqn.batch_size)
+        self.collector = Collector(built.env, built.policy, frames_per_batch=built.tabular.runs * dqn.steps_per_batch,
+                                   total_frames=-1)
         self.limit = max_frames if max_frames is not None else envs * config.episodes * config.max_steps
         self.records: list[TensorDict] = []
-        self.losses: list[float] = []
+        self.losses: list[torch.Tensor] = []  # [S] each gradient step's loss of every seed
         self.frames, self.wall_seconds = 0, 0.0
 
     @property
@@ -237,30 +316,34 @@ class DQNTrainer:
 
     def run(self, batches: int | None = None) -> Training:
         """Trains for ``batches`` more collector batches (default: until finished)."""
-        built, dqn, loss = self.built, self.dqn, self.built.loss
+        built, dqn, members = self.built, self.dqn, len(self.built.members)
         start = time.perf_counter()
         iterator = iter(self.collector)
+        grids = built.tabular.runs
+        row_seed = (torch.arange(grids) // self.envs).repeat_interleave(dqn.steps_per_batch)  # [grids * T]
         done = 0
         while not self.finished and (batches is None or done < batches):
-            batch = next(iterator)  # [envs, steps_per_batch]
-            steps = record_and_learn(built, batch)  # [T, envs]
+            batch = next(iterator)  # [M * envs, steps_per_batch]
+            steps = record_and_learn(built, batch)  # [steps_per_batch, M * envs]
             active = steps["active"].transpose(0, 1).reshape(-1)
             self.records.append(steps)
-            self.buffer.extend(batch.reshape(-1)[active].select(*_BUFFER_KEYS))
-            if len(self.buffer) >= max(dqn.learning_starts, 1):
+            self.buffer.extend(batch.reshape(-1)[active].select(*_BUFFER_KEYS), row_seed[active])
+            if int(self.buffer.counts.min()) >= max(dqn.learning_starts, 1):
                 for _ in range(dqn.updates_per_batch):
-                    value = loss(self.buffer.sample())["loss"]
+                    sample = self.buffer.sample()  # [M * batch_size]
+                    per_seed = built.seed_loss(sample)  # [M]
                     self.optimizer.zero_grad()
-                    value.backward()
+                    per_seed.sum().backward()
                     self.optimizer.step()
                     self.updater.step()
-                    self.losses.append(float(value.detach()))
+                    self.losses.append(per_seed.detach())
+            self.frames += batch.numel() // members
             if built.egreedy is not None:
-                built.egreedy.step(batch.numel())
-            self.frames += batch.numel()
+                built.egreedy.step(batch.numel() // members)
             done += 1
         self.wall_seconds += time.perf_counter() - start
-        return Training(built, torch.cat(self.records), list(self.losses), self.frames, self.wall_seconds)
+        losses = torch.stack(self.losses) if self.losses else torch.zeros(0, members)
+        return Training(built, torch.cat(self.records), losses, self.frames, self.wall_seconds)
 
     def state_dict(self) -> dict:
         built = self.built
@@ -273,7 +356,7 @@ class DQNTrainer:
             "torch_rng": torch.get_rng_state(),
             "carry": self.collector._carrier.clone(),  # the episode in progress of every grid
             "records": torch.cat(self.records) if self.records else None,
-            "losses": list(self.losses),
+            "losses": [v.clone() for v in self.losses],
             "frames": self.frames,
         }
 
@@ -287,16 +370,16 @@ class DQNTrainer:
         torch.set_rng_state(state["torch_rng"])
         self.collector._carrier = state["carry"].clone()
         self.records = [state["records"]] if state["records"] is not None else []
-        self.losses, self.frames = list(state["losses"]), state["frames"]
+        self.losses, self.frames = [v.clone() for v in state["losses"]], state["frames"]
 
     def shutdown(self) -> None:
         self.collector.shutdown()
 
 
-def train(task: Task, config: LearnerConfig, dqn: DQNConfig, agent: str, seed: int = 0, envs: int = 4,
-          max_frames: int | None = None) -> Training:
-    """Trains ``agent`` on ``envs`` grids to the end (a :class:`DQNTrainer` run once)."""
-    trainer = DQNTrainer(task, config, dqn, agent, seed, envs, max_frames)
+def train(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
+          seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None) -> Training:
+    """Trains ``agent`` for every task and seed on ``envs`` grids each, to the end (a :class:`DQNTrainer` run once)."""
+    trainer = DQNTrainer(tasks, config, dqn, agent, seeds, envs, max_frames)
     training = trainer.run()
     trainer.shutdown()
     return training

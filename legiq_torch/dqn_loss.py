@@ -50,6 +50,16 @@ from .options import check_real
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
 
 
+def seed_means(loss: torch.Tensor, seeds: int) -> torch.Tensor:
+    """``[S]`` each seed's mean of ``loss`` ``[S * n, *]`` (seed-major rows).
+
+    Examples:
+        >>> seed_means(torch.tensor([1.0, 3.0, 10.0, 20.0]), seeds=2).tolist()  # (1+3)/2, (10+20)/2
+        [2.0, 15.0]
+    """
+    return loss.reshape(seeds, -1).mean(-1)
+
+
 class AllGoalsDQNLoss(LossModule):
     """The all-goals DQN loss of a network writing ``goal_action_value`` ``[*, G, A]``.
 
@@ -58,10 +68,14 @@ class AllGoalsDQNLoss(LossModule):
         gamma: the discount factor.
         loss_function: ``"l2"``, ``"l1"`` or ``"smooth_l1"`` (TorchRL's ``distance_loss``).
         double_dqn: the next action from the online network, its value from the target network.
+        seeds: the seeds the network batches (:class:`~legiq_torch.networks.SeedBatchedMLP`): rows are
+            seed-major and the loss is the sum over seeds of each seed's mean, so each seed's gradient is
+            the one it would have alone.
 
     Reads ``action``, the network's inputs and, under ``"next"``, its inputs,
     ``goal_reward`` ``[*, G]`` and ``terminated`` ``[*, 1]``. Returns
-    ``loss`` (the mean over transitions and goals) and ``td_error`` ``[*, G]``.
+    ``loss`` (the mean over transitions and goals, summed over seeds), ``seed_loss`` ``[S]`` (each
+    seed's mean) and ``td_error`` ``[*, G]``.
     """
 
     # The functional parameters convert_to_functional creates (annotated, as TorchRL's losses do).
@@ -70,13 +84,14 @@ class AllGoalsDQNLoss(LossModule):
     target_value_network_params: TensorDictParams
 
     def __init__(
-        self, value_network: TensorDictModule, gamma: float, loss_function: str = "smooth_l1", double_dqn: bool = False
+        self, value_network: TensorDictModule, gamma: float, loss_function: str = "smooth_l1", double_dqn: bool = False,
+        seeds: int = 1,
     ) -> None:
         super().__init__()
         if loss_function not in LOSS_FUNCTIONS:
             raise ValueError(f"loss_function: expected one of {', '.join(LOSS_FUNCTIONS)}, got {loss_function!r}")
         self.gamma = check_real("gamma", gamma, 0.0, 1.0)
-        self.loss_function, self.double_dqn = loss_function, double_dqn
+        self.loss_function, self.double_dqn, self.seeds = loss_function, double_dqn, seeds
         self.value_key = value_network.out_keys[0]
         self.convert_to_functional(value_network, "value_network", create_target_params=True)
         self.value_network_in_keys = list(value_network.in_keys)
@@ -103,5 +118,5 @@ class AllGoalsDQNLoss(LossModule):
             reward = after.get("goal_reward").to(next_value.dtype)  # [*, G]
             terminated = after.get("terminated").reshape(*action.shape, 1).expand_as(reward)
             target = td0_return_estimate(self.gamma, next_value, reward, terminated)
-        loss = distance_loss(chosen, target, self.loss_function)
-        return TensorDict(loss=loss.mean(), td_error=(chosen - target).detach(), batch_size=[])
+        per_seed = seed_means(distance_loss(chosen, target, self.loss_function), self.seeds)  # [S]
+        return TensorDict(loss=per_seed.sum(), seed_loss=per_seed, td_error=(chosen - target).detach(), batch_size=[])

@@ -1,16 +1,21 @@
-"""The DQN run: both DQN agents on the paper's tasks, scored with the paper's metrics.
+"""The DQN run: every DQN agent on the paper's tasks, beside the tabular algorithms, scored with the paper's metrics.
 
-:func:`run` trains ``"dqn"`` and ``"legible_dqn"`` (:mod:`legiq_torch.dqn`)
-for each task, size and seed, and writes ``results.json`` to the output
-folder in the experiment's cell format (``metrics`` with the observer
-legibility, ``episode_all_goals_found`` and ``reward_over_time``,
-``agent_metrics``, ``no_goal_episode_fraction``), plus Welch comparisons of
-legible DQN against the DQN baseline (:func:`legiq_torch.experiment.compare`)
-and the frames per second of each training.
+:func:`run` trains each agent of :data:`~legiq_torch.dqn.AGENT_BUILDERS` at
+each size, every task and seed in one batched training
+(:mod:`legiq_torch.dqn`), and writes ``results.json`` to the output folder:
+one cell per agent, task and size in the experiment's cell format
+(:mod:`legiq_torch.results_schema`, built by
+:func:`legiq_torch.cells.summarize_cell`: per-seed ``values``, ``metrics``
+with 95% intervals over seeds, reward and steps ``curves`` with 95% bands),
+the tabular algorithms' cells on the same tasks (read from the experiment's
+``results.json`` where it ran the same episodes, else run here with the
+compiled learners), and Welch comparisons: each agent minus the DQN
+baseline, legible DQN minus the modified tabular algorithm, and the tabular
+modified minus original. The report (:mod:`legiq_torch.dqn_report`) goes to
+``DQN.md`` beside it, with the learning-curve figure.
 
-A seed is one independent run: its own networks and tables, acting in
-``envs`` grids that share them. Its value of a metric is the mean over its
-grids; intervals are over seeds.
+A seed is one independent run: its own network, target network, replay
+buffer, optimiser state and tables, on one grid, like a tabular run.
 
 :func:`main` is the command line (``python scripts/dqn.py``), its flags made
 from the fields of :class:`DQNRunArgs` and :class:`~legiq_torch.dqn.DQNConfig`.
@@ -19,22 +24,28 @@ from the fields of :class:`DQNRunArgs` and :class:`~legiq_torch.dqn.DQNConfig`.
 from __future__ import annotations
 
 import argparse
-import math
+import json
+import os
 import time
 from dataclasses import MISSING, asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 
+from .cells import cell_values, compare_cells, summarize_cell
 from .config import LearnerConfig, paper_config
 from .dqn import AGENTS, DQNConfig, Training, train
-from .experiment import versions
-from .metrics import LEGIBILITY_METRICS, SLICES, run_metrics
-from .statistics import summarize, welch
+from .dqn_report import write_bench_section, write_dqn_report
+from .experiment import ExperimentSpec, run_experiment, versions
+from .metrics import run_metrics
 from .options import check_integer
 from .outputs import write_json_atomic
 from .progress import progress_bar
+from .results_schema import SCHEMA, cell_id, find_cell
+from .statistics import summarize
 from .tasks import paper_task
+
+TABULAR = ("original", "modified")
 
 
 @dataclass(frozen=True)
@@ -42,184 +53,147 @@ class DQNRunArgs:
     """What the DQN run covers (the agents' hyperparameters are a :class:`~legiq_torch.dqn.DQNConfig`)."""
 
     tasks: tuple[str, ...] = ("classic", "behind", "between")  # the paper's tasks to train on
-    sizes: tuple[int, ...] = (9, 15)  # grid sides N; episodes and step limits from paper_config
-    seeds: int = 20  # independent runs per agent and task (seeds 0 .. seeds-1)
-    envs: int = 4  # grids per run, acting in parallel and sharing the run's network and tables
-    episodes: int = 0  # episodes per grid; 0: paper_config's for the size
+    sizes: tuple[int, ...] = (9, 15)  # grid sides N; step limits (and episodes, unless set) from paper_config
+    seeds: int = 20  # independent runs per agent and task (seeds 0 .. seeds-1), trained as one batch
+    episodes: tuple[int, ...] = (0,)  # episodes per run at each size (one value: every size); 0: paper_config's
+    max_frames: int = 0  # env steps per run at most (0: no limit beyond the episodes' step limits)
     legibility_weight: float = 1.0  # beta of legible DQN's shaped score beta * log L + log sigma(Q / tau)
     q_temperature: float = 1.0  # tau of legible DQN's shaped score
-    agents: tuple[str, ...] = AGENTS  # the agents to train: dqn, legible_dqn
-    out: str = "reports/dqn"  # output folder of results.json
-    quick: bool = False  # the smoke run: classic 3 only, 3 seeds, 2 grids each, 20 episodes (seconds)
-    progress: bool = True  # show a progress bar over the trainings
+    agents: tuple[str, ...] = AGENTS  # the agents to train (the first is the baseline of the comparisons)
+    tabular_runs: int = 150  # runs of each tabular algorithm where they are run here (0: no tabular cells)
+    tabular_reference: str = "reports/results.json"  # the experiment's results, read where its episodes match
+    out: str = "reports/dqn"  # output folder of results.json, DQN.md and the figure
+    bench: str = "reports/BENCH.md"  # where the run's frames/s section goes ("": nowhere; --quick: nowhere)
+    quick: bool = False  # the smoke run: classic 3 only, 3 seeds, 20 episodes, 20 tabular runs (seconds)
+    progress: bool = True  # show a progress bar over the cells
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.agents) - set(AGENTS))
         if unknown or not self.agents:
             raise ValueError(f"agents: expected some of {', '.join(AGENTS)}, got {', '.join(self.agents) or 'none'}")
-        for name in ("seeds", "envs"):
-            check_integer(name, getattr(self, name), minimum=1)
-        check_integer("episodes", self.episodes, minimum=0)
+        check_integer("seeds", self.seeds, minimum=2)
+        for name in ("max_frames", "tabular_runs"):
+            check_integer(name, getattr(self, name), minimum=0)
+        if len(self.episodes) not in (1, len(self.sizes)):
+            raise ValueError(f"episodes: expected one value or one per size ({len(self.sizes)}), got {self.episodes}")
+        for value in self.episodes:
+            check_integer("episodes", value, minimum=0)
         LearnerConfig(legibility_weight=self.legibility_weight, q_temperature=self.q_temperature)  # checks both
 
     def resolved(self) -> "DQNRunArgs":
         """The args with ``quick``'s overrides applied."""
-        return replace(self, tasks=("classic",), sizes=(3,), seeds=3, envs=2, episodes=20) if self.quick else self
+        if not self.quick:
+            return self
+        return replace(self, tasks=("classic",), sizes=(3,), seeds=3, episodes=(20,), tabular_runs=min(self.tabular_runs, 20),
+                       bench="")
+
+    def config(self, size: int, algorithm: str = "modified") -> LearnerConfig:
+        """The learner config at ``size``: ``algorithm``'s schedule (legible DQN's epsilon is the modified
+        algorithm's), the run's episodes and shaping weights."""
+        episodes = self.episodes[0] if len(self.episodes) == 1 else self.episodes[self.sizes.index(size)]
+        config = paper_config(algorithm, size)
+        return config.replace(episodes=episodes or config.episodes, legibility_weight=self.legibility_weight,
+                              q_temperature=self.q_temperature)
 
 
-def seed_values(training: Training) -> dict:
-    """One run's metrics, each the mean over its grids (nan where none has a value)."""
-    tabular = training.agent.tabular
-    params = training.agent.env.base_env.params
-    per_grid = run_metrics(training.records, params, tabular.config.episodes, tabular.config.normalize)
-
-    def mean(values: np.ndarray) -> float:
-        values = np.asarray(values, dtype=np.float64)
-        finite = values[~np.isnan(values)]
-        return float(finite.mean()) if finite.size else math.nan
-
-    return {
-        "observer": {m: mean(per_grid[f"observer/{m}"]) for m in LEGIBILITY_METRICS},
-        "agent": {m: mean(per_grid[f"agent/{m}"]) for m in LEGIBILITY_METRICS},
-        "episode_all_goals_found": mean(per_grid["episode_all_goals_found"]),
-        "censored": mean(per_grid["censored"]),
-        "reward_over_time": [mean(per_grid[f"reward_slice_{j + 1}"]) for j in range(SLICES)],
-        "no_goal_episode_fraction": mean(per_grid["no_goal_episode_fraction"]),
+def make_cell(training: Training, task_index: int, name: str, dqn: DQNConfig) -> dict:
+    """The results cell of one agent on task ``name``, the ``task_index``-th of its training: every seed a run."""
+    tabular, parts = training.agent.tabular, training.agent
+    params = parts.env.base_env.params
+    config, seeds = tabular.config, tabular.runs // len(params.tasks)
+    cols = slice(task_index * seeds, (task_index + 1) * seeds)  # one grid per seed, task-major
+    metrics = run_metrics(training.records[:, cols], params, config.episodes, config.normalize)
+    values, sums = cell_values(metrics, slice(0, seeds))
+    size = params.tasks[task_index].size
+    final = training.losses[-20:, cols].mean(0).tolist() if len(training.losses) else []
+    cell = {
+        "id": cell_id(name, size, parts.name), "task": name, "size": size,
+        "algorithm": parts.name, "variant": {}, "role": "main", "runs": seeds, "first_run": 0,
+        "episodes": config.episodes, "max_steps": config.max_steps, "decay": config.decay,
+        "options": config.options(), "config": config.to_dict(), "dqn": dqn.to_dict(), "values": values,
+        "sums": sums, "agent_steps": training.frames * seeds,
+        # the training's (all tasks of the size at once)
+        "wall_seconds": training.wall_seconds, "frames_per_second": training.frames * tabular.runs / training.wall_seconds,
+        "final_loss": {k: v for k, v in summarize(final).items() if k != "values"},
     }
+    return summarize_cell(cell)
 
 
-def make_cell(task: str, size: int, agent: str, seeds: list[dict], trainings: list[Training], dqn: DQNConfig) -> dict:
-    """The results cell of one agent on one task and size, from its seeds' :func:`seed_values`."""
-    config = trainings[0].agent.tabular.config
-    found = summarize([s["episode_all_goals_found"] for s in seeds])
-    found["censored_fraction"] = float(np.mean([s["censored"] for s in seeds]))
-    frames = sum(t.frames for t in trainings)
-    wall = sum(t.wall_seconds for t in trainings)
-    final_losses = [float(np.mean(t.losses[-20:])) for t in trainings if t.losses]
-    return {
-        "task": task,
-        "size": size,
-        "algorithm": agent,
-        "runs": len(seeds),
-        "episodes": config.episodes,
-        "max_steps": config.max_steps,
-        "decay": config.decay,
-        "options": config.options(),
-        "config": config.to_dict(),
-        "dqn": dqn.to_dict(),
-        "metrics": {
-            **{m: summarize([s["observer"][m] for s in seeds]) for m in LEGIBILITY_METRICS},
-            "episode_all_goals_found": found,
-            "reward_over_time": [summarize([s["reward_over_time"][j] for s in seeds]) for j in range(SLICES)],
-        },
-        "agent_metrics": {m: summarize([s["agent"][m] for s in seeds]) for m in LEGIBILITY_METRICS},
-        "no_goal_episode_fraction": summarize([s["no_goal_episode_fraction"] for s in seeds]),
-        "agent_steps": frames,
-        "frames_per_second": frames / wall if wall > 0 else math.nan,
-        "final_loss": summarize(final_losses),
-    }
+def tabular_cells(args: DQNRunArgs, progress: bool) -> tuple[list[dict], list[dict], dict]:
+    """The tabular algorithms' cells and modified - original comparisons on the run's tasks, and where
+    each size's came from: the reference results where they ran the same episodes, else run here."""
+    reference = json.loads(Path(args.tabular_reference).read_text()) if os.path.exists(args.tabular_reference) else None
+    cells, comparisons, sources = [], [], {}
+    for size in args.sizes:
+        episodes = args.config(size).episodes
+        found = [find_cell(reference, t, size, a) for t in args.tasks for a in TABULAR] if reference else [None]
+        if all(c is not None and c["episodes"] == episodes for c in found):
+            ids = {c["id"] for c in found}
+            cells += found
+            comparisons += [c for c in reference["comparisons"] if c["kind"] == "main" and c["a"] in ids]
+            sources[str(size)] = args.tabular_reference
+            continue
+        spec = ExperimentSpec(runs=args.tabular_runs, tasks=args.tasks, sizes=(size,), ablation=False,
+                              controls=False, sweep_runs=0, workers=1, options={"episodes": episodes})
+        document = run_experiment(spec, progress=progress)
+        cells += document["cells"]
+        comparisons += [c for c in document["comparisons"] if c["kind"] == "main"]
+        sources[str(size)] = f"run here: {args.tabular_runs} runs, compiled backend"
+    return cells, comparisons, sources
 
 
-def compare_agents(cell: dict, other: dict) -> dict:
-    """Welch comparisons ``cell - other`` of every metric of two agents' cells (one task and size)."""
-    metrics, agents = cell["metrics"], other["metrics"]
-    return {
-        "task": cell["task"],
-        "size": cell["size"],
-        "observer": {m: welch(metrics[m]["values"], agents[m]["values"]) for m in LEGIBILITY_METRICS},
-        "agent": {m: welch(cell["agent_metrics"][m]["values"], other["agent_metrics"][m]["values"])
-                  for m in LEGIBILITY_METRICS},
-        "episode_all_goals_found": welch(metrics["episode_all_goals_found"]["values"],
-                                         agents["episode_all_goals_found"]["values"]),
-        "reward_over_time": [welch(a["values"], b["values"])
-                             for a, b in zip(metrics["reward_over_time"], agents["reward_over_time"])],
-    }
+def _load() -> list[float]:
+    return [float(v) for v in Path("/proc/loadavg").read_text().split()[:3]] if os.path.exists("/proc/loadavg") else []
 
 
 def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
-    """Trains both agents on every task, size and seed of ``args`` and writes
-    ``results.json`` to ``args.out``; returns the document."""
+    """Trains every agent of ``args`` on every task and size (the seeds of a cell batched), adds the
+    tabular cells, and writes ``results.json``, ``DQN.md`` and the figure to ``args.out``; returns the document."""
     args = args.resolved()
-    start = time.perf_counter()
-    jobs = [(task, size, agent) for size in args.sizes for task in args.tasks for agent in AGENTS if agent in args.agents]
-    bar = progress_bar(len(jobs) * args.seeds, show=None if args.progress else False, label="dqn", unit="run")
+    start, load_start = time.perf_counter(), _load()
+    jobs = [(size, agent) for size in args.sizes for agent in args.agents]
+    bar = progress_bar(len(jobs), show=None if args.progress else False, label="dqn", unit="training")
     cells, comparisons = [], []
-    for task, size, agent in jobs:
-        config = paper_config("modified", size)  # legible DQN's epsilon schedule; episodes and step limit of both
-        config = config.replace(episodes=args.episodes or config.episodes, legibility_weight=args.legibility_weight,
-                                q_temperature=args.q_temperature)
-        trainings, seeds = [], []
-        for seed in range(args.seeds):
-            training = train(paper_task(task, size), config, dqn, agent=agent, seed=seed, envs=args.envs)
-            trainings.append(training)
-            seeds.append(seed_values(training))
-            bar.update(1)
-        cells.append(make_cell(task, size, agent, seeds, trainings, dqn))
-        if agent == AGENTS[-1] and len(args.agents) == len(AGENTS):
-            comparison = compare_agents(cells[-1], cells[-2])
-            comparison["versus"] = f"{AGENTS[-1]} - {AGENTS[0]}"
-            comparisons.append(comparison)
+    for size, agent in jobs:
+        tasks = [paper_task(task, size) for task in args.tasks]
+        training = train(tasks, args.config(size), dqn, agent=agent, seeds=range(args.seeds), envs=1,
+                         max_frames=args.max_frames or None)
+        cells += [make_cell(training, i, name, dqn) for i, name in enumerate(args.tasks)]
+        bar.update(1)
     bar.close()
+    cells.sort(key=lambda c: (args.sizes.index(c["size"]), args.tasks.index(c["task"]), args.agents.index(c["algorithm"])))
+    dqn_wall = time.perf_counter() - start
+    baseline = args.agents[0]
+    for cell in cells:
+        if cell["algorithm"] != baseline:
+            comparisons.append(compare_cells(cell, find_cell({"cells": cells}, cell["task"], cell["size"], baseline),
+                                             "dqn", pairs=False))
+    tabular, tabular_comparisons, sources = tabular_cells(args, args.progress) if args.tabular_runs else ([], [], {})
+    for cell in cells:
+        modified = find_cell({"cells": tabular}, cell["task"], cell["size"], "modified")
+        if cell["algorithm"] != baseline and modified is not None:
+            comparisons.append(compare_cells(cell, modified, "dqn - tabular", pairs=False))
+    frames = sum(c["agent_steps"] for c in cells)  # every member's
     document = {
+        "schema": SCHEMA,
         "kind": "dqn",
         "args": asdict(args),
-        "cells": cells,
-        "comparisons": comparisons,
+        "dqn": dqn.to_dict(),
+        "cells": cells + tabular,
+        "comparisons": comparisons + tabular_comparisons,
+        "tabular_source": sources,
+        "dqn_frames": frames,
+        "dqn_wall_seconds": dqn_wall,
+        "dqn_frames_per_second": frames / dqn_wall,
         "wall_seconds": time.perf_counter() - start,
+        "load_average": {"start": load_start, "end": _load()},
         "versions": versions(),
     }
     write_json_atomic(document, Path(args.out) / "results.json")
-    (Path(args.out) / "DQN.md").write_text(summary_markdown(document))
+    write_dqn_report(document, Path(args.out))
+    if args.bench:
+        write_bench_section(document, Path(args.bench))
     return document
-
-
-def _interval(summary: dict, digits: int = 3) -> str:
-    """``mean [lo, hi]`` of a :func:`~legiq_torch.statistics.summarize` or Welch summary."""
-    value = summary["mean"] if "mean" in summary else summary["difference"]
-    lo, hi = summary["ci95"]
-    return f"{value:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
-
-
-def summary_markdown(document: dict) -> str:
-    """The tables of a DQN run: each agent's observer legibility, reward and speed, and legible DQN minus DQN.
-
-    Examples:
-        >>> ci = {"mean": 0.5, "ci95": [0.4, 0.6]}
-        >>> cell = {"task": "classic", "size": 3, "algorithm": "dqn", "runs": 2, "frames_per_second": 900.0,
-        ...         "metrics": {"mean_step_legibility": ci, "exploit_legibility_both_minus_one": ci,
-        ...                     "reward_over_time": [ci], "episode_all_goals_found": ci}}
-        >>> summary_markdown({"cells": [cell], "comparisons": []}).splitlines()[4]
-        '| classic | 3 | dqn | 2 | 0.500 [0.400, 0.600] | 0.500 [0.400, 0.600] | 0.50 [0.40, 0.60] | 0.5 [0.4, 0.6] | 900 |'
-    """
-    lines = [
-        "## Each agent (observer legibility; intervals are 95% over seeds)",
-        "",
-        "| task | N | agent | seeds | mean step legibility | exploit legibility, both minus one known "
-        "| reward, last 20% of episodes | episode all goals found | frames/s |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for c in document["cells"]:
-        m = c["metrics"]
-        lines.append(
-            f"| {c['task']} | {c['size']} | {c['algorithm']} | {c['runs']} | {_interval(m['mean_step_legibility'])} "
-            f"| {_interval(m['exploit_legibility_both_minus_one'])} | {_interval(m['reward_over_time'][-1], 2)} "
-            f"| {_interval(m['episode_all_goals_found'], 1)} | {c['frames_per_second']:.0f} |"
-        )
-    if document["comparisons"]:
-        lines += [
-            "",
-            "## Legible DQN minus DQN (Welch, 95%)",
-            "",
-            "| task | N | mean step legibility | exploit legibility, both minus one known | reward, last 20% |",
-            "|---|---|---|---|---|",
-        ]
-        for c in document["comparisons"]:
-            o = c["observer"]
-            lines.append(
-                f"| {c['task']} | {c['size']} | {_interval(o['mean_step_legibility'])} "
-                f"| {_interval(o['exploit_legibility_both_minus_one'])} | {_interval(c['reward_over_time'][-1], 2)} |"
-            )
-    return "\n".join(lines) + "\n"
 
 
 def _add_flags(parser: argparse.ArgumentParser, cls) -> None:
@@ -252,9 +226,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     document = run(args, dqn)
     for cell in document["cells"]:
-        leg = cell["metrics"]["mean_step_legibility"]
+        leg = cell["metrics"]["observer/mean_step_legibility"]
+        speed = f", {cell['frames_per_second']:.0f} frames/s" if "frames_per_second" in cell else ""
         print(f"{cell['task']} N={cell['size']} {cell['algorithm']}: mean step legibility {leg['mean']:.3f} "
-              f"[{leg['ci95'][0]:.3f}, {leg['ci95'][1]:.3f}], final reward "
-              f"{cell['metrics']['reward_over_time'][-1]['mean']:.2f}, {cell['frames_per_second']:.0f} frames/s")
+              f"[{leg['ci95'][0]:.3f}, {leg['ci95'][1]:.3f}], reward last 20% "
+              f"{cell['metrics']['reward_slice_5']['mean']:.2f}{speed}")
+    print(f"DQN: {document['dqn_frames']} frames in {document['dqn_wall_seconds']:.0f} s "
+          f"({document['dqn_frames_per_second']:.0f} frames/s); whole run {document['wall_seconds']:.0f} s")
     print(f"wrote {Path(document['args']['out']) / 'results.json'}")
     return 0

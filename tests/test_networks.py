@@ -137,7 +137,7 @@ def _loud_network():
     """A random goal-conditioned network whose values spread over about +-100 (so log sigma(Q) matters)."""
     q = goal_q_module(CellFeatures(3, 1).num_features, 2, (16,))
     with torch.no_grad():
-        for p in q[0].module.body[-1].parameters():
+        for p in q[0].module.body.layers[-1].parameters():
             p.mul_(200.0)
     return q
 

@@ -94,10 +94,10 @@ class DQNConfig:
     hidden: tuple[int, ...] = (64, 64)  # widths of the Q-network's hidden layers
     learning_rate: float = 1e-3  # Adam's step size
     gamma: float = 0.85  # discount factor of the TD target (the paper's)
-    batch_size: int = 128  # transitions per gradient step, sampled uniformly from the buffer
-    buffer_size: int = 20_000  # replay buffer capacity, in transitions
+    batch_size: int = 32  # transitions per gradient step and network, sampled uniformly from its buffer
+    buffer_size: int = 5_000  # replay buffer capacity per network, in transitions
     steps_per_batch: int = 4  # env steps per collector batch (times the grids)
-    updates_per_batch: int = 2  # gradient steps after each collector batch
+    updates_per_batch: int = 1  # gradient steps after each collector batch
     learning_starts: int = 256  # transitions in the buffer before the first gradient step
     target_update: float = 0.98  # SoftUpdate's eps: target <- eps * target + (1 - eps) * online
     double_dqn: bool = False  # next action from the online network, its value from the target

@@ -202,7 +202,7 @@ def bench_section(document: dict) -> str:
     rows.append(["all DQN trainings", ", ".join(map(str, document["args"]["sizes"])), "",
                  f"{document['dqn_frames_per_second']:,.0f}", f"{document['dqn_wall_seconds']:.0f}"])
     lines = [BENCH_BEGIN, "## DQN training (seeds and tasks batched)", "",
-             f"From one run of `scripts/dqn.py` (reports/dqn/results.json): frames are env steps over every "
+             f"From one run of `scripts/dqn.py` ({document['args']['out']}/results.json): frames are env steps over every "
              f"seed and task of a training; load average 1/5/15 min at start {load['start']}, end {load['end']} "
              "on 2 cores; whole run "
              f"{document['wall_seconds']:.0f} s.", ""]

@@ -55,7 +55,7 @@ class DQNRunArgs:
     tasks: tuple[str, ...] = ("classic", "behind", "between")  # the paper's tasks to train on
     sizes: tuple[int, ...] = (9, 15)  # grid sides N; step limits (and episodes, unless set) from paper_config
     seeds: int = 20  # independent runs per agent and task (seeds 0 .. seeds-1), trained as one batch
-    episodes: tuple[int, ...] = (0,)  # episodes per run at each size (one value: every size); 0: paper_config's
+    episodes: tuple[int, ...] = (50, 40)  # episodes per run at each size (one value: every size); 0: paper_config's
     max_frames: int = 0  # env steps per run at most (0: no limit beyond the episodes' step limits)
     legibility_weight: float = 1.0  # beta of legible DQN's shaped score beta * log L + log sigma(Q / tau)
     q_temperature: float = 1.0  # tau of legible DQN's shaped score

@@ -450,6 +450,17 @@ def section_sensitivity(results: dict, rows: list[ClaimRow]) -> list[str]:
 # -- figures and numbers -------------------------------------------------------------------------
 
 
+DQN_SECTION = ["## Legible DQN", "",
+               "The paper's shaper behind neural Q-networks (legible DQN, beside a DQN baseline and the tabular "
+               "algorithms) on the same tasks at N = 9 and 15: [dqn/DQN.md](dqn/DQN.md), written by "
+               "`scripts/dqn.py` with its own results.", ""]
+
+
+def section_dqn(out_dir: Path) -> list[str]:
+    """A link to the DQN run's report where ``out_dir/dqn/DQN.md`` exists."""
+    return DQN_SECTION if (Path(out_dir) / "dqn" / "DQN.md").exists() else []
+
+
 def section_figures(out_dir: Path, figures: Sequence[os.PathLike]) -> list[str]:
     lines = ["## Figures", ""]
     if not figures:
@@ -571,6 +582,7 @@ def render_report(results: dict, out_dir, figures: Sequence[os.PathLike] = ()) -
     lines += section_sensitivity(results, rows)
     lines += section_stability(results, rows)
     lines += section_differences(results, rows)
+    lines += section_dqn(Path(out_dir))
     lines += section_figures(Path(out_dir), figures)
     lines += section_numbers(results)
     lines += section_ablation(results)

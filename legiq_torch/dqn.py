@@ -21,7 +21,8 @@ Both run through a TorchRL ``Collector`` over a ``GridWorldEnv`` with the
 tabular agent's transforms (for the baseline, an
 :class:`~legiq_torch.agent.OriginalAgent` keeps the same tables as
 bookkeeping for the agent-legibility metric and counts its episodes), a
-``SoftUpdate`` target network and Adam. Every step is recorded as the
+``SoftUpdate`` target network and Adam (the baseline's loss is ``DQNLoss`` summed
+per member, :class:`~legiq_torch.dqn_loss.MemberDQNLoss`). Every step is recorded as the
 learners' fast loop records it, so :func:`legiq_torch.metrics.run_metrics`
 scores both agents with the paper's metrics.
 
@@ -67,11 +68,11 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.envs import TransformedEnv
 from torchrl.modules import EGreedyModule, QValueModule
-from torchrl.objectives import DQNLoss, SoftUpdate
+from torchrl.objectives import SoftUpdate
 
 from .agent import TabularAgent
 from .config import LearnerConfig
-from .dqn_loss import LOSS_FUNCTIONS, AllGoalsDQNLoss, seed_means
+from .dqn_loss import LOSS_FUNCTIONS, AllGoalsDQNLoss, MemberDQNLoss
 from .env import GridWorldEnv
 from .networks import goal_q_module, seed_batched_mlp
 from .options import check_integer, check_real
@@ -139,10 +140,9 @@ class DQNAgent:
     members: tuple[int, ...]  # the seed of each member (task and seed) of the batch, one network each
 
     def seed_loss(self, sample: TensorDictBase) -> torch.Tensor:
-        """``[M]`` each member's loss on a member-major ``sample``; their sum is the training loss, so each
-        member's gradient is its own (``DQNLoss`` runs with ``reduction="none"`` to allow it)."""
-        out = self.loss(sample)
-        return out["seed_loss"] if "seed_loss" in out.keys() else seed_means(out["loss"], len(self.members))
+        """``[M]`` each member's loss on a member-major ``sample``; their sum is the training loss
+        (the loss's ``loss``), so each member's gradient is its own."""
+        return self.loss(sample)["seed_loss"]
 
 
 @dataclass
@@ -184,8 +184,8 @@ def build_dqn(parts: AgentParts) -> DQNAgent:
                                in_keys=["cell_features"], out_keys=["action_value"])
     actor = TensorDictSequential(network, QValueModule(spec=spec))
     egreedy = EGreedyModule(spec, eps_init=dqn.eps_init, eps_end=dqn.eps_end, annealing_num_steps=dqn.anneal_frames)
-    loss = DQNLoss(actor, action_space=spec, loss_function=dqn.loss_function, delay_value=True,
-                   double_dqn=dqn.double_dqn, reduction="none")
+    loss = MemberDQNLoss(actor, action_space=spec, loss_function=dqn.loss_function, delay_value=True,
+                         double_dqn=dqn.double_dqn, members=len(parts.members))
     loss.make_value_estimator(gamma=dqn.gamma)
     return DQNAgent("dqn", tabular, env, TensorDictSequential(actor, egreedy), loss, egreedy, parts.members)
 

@@ -42,7 +42,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule
-from torchrl.objectives import LossModule, distance_loss
+from torchrl.objectives import DQNLoss, LossModule, distance_loss
 from torchrl.objectives.value.functional import td0_return_estimate
 
 from .options import check_real
@@ -120,3 +120,23 @@ class AllGoalsDQNLoss(LossModule):
             target = td0_return_estimate(self.gamma, next_value, reward, terminated)
         per_seed = seed_means(distance_loss(chosen, target, self.loss_function), self.seeds)  # [S]
         return TensorDict(loss=per_seed.sum(), seed_loss=per_seed, td_error=(chosen - target).detach(), batch_size=[])
+
+
+class MemberDQNLoss(DQNLoss):
+    """TorchRL's ``DQNLoss`` over the members of a seed-batched network (member-major rows).
+
+    ``DQNLoss`` runs with ``reduction="none"``; ``loss`` is the sum over the
+    ``members`` of each member's mean (a scalar, as TorchRL's trainers expect)
+    and ``seed_loss`` ``[M]`` each member's mean, so each member's gradient is
+    the one it would have alone. Other arguments are ``DQNLoss``'s.
+    """
+
+    def __init__(self, *args, members: int = 1, **kwargs) -> None:
+        super().__init__(*args, reduction="none", **kwargs)
+        self.members = members
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        out = super().forward(tensordict)
+        per_member = seed_means(out.get("loss"), self.members)  # [M]
+        return TensorDict(loss=per_member.sum(), seed_loss=per_member, batch_size=[])
+

@@ -50,7 +50,9 @@ from .update import TabularUpdate
 # Buffers that hold the agent's per-run options (shaping and decay), rebuilt into
 # ShapingOptions / epsilon tables; they are configuration, not learned, so they
 # are not saved in the state dict.
-_OPTION_FIELDS = ("normalize", "q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature")
+_OPTION_FIELDS = (
+    "normalize", "q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature", "legibility_score",
+)
 
 
 class TabularAgent(nn.Module):
@@ -214,10 +216,12 @@ class TabularAgent(nn.Module):
 
     # -- TorchRL -----------------------------------------------------------------
 
-    def policy(self, q_module=None) -> AgentPolicy:
+    def policy(self, q_module=None, features=None, network=None) -> AgentPolicy:
         """The agent's policy, a ``TensorDictSequential`` of TorchRL modules
-        (see :mod:`legiq_torch.modules`); ``q_module`` replaces the Q-table."""
-        return make_policy(self, q_module)
+        (see :mod:`legiq_torch.modules`); ``q_module`` replaces the Q-table,
+        ``features`` the legibility features, ``network`` runs first
+        (:func:`~legiq_torch.modules.make_policy`)."""
+        return make_policy(self, q_module, features, network)
 
     def make_tensordict_primer(self) -> TensorDictPrimer:
         """The primer of the policy's episode context: ``target_goal`` (``-1``)

@@ -1,6 +1,6 @@
-"""DQN agents on the grids, trained with TorchRL's own stack: plain DQN and legible DQN.
+"""DQN agents on the grids, trained with TorchRL's own stack: plain DQN, legible DQN and potential DQN.
 
-Two agents, each a network trained off-policy from a replay buffer:
+Three agents, each a network trained off-policy from a replay buffer:
 
 * ``"dqn"``, the baseline: an MLP over
   :class:`~legiq_torch.transforms.CellFeatures` writing ``action_value``
@@ -16,8 +16,11 @@ Two agents, each a network trained off-policy from a replay buffer:
   read the agent's feedback and optimal-steps tables, which stay its map of
   the world as in the paper, learned by
   :class:`~legiq_torch.update.TabularUpdate` from the same transitions.
+* ``"potential_dqn"``: legible DQN's network and loss on goal rewards shaped
+  by the observer's posterior, greedy on the target head
+  (:mod:`legiq_torch.potential_dqn`).
 
-Both run through a TorchRL ``Collector`` over a ``GridWorldEnv`` with the
+All run through a TorchRL ``Collector`` over a ``GridWorldEnv`` with the
 tabular agent's transforms (for the baseline, an
 :class:`~legiq_torch.agent.OriginalAgent` keeps the same tables as
 bookkeeping for the agent-legibility metric and counts its episodes), a
@@ -66,7 +69,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
-from torchrl.envs import TransformedEnv
+from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import SoftUpdate
 
@@ -74,9 +77,13 @@ from .agent import TabularAgent
 from .config import LearnerConfig
 from .dqn_loss import LOSS_FUNCTIONS, AllGoalsDQNLoss, MemberDQNLoss
 from .env import GridWorldEnv
+from .network_distances import DISTANCE_SOURCES, legibility_features
 from .networks import goal_q_module, seed_batched_mlp
 from .options import check_integer, check_real
 from .policy import legibility_gains
+from .potential_dqn import NAME as POTENTIAL_DQN
+from .potential_dqn import with_potential_shaping
+from .progress import progress_bar
 from .seed_replay import SeedReplayBuffer
 from .tasks import NUM_ACTIONS, Task
 from .transforms import CellFeatures
@@ -106,6 +113,7 @@ class DQNConfig:
     eps_init: float = 1.0  # the baseline's EGreedyModule: epsilon at frame 0
     eps_end: float = 0.05  # the baseline's epsilon after annealing
     anneal_frames: int = 3000  # frames over which the baseline's epsilon anneals linearly
+    distances: str = "tables"  # legible DQN's legibility distances: the agent's tables, or the network's own
 
     def __post_init__(self) -> None:
         if not self.hidden or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in self.hidden):
@@ -119,6 +127,8 @@ class DQNConfig:
         check_real("target_update", self.target_update, 0.0, 1.0, low_open=True)
         check_real("eps_init", self.eps_init, 0.0, 1.0)
         check_real("eps_end", self.eps_end, 0.0, 1.0)
+        if self.distances not in DISTANCE_SOURCES:
+            raise ValueError(f"distances: expected one of {', '.join(DISTANCE_SOURCES)}, got {self.distances!r}")
         if self.loss_function not in LOSS_FUNCTIONS:
             raise ValueError(f"loss_function: expected one of {', '.join(LOSS_FUNCTIONS)}, got {self.loss_function!r}")
 
@@ -169,9 +179,11 @@ class AgentParts:
         return TabularAgent.from_env(self.base, self.config.replace(algorithm=algorithm), seed=0, run_ids=run_ids)
 
     def env(self, tabular: TabularAgent) -> TransformedEnv:
-        """The batched grids with ``tabular``'s transforms, then the ``CellFeatures`` the networks read."""
+        """The batched grids with ``tabular``'s transforms, then the ``CellFeatures`` the networks read and
+        TorchRL's ``RewardSum`` (``reward_sum``, what TorchRL's trainers log)."""
         env = TransformedEnv(self.base, tabular.env_transforms())
         env.append_transform(self.features)
+        env.append_transform(RewardSum(in_keys=["reward"], out_keys=["reward_sum"]))
         return env
 
 
@@ -194,13 +206,24 @@ def build_legible_dqn(parts: AgentParts) -> DQNAgent:
     """Legible DQN: the modified agent's policy over a seed-batched goal-conditioned network, the all-goals loss."""
     tabular, dqn = parts.tabular("modified"), parts.dqn
     q = goal_q_module(parts.features.num_features, tabular.num_goals, dqn.hidden, seeds=parts.members)
-    loss = AllGoalsDQNLoss(q[0], dqn.gamma, dqn.loss_function, dqn.double_dqn, seeds=len(parts.members))
-    return DQNAgent("legible_dqn", tabular, parts.env(tabular), tabular.policy(q_module=q), loss, None,
-                    parts.members)
+    heads, head_of_target = q[0], q[1]
+    # The heads run first, so the policy's module.0 is the loss's TensorDictSequential(heads): TorchRL's
+    # weight sync (DQNTrainer pushes the loss's value network to the collector) finds its keys.
+    features = legibility_features(dqn.distances, tabular, heads, parts.features, dqn.gamma)
+    policy = tabular.policy(q_module=head_of_target, network=heads, features=features)
+    loss = AllGoalsDQNLoss(TensorDictSequential(heads), dqn.gamma, dqn.loss_function, dqn.double_dqn,
+                           seeds=len(parts.members))
+    return DQNAgent("legible_dqn", tabular, parts.env(tabular), policy, loss, None, parts.members)
+
+
+def build_potential_dqn(parts: AgentParts) -> DQNAgent:
+    """Potential-based reward shaping on legible DQN's network (:mod:`legiq_torch.potential_dqn`)."""
+    return with_potential_shaping(build_legible_dqn(parts), parts.dqn.gamma)
 
 
 # The agents by name; the first is the baseline the others are compared with.
-AGENT_BUILDERS: dict[str, Callable[[AgentParts], DQNAgent]] = {"dqn": build_dqn, "legible_dqn": build_legible_dqn}
+AGENT_BUILDERS: dict[str, Callable[[AgentParts], DQNAgent]] = {
+    "dqn": build_dqn, "legible_dqn": build_legible_dqn, POTENTIAL_DQN: build_potential_dqn}
 AGENTS = tuple(AGENT_BUILDERS)
 
 
@@ -300,6 +323,7 @@ class DQNTrainer:
                  seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None) -> None:
         self.built = built = make_agent(tasks, config, dqn, agent, seeds, envs)
         self.dqn, self.episodes, self.envs = dqn, config.episodes, envs
+        self.size = built.env.base_env.params.tasks[0].size  # N, for the progress bar
         self.updater = SoftUpdate(built.loss, eps=dqn.target_update)
         self.optimizer = torch.optim.Adam(built.loss.parameters(), lr=dqn.learning_rate)
         self.buffer = SeedReplayBuffer(dqn.buffer_size, built.members, dqn.batch_size)
@@ -314,14 +338,16 @@ class DQNTrainer:
     def finished(self) -> bool:
         return self.frames >= self.limit or not bool((self.built.tabular.episode < self.episodes).any())
 
-    def run(self, batches: int | None = None) -> Training:
-        """Trains for ``batches`` more collector batches (default: until finished)."""
+    def run(self, batches: int | None = None, progress: bool | None = False) -> Training:
+        """Trains for ``batches`` more collector batches (default: until finished); ``progress``: a bar
+        over each member's env steps (``None``: on a terminal)."""
         built, dqn, members = self.built, self.dqn, len(self.built.members)
         start = time.perf_counter()
         iterator = iter(self.collector)
         grids = built.tabular.runs
         row_seed = (torch.arange(grids) // self.envs).repeat_interleave(dqn.steps_per_batch)  # [grids * T]
         done = 0
+        bar = progress_bar(self.limit, progress, f"{built.name} N={self.size}", leave=True)
         while not self.finished and (batches is None or done < batches):
             batch = next(iterator)  # [M * envs, steps_per_batch]
             steps = record_and_learn(built, batch)  # [steps_per_batch, M * envs]
@@ -338,9 +364,11 @@ class DQNTrainer:
                     self.updater.step()
                     self.losses.append(per_seed.detach())
             self.frames += batch.numel() // members
+            bar.update(batch.numel() // members)
             if built.egreedy is not None:
                 built.egreedy.step(batch.numel() // members)
             done += 1
+        bar.close()
         self.wall_seconds += time.perf_counter() - start
         losses = torch.stack(self.losses) if self.losses else torch.zeros(0, members)
         return Training(built, torch.cat(self.records), losses, self.frames, self.wall_seconds)
@@ -377,9 +405,10 @@ class DQNTrainer:
 
 
 def train(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
-          seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None) -> Training:
+          seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None,
+          progress: bool | None = False) -> Training:
     """Trains ``agent`` for every task and seed on ``envs`` grids each, to the end (a :class:`DQNTrainer` run once)."""
     trainer = DQNTrainer(tasks, config, dqn, agent, seeds, envs, max_frames)
-    training = trainer.run()
+    training = trainer.run(progress=progress)
     trainer.shutdown()
     return training

@@ -42,7 +42,8 @@ METRICS = (
 )
 GAIN_METRICS = METRICS[:3]
 REWARD = "reward_slice_5"
-COLORS = {"dqn": "tab:gray", "legible_dqn": "tab:purple", "original": "tab:blue", "modified": "tab:orange"}
+COLORS = {"dqn": "tab:gray", "legible_dqn": "tab:purple", "potential_dqn": "tab:green", "original": "tab:blue",
+          "modified": "tab:orange"}
 FIGURE = "learning_curves_dqn.png"
 
 

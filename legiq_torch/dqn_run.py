@@ -157,7 +157,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     for size, agent in jobs:
         tasks = [paper_task(task, size) for task in args.tasks]
         training = train(tasks, args.config(size), dqn, agent=agent, seeds=range(args.seeds), envs=1,
-                         max_frames=args.max_frames or None)
+                         max_frames=args.max_frames or None, progress=None if args.progress else False)
         cells += [make_cell(training, i, name, dqn) for i, name in enumerate(args.tasks)]
         bar.update(1)
     bar.close()

@@ -87,17 +87,19 @@ def test_quick_run_writes_every_agents_cells_in_the_results_format(tmp_path):
     assert main(["--quick", "--out", str(tmp_path), "--no-progress", "--hidden", "32", "--tabular-runs", "4"]) == 0
     document = json.loads((tmp_path / "results.json").read_text())
     assert [(c["task"], c["size"], c["algorithm"]) for c in document["cells"]] == [
-        ("classic", 3, "dqn"), ("classic", 3, "legible_dqn"), ("classic", 3, "original"), ("classic", 3, "modified")]
-    for cell in document["cells"][:2]:
+        ("classic", 3, "dqn"), ("classic", 3, "legible_dqn"), ("classic", 3, "potential_dqn"),
+        ("classic", 3, "original"), ("classic", 3, "modified")]
+    for cell in document["cells"][:3]:
         assert cell["runs"] == 3 and cell["episodes"] == 20 and cell["dqn"]["hidden"] == [32]
         assert {f"observer/{m}" for m in LEGIBILITY_METRICS} | {"episode_all_goals_found", "reward_slice_5"} <= set(
             cell["metrics"])
         assert len(cell["values"]["observer/mean_step_legibility"]) == 3  # one value per seed
         assert 0.0 < cell["metrics"]["observer/mean_step_legibility"]["mean"] <= 1.0
         assert len(cell["curves"]["reward"]["mean"]) == 20 and cell["frames_per_second"] > 0
-    assert document["cells"][2]["runs"] == 4  # the tabular cells, run here (no reference at N = 3)
+    assert document["cells"][3]["runs"] == 4  # the tabular cells, run here (the reference has 50 episodes at N = 3)
     assert [c["id"] for c in document["comparisons"]] == [
-        "classic 3 legible_dqn - classic 3 dqn", "classic 3 legible_dqn - classic 3 modified",
+        "classic 3 legible_dqn - classic 3 dqn", "classic 3 potential_dqn - classic 3 dqn",
+        "classic 3 legible_dqn - classic 3 modified", "classic 3 potential_dqn - classic 3 modified",
         "classic 3 modified - classic 3 original"]
     summary = (tmp_path / "DQN.md").read_text()
     assert "| classic | 3 | legible_dqn | 3 | 20 |" in summary and "keep the tabular algorithm's legibility gain" in summary
@@ -119,7 +121,7 @@ def test_script_is_the_command_line(monkeypatch, capsys):
 
 
 @pytest.mark.parametrize("flags, message", [
-    (["--agents", "dqn,ppo"], "agents: expected some of dqn, legible_dqn, got dqn, ppo"),
+    (["--agents", "dqn,ppo"], "agents: expected some of dqn, legible_dqn, potential_dqn, got dqn, ppo"),
     (["--legibility-weight", "-1"], "legibility_weight: expected a finite number >= 0"),
     (["--seeds", "1"], "seeds: expected an integer >= 2"),
     (["--episodes", "10,20,30"], "episodes: expected one value or one per size"),
@@ -165,7 +167,7 @@ def test_a_legible_dqn_seed_in_a_batch_trains_exactly_as_it_would_alone():
     # slots and draws, decision streams (run ids 2, 3) and gradients (a sum of per-seed means) are its own.
     batch = train(TASK, _config(episodes=500), SMALL, agent="legible_dqn", seeds=(0, 1, 2), envs=2, max_frames=600)
     alone = train(TASK, _config(episodes=500), SMALL, agent="legible_dqn", seeds=(1,), envs=2, max_frames=600)
-    assert batch.frames == alone.frames == 600 and alone.losses.shape[0] > 100
+    assert batch.frames == alone.frames == 600 and alone.losses.shape[0] > 50  # 75 batches, one update each
     for key, value in alone.records.items():
         if key != "run":  # the column index in the batch
             torch.testing.assert_close(batch.records[key][:, 2:4], value, rtol=0, atol=0, equal_nan=True)

@@ -19,7 +19,7 @@ Examples:
     >>> from legiq_torch.config import paper_config
     >>> from legiq_torch.dqn import DQNConfig, make_agent
     >>> dqn = DQNConfig(hidden=(8,))
-    >>> legible = make_agent(paper_task("classic", 3), paper_config("modified", 3), dqn, "legible_dqn", seed=0, envs=2)
+    >>> legible = make_agent(paper_task("classic", 3), paper_config("modified", 3), dqn, "legible_dqn", seeds=(0,), envs=2)
     >>> agent = with_potential_shaping(legible, dqn.gamma)
     >>> agent.name, [type(m).__name__ for m in agent.policy.module][2:]
     ('potential_dqn', ['TensorDictModule', 'GreedyExploit', 'UniformExplorer', 'ExploreOrExploit'])

@@ -31,7 +31,7 @@ Examples:
     >>> from legiq_torch.dqn import DQNConfig, make_agent
     >>> dqn = DQNConfig(hidden=(8,), batch_size=16)
     >>> agent = make_agent(paper_task("classic", 3), paper_config("modified", 3, episodes=5), dqn,
-    ...                    agent="legible_dqn", seed=0, envs=2)
+    ...                    agent="legible_dqn", seeds=(0,), envs=2)
     >>> with warnings.catch_warnings():
     ...     warnings.simplefilter("ignore")  # TorchRL marks its DQNTrainer experimental
     ...     trainer = make_trainer(agent, dqn, total_frames=32)

@@ -138,7 +138,7 @@ def test_network_distances_refuse_a_direction_aware_legibility_score():
 
 def test_legible_dqn_trains_through_the_collector_with_the_networks_distances():
     dqn = DQNConfig(hidden=(32,), batch_size=32, learning_starts=32, distances="network")
-    training = train(TASK, paper_config("modified", 3, episodes=20), dqn, agent="legible_dqn", seed=0, envs=4,
+    training = train(TASK, paper_config("modified", 3, episodes=20), dqn, agent="legible_dqn", seeds=(0,), envs=4,
                      max_frames=400)
     types = [type(m) for m in training.agent.policy.module]
     assert NetworkLegibilityFeatures in types and LegibilityFeatures not in types

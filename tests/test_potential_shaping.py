@@ -79,7 +79,7 @@ def test_bad_shaping_arguments_are_rejected():
 def test_potential_dqn_trains_under_torchrls_trainer_on_shaped_goal_rewards():
     dqn = DQNConfig(hidden=(32,), batch_size=32)
     config = paper_config("modified", 3, episodes=20)
-    built = with_potential_shaping(make_agent(TASK, config, dqn, "legible_dqn", seed=0, envs=4), dqn.gamma)
+    built = with_potential_shaping(make_agent(TASK, config, dqn, "legible_dqn", seeds=(0,), envs=4), dqn.gamma)
     assert built.name == NAME and built.egreedy is None
     trainer = make_trainer(built, dqn, total_frames=320)
     losses, shaped = [], []
@@ -99,6 +99,6 @@ def test_potential_dqn_trains_under_torchrls_trainer_on_shaped_goal_rewards():
 
 def test_only_a_legible_dqn_agent_is_shaped():
     dqn = DQNConfig(hidden=(8,))
-    baseline = make_agent(TASK, paper_config("modified", 3), dqn, "dqn", seed=0, envs=1)
+    baseline = make_agent(TASK, paper_config("modified", 3), dqn, "dqn", seeds=(0,), envs=1)
     with pytest.raises(ValueError, match="legible: expected a legible_dqn agent to shape, got 'dqn'"):
         with_potential_shaping(baseline, GAMMA)

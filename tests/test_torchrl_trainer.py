@@ -46,7 +46,7 @@ def test_torchrls_dqn_trainer_trains_the_agent_as_built(agent):
     # The recipe of TorchRL's DQNTrainer docstring on make_agent's env, policy and loss. It used to
     # fail twice: no ("next", "reward_sum") for the trainer's reward log (the env had no RewardSum),
     # then a KeyError in the weight push (the network sat at index 1 of the policy, under other keys).
-    built = make_agent(TASK, CONFIG, SMALL, agent=agent, seed=0, envs=4)
+    built = make_agent(TASK, CONFIG, SMALL, agent=agent, seeds=(0,), envs=4)
     collector = Collector(built.env, built.policy, frames_per_batch=16, total_frames=192)
     trainer = TorchRLDQNTrainer(
         collector=collector, total_frames=192, frame_skip=1, optim_steps_per_batch=2, loss_module=built.loss,
@@ -60,7 +60,7 @@ def test_torchrls_dqn_trainer_trains_the_agent_as_built(agent):
 
 
 def test_the_weights_the_trainer_pushes_are_the_legible_policys_own():
-    built = make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seed=0, envs=2)
+    built = make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seeds=(0,), envs=2)
     pushed = TensorDict.from_module(built.loss.value_network)  # what DQNTrainer sends to the collector
     policy = TensorDict.from_module(built.policy)
     assert pushed.keys(True, True) and set(pushed.keys(True, True)) <= set(policy.keys(True, True))
@@ -69,7 +69,7 @@ def test_the_weights_the_trainer_pushes_are_the_legible_policys_own():
 
 
 def test_make_trainer_trains_legible_dqn_and_its_tables_under_torchrls_trainer():
-    built = make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seed=0, envs=4)
+    built = make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seeds=(0,), envs=4)
     trainer = make_trainer(built, SMALL, total_frames=400)
     assert isinstance(trainer, Trainer) and isinstance(trainer.tabular_learning, TabularLearning)
     losses = _record_losses(trainer)
@@ -87,7 +87,7 @@ def test_make_trainer_trains_legible_dqn_and_its_tables_under_torchrls_trainer()
 
 def test_make_trainer_trains_legible_dqn_with_the_networks_own_distances():
     dqn = DQNConfig(hidden=(32,), batch_size=32, distances="network")
-    built = make_agent(TASK, CONFIG, dqn, agent="legible_dqn", seed=1, envs=4)
+    built = make_agent(TASK, CONFIG, dqn, agent="legible_dqn", seeds=(1,), envs=4)
     trainer = make_trainer(built, dqn, total_frames=320)
     losses = _record_losses(trainer)
     trainer.train()
@@ -95,19 +95,19 @@ def test_make_trainer_trains_legible_dqn_with_the_networks_own_distances():
 
 
 def test_make_trainer_rejects_a_bad_frame_count():
-    built = make_agent(TASK, CONFIG, SMALL, agent="dqn", seed=0, envs=1)
+    built = make_agent(TASK, CONFIG, SMALL, agent="dqn", seeds=(0,), envs=1)
     with pytest.raises(ValueError, match="total_frames: expected an integer >= 1"):
         make_trainer(built, SMALL, total_frames=0)
 
 
 def test_tabular_learning_state_round_trips():
-    built = make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seed=0, envs=2)
+    built = make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seeds=(0,), envs=2)
     trainer = make_trainer(built, SMALL, total_frames=64)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         trainer.train()
     state = trainer.tabular_learning.state_dict()
-    fresh = TabularLearning(make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seed=5, envs=2))
+    fresh = TabularLearning(make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seeds=(5,), envs=2))
     fresh.load_state_dict(state)
     assert torch.equal(fresh.agent.tabular.distances, built.tabular.distances)
     assert torch.equal(fresh.records["cell"], trainer.tabular_learning.records["cell"])

@@ -222,6 +222,12 @@ def _effect(row: dict, metric: str) -> str:
     return fmt_effect(row, _digits(metric))
 
 
+def _shared(timing: dict) -> str:
+    """A note when the 1-minute load average rose above the core count: other processes shared the cores."""
+    busiest = max(timing["loadavg_start"][0], timing["loadavg_end"][0])
+    return " (above the core count: other processes shared the machine)" if busiest > timing["cpus"] else ""
+
+
 def section_run(document: dict) -> list[str]:
     timing, args = document["timing"], document["args"]
     rule = document["rule"]
@@ -233,8 +239,7 @@ def section_run(document: dict) -> list[str]:
              f"{timing['cpu_seconds']:.0f} s of CPU time over all threads, on "
              f"{timing['cpus']} cores, torch threads {timing['torch_threads']}; load average (1, 5, 15 min) "
              f"{', '.join(f'{x:.2f}' for x in timing['loadavg_start'])} at the start and "
-             f"{', '.join(f'{x:.2f}' for x in timing['loadavg_end'])} at the end (above the core count: other "
-             "processes shared the machine).", "",
+             f"{', '.join(f'{x:.2f}' for x in timing['loadavg_end'])} at the end{_shared(timing)}.", "",
              f"**The scaling rule**: episodes = {rule['episodes']}, step limit = {rule['max_steps']}. The paper's "
              "three sizes lie exactly on these lines, which the rule extends. Decays: " + rule["decays"] + ".", ""]
     runs = {r["size"]: r["runs"] for r in document["runs"]}

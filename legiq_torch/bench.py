@@ -30,6 +30,7 @@ import torch
 
 from . import compiled
 from .config import BACKENDS, paper_config
+from .dqn_report import BENCH_BEGIN, BENCH_END
 from .arguments import Parser, check_device
 from .experiment import ExperimentSpec, run_experiment
 from .kernels import grid_step
@@ -445,8 +446,17 @@ def write_bench_report(out: dict, folder: Path) -> Path:
               "[TIMINGS.md](TIMINGS.md).", "",
               "![throughput](figures/bench_throughput.png)", ""]
     path = folder / "BENCH.md"
-    path.write_text("\n".join(lines))
+    path.write_text("\n".join(lines) + kept_dqn_section(path))
     return path
+
+
+def kept_dqn_section(path: Path) -> str:
+    """The DQN run's frames/s section of the old ``BENCH.md`` (``scripts/dqn.py`` writes it, between
+    its markers), kept so that a bench run does not drop it; ``""`` when there is none."""
+    text = path.read_text() if path.exists() else ""
+    if BENCH_BEGIN not in text or BENCH_END not in text:
+        return ""
+    return "\n" + BENCH_BEGIN + text.split(BENCH_BEGIN, 1)[1].split(BENCH_END, 1)[0] + BENCH_END + "\n"
 
 
 def _targets(out: dict) -> list[str]:

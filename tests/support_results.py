@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
+import torch
+
 from legiq_torch.experiment import ExperimentSpec, run_experiment
 
 SMALL = ExperimentSpec(runs=6, sizes=(3, 5), sweep_runs=3, workers=1)
 
 
+def run_single_threaded(spec: ExperimentSpec) -> dict:
+    """``run_experiment(spec)`` with torch on one thread, restored after."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return run_experiment(spec, progress=False)
+    finally:
+        torch.set_num_threads(threads)
+
+
 def small_results() -> dict:
     """Every task at sizes 3 and 5, 6 runs, the controls and the ablation (at 5)."""
-    return run_experiment(SMALL, progress=False)
+    return run_single_threaded(SMALL)

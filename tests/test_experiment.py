@@ -18,6 +18,7 @@ from legiq_torch.experiment import (DECAY_SWEEP, MAX_BATCH_RUNS, Configuration, 
                                     run_size, what_ran)
 from legiq_torch.results_schema import SCHEMA, cell_id, find_cell, find_comparison
 from legiq_torch.statistics import paired, welch
+from support_results import run_single_threaded
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(runs=8, tasks=("classic", "between"), sizes=(3,), ablation=True, sweep_runs=4)
@@ -27,12 +28,7 @@ LEGIBILITY = ("exploit_legibility_both_minus_one", "exploit_minus_explore_legibi
 
 @pytest.fixture(scope="module")
 def small_results():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield run_experiment(ExperimentSpec(workers=1, **SMALL), progress=False)
-    finally:
-        torch.set_num_threads(threads)
+    return run_single_threaded(ExperimentSpec(workers=1, **SMALL))
 
 
 def _same(a, b) -> bool:

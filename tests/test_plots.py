@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-import torch
 
 from legiq_torch import paper_task
 from legiq_torch.plots import (least_and_most_legible_paths, make_figures, path_legibility, plot_bench_throughput,
@@ -20,12 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def results() -> dict:
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        return small_results()
-    finally:
-        torch.set_num_threads(threads)
+    return small_results()
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,6 @@ import math
 import re
 
 import pytest
-import torch
 
 from legiq_torch import verdicts as v
 from legiq_torch.claims import evaluate_claims, holm_families, load_claims
@@ -19,12 +18,7 @@ from support_results import small_results
 
 @pytest.fixture(scope="module")
 def results() -> dict:
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        return small_results()
-    finally:
-        torch.set_num_threads(threads)
+    return small_results()
 
 
 @pytest.fixture(scope="module")

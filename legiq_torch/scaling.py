@@ -41,7 +41,6 @@ Examples:
 
 from __future__ import annotations
 
-import gc
 import itertools
 import math
 import time
@@ -396,16 +395,12 @@ def rank_readings(cells: list[dict], readings: list[dict], tasks: tuple[str, ...
     by_id = {c["id"]: c for c in cells}
     bar = progress_bar(len(readings), progress, "readings", unit="reading", leave=True)
     ranked = []
-    # statsmodels' multipletests (the Holm adjustment) runs gc.collect() on every call, which walks
-    # every object of the cells (0.5 s a call); frozen, they are out of its reach.
-    gc.freeze()
     for reading in readings:
         document = reading_document(by_id, reading, tasks, sizes)
         observer = {row.id: row.verdict for row in evaluate_claims(document) if row.tally}
         ranked += [{"reading": reading, "score": score, **score_reading(document, score, observer)}
                    for score in SCORES]
         bar.update(1)
-    gc.unfreeze()
     bar.close()
     return sorted(ranked, key=lambda r: (r["distance"] if math.isfinite(r["distance"]) else math.inf, -r["agrees"]))
 

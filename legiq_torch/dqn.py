@@ -62,6 +62,7 @@ Examples:
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from typing import Callable, Sequence
 
@@ -92,6 +93,9 @@ from .update import TabularUpdate
 # What a transition in the replay buffer keeps (both losses' inputs).
 _BUFFER_KEYS = ("cell_features", "action", ("next", "cell_features"), ("next", "reward"), ("next", "goal_reward"),
                 ("next", "done"), ("next", "terminated"))
+# The trainer's torch random stream (EGreedyModule's draws) is seeded by its first seed plus this,
+# apart from the networks' initialisations (the seed itself) and the replay samplers' (2**20 above it).
+EXPLORATION_STREAM = 1 << 21
 
 
 @dataclass(frozen=True)
@@ -312,11 +316,17 @@ class DQNTrainer:
     :meth:`state_dict` holds everything a resumed training needs, as TorchRL
     and PyTorch state dicts: the networks (online and target, in the loss),
     the optimiser, the replay buffers (storage, write positions, generators),
-    the tabular agent's tables and counters, the baseline's epsilon, torch's
-    random state (epsilon-greedy draws), the episode in progress of every
+    the tabular agent's tables and counters, the baseline's epsilon, the
+    trainer's torch random stream (epsilon-greedy draws), the episode in progress of every
     grid (the collector's current tensordict) and the records so far. A
     trainer built the same way and given it with :meth:`load_state_dict`
     continues as the original would have.
+
+    ``EGreedyModule`` (and the collector's first reset) draw from torch's
+    global generator. The trainer owns that stream: it swaps its own state in (seeded by the first
+    seed, :data:`EXPLORATION_STREAM` above it) and torch's back out, so a
+    training's draws do not depend on what ran before it in the process, and
+    trainings give the same results in one process or in several.
     """
 
     def __init__(self, tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
@@ -327,12 +337,22 @@ class DQNTrainer:
         self.updater = SoftUpdate(built.loss, eps=dqn.target_update)
         self.optimizer = torch.optim.Adam(built.loss.parameters(), lr=dqn.learning_rate)
         self.buffer = SeedReplayBuffer(dqn.buffer_size, built.members, dqn.batch_size)
-        self.collector = Collector(built.env, built.policy, frames_per_batch=built.tabular.runs * dqn.steps_per_batch,
-                                   total_frames=-1)
         self.limit = max_frames if max_frames is not None else envs * config.episodes * config.max_steps
         self.records: list[TensorDict] = []
         self.losses: list[torch.Tensor] = []  # [S] each gradient step's loss of every seed
         self.frames, self.wall_seconds = 0, 0.0
+        self.torch_rng = torch.Generator().manual_seed(EXPLORATION_STREAM + int(seeds[0])).get_state()
+        with self._own_stream():  # the collector's first reset draws from it too
+            self.collector = Collector(built.env, built.policy, total_frames=-1,
+                                       frames_per_batch=built.tabular.runs * dqn.steps_per_batch)
+
+    @contextmanager
+    def _own_stream(self):
+        """Torch's global generator holds the trainer's stream inside, and its own state again after."""
+        with torch.random.fork_rng(devices=[]):
+            torch.set_rng_state(self.torch_rng)
+            yield
+            self.torch_rng = torch.get_rng_state()
 
     @property
     def finished(self) -> bool:
@@ -341,13 +361,22 @@ class DQNTrainer:
     def run(self, batches: int | None = None, progress: bool | None = False) -> Training:
         """Trains for ``batches`` more collector batches (default: until finished); ``progress``: a bar
         over each member's env steps (``None``: on a terminal)."""
-        built, dqn, members = self.built, self.dqn, len(self.built.members)
+        built, members = self.built, len(self.built.members)
         start = time.perf_counter()
         iterator = iter(self.collector)
-        grids = built.tabular.runs
-        row_seed = (torch.arange(grids) // self.envs).repeat_interleave(dqn.steps_per_batch)  # [grids * T]
-        done = 0
+        row_seed = (torch.arange(built.tabular.runs) // self.envs).repeat_interleave(self.dqn.steps_per_batch)  # [grids * T]
         bar = progress_bar(self.limit, progress, f"{built.name} N={self.size}", leave=True)
+        with self._own_stream():
+            self._train(iterator, row_seed, batches, bar)
+        bar.close()
+        self.wall_seconds += time.perf_counter() - start
+        losses = torch.stack(self.losses) if self.losses else torch.zeros(0, members)
+        return Training(built, torch.cat(self.records), losses, self.frames, self.wall_seconds)
+
+    def _train(self, iterator, row_seed: torch.Tensor, batches: int | None, bar) -> None:
+        """Collector batches until finished or ``batches`` of them."""
+        built, dqn, members = self.built, self.dqn, len(self.built.members)
+        done = 0
         while not self.finished and (batches is None or done < batches):
             batch = next(iterator)  # [M * envs, steps_per_batch]
             steps = record_and_learn(built, batch)  # [steps_per_batch, M * envs]
@@ -368,10 +397,6 @@ class DQNTrainer:
             if built.egreedy is not None:
                 built.egreedy.step(batch.numel() // members)
             done += 1
-        bar.close()
-        self.wall_seconds += time.perf_counter() - start
-        losses = torch.stack(self.losses) if self.losses else torch.zeros(0, members)
-        return Training(built, torch.cat(self.records), losses, self.frames, self.wall_seconds)
 
     def state_dict(self) -> dict:
         built = self.built
@@ -381,7 +406,7 @@ class DQNTrainer:
             "tabular": built.tabular.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "buffer": self.buffer.state_dict(),
-            "torch_rng": torch.get_rng_state(),
+            "torch_rng": self.torch_rng.clone(),
             "carry": self.collector._carrier.clone(),  # the episode in progress of every grid
             "records": torch.cat(self.records) if self.records else None,
             "losses": [v.clone() for v in self.losses],
@@ -395,7 +420,7 @@ class DQNTrainer:
         built.tabular.load_state_dict(state["tabular"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.buffer.load_state_dict(state["buffer"])
-        torch.set_rng_state(state["torch_rng"])
+        self.torch_rng = state["torch_rng"].clone()
         self.collector._carrier = state["carry"].clone()
         self.records = [state["records"]] if state["records"] is not None else []
         self.losses, self.frames = [v.clone() for v in state["losses"]], state["frames"]

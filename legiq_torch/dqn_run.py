@@ -35,7 +35,8 @@ from .cells import cell_values, compare_cells, summarize_cell
 from .config import LearnerConfig, paper_config
 from .dqn import AGENTS, DQNConfig, Training, train
 from .dqn_report import write_bench_section, write_dqn_report
-from .experiment import ExperimentSpec, run_experiment, versions
+from .execution import run_loops
+from .experiment import ExperimentSpec, init_worker, run_experiment, versions
 from .metrics import run_metrics
 from .options import check_integer
 from .outputs import write_json_atomic
@@ -65,13 +66,14 @@ class DQNRunArgs:
     bench: str = "reports/BENCH.md"  # where the run's frames/s section goes ("": nowhere; --quick: nowhere)
     quick: bool = False  # the smoke run: classic 3 only, 3 seeds, 20 episodes, 20 tabular runs (seconds)
     progress: bool = True  # show a progress bar over the cells
+    workers: int = 0  # trainings at once, each in a single-threaded worker process; 0: one per core (at most 4); 1: here
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.agents) - set(AGENTS))
         if unknown or not self.agents:
             raise ValueError(f"agents: expected some of {', '.join(AGENTS)}, got {', '.join(self.agents) or 'none'}")
         check_integer("seeds", self.seeds, minimum=2)
-        for name in ("max_frames", "tabular_runs"):
+        for name in ("max_frames", "tabular_runs", "workers"):
             check_integer(name, getattr(self, name), minimum=0)
         if len(self.episodes) not in (1, len(self.sizes)):
             raise ValueError(f"episodes: expected one value or one per size ({len(self.sizes)}), got {self.episodes}")
@@ -145,21 +147,34 @@ def _load() -> list[float]:
     return [float(v) for v in Path("/proc/loadavg").read_text().split()[:3]] if os.path.exists("/proc/loadavg") else []
 
 
+def train_cells(job: tuple[DQNRunArgs, DQNConfig, int, str, bool]) -> list[dict]:
+    """One training (``agent`` at ``size``, every task and seed batched) and its cells: the job of a worker."""
+    args, dqn, size, agent, progress = job
+    tasks = [paper_task(task, size) for task in args.tasks]
+    training = train(tasks, args.config(size), dqn, agent=agent, seeds=range(args.seeds), envs=1,
+                     max_frames=args.max_frames or None, progress=progress)
+    return [make_cell(training, i, name, dqn) for i, name in enumerate(args.tasks)]
+
+
 def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     """Trains every agent of ``args`` on every task and size (the seeds of a cell batched), adds the
-    tabular cells, and writes ``results.json``, ``DQN.md`` and the figure to ``args.out``; returns the document."""
+    tabular cells, and writes ``results.json``, ``DQN.md`` and the figure to ``args.out``; returns the document.
+
+    The trainings run in ``args.workers`` processes, the largest size first; each training owns its
+    random streams (:class:`~legiq_torch.dqn.DQNTrainer`), so the results do not depend on the workers."""
     args = args.resolved()
     start, load_start = time.perf_counter(), _load()
-    jobs = [(size, agent) for size in args.sizes for agent in args.agents]
-    bar = progress_bar(len(jobs), show=None if args.progress else False, label="dqn", unit="training")
-    cells, comparisons = [], []
-    for size, agent in jobs:
-        tasks = [paper_task(task, size) for task in args.tasks]
-        training = train(tasks, args.config(size), dqn, agent=agent, seeds=range(args.seeds), envs=1,
-                         max_frames=args.max_frames or None, progress=None if args.progress else False)
-        cells += [make_cell(training, i, name, dqn) for i, name in enumerate(args.tasks)]
-        bar.update(1)
+    trainings = [(size, agent) for size in sorted(args.sizes, reverse=True) for agent in args.agents]
+    workers = min(args.workers or min(4, os.cpu_count() or 1), len(trainings))
+    bar = progress_bar(len(trainings), show=None if args.progress else False, label="dqn", unit="training")
+    # one training in this process shows its own bar over frames; workers show the bar over trainings
+    inner = None if args.progress and workers == 1 else False
+    jobs = [(args, dqn, size, agent, inner) for size, agent in trainings]
+    outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_worker,
+                                 labels=[f"{agent} N={size}" for size, agent in trainings],
+                                 on_done=lambda _: bar.update(1))
     bar.close()
+    cells, comparisons = [cell for output in outputs for cell in output], []
     cells.sort(key=lambda c: (args.sizes.index(c["size"]), args.tasks.index(c["task"]), args.agents.index(c["algorithm"])))
     dqn_wall = time.perf_counter() - start
     baseline = args.agents[0]
@@ -186,6 +201,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
         "dqn_frames_per_second": frames / dqn_wall,
         "wall_seconds": time.perf_counter() - start,
         "load_average": {"start": load_start, "end": _load()},
+        "workers": workers,
         "versions": versions(),
     }
     write_json_atomic(document, Path(args.out) / "results.json")

@@ -318,13 +318,14 @@ def versions() -> dict:
     }
 
 
-def _init_worker() -> None:
+def init_worker() -> None:
+    """A worker process of batched loops: torch on one thread."""
     torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
 
 
 def _init_ray_worker() -> None:
     """A Ray task asks for one CPU: the compiled loop, too, uses one thread."""
-    _init_worker()
+    init_worker()
     set_threads(1)
 
 
@@ -338,7 +339,7 @@ def loop_engine(spec: ExperimentSpec, peaks: list[int], labels: list[str]) -> tu
         return RayEngine(spec.ray_address, peaks, spec.device), 0, _init_ray_worker
     in_process = select_backend(spec.backend, spec.device) in ("compiled", "cuda")
     wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
-    return None, fit_workers(peaks, wanted, available_bytes(), labels), _init_worker
+    return None, fit_workers(peaks, wanted, available_bytes(), labels), init_worker
 
 
 def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None = False) -> tuple[list[dict], float]:

@@ -13,7 +13,7 @@ import torch
 from legiq_torch import LegibleAgent, paper_task
 from legiq_torch.config import paper_config
 from legiq_torch.dqn import DQNConfig, DQNTrainer, make_agent, train
-from legiq_torch.dqn_run import main
+from legiq_torch.dqn_run import DQNRunArgs, main, run
 from legiq_torch.metrics import LEGIBILITY_METRICS
 from legiq_torch.modules import LeastLegibleExplorer, LegibilityShaper
 
@@ -180,3 +180,28 @@ def test_baseline_seeds_start_from_their_own_networks():
     alone = make_agent(TASK, _config(), SMALL, agent="dqn", seeds=(1,), envs=1)
     for a, b in zip(batch.loss.value_network_params.values(True, True), alone.loss.value_network_params.values(True, True)):
         torch.testing.assert_close(a[1:], b, rtol=0, atol=0)
+
+
+def test_a_training_does_not_depend_on_what_drew_from_torch_before_it():
+    # The baseline's EGreedyModule draws from torch's global generator; the trainer swaps in its own
+    # stream, so global draws in between change nothing, and torch's own stream is left where it was.
+    first = train(TASK, _config(episodes=4), SMALL, agent="dqn", seeds=(0, 1), envs=1)
+    torch.manual_seed(123)
+    torch.rand(1000)
+    before = torch.get_rng_state()
+    second = train(TASK, _config(episodes=4), SMALL, agent="dqn", seeds=(0, 1), envs=1)
+    assert torch.equal(torch.get_rng_state(), before)
+    assert torch.equal(first.records["next_cell"], second.records["next_cell"])
+    assert torch.equal(first.losses, second.losses)
+
+
+def test_the_run_gives_the_same_cells_in_worker_processes_as_in_this_one(tmp_path):
+    def cells(workers):
+        args = DQNRunArgs(quick=True, agents=("dqn", "legible_dqn"), tabular_runs=0, workers=workers, progress=False,
+                          out=str(tmp_path / str(workers)))
+        document = run(args, SMALL)
+        assert document["workers"] == workers
+        timing = {"wall_seconds", "frames_per_second"}
+        return json.dumps([{k: v for k, v in c.items() if k not in timing} for c in document["cells"]])  # nan == nan
+
+    assert cells(2) == cells(1)

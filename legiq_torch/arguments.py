@@ -12,6 +12,8 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import inspect
+import re
 from dataclasses import MISSING, fields
 
 import torch
@@ -37,9 +39,27 @@ def check_device(device: str) -> None:
         raise ValueError(f"--device: {device!r} computes 1 + 1 = {value}")
 
 
+def field_docs(cls) -> dict[str, str]:
+    """The line of doc of each field of the dataclass ``cls``: the comment after it in the class's source.
+
+    Examples:
+        >>> from legiq_torch.dqn_run import DQNRunArgs
+        >>> field_docs(DQNRunArgs)["seeds"]
+        'independent runs per agent and task (seeds 0 .. seeds-1), trained as one batch'
+    """
+    try:
+        source = inspect.getsource(cls)
+    except (OSError, TypeError):  # no source (an interactive class): no docs
+        return {}
+    found = re.findall(r"^\s+(\w+)\s*:[^#\n]*#\s*(.+?)\s*$", source, flags=re.MULTILINE)
+    names = {f.name for f in fields(cls)}
+    return {name: doc for name, doc in found if name in names}
+
+
 def add_dataclass_flags(parser: argparse.ArgumentParser, cls) -> None:
-    """One ``--flag`` per field of the dataclass ``cls`` (tuples as comma lists, booleans as ``--x``/``--no-x``);
-    an absent flag leaves its field ``None`` in the namespace.
+    """One ``--flag`` per field of the dataclass ``cls`` (tuples as comma lists, booleans as ``--x``/``--no-x``),
+    its help the field's comment (:func:`field_docs`) and default; an absent flag leaves its field ``None``
+    in the namespace.
 
     Examples:
         >>> from dataclasses import dataclass
@@ -52,12 +72,14 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls) -> None:
         >>> vars(parser.parse_args(["--sizes", "9,15", "--quick"]))
         {'sizes': (9, 15), 'quick': True}
     """
+    docs = field_docs(cls)
     for f in fields(cls):
         default = f.default if f.default is not MISSING else f.default_factory()
         flag = "--" + f.name.replace("_", "-")
+        shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
+        text = (f"{docs[f.name]} (default: {shown})" if f.name in docs else f"(default: {shown})").replace("%", "%%")
         if isinstance(default, bool):
-            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None,
-                                help=f"(default: {default})")
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=text)
             continue
         if isinstance(default, tuple):
             # the item type of an empty default from the annotation (a string under postponed evaluation)
@@ -65,7 +87,7 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls) -> None:
             kind = lambda text, item=item: tuple(item(v) for v in text.split(","))  # noqa: E731
         else:
             kind = type(default)
-        parser.add_argument(flag, dest=f.name, type=kind, default=None, help=f"(default: {default})")
+        parser.add_argument(flag, dest=f.name, type=kind, default=None, help=text)
 
 
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:

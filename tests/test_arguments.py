@@ -1,10 +1,12 @@
-"""Argument helpers of the console commands: one-line errors, usable devices."""
+"""Argument helpers of the console commands: one-line errors, usable devices, flags from dataclass fields."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import pytest
 
-from legiq_torch.arguments import Parser, check_device
+from legiq_torch.arguments import Parser, add_dataclass_flags, check_device
 
 
 def test_parser_errors_are_one_line_with_status_2(capsys):
@@ -25,3 +27,21 @@ def test_check_device_refuses_a_device_that_cannot_compute(device):
 
 def test_check_device_accepts_the_cpu():
     check_device("cpu")
+
+
+@dataclass
+class _Args:
+    runs: int = 5  # independent runs, 100% of them scored
+    sizes: tuple[int, ...] = (3, 9)  # grid sides
+    quick: bool = False
+
+
+def test_dataclass_flags_show_each_fields_comment_and_default_in_the_help(capsys):
+    parser = Parser(prog="legiq x")
+    add_dataclass_flags(parser, _Args)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    shown = " ".join(capsys.readouterr().out.split())  # argparse wraps the lines
+    assert "--runs RUNS independent runs, 100% of them scored (default: 5)" in shown
+    assert "--sizes SIZES grid sides (default: 3,9)" in shown
+    assert "--quick, --no-quick (default: False)" in shown  # no comment: the default alone

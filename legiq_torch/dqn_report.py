@@ -8,6 +8,8 @@
 * the verdict: whether legible DQN keeps the tabular algorithm's legibility
   gain (legible DQN minus DQN beside modified minus original, Welch
   intervals, and their difference), and at what reward cost;
+* the weight on legibility: legible DQN at each swept ``(beta, tau)``, its
+  reward and legibility beside the baseline's;
 * ``learning_curves_dqn.png``: reward per episode, mean with 95% bands, of
   every agent and tabular algorithm, a panel per task and size.
 
@@ -29,7 +31,7 @@ import numpy as np
 
 from .plots import _figure, _legend_outside, _save
 from .report import fmt_summary, table
-from .results_schema import find_cell, find_comparison
+from .results_schema import cell_id, find_cell, find_comparison
 from .statistics import Z95
 
 # The paper's metrics, observer reading (key, label, digits).
@@ -133,6 +135,35 @@ def section_verdict(document: dict) -> list[str]:
     return lines
 
 
+def section_weights(document: dict) -> list[str]:
+    """Legible DQN at each swept ``(beta, tau)`` beside the run's own: reward and legibility, each minus DQN."""
+    args = document["args"]
+    sweep = [c for c in document["cells"] if c["role"] == "sweep"]
+    if not sweep:
+        return []
+    baseline, size = args["agents"][0], sweep[0]["size"]
+    lines = ["## The weight on legibility", "",
+             f"Legible DQN's shaped score is `beta * log L + log sigma(Q / tau)`; the run's own is beta = "
+             f"{args['legibility_weight']:g}, tau = {args['q_temperature']:g}. Each other setting is one more training "
+             f"at N = {size} (one factor at a time). Differences are minus {baseline} on the same task, Welch 95%.", ""]
+    rows = []
+    for task in args["tasks"]:
+        own = find_cell(document, task, size, "legible_dqn")
+        for cell in [own] + [c for c in sweep if c["task"] == task]:
+            if cell is None:
+                continue
+            beta = cell["variant"].get("legibility_weight", args["legibility_weight"])
+            tau = cell["variant"].get("q_temperature", args["q_temperature"])
+            versus = find_comparison(document, cell["id"], f"{task} {size} {baseline}")
+            effects = [_effect(versus["metrics"][key] if versus else None, digits) for key, digits in (
+                (REWARD, 2), ("observer/mean_step_legibility", 3), ("observer/exploit_minus_explore_legibility", 3))]
+            rows.append([task, f"{beta:g}", f"{tau:g}", fmt_summary(cell["metrics"][REWARD], 2),
+                         fmt_summary(cell["metrics"]["observer/mean_step_legibility"], 3), *effects])
+    return lines + table(["task", "beta", "tau", "reward, last 20%", "mean step legibility",
+                          f"reward - {baseline}", f"mean step legibility - {baseline}",
+                          f"exploit minus explore legibility - {baseline}"], rows) + [""]
+
+
 def plot_dqn_curves(document: dict, out_dir: Path) -> Path:
     """Reward per episode, mean with 95% bands, of every agent and tabular algorithm, a panel per task and size."""
     groups = _groups(document)
@@ -172,6 +203,7 @@ def render_dqn_report(document: dict, figure: str = FIGURE) -> str:
              f"![learning curves]({figure})", "",
              "Reward per episode, mean over runs with 95% bands.", ""]
     lines += section_verdict(document)
+    lines += section_weights(document)
     lines += section_metrics(document)
     return "\n".join(lines).rstrip() + "\n"
 
@@ -193,12 +225,12 @@ def bench_section(document: dict) -> str:
     load = document["load_average"]
     rows, seen = [], set()
     for cell in document["cells"]:
-        key = (cell["algorithm"], cell["size"])
-        if "frames_per_second" not in cell or key in seen:
+        name = cell_id("", 0, cell["algorithm"], cell["variant"]).split(" ", 2)[2]  # the agent and its variant
+        if "frames_per_second" not in cell or (name, cell["size"]) in seen:
             continue
-        seen.add(key)
+        seen.add((name, cell["size"]))
         members = cell["runs"] * len(document["args"]["tasks"])
-        rows.append([cell["algorithm"], str(cell["size"]), str(members), f"{cell['frames_per_second']:,.0f}",
+        rows.append([name, str(cell["size"]), str(members), f"{cell['frames_per_second']:,.0f}",
                      f"{cell['wall_seconds']:.0f}"])
     rows.append(["all DQN trainings", ", ".join(map(str, document["args"]["sizes"])), "",
                  f"{document['dqn_frames_per_second']:,.0f}", f"{document['dqn_wall_seconds']:.0f}"])

@@ -55,11 +55,13 @@ class DQNRunArgs:
     tasks: tuple[str, ...] = ("classic", "behind", "between")  # the paper's tasks to train on
     sizes: tuple[int, ...] = (9, 15)  # grid sides N; step limits (and episodes, unless set) from paper_config
     seeds: int = 20  # independent runs per agent and task (seeds 0 .. seeds-1), trained as one batch
-    episodes: tuple[int, ...] = (50, 40)  # episodes per run at each size (one value: every size); 0: paper_config's
+    episodes: tuple[int, ...] = (200, 100)  # episodes per run at each size (one value: every size); 0: paper_config's
     max_frames: int = 0  # env steps per run at most (0: no limit beyond the episodes' step limits)
     legibility_weight: float = 1.0  # beta of legible DQN's shaped score beta * log L + log sigma(Q / tau)
     q_temperature: float = 1.0  # tau of legible DQN's shaped score
     agents: tuple[str, ...] = AGENTS  # the agents to train (the first is the baseline of the comparisons)
+    sweep_weights: tuple[float, ...] = (0.25, 4.0)  # more betas of legible DQN (tau 1), at the first size; (): none
+    sweep_temperatures: tuple[float, ...] = (0.1,)  # more taus of legible DQN (beta 1), at the first size; (): none
     tabular_runs: int = 150  # runs of each tabular algorithm where they are run here (0: no tabular cells)
     tabular_reference: str = "reports/results.json"  # the experiment's results, read where its episodes match
     out: str = "reports/dqn"  # output folder of results.json, DQN.md and the figure
@@ -80,13 +82,20 @@ class DQNRunArgs:
         for value in self.episodes:
             check_integer("episodes", value, minimum=0)
         LearnerConfig(legibility_weight=self.legibility_weight, q_temperature=self.q_temperature)  # checks both
+        for beta, tau in self.sweep():
+            LearnerConfig(legibility_weight=beta, q_temperature=tau)
 
     def resolved(self) -> "DQNRunArgs":
         """The args with ``quick``'s overrides applied."""
         if not self.quick:
             return self
         return replace(self, tasks=("classic",), sizes=(3,), seeds=3, episodes=(20,), tabular_runs=min(self.tabular_runs, 20),
-                       bench="")
+                       bench="", sweep_weights=self.sweep_weights[:1], sweep_temperatures=())
+
+    def sweep(self) -> list[tuple[float, float]]:
+        """The sweep's ``(beta, tau)`` settings of legible DQN beside the run's own: each weight at
+        ``tau = 1``, each temperature at ``beta = 1`` (one factor at a time)."""
+        return [(beta, 1.0) for beta in self.sweep_weights] + [(1.0, tau) for tau in self.sweep_temperatures]
 
     def config(self, size: int, algorithm: str = "modified") -> LearnerConfig:
         """The learner config at ``size``: ``algorithm``'s schedule (legible DQN's epsilon is the modified
@@ -97,8 +106,9 @@ class DQNRunArgs:
                               q_temperature=self.q_temperature)
 
 
-def make_cell(training: Training, task_index: int, name: str, dqn: DQNConfig) -> dict:
-    """The results cell of one agent on task ``name``, the ``task_index``-th of its training: every seed a run."""
+def make_cell(training: Training, task_index: int, name: str, dqn: DQNConfig, variant: dict | None = None) -> dict:
+    """The results cell of one agent on task ``name``, the ``task_index``-th of its training: every seed a run
+    (``variant``: what the training changed from the run's defaults, part of the cell's id)."""
     tabular, parts = training.agent.tabular, training.agent
     params = parts.env.base_env.params
     config, seeds = tabular.config, tabular.runs // len(params.tasks)
@@ -108,8 +118,8 @@ def make_cell(training: Training, task_index: int, name: str, dqn: DQNConfig) ->
     size = params.tasks[task_index].size
     final = training.losses[-20:, cols].mean(0).tolist() if len(training.losses) else []
     cell = {
-        "id": cell_id(name, size, parts.name), "task": name, "size": size,
-        "algorithm": parts.name, "variant": {}, "role": "main", "runs": seeds, "first_run": 0,
+        "id": cell_id(name, size, parts.name, variant), "task": name, "size": size,
+        "algorithm": parts.name, "variant": variant or {}, "role": "sweep" if variant else "main", "runs": seeds, "first_run": 0,
         "episodes": config.episodes, "max_steps": config.max_steps, "decay": config.decay,
         "options": config.options(), "config": config.to_dict(), "dqn": dqn.to_dict(), "values": values,
         "sums": sums, "agent_steps": training.frames * seeds,
@@ -147,13 +157,14 @@ def _load() -> list[float]:
     return [float(v) for v in Path("/proc/loadavg").read_text().split()[:3]] if os.path.exists("/proc/loadavg") else []
 
 
-def train_cells(job: tuple[DQNRunArgs, DQNConfig, int, str, bool]) -> list[dict]:
-    """One training (``agent`` at ``size``, every task and seed batched) and its cells: the job of a worker."""
-    args, dqn, size, agent, progress = job
+def train_cells(job: tuple[DQNRunArgs, DQNConfig, int, str, dict, bool]) -> list[dict]:
+    """One training (``agent`` at ``size``, every task and seed batched, the run's ``args`` changed by
+    ``variant``) and its cells: the job of a worker."""
+    args, dqn, size, agent, variant, progress = job
     tasks = [paper_task(task, size) for task in args.tasks]
-    training = train(tasks, args.config(size), dqn, agent=agent, seeds=range(args.seeds), envs=1,
-                     max_frames=args.max_frames or None, progress=progress)
-    return [make_cell(training, i, name, dqn) for i, name in enumerate(args.tasks)]
+    training = train(tasks, replace(args, **variant).config(size), dqn, agent=agent, seeds=range(args.seeds),
+                     envs=1, max_frames=args.max_frames or None, progress=progress)
+    return [make_cell(training, i, name, dqn, variant) for i, name in enumerate(args.tasks)]
 
 
 def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
@@ -164,18 +175,22 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     random streams (:class:`~legiq_torch.dqn.DQNTrainer`), so the results do not depend on the workers."""
     args = args.resolved()
     start, load_start = time.perf_counter(), _load()
-    trainings = [(size, agent) for size in sorted(args.sizes, reverse=True) for agent in args.agents]
+    trainings = [(size, agent, {}) for size in sorted(args.sizes, reverse=True) for agent in args.agents]
+    if "legible_dqn" in args.agents:
+        trainings += [(args.sizes[0], "legible_dqn", {"legibility_weight": beta, "q_temperature": tau})
+                      for beta, tau in args.sweep()]
     workers = min(args.workers or min(4, os.cpu_count() or 1), len(trainings))
     bar = progress_bar(len(trainings), show=None if args.progress else False, label="dqn", unit="training")
     # one training in this process shows its own bar over frames; workers show the bar over trainings
     inner = None if args.progress and workers == 1 else False
-    jobs = [(args, dqn, size, agent, inner) for size, agent in trainings]
-    outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_worker,
-                                 labels=[f"{agent} N={size}" for size, agent in trainings],
+    jobs = [(args, dqn, size, agent, variant, inner) for size, agent, variant in trainings]
+    labels = [cell_id("", size, agent, variant).strip() for size, agent, variant in trainings]
+    outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_worker, labels=labels,
                                  on_done=lambda _: bar.update(1))
     bar.close()
     cells, comparisons = [cell for output in outputs for cell in output], []
-    cells.sort(key=lambda c: (args.sizes.index(c["size"]), args.tasks.index(c["task"]), args.agents.index(c["algorithm"])))
+    cells.sort(key=lambda c: (args.sizes.index(c["size"]), args.tasks.index(c["task"]), bool(c["variant"]),
+                              args.agents.index(c["algorithm"]) if c["algorithm"] in args.agents else len(args.agents)))
     dqn_wall = time.perf_counter() - start
     baseline = args.agents[0]
     for cell in cells:

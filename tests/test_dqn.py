@@ -85,23 +85,26 @@ def test_bad_hyperparameters_are_rejected(field, value):
 def test_quick_run_writes_every_agents_cells_in_the_results_format(tmp_path):
     assert main(["--quick", "--out", str(tmp_path), "--no-progress", "--hidden", "32", "--tabular-runs", "4"]) == 0
     document = json.loads((tmp_path / "results.json").read_text())
-    assert [(c["task"], c["size"], c["algorithm"]) for c in document["cells"]] == [
-        ("classic", 3, "dqn"), ("classic", 3, "legible_dqn"), ("classic", 3, "potential_dqn"),
-        ("classic", 3, "original"), ("classic", 3, "modified")]
-    for cell in document["cells"][:3]:
+    assert [c["id"] for c in document["cells"]] == [
+        "classic 3 dqn", "classic 3 legible_dqn", "classic 3 potential_dqn",
+        "classic 3 legible_dqn legibility_weight=0.25 q_temperature=1.0",  # the quick run's one swept weight
+        "classic 3 original", "classic 3 modified"]
+    for cell in document["cells"][:4]:
         assert cell["runs"] == 3 and cell["episodes"] == 20 and cell["dqn"]["hidden"] == [32]
         assert {f"observer/{m}" for m in LEGIBILITY_METRICS} | {"episode_all_goals_found", "reward_slice_5"} <= set(
             cell["metrics"])
         assert len(cell["values"]["observer/mean_step_legibility"]) == 3  # one value per seed
         assert 0.0 < cell["metrics"]["observer/mean_step_legibility"]["mean"] <= 1.0
         assert len(cell["curves"]["reward"]["mean"]) == 20 and cell["frames_per_second"] > 0
-    assert document["cells"][3]["runs"] == 4  # the tabular cells, run here (the reference has 50 episodes at N = 3)
+    assert document["cells"][4]["runs"] == 4  # the tabular cells, run here (the reference has 50 episodes at N = 3)
+    swept = "classic 3 legible_dqn legibility_weight=0.25 q_temperature=1.0"
     assert [c["id"] for c in document["comparisons"]] == [
-        "classic 3 legible_dqn - classic 3 dqn", "classic 3 potential_dqn - classic 3 dqn",
+        "classic 3 legible_dqn - classic 3 dqn", "classic 3 potential_dqn - classic 3 dqn", f"{swept} - classic 3 dqn",
         "classic 3 legible_dqn - classic 3 modified", "classic 3 potential_dqn - classic 3 modified",
-        "classic 3 modified - classic 3 original"]
+        f"{swept} - classic 3 modified", "classic 3 modified - classic 3 original"]
     summary = (tmp_path / "DQN.md").read_text()
     assert "| classic | 3 | legible_dqn | 3 | 20 |" in summary and "keep the tabular algorithm's legibility gain" in summary
+    assert "## The weight on legibility" in summary and "| classic | 0.25 | 1 |" in summary
     assert (tmp_path / "learning_curves_dqn.png").stat().st_size > 0
 
 
@@ -123,6 +126,7 @@ def test_script_is_the_command_line(monkeypatch, capsys):
     (["--agents", "dqn,ppo"], "agents: expected some of dqn, legible_dqn, potential_dqn, got dqn, ppo"),
     (["--legibility-weight", "-1"], "legibility_weight: expected a finite number >= 0"),
     (["--seeds", "1"], "seeds: expected an integer >= 2"),
+    (["--sweep-temperatures", "0"], "q_temperature: expected a finite number > 0"),
     (["--episodes", "10,20,30"], "episodes: expected one value or one per size"),
 ])
 def test_command_line_rejects_bad_run_arguments(flags, message, capsys):

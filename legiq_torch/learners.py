@@ -213,17 +213,21 @@ class TabularLearner(nn.Module):
         if limit <= 0 or not bool((tables.episode < cfg.episodes).any()):
             raise RuntimeError("run: every run has already completed its episodes; make a new learner")
         batch = grid.batch_size
+        unsupported = compiled_unsupported(self.agent.options)
+        if backend == "auto" and unsupported:
+            backend = "torch"
+        selected = select_backend(backend, self.device)
         ints = gains = None
         if record:
             # Every field fits 16 bits while cells, episodes and steps stay below 2**15.
             small = max(grid.num_states, cfg.episodes, cfg.max_steps) < 1 << 15
             dtype = torch.int16 if small else torch.int32
-            ints = torch.empty(limit, batch, len(RECORD_FIELDS), dtype=dtype, device=self.device)
-            gains = torch.empty(limit, batch, grid.num_goals, dtype=torch.float32, device=self.device)
-        unsupported = compiled_unsupported(self.agent.options)
-        if backend == "auto" and unsupported:
-            backend = "torch"
-        selected = select_backend(backend, self.device)
+            shapes = [(limit, batch, len(RECORD_FIELDS)), (limit, batch, grid.num_goals)]
+            # [K, B] views either way; the CPU kernel writes one run's steps at a time, so each run's
+            # steps lie together in memory there, and each batched step's elsewhere (one row per step)
+            order = (1, 0, 2) if selected == "compiled" else (0, 1, 2)
+            ints, gains = (torch.empty([shape[i] for i in order], dtype=kind, device=self.device).permute(*order)
+                           for shape, kind in zip(shapes, (dtype, torch.float32)))
         if selected != "torch":
             if first:
                 raise ValueError(f"backend: the {selected} loop starts fresh learners only; resume with backend='torch'")

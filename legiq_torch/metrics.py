@@ -27,6 +27,8 @@ Examples:
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -38,7 +40,7 @@ except ImportError:  # the optional extra "compiled" is not installed: numpy sum
     numba = None
 
 from .kernels import GOAL_REWARD, GridParams
-from .policy import agent_legibility
+from .policy import agent_legibility, log_prior_table
 
 SLICES = 5  # reward over time: 20% slices of the episodes
 READINGS = ("observer", "target", "agent")
@@ -123,13 +125,6 @@ if numba is not None:
         return sums, counts
 
 
-def _per_run_means(values: np.ndarray, masks: np.ndarray, run: np.ndarray, runs: int) -> np.ndarray:
-    """``[M, B]`` mean of ``values[N]`` per run where each mask of ``masks`` ``[M, N]``
-    (and ``values`` is not nan); nan where a run has none."""
-    total, count = masked_group_sums(run, runs, values, masks & ~np.isnan(values))
-    return np.where(count > 0, total / np.maximum(count, 1.0), math.nan)
-
-
 def step_legibility(
     steps: TensorDict, params: GridParams, goals: torch.Tensor, normalize: bool | torch.Tensor
 ) -> dict[str, torch.Tensor]:
@@ -158,21 +153,183 @@ def step_legibility(
     return {"observer": observer, "target": on_target, "agent": agent, "ended": ended}
 
 
-def _legibility_metrics(values: np.ndarray, run: np.ndarray, explore: np.ndarray, known: np.ndarray,
-                        num_goals: int, runs: int) -> dict[str, np.ndarray]:
-    """The :data:`LEGIBILITY_METRICS` ``[B]`` of one reading's step scores ``values[N]``
-    (``run`` ``[N]`` the step's batch column, ``explore`` ``[N]`` bool, ``known`` ``[N]`` goals known)."""
+@dataclass
+class StepTally:
+    """What the metrics need of a batch's taken steps, summed per run in step order.
+
+    Attributes:
+        sums: ``[3, 5, B]`` float64, per reading of :data:`READINGS` and mask of :data:`MASKS`, the sum of
+            the steps' legibility (steps without a score left out).
+        counts: ``[3, 5, B]`` float64, how many steps each sum adds.
+        goals: ``[B, E]`` int64, the goal each episode ended in (-1 none).
+        episode_steps: ``[B, E]`` float64, the steps of each episode.
+        grid_sums: ``[2, B, S]`` float64, the observer legibility summed per cell entered, by exploit
+            and explore steps of episodes that ended in a goal.
+        grid_counts: ``[4, B, S]`` float64, the steps counted by ``grid_sums``, then every exploit
+            and every explore step entering each cell.
+    """
+
+    sums: np.ndarray
+    counts: np.ndarray
+    goals: np.ndarray
+    episode_steps: np.ndarray
+    grid_sums: np.ndarray
+    grid_counts: np.ndarray
+
+
+# The step masks of each reading's sums: exploit with every goal known, exploit with one goal known,
+# exploit, explore, every step.
+MASKS = ("exploit_every_goal_known", "exploit_one_goal_known", "exploit", "explore", "every")
+
+
+def vectorized_tally(steps: TensorDict, params: GridParams, runs: int, episodes: int,
+                     normalize: bool | torch.Tensor) -> StepTally:
+    """The :class:`StepTally` of taken ``steps`` (:func:`taken_steps` with a ``"column"``), by whole-batch
+    torch and numpy passes (:func:`masked_group_sums`)."""
+    goals = episode_goals(steps, runs, episodes)  # [B, E]
+    legibility = step_legibility(steps, params, goals, normalize)
+    num_goals, num_states = params.num_goals, params.num_states
+    run, episode = steps["column"].numpy(), steps["episode"].numpy().astype(np.int64)
+    explore, known = steps["explore"].numpy(), steps["known_goals"].numpy()
     exploit = ~explore
     masks = np.stack([exploit & (known == num_goals), exploit & (known == 1), exploit, explore,
                       np.ones_like(explore)])
-    both, one, exploit_mean, explore_mean, every = _per_run_means(values, masks, run, runs)
-    return {
-        "exploit_legibility_both_minus_one": both - one,
-        "exploit_minus_explore_legibility": exploit_mean - explore_mean,
-        "mean_step_legibility": every,
-        "exploit_legibility": exploit_mean,
-        "explore_legibility": explore_mean,
-    }
+    sums, counts = zip(*(masked_group_sums(run, runs, values, masks & ~np.isnan(values))
+                         for values in (legibility[reading].numpy() for reading in READINGS)))
+    _, (per_episode,) = masked_group_sums(run * episodes + episode, runs * episodes, np.zeros(run.shape),
+                                          np.ones((1, run.size), dtype=bool))
+    cell = run * num_states + steps["next_cell"].numpy()
+    observer, scored = legibility["observer"].numpy(), legibility["ended"].numpy()
+    grid_sums, grid_counts = masked_group_sums(cell, runs * num_states, observer,
+                                               np.stack([exploit & scored, explore & scored, exploit, explore]))
+    return StepTally(np.stack(sums), np.stack(counts), goals.numpy(), per_episode.reshape(runs, episodes),
+                     grid_sums[:2].reshape(2, runs, num_states), grid_counts.reshape(4, runs, num_states))
+
+
+def compiled_tally(records: TensorDict, params: GridParams, episodes: int, normalize: bool | torch.Tensor) -> StepTally:
+    """The :class:`StepTally` of ``records`` ``[K, B]`` by one compiled walk over them (numba), the
+    batch's columns split over the compiled loop's threads.
+
+    Every sum adds the same values in the same order as :func:`vectorized_tally`, so the sums are
+    its bit for bit, except the agent reading's: its ``exp`` and ``log`` come from the C library,
+    torch's vectorised ones can differ in the last bit.
+    """
+    from .compiled import threads  # the compiled loop's thread count
+
+    records = records.cpu()
+    runs = records.batch_size[1]
+    num_goals, num_states = params.num_goals, params.num_states
+    columns = [records[key].numpy() for key in ("active", "episode", "step", "next_cell", "explore", "known_goals",
+                                                 "target_goal", "goal_entered", "run")]
+    gains = records["legibility_gain"].numpy()
+    total = params.row_offset.numel()
+    per_run = (normalize.cpu() if isinstance(normalize, torch.Tensor) else torch.tensor(bool(normalize)).expand(total))
+    statics = (params.observer_posterior.cpu().to(torch.float64).numpy(), params.row_offset.cpu().numpy(),
+               per_run.to(torch.bool).contiguous().numpy(), log_prior_table(num_goals, torch.float64).numpy())
+    tally = StepTally(np.zeros((len(READINGS), len(MASKS), runs)), np.zeros((len(READINGS), len(MASKS), runs)),
+                      np.full((runs, episodes), -1, dtype=np.int64), np.zeros((runs, episodes)),
+                      np.zeros((2, runs, num_states)), np.zeros((4, runs, num_states)))
+    outputs = (tally.sums, tally.counts, tally.goals, tally.episode_steps, tally.grid_sums, tally.grid_counts)
+    count = max(1, min(threads(), runs))
+    bounds = [runs * i // count for i in range(count + 1)]
+
+    def part(i: int) -> None:
+        _compiled_walk(bounds[i], bounds[i + 1], *columns, gains, *statics, *outputs)
+
+    if count == 1:
+        part(0)
+    else:
+        with ThreadPoolExecutor(count) as pool:  # the walk releases the GIL
+            list(pool.map(part, range(count)))
+    return tally
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, inline="always")
+    def _add(sums, counts, reading, mask, column, value):
+        sums[reading, mask, column] += value
+        counts[reading, mask, column] += 1.0
+
+    @numba.njit(cache=True)
+    def _agent_score(gains, k, c, goal, steps_next, normalize, log_prior):
+        """:func:`legiq_torch.policy.agent_legibility` of one recorded step for ``goal``."""
+        num_goals = gains.shape[2]
+        known = 0
+        for g in range(num_goals):
+            value = np.float64(gains[k, c, g])
+            if not math.isnan(value) and value != math.inf:
+                known += 1
+        own = np.float64(gains[k, c, goal])
+        if math.isnan(own) or own == math.inf:
+            return math.nan  # the goal was unknown to the agent
+        prior = log_prior[known]
+        if own == -math.inf:
+            return math.exp(prior)
+        if not normalize:
+            return math.exp((own - steps_next) + prior)
+        top = -math.inf  # -logsumexp over the usable goals of gain_g - gain_goal, as torch.logsumexp
+        for g in range(num_goals):
+            value = np.float64(gains[k, c, g])
+            if not math.isnan(value) and abs(value) != math.inf:
+                top = max(top, value - own)
+        total = 0.0
+        for g in range(num_goals):
+            value = np.float64(gains[k, c, g])
+            if not math.isnan(value) and abs(value) != math.inf:
+                total += math.exp((value - own) - top)
+        return math.exp(-(math.log(total) + top))
+
+    @numba.njit(cache=True, nogil=True)
+    def _compiled_walk(first, last, active, episode, step, next_cell, explore, known, target, entered, run, gains,
+                       posterior, row_offset, normalize, log_prior, sums, counts, goals, episode_steps,
+                       grid_sums, grid_counts):
+        """:func:`compiled_tally` of columns ``first .. last - 1``, a column at a time: its episodes'
+        goals, then its steps' scores added in step order (the compiled loop writes each run's steps
+        together, :meth:`~legiq_torch.learners.TabularLearner.run`)."""
+        num_steps, num_goals = active.shape[0], posterior.shape[1]
+        chance = 1.0 / num_goals
+        for c in range(first, last):
+            for k in range(num_steps):
+                if active[k, c]:
+                    e = episode[k, c]
+                    episode_steps[c, e] += 1.0
+                    goals[c, e] = max(goals[c, e], entered[k, c])
+            for k in range(num_steps):
+                if not active[k, c]:
+                    continue
+                gstar = goals[c, episode[k, c]]
+                ended = gstar >= 0
+                b = run[k, c]
+                row = row_offset[b] + next_cell[k, c]
+                observer = posterior[row, gstar] if ended else math.nan
+                aim = target[k, c] if target[k, c] >= 0 else gstar
+                on_target = posterior[row, aim] if aim >= 0 else chance
+                agent = _agent_score(gains, k, c, gstar, step[k, c] + 1, normalize[b], log_prior) if ended else math.nan
+                x, n = explore[k, c], known[k, c]
+                for reading in range(3):
+                    value = observer if reading == 0 else (on_target if reading == 1 else agent)
+                    if math.isnan(value):
+                        continue
+                    if x:
+                        _add(sums, counts, reading, 3, c, value)
+                    else:
+                        if n == num_goals:
+                            _add(sums, counts, reading, 0, c, value)
+                        if n == 1:
+                            _add(sums, counts, reading, 1, c, value)
+                        _add(sums, counts, reading, 2, c, value)
+                    _add(sums, counts, reading, 4, c, value)
+                cell = next_cell[k, c]
+                phase = 1 if x else 0
+                grid_counts[2 + phase, c, cell] += 1.0
+                if ended:
+                    grid_sums[phase, c, cell] += observer
+                    grid_counts[phase, c, cell] += 1.0
+
+
+def _means(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    return np.where(count > 0, total / np.maximum(count, 1.0), math.nan)
 
 
 def run_metrics(
@@ -181,6 +338,9 @@ def run_metrics(
     """Per-run metrics of one batch (``records`` ``[K, B]`` from a learner with
     ``episodes`` episodes and the ``normalize`` option, or ``[B]`` per run of the
     learner's whole batch), or of consecutive columns ``records[:, i:j]`` of it.
+
+    The steps are tallied by :func:`compiled_tally` where numba imports, else by
+    :func:`vectorized_tally`.
 
     Returns:
         ``[B]`` arrays (nan where a run has no value) named
@@ -195,51 +355,55 @@ def run_metrics(
         ``legibility_explore`` (their summed observer legibility).
     """
     runs = records.batch_size[1]
-    steps = taken_steps(records)
     first = int(records["run"][0, 0])
-    steps["column"] = steps["run"].long() - first  # the run's column in ``records``
     if isinstance(normalize, torch.Tensor):
         mine = normalize[first : first + runs]
         if bool((mine == mine[0]).all()):
             normalize = bool(mine[0])  # one option for every run here: the agent's score computed once, not both ways
-    goals = episode_goals(steps, runs, episodes)  # [B, E]
-    legibility = step_legibility(steps, params, goals, normalize)
-    num_goals = params.num_goals
-    run, episode = steps["column"].numpy(), steps["episode"].numpy().astype(np.int64)
-    explore, known = steps["explore"].numpy(), steps["known_goals"].numpy()
+    if numba is not None:
+        tally = compiled_tally(records, params, episodes, normalize)
+    else:
+        steps = taken_steps(records)
+        steps["column"] = steps["run"].long() - first  # the run's column in ``records``
+        tally = vectorized_tally(steps, params, runs, episodes, normalize)
+    return metrics_of_tally(tally, params, episodes)
+
+
+def metrics_of_tally(tally: StepTally, params: GridParams, episodes: int) -> dict[str, np.ndarray]:
+    """:func:`run_metrics`' metrics from a batch's :class:`StepTally`."""
     out: dict[str, np.ndarray] = {}
-    for reading in READINGS:
-        for name, values in _legibility_metrics(legibility[reading].numpy(), run, explore, known, num_goals,
-                                                runs).items():
-            out[f"{reading}/{name}"] = values
+    for r, reading in enumerate(READINGS):
+        both, one, exploit, explore, every = _means(tally.sums[r], tally.counts[r])
+        out.update({
+            f"{reading}/exploit_legibility_both_minus_one": both - one,
+            f"{reading}/exploit_minus_explore_legibility": exploit - explore,
+            f"{reading}/mean_step_legibility": every,
+            f"{reading}/exploit_legibility": exploit,
+            f"{reading}/explore_legibility": explore,
+        })
+    goals = torch.from_numpy(tally.goals)  # [B, E]
     episode_index = torch.arange(episodes).expand_as(goals)
-    found_at = torch.stack([torch.where(goals == g, episode_index, episodes).amin(dim=1) for g in range(num_goals)], 1)
+    found_at = torch.stack([torch.where(goals == g, episode_index, episodes).amin(dim=1)
+                            for g in range(params.num_goals)], 1)
     last_found = found_at.amax(dim=1)  # the first episode index by whose end every goal was visited
     censored = last_found >= episodes
     returns = (goals >= 0).to(torch.float64) * GOAL_REWARD  # [B, E]
     bounds = [episodes * i // SLICES for i in range(SLICES + 1)]
     for j, (lo, hi) in enumerate(zip(bounds, bounds[1:]), start=1):
         out[f"reward_slice_{j}"] = returns[:, lo:hi].mean(dim=1).numpy()
-    _, (per_episode,) = masked_group_sums(run * episodes + episode, runs * episodes, np.zeros(run.shape),
-                                          np.ones((1, run.size), dtype=bool))
-    num_states = params.num_states
-    cell = run * num_states + steps["next_cell"].numpy()
-    observer, scored = legibility["observer"].numpy(), legibility["ended"].numpy()
-    sums, counts = masked_group_sums(cell, runs * num_states, observer,
-                                     np.stack([~explore & scored, explore & scored, ~explore, explore]))
-    grid = {}
-    for j, phase in enumerate(("exploit", "explore")):
-        grid[f"visits_{phase}"] = counts[2 + j]
-        grid[f"legibility_{phase}"] = sums[j]
-        grid[f"scored_{phase}"] = counts[j]
     out.update({
         "episode_all_goals_found": torch.where(censored, episodes, last_found + 1).to(torch.float64).numpy(),
         "censored": censored.numpy(),
         "reward_mean": returns.mean(dim=1).numpy(),
         "no_goal_episode_fraction": (goals < 0).to(torch.float64).mean(dim=1).numpy(),
         "episode_return": returns.numpy(),
-        "episode_steps": per_episode.reshape(runs, episodes),
-        **{key: value.reshape(runs, num_states) for key, value in grid.items()},
+        "episode_steps": tally.episode_steps,
+        "visits_exploit": tally.grid_counts[2],
+        "legibility_exploit": tally.grid_sums[0],
+        "scored_exploit": tally.grid_counts[0],
+        "visits_explore": tally.grid_counts[3],
+        "legibility_explore": tally.grid_sums[1],
+        "scored_explore": tally.grid_counts[1],
     })
     return out
 

@@ -175,13 +175,16 @@ def test_run_episodes_lists_each_episode_from_its_first_cell():
     assert episodes[0]["explore"] == [True, True, True]
 
 
-def test_compiled_and_numpy_sums_give_the_same_metrics_bit_for_bit_on_a_learners_records(monkeypatch):
-    assert metrics.numba is not None  # the test extra installs numba: the compiled pass is the default
+@pytest.mark.parametrize("layouts", [("classic_5", "behind_5"), ("ring3goals_5",), ("edge4goals_5",)])
+def test_compiled_walk_and_vectorized_tally_give_the_same_metrics_on_a_learners_records(
+        monkeypatch, layouts):
+    assert metrics.numba is not None  # the test extra installs numba: the compiled walk is the default
     config = paper_config("modified", 5, episodes=30)
     runs = 6
     shaping = ShapingOptions.per_run([ShapingOptions(**{**config.shaping(), "normalize": b % 2 == 0})
                                       for b in range(runs)], "cpu")
-    learner = make_learner([paper_task("classic", 5), paper_task("behind", 5)], config, runs, seed=4, shaping=shaping)
+    tasks = [goals_task(layout) for layout in layouts]
+    learner = make_learner(tasks, config, runs, seed=4, shaping=shaping)
     records = learner.run(progress=False, backend="torch").records
     for columns in (slice(0, runs), slice(1, 4)):
         compiled = run_metrics(records[:, columns], learner.params, config.episodes, shaping.normalize)
@@ -190,4 +193,8 @@ def test_compiled_and_numpy_sums_give_the_same_metrics_bit_for_bit_on_a_learners
         monkeypatch.undo()
         assert compiled.keys() == plain.keys()
         for key, values in compiled.items():
-            assert values.dtype == plain[key].dtype and values.tobytes() == plain[key].tobytes(), key
+            assert values.dtype == plain[key].dtype, key
+            if key.startswith("agent/"):  # exp and log of the C library against torch's: the last bit may differ
+                np.testing.assert_allclose(values, plain[key], rtol=1e-13, atol=0, err_msg=key)
+            else:
+                assert values.tobytes() == plain[key].tobytes(), key

@@ -30,20 +30,21 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
 import torch
-from tensordict import TensorDict
 from torch import nn
 
 from .agent import TabularAgent, agent_class
 from .agent_state import AgentState, mark_visit
 from .compiled import run_compiled, select_backend, thread_count
 from .config import LearnerConfig
-from .kernels import GOAL_REWARD, GridParams, episode_end, goal_reward, goal_rewards, grid_step
+from .kernels import GridParams, episode_end, goal_reward, goal_rewards, grid_step
 from .policy import ShapingOptions, legibility_gains
 from .progress import progress_bar
+from .step_records import StepRecords
 from .step_rule import EpisodeContext, choose_action, learn
 from .tasks import Task
 
 if TYPE_CHECKING:
+    from tensordict import TensorDict
     from torchrl.envs import EnvBase
 
     from .modules import AgentPolicy
@@ -69,7 +70,7 @@ class LearningResult:
 
     Attributes:
         state: the runs' final state (the agent's tables and the fast loop's context).
-        records: ``TensorDict`` ``[K, B]`` of the per-step fields in
+        records: :class:`~legiq_torch.step_records.StepRecords` ``[K, B]`` of the per-step fields in
             ``RECORD_FIELDS`` (plus ``reward`` and ``legibility_gain`` ``[K, B, G]``,
             see :func:`~legiq_torch.policy.legibility_gains`, and ``run``, the run's
             index), ``K`` the number of batched steps taken; ``None`` without recording.
@@ -80,7 +81,7 @@ class LearningResult:
     """
 
     state: AgentState
-    records: TensorDict | None
+    records: StepRecords | None
     episodes: int
     steps: int
     agent_steps: int
@@ -239,7 +240,7 @@ class TabularLearner(nn.Module):
                 from .compiled_cuda import run_cuda  # here: numba.cuda takes 0.1 s to import
 
                 k, wall = run_cuda(self, ints, gains, limit, sync_every)
-            records = _records_tensordict(ints[:k], gains[:k]) if record else None
+            records = StepRecords.from_buffers(ints[:k], gains[:k], RECORD_FIELDS) if record else None
             return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
         bar = progress_bar(limit, progress, label or f"{cfg.algorithm} x{batch}")
         began = time.perf_counter()
@@ -272,7 +273,7 @@ class TabularLearner(nn.Module):
         for name, value in (("target", target), ("cell", cell), ("step", step), ("episode_start", episode_start)):
             getattr(self, name).copy_(value)
         agent.decision_step.fill_(first + k)
-        records = _records_tensordict(ints[:k], gains[:k]) if record else None
+        records = StepRecords.from_buffers(ints[:k], gains[:k], RECORD_FIELDS) if record else None
         return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
 
     def _learn_and_advance(self, params, tables, where, action, next_cell, goal_id, active):
@@ -375,13 +376,3 @@ def compiled_unsupported(options: ShapingOptions) -> str | None:
         named = repr(score) if isinstance(score, str) else f"indices {score.tolist()} per run"
         return f"the compiled loop scores the paper's legibility, got legibility_score={named}"
     return None
-
-
-def _records_tensordict(ints: torch.Tensor, gains: torch.Tensor) -> TensorDict:
-    columns = {name: ints[..., i] for i, name in enumerate(RECORD_FIELDS)}
-    columns["active"] = columns["active"].bool()
-    columns["explore"] = columns["explore"].bool()
-    columns["reward"] = (columns["goal_entered"] >= 0).float() * GOAL_REWARD
-    columns["legibility_gain"] = gains
-    columns["run"] = torch.arange(ints.shape[1], device=ints.device).expand(ints.shape[:2])
-    return TensorDict(columns, batch_size=ints.shape[:2])

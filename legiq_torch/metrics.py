@@ -29,10 +29,10 @@ from __future__ import annotations
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
-from tensordict import TensorDict
 
 try:
     import numba
@@ -41,6 +41,14 @@ except ImportError:  # the optional extra "compiled" is not installed: numpy sum
 
 from .kernels import GOAL_REWARD, GridParams
 from .policy import agent_legibility, log_prior_table
+
+if TYPE_CHECKING:
+    from tensordict import TensorDict
+
+    from .step_records import StepRecords
+
+    # ``[K, B]`` step records: a fast loop's, or a TensorDict with the same fields (the DQN trainings')
+    Records = StepRecords | TensorDict
 
 SLICES = 5  # reward over time: 20% slices of the episodes
 READINGS = ("observer", "target", "agent")
@@ -57,16 +65,15 @@ _FIELDS = ("run", "episode", "step", "cell", "explore", "known_goals", "target_g
            "legibility_gain")
 
 
-def taken_steps(records: TensorDict) -> TensorDict:
-    """The ``[N]`` steps actually taken (``records["active"]``), flattened across runs."""
+def taken_steps(records: Records) -> dict[str, torch.Tensor]:
+    """The ``[N]`` steps actually taken (``records["active"]``), flattened across runs: a field name
+    to its ``[N]`` column (``[N, G]`` for ``legibility_gain``)."""
     records = records.cpu()
     taken = records["active"].flatten().nonzero().squeeze(1)
-    return TensorDict(
-        {key: records[key].flatten(0, 1).index_select(0, taken) for key in _FIELDS}, batch_size=[taken.numel()]
-    )
+    return {key: records[key].flatten(0, 1).index_select(0, taken) for key in _FIELDS}
 
 
-def episode_goals(steps: TensorDict, runs: int, episodes: int) -> torch.Tensor:
+def episode_goals(steps: dict[str, torch.Tensor], runs: int, episodes: int) -> torch.Tensor:
     """``[B, E]`` the goal each episode ended in (-1 none), from taken steps."""
     column = steps["column"] if "column" in steps.keys() else steps["run"].long()
     entered = steps["goal_entered"].long()
@@ -126,7 +133,7 @@ if numba is not None:
 
 
 def step_legibility(
-    steps: TensorDict, params: GridParams, goals: torch.Tensor, normalize: bool | torch.Tensor
+    steps: dict[str, torch.Tensor], params: GridParams, goals: torch.Tensor, normalize: bool | torch.Tensor
 ) -> dict[str, torch.Tensor]:
     """Legibility of every ``[N]`` taken step under each reading (nan where a
     step has no score: observer and agent outside episodes that ended in a goal,
@@ -182,7 +189,7 @@ class StepTally:
 MASKS = ("exploit_every_goal_known", "exploit_one_goal_known", "exploit", "explore", "every")
 
 
-def vectorized_tally(steps: TensorDict, params: GridParams, runs: int, episodes: int,
+def vectorized_tally(steps: dict[str, torch.Tensor], params: GridParams, runs: int, episodes: int,
                      normalize: bool | torch.Tensor) -> StepTally:
     """The :class:`StepTally` of taken ``steps`` (:func:`taken_steps` with a ``"column"``), by whole-batch
     torch and numpy passes (:func:`masked_group_sums`)."""
@@ -206,7 +213,7 @@ def vectorized_tally(steps: TensorDict, params: GridParams, runs: int, episodes:
                      grid_sums[:2].reshape(2, runs, num_states), grid_counts.reshape(4, runs, num_states))
 
 
-def compiled_tally(records: TensorDict, params: GridParams, episodes: int, normalize: bool | torch.Tensor) -> StepTally:
+def compiled_tally(records: Records, params: GridParams, episodes: int, normalize: bool | torch.Tensor) -> StepTally:
     """The :class:`StepTally` of ``records`` ``[K, B]`` by one compiled walk over them (numba), the
     batch's columns split over the compiled loop's threads.
 
@@ -333,7 +340,7 @@ def _means(total: np.ndarray, count: np.ndarray) -> np.ndarray:
 
 
 def run_metrics(
-    records: TensorDict, params: GridParams, episodes: int, normalize: bool | torch.Tensor = False
+    records: Records, params: GridParams, episodes: int, normalize: bool | torch.Tensor = False
 ) -> dict[str, np.ndarray]:
     """Per-run metrics of one batch (``records`` ``[K, B]`` from a learner with
     ``episodes`` episodes and the ``normalize`` option, or ``[B]`` per run of the
@@ -408,7 +415,7 @@ def metrics_of_tally(tally: StepTally, params: GridParams, episodes: int) -> dic
     return out
 
 
-def run_episodes(records: TensorDict, run: int) -> list[dict]:
+def run_episodes(records: Records, run: int) -> list[dict]:
     """The episodes of batch column ``run`` of ``records``: per episode
     ``episode``, ``cells`` (its first cell, then each cell entered), ``explore``
     (a flag per move) and ``goal`` (-1 none)."""

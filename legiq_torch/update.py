@@ -19,10 +19,14 @@ Examples:
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
-from tensordict import TensorDictBase
 
 from .step_rule import learn
+
+if TYPE_CHECKING:
+    from tensordict import TensorDictBase
 
 # What one transition must carry (written by GridWorldEnv and EpisodePath).
 _ROOT_KEYS = ("observation", "action", "step_count")

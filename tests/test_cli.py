@@ -140,10 +140,10 @@ def test_no_controls_and_backend_flags_reach_the_spec():
     assert reproduce_parser().parse_args([]).controls is True
 
 
-def test_reproduce_without_figures_never_imports_torchrl_nor_matplotlib(tmp_path):
+def test_reproduce_without_figures_never_imports_torchrl_tensordict_nor_matplotlib(tmp_path):
     probe = ("import sys; from legiq_torch.cli import main; "
              f"status = main(['reproduce', '--runs', '2', '--sizes', '3', '--no-figures', '--quiet', '--out', {str(tmp_path / 'out')!r}]); "
-             "print(status, sorted({m.split('.')[0] for m in sys.modules} & {'torchrl', 'matplotlib'}))")
+             "print(status, sorted({m.split('.')[0] for m in sys.modules} & {'torchrl', 'tensordict', 'matplotlib'}))")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr

@@ -34,7 +34,7 @@ from .dqn_report import BENCH_BEGIN, BENCH_END
 from .arguments import Parser, check_device
 from .experiment import ExperimentSpec, run_experiment
 from .kernels import grid_step
-from .learners import make_learner
+from .learners import make_learner, warm_up_compiled
 from .outputs import OutputError, check_target
 from .plots import plot_bench_throughput
 from .reference import run_reference_batch
@@ -152,13 +152,6 @@ def _python(code: str, env: dict | None = None) -> str:
     return done.stdout.strip()
 
 
-def warm_up_compiled(dtype: str = "float32") -> None:
-    """Compiles (or loads from numba's on-disk cache) the compiled backend's kernels for ``dtype`` tables."""
-    for algorithm in ("original", "modified"):
-        learner = make_learner(paper_task("classic", 3), paper_config(algorithm, 3, episodes=1, dtype=dtype), runs=1)
-        learner.run(progress=False, backend="compiled", max_batched_steps=1)
-
-
 def import_seconds(module: str = "legiq_torch", repeats: int = 3) -> float:
     """The fastest of ``repeats`` fresh-process imports of ``module``."""
     code = f"import time; t = time.perf_counter(); import {module}; print(time.perf_counter() - t)"
@@ -166,10 +159,11 @@ def import_seconds(module: str = "legiq_torch", repeats: int = 3) -> float:
 
 
 def jit_seconds(dtype: str = "float32") -> dict:
-    """The compiled backend's first call in a fresh process (after the import): with an
-    empty numba cache (compiling) and again from the cache it wrote."""
+    """The compiled backend's first call in a fresh process (after the import), the learning loop and the
+    metrics' walk (:func:`~legiq_torch.learners.warm_up_compiled`): with an empty numba cache (compiling)
+    and again from the cache it wrote."""
     code = ("import time; from legiq_torch import compiled; t = time.perf_counter(); "
-            f"from legiq_torch.bench import warm_up_compiled; warm_up_compiled({dtype!r}); "
+            f"from legiq_torch.learners import warm_up_compiled; warm_up_compiled({dtype!r}); "
             "print(time.perf_counter() - t)")
     with tempfile.TemporaryDirectory() as cache:
         env = {"NUMBA_CACHE_DIR": cache}

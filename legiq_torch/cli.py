@@ -1,5 +1,6 @@
-"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq bench``, ``legiq dqn`` and
-``legiq scaling`` (:mod:`legiq_torch.scaling_run`).
+"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq bench``, ``legiq dqn``,
+``legiq scaling`` (:mod:`legiq_torch.scaling_run`) and ``legiq compile`` (the compiled backend's
+kernels into numba's on-disk cache).
 
 Bad arguments (the output folder and the device included) exit with status 2
 and a one-line error, before any work and before anything is written.
@@ -196,12 +197,30 @@ def scaling(argv: list[str]) -> int:
     return scaling_main(argv)
 
 
+def compile_kernels(argv: list[str]) -> int:
+    """``legiq compile``: :func:`legiq_torch.learners.warm_up_compiled`, so that the first run of the
+    compiled backend after an install does not pay numba's compile (the set-up script runs it)."""
+    parser = Parser(prog="legiq compile", description="Compiles the compiled backend's numba kernels (the learning "
+                    "loop and the metrics' walk) into numba's on-disk cache, once per install (about 6 s).")
+    parser.parse_args(argv)
+    from .compiled import available
+    from .learners import warm_up_compiled
+
+    if not available():
+        print("numba is not installed (the 'compiled' extra): nothing to compile; the torch backend needs none")
+        return 0
+    began = time.perf_counter()
+    warm_up_compiled()
+    print(f"compiled the kernels into numba's cache in {time.perf_counter() - began:.1f} s")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``legiq {reproduce,bench,dqn,scaling} ...``."""
+    """``legiq {reproduce,bench,dqn,scaling,compile} ...``."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"reproduce": reproduce, "bench": bench, "dqn": dqn, "scaling": scaling}
-    usage = ("usage: legiq {reproduce,bench,dqn,scaling} [options]; see legiq reproduce --help, legiq bench --help, "
-             "legiq dqn --help, legiq scaling --help\n")
+    commands = {"reproduce": reproduce, "bench": bench, "dqn": dqn, "scaling": scaling, "compile": compile_kernels}
+    usage = ("usage: legiq {reproduce,bench,dqn,scaling,compile} [options]; see legiq reproduce --help, "
+             "legiq bench --help, legiq dqn --help, legiq scaling --help, legiq compile --help\n")
     if argv[:1] in (["-h"], ["--help"]):
         sys.stdout.write(usage)
         return 0

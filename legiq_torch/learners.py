@@ -355,6 +355,25 @@ def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLe
     return cls(tasks, config, runs, **kwargs)
 
 
+def warm_up_compiled(dtype: str = "float32") -> None:
+    """Compiles (or loads from numba's on-disk cache) what the compiled backend runs on ``dtype``
+    tables: both algorithms' learning loop with records and the metrics' walk over them, with the
+    array types of an experiment's batches (several runs and steps, so that the record columns are
+    strided as there). ``legiq compile`` calls it; the first compile takes about 6 s.
+
+    Examples:
+        >>> warm_up_compiled()  # from the cache after the first time
+    """
+    from .config import paper_config
+    from .metrics import run_metrics
+    from .tasks import paper_task
+
+    for algorithm in ("original", "modified"):
+        learner = make_learner(paper_task("classic", 3), paper_config(algorithm, 3, episodes=1, dtype=dtype), runs=2)
+        result = learner.run(progress=False, backend="compiled", max_batched_steps=2)
+        run_metrics(result.records, learner.params, 1)
+
+
 def compiled_unsupported(options: ShapingOptions) -> str | None:
     """Why the compiled loop cannot run ``options`` (``None``: it can), for its
     error message; ``backend="auto"`` runs the torch loop instead.

@@ -260,3 +260,24 @@ def test_the_cuda_backend_without_a_gpu_fails_naming_the_extra():
     learner = make_learner(paper_task("classic", 3), paper_config("original", 3), 2)
     with pytest.raises(ValueError, match="backend='cuda' needs numba's CUDA target"):
         learner.run(progress=False, backend="cuda")
+
+
+def test_the_warm_up_compiles_every_kernel_signature_an_experiment_runs():
+    # In a fresh process: after warm_up_compiled (what `legiq compile` runs at set-up), an experiment's
+    # batches find every kernel they call already typed, so they compile nothing more.
+    code = ("from legiq_torch import compiled, metrics; from legiq_torch.learners import warm_up_compiled; "
+            "from legiq_torch.experiment import ExperimentSpec, run_experiment; warm_up_compiled(); "
+            "before = [len(compiled._runs.signatures), len(metrics._compiled_walk.signatures)]; "
+            "run_experiment(ExperimentSpec(runs=3, sizes=(3, 5), ablation=False, controls=False, workers=1), "
+            "progress=False); "
+            "print(before, [len(compiled._runs.signatures), len(metrics._compiled_walk.signatures)])")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split("\n")[-2] == "[1, 1] [1, 1]"
+
+
+def test_compile_command_fills_the_cache_and_says_so(capsys):
+    from legiq_torch.cli import main
+
+    assert main(["compile"]) == 0
+    assert capsys.readouterr().out.startswith("compiled the kernels into numba's cache in ")

@@ -226,8 +226,9 @@ def compiled_tally(records: Records, params: GridParams, episodes: int, normaliz
     records = records.cpu()
     runs = records.batch_size[1]
     num_goals, num_states = params.num_goals, params.num_states
-    columns = [records[key].numpy() for key in ("active", "episode", "step", "next_cell", "explore", "known_goals",
-                                                 "target_goal", "goal_entered", "run")]
+    column = getattr(records, "written", records.__getitem__)  # StepRecords' flags as written: no bool copies
+    columns = [column(key).numpy() for key in ("active", "episode", "step", "next_cell", "explore", "known_goals",
+                                                "target_goal", "goal_entered", "run")]
     gains = records["legibility_gain"].numpy()
     total = params.row_offset.numel()
     per_run = (normalize.cpu() if isinstance(normalize, torch.Tensor) else torch.tensor(bool(normalize)).expand(total))

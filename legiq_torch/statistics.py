@@ -26,6 +26,7 @@ Examples:
 from __future__ import annotations
 
 import gc
+import functools
 import math
 import warnings
 from typing import Sequence
@@ -44,8 +45,20 @@ def _finite(values) -> np.ndarray:
     return values[~np.isnan(values)]
 
 
+@functools.lru_cache(maxsize=1024)
+def t_quantile(confidence: float, df: float) -> float:
+    """The two-sided Student-t quantile ``t_{(1 + confidence) / 2, df}`` (scipy's, remembered: a
+    report asks for the same few hundred times).
+
+    Examples:
+        >>> round(t_quantile(0.95, 9), 4)
+        2.2622
+    """
+    return float(stats.t.ppf(0.5 + confidence / 2, df))
+
+
 def _t_half(sd: float, n: int, confidence: float) -> float:
-    return float(stats.t.ppf(0.5 + confidence / 2, n - 1) * sd / math.sqrt(n))
+    return t_quantile(confidence, n - 1) * sd / math.sqrt(n)
 
 
 def summarize(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -> dict:
@@ -118,7 +131,7 @@ def welch(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, conf
         half, p = 0.0, float(diff == 0.0 and 1.0 or 0.0)
     else:
         dof = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
-        half = float(stats.t.ppf(0.5 + confidence / 2, dof) * se)
+        half = t_quantile(confidence, dof) * se
         p = float(2 * stats.t.sf(abs(diff) / se, dof))
     return _comparison(diff, half, p, _relative(float(a.mean()), float(b.mean()), va, vb), n, "welch")
 

@@ -28,49 +28,68 @@ from .kernels import GOAL_REWARD
 _FLAGS = ("active", "explore")  # int fields that are read as bool
 
 
+def _reward(ints: dict[str, torch.Tensor]) -> torch.Tensor:
+    return (ints["goal_entered"] >= 0).float() * GOAL_REWARD
+
+
+# The columns computed from the written ones on first use (a reproduction reads none of them).
+_DERIVED = {"active": lambda ints: ints["active"].bool(), "explore": lambda ints: ints["explore"].bool(),
+            "reward": _reward}
+
+
 class StepRecords(Mapping):
     """Named per-step columns sharing their first dimensions, the batch size (``[K, B]`` as
     written): ``records[name]`` is a column, ``records[index]`` indexes every column's
-    batch dimensions (``records[:, i:j]``: runs ``i .. j - 1``)."""
+    batch dimensions (``records[:, i:j]``: runs ``i .. j - 1``).
 
-    def __init__(self, columns: dict[str, torch.Tensor], batch_dims: int = 2) -> None:
-        self._columns = columns
+    ``active``, ``explore`` (bool) and ``reward`` (float, 10 where a goal was entered) are made
+    from the written int columns on first use; :meth:`written` gives a column as written.
+    """
+
+    def __init__(self, ints: dict[str, torch.Tensor], others: dict[str, torch.Tensor], batch_dims: int = 2) -> None:
+        self._ints = ints  # the written int columns, flags included
+        self._columns = dict(others)  # the other written columns, and the derived ones once made
         self._batch_dims = batch_dims
 
     @classmethod
     def from_buffers(cls, ints: torch.Tensor, gains: torch.Tensor, fields: tuple[str, ...]) -> "StepRecords":
         """The records of ``ints`` ``[K, B, len(fields)]`` and ``gains`` ``[K, B, G]``, with ``reward``
-        (10 where a goal was entered) and ``run`` (the batch column) added."""
-        columns = {name: ints[..., i] for i, name in enumerate(fields)}
-        for name in _FLAGS:
-            if name in columns:
-                columns[name] = columns[name].bool()
-        columns["reward"] = (columns["goal_entered"] >= 0).float() * GOAL_REWARD
-        columns["legibility_gain"] = gains
-        columns["run"] = torch.arange(ints.shape[1], device=ints.device).expand(ints.shape[:2])
-        return cls(columns)
+        and ``run`` (the batch column) added."""
+        written = {name: ints[..., i] for i, name in enumerate(fields)}
+        run = torch.arange(ints.shape[1], device=ints.device).expand(ints.shape[:2])
+        return cls(written, {"legibility_gain": gains, "run": run})
+
+    def written(self, name: str) -> torch.Tensor:
+        """Column ``name`` as written (the flags as ints: no copy)."""
+        return self._ints[name] if name in self._ints else self[name]
 
     @property
     def batch_size(self) -> torch.Size:
-        return self._columns["active"].shape[: self._batch_dims]
+        return self._ints["active"].shape[: self._batch_dims]
 
     def __getitem__(self, key):
         if isinstance(key, str):
+            if key not in self._columns:
+                self._columns[key] = _DERIVED[key](self._ints) if key in _DERIVED else self._ints[key]
             return self._columns[key]
-        columns = {name: value[key] for name, value in self._columns.items()}
-        return StepRecords(columns, columns["active"].dim())
+        ints = {name: value[key] for name, value in self._ints.items()}
+        others = {name: value[key] for name, value in self._columns.items() if name not in _DERIVED}
+        return StepRecords(ints, others, ints["active"].dim())
 
     def __iter__(self):
-        return iter(self._columns)
+        reward = ["reward"] if "goal_entered" in self._ints else []
+        return iter(dict.fromkeys([*self._ints, *self._columns, *reward]))
 
     def __len__(self) -> int:
-        return len(self._columns)
+        return len(list(iter(self)))
 
     def cpu(self) -> "StepRecords":
-        return StepRecords({name: value.cpu() for name, value in self._columns.items()}, self._batch_dims)
+        return StepRecords({name: value.cpu() for name, value in self._ints.items()},
+                           {name: value.cpu() for name, value in self._columns.items() if name not in _DERIVED},
+                           self._batch_dims)
 
     def to_dict(self) -> dict[str, torch.Tensor]:
-        return dict(self._columns)
+        return {name: self[name] for name in self}
 
     def __repr__(self) -> str:
-        return f"StepRecords(batch_size={list(self.batch_size)}, fields={list(self._columns)})"
+        return f"StepRecords(batch_size={list(self.batch_size)}, fields={list(self)})"

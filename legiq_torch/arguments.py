@@ -84,7 +84,7 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls) -> None:
         if isinstance(default, tuple):
             # the item type of an empty default from the annotation (a string under postponed evaluation)
             item = type(default[0]) if default else (int if str(f.type).startswith("tuple[int") else str)
-            kind = lambda text, item=item: tuple(item(v) for v in text.split(","))  # noqa: E731
+            kind = lambda text, item=item: tuple(item(v) for v in text.split(",")) if text else ()  # noqa: E731
         else:
             kind = type(default)
         parser.add_argument(flag, dest=f.name, type=kind, default=None, help=text)

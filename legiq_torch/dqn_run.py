@@ -36,7 +36,7 @@ from .config import LearnerConfig, paper_config
 from .dqn import AGENTS, DQNConfig, Training, train
 from .dqn_report import write_bench_section, write_dqn_report
 from .execution import run_loops
-from .experiment import ExperimentSpec, init_worker, run_experiment, versions
+from .experiment import ExperimentSpec, init_one_core_worker, run_experiment, versions
 from .metrics import run_metrics
 from .options import check_integer
 from .outputs import write_json_atomic
@@ -84,6 +84,10 @@ class DQNRunArgs:
         LearnerConfig(legibility_weight=self.legibility_weight, q_temperature=self.q_temperature)  # checks both
         for beta, tau in self.sweep():
             LearnerConfig(legibility_weight=beta, q_temperature=tau)
+        own = (self.legibility_weight, self.q_temperature)
+        if own in self.sweep() or len(set(self.sweep())) < len(self.sweep()):
+            raise ValueError(f"sweep_weights, sweep_temperatures: expected settings other than the run's own "
+                             f"(beta, tau) = {own} and each once, got {self.sweep()}")
 
     def resolved(self) -> "DQNRunArgs":
         """The args with ``quick``'s overrides applied."""
@@ -158,11 +162,11 @@ def _load() -> list[float]:
 
 
 def train_cells(job: tuple[DQNRunArgs, DQNConfig, int, str, dict, bool]) -> list[dict]:
-    """One training (``agent`` at ``size``, every task and seed batched, the run's ``args`` changed by
+    """One training (``agent`` at ``size``, every task and seed batched, its learner config changed by
     ``variant``) and its cells: the job of a worker."""
     args, dqn, size, agent, variant, progress = job
     tasks = [paper_task(task, size) for task in args.tasks]
-    training = train(tasks, replace(args, **variant).config(size), dqn, agent=agent, seeds=range(args.seeds),
+    training = train(tasks, args.config(size).replace(**variant), dqn, agent=agent, seeds=range(args.seeds),
                      envs=1, max_frames=args.max_frames or None, progress=progress)
     return [make_cell(training, i, name, dqn, variant) for i, name in enumerate(args.tasks)]
 
@@ -185,8 +189,9 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     inner = None if args.progress and workers == 1 else False
     jobs = [(args, dqn, size, agent, variant, inner) for size, agent, variant in trainings]
     labels = [cell_id("", size, agent, variant).strip() for size, agent, variant in trainings]
-    outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_worker, labels=labels,
-                                 on_done=lambda _: bar.update(1))
+    # workers share the cores; one training here keeps the process's threads
+    outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_one_core_worker if workers > 1 else None,
+                                 labels=labels, on_done=lambda _: bar.update(1))
     bar.close()
     cells, comparisons = [cell for output in outputs for cell in output], []
     cells.sort(key=lambda c: (args.sizes.index(c["size"]), args.tasks.index(c["task"]), bool(c["variant"]),

@@ -323,8 +323,9 @@ def init_worker() -> None:
     torch.set_num_threads(1)  # the step is overhead-bound: intra-op threads only contend
 
 
-def _init_ray_worker() -> None:
-    """A Ray task asks for one CPU: the compiled loop, too, uses one thread."""
+def init_one_core_worker() -> None:
+    """A worker given one core (a Ray task asks for one CPU; a DQN training among several): torch and
+    the compiled loop (and the metrics' walk) on one thread each."""
     init_worker()
     set_threads(1)
 
@@ -336,7 +337,7 @@ def loop_engine(spec: ExperimentSpec, peaks: list[int], labels: list[str]) -> tu
     compiled loops, which are threaded (or on the GPU) and finish in about the time a worker takes to import torch,
     see reports/BENCH.md), fewer when the loops' estimated ``peaks`` would not fit in memory."""
     if spec.engine == "ray":
-        return RayEngine(spec.ray_address, peaks, spec.device), 0, _init_ray_worker
+        return RayEngine(spec.ray_address, peaks, spec.device), 0, init_one_core_worker
     in_process = select_backend(spec.backend, spec.device) in ("compiled", "cuda")
     wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
     return None, fit_workers(peaks, wanted, available_bytes(), labels), init_worker
@@ -348,9 +349,11 @@ def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None = False) -> t
 
 
 # A loop's peak memory over its record buffer (records, then the metrics'
-# working copies). Measured at N = 9: 2.8 to 2.9 (classic, 300 runs); 2.8 for
-# the modified loop of 2000 runs x 3 tasks (8.8 GiB over the worker's base
-# against a 3.1 GiB buffer: 1.5 MiB per run).
+# working copies). Measured at N = 9 with the vectorised tally (the metrics
+# without numba): 2.8 to 2.9 (classic, 300 runs); 2.8 for the modified loop of
+# 2000 runs x 3 tasks (8.8 GiB over the worker's base against a 3.1 GiB
+# buffer: 1.5 MiB per run). The compiled walk copies no steps, so with numba
+# this is an upper bound.
 METRICS_PEAK = 3.0
 
 

@@ -36,7 +36,7 @@ import torch
 
 try:
     import numba
-except ImportError:  # the optional extra "compiled" is not installed: numpy sums the same floats
+except ImportError:  # the optional extra "compiled" is not installed: the vectorised tally sums the same floats
     numba = None
 
 from .kernels import GOAL_REWARD, GridParams
@@ -87,11 +87,11 @@ def masked_group_sums(group: np.ndarray, groups: int, values: np.ndarray,
                       masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per group, the sum and the count of the ``values[N]`` selected by each
     mask of ``masks`` ``[M, N]`` (bool), ``group[N]`` in ``[0, groups)``; each
-    sum adds its values in step order (so every path gives the same floats).
+    sum adds its values in step order (numpy's ``bincount``), as the compiled
+    walk does.
 
     Returns:
-        ``([M, groups], [M, groups])`` float64 sums and counts; one compiled
-        pass over the steps when numba imports, numpy's ``bincount`` per mask else.
+        ``([M, groups], [M, groups])`` float64 sums and counts.
 
     Examples:
         >>> sums, counts = masked_group_sums(np.array([0, 2, 0]), 3, np.array([0.5, 1.0, 2.0]),
@@ -100,36 +100,9 @@ def masked_group_sums(group: np.ndarray, groups: int, values: np.ndarray,
         ([[2.5, 0.0, 1.0], [2.0, 0.0, 1.0]], [[2.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
     """
     group, values = np.ascontiguousarray(group, dtype=np.int64), np.ascontiguousarray(values, dtype=np.float64)
-    if numba is None:
-        return numpy_group_sums(group, groups, values, masks)
-    selected = np.zeros(group.shape, dtype=np.uint8)  # [N] bit m: mask m selects the step
-    for m, mask in enumerate(masks):
-        selected |= mask.astype(np.uint8) << m
-    sums, counts = _compiled_group_sums(group, groups, values, selected, len(masks))  # [groups, M]
-    return sums.T, counts.T
-
-
-def numpy_group_sums(group: np.ndarray, groups: int, values: np.ndarray,
-                     masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`masked_group_sums` with numpy alone (``bincount`` adds in step order, as the compiled pass)."""
     sums = np.stack([np.bincount(group[m], values[m], minlength=groups) for m in masks]).astype(np.float64)
     counts = np.stack([np.bincount(group[m], minlength=groups) for m in masks]).astype(np.float64)
     return sums.reshape(len(masks), groups), counts.reshape(len(masks), groups)
-
-
-if numba is not None:
-
-    @numba.njit(cache=True)
-    def _compiled_group_sums(group, groups, values, selected, num_masks):
-        sums = np.zeros((groups, num_masks))
-        counts = np.zeros((groups, num_masks))
-        for i in range(group.shape[0]):
-            g, bits = group[i], selected[i]
-            for m in range(num_masks):
-                if bits >> m & 1:
-                    sums[g, m] += values[i]
-                    counts[g, m] += 1.0
-        return sums, counts
 
 
 def step_legibility(
@@ -301,6 +274,8 @@ if numba is not None:
             for k in range(num_steps):
                 if active[k, c]:
                     e = episode[k, c]
+                    if e < 0 or e >= goals.shape[1] or next_cell[k, c] < 0 or next_cell[k, c] >= grid_counts.shape[2]:
+                        raise IndexError("run_metrics: a taken step's episode or cell lies outside the learner's")
                     episode_steps[c, e] += 1.0
                     goals[c, e] = max(goals[c, e], entered[k, c])
             for k in range(num_steps):

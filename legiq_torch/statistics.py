@@ -25,8 +25,8 @@ Examples:
 
 from __future__ import annotations
 
-import gc
 import functools
+import gc
 import math
 import warnings
 from typing import Sequence

@@ -72,9 +72,20 @@ class StepRecords(Mapping):
             if key not in self._columns:
                 self._columns[key] = _DERIVED[key](self._ints) if key in _DERIVED else self._ints[key]
             return self._columns[key]
+        key = self._batch_index(key)
         ints = {name: value[key] for name, value in self._ints.items()}
         others = {name: value[key] for name, value in self._columns.items() if name not in _DERIVED}
         return StepRecords(ints, others, ints["active"].dim())
+
+    def _batch_index(self, key):
+        """``key`` with an ``...`` spelled out over the batch dimensions, so that it never reaches a
+        column's own (the goals of ``legibility_gain``)."""
+        key = key if isinstance(key, tuple) else (key,)
+        if Ellipsis not in key:
+            return key
+        at = key.index(Ellipsis)
+        fill = self._batch_dims - (len(key) - 1 - sum(k is None for k in key))
+        return key[:at] + (slice(None),) * max(fill, 0) + key[at + 1:]
 
     def __iter__(self):
         reward = ["reward"] if "goal_entered" in self._ints else []

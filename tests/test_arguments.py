@@ -45,3 +45,9 @@ def test_dataclass_flags_show_each_fields_comment_and_default_in_the_help(capsys
     assert "--runs RUNS independent runs, 100% of them scored (default: 5)" in shown
     assert "--sizes SIZES grid sides (default: 3,9)" in shown
     assert "--quick, --no-quick (default: False)" in shown  # no comment: the default alone
+
+
+def test_an_empty_tuple_flag_is_the_empty_tuple():
+    parser = Parser(prog="legiq x")
+    add_dataclass_flags(parser, _Args)
+    assert parser.parse_args(["--sizes", ""]).sizes == ()

@@ -127,6 +127,8 @@ def test_script_is_the_command_line(monkeypatch, capsys):
     (["--legibility-weight", "-1"], "legibility_weight: expected a finite number >= 0"),
     (["--seeds", "1"], "seeds: expected an integer >= 2"),
     (["--sweep-temperatures", "0"], "q_temperature: expected a finite number > 0"),
+    (["--sweep-weights", "1"], "expected settings other than the run's own (beta, tau) = (1.0, 1.0)"),
+    (["--sweep-weights", "2,2"], "and each once"),
     (["--episodes", "10,20,30"], "episodes: expected one value or one per size"),
 ])
 def test_command_line_rejects_bad_run_arguments(flags, message, capsys):

@@ -175,9 +175,10 @@ def test_run_episodes_lists_each_episode_from_its_first_cell():
     assert episodes[0]["explore"] == [True, True, True]
 
 
+@pytest.mark.parametrize("backend", ["torch", "compiled"])  # [K, B] rows in memory, or each run's steps together
 @pytest.mark.parametrize("layouts", [("classic_5", "behind_5"), ("ring3goals_5",), ("edge4goals_5",)])
 def test_compiled_walk_and_vectorized_tally_give_the_same_metrics_on_a_learners_records(
-        monkeypatch, layouts):
+        monkeypatch, layouts, backend):
     assert metrics.numba is not None  # the test extra installs numba: the compiled walk is the default
     config = paper_config("modified", 5, episodes=30)
     runs = 6
@@ -185,7 +186,7 @@ def test_compiled_walk_and_vectorized_tally_give_the_same_metrics_on_a_learners_
                                       for b in range(runs)], "cpu")
     tasks = [goals_task(layout) for layout in layouts]
     learner = make_learner(tasks, config, runs, seed=4, shaping=shaping)
-    records = learner.run(progress=False, backend="torch").records
+    records = learner.run(progress=False, backend=backend).records
     for columns in (slice(0, runs), slice(1, 4)):
         compiled = run_metrics(records[:, columns], learner.params, config.episodes, shaping.normalize)
         monkeypatch.setattr(metrics, "numba", None)

@@ -81,7 +81,10 @@ def checkpoints(out: Path) -> list[Path]:
 
 
 def temp_results(out: Path) -> list[Path]:
-    return list(out.parent.glob(f".{out.name}.legiq-tmp-*/results.json"))
+    """The new run's results.json in its temporary folder, before the swap: once swapped, that folder's
+    name holds the earlier run (its manifest included) until it is removed."""
+    return [p for p in out.parent.glob(f".{out.name}.legiq-tmp-*/results.json")
+            if not (p.parent / "MANIFEST.json").exists()]
 
 
 def _cells(folder: Path) -> str:

@@ -24,11 +24,14 @@ from legiq_torch.outputs import verify_output, work_dir
 pytestmark = pytest.mark.slow
 SMALL = ["--runs", "2", "--sizes", "3", "--no-ablation", "--quiet", "--workers", "2"]
 CODE = "import sys; from legiq_torch.cli import main; sys.exit(main())"
+# The run under test takes Ctrl-C as a terminal gives it (KeyboardInterrupt), even where the suite
+# itself was started in the background, whose children inherit SIGINT ignored.
+INTERRUPTIBLE = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); " + CODE
 TIMEOUT = 300
 
 
 def start(out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", CODE, "reproduce", *SMALL, "--out", str(out), *extra],
+    return subprocess.Popen([sys.executable, "-c", INTERRUPTIBLE, "reproduce", *SMALL, "--out", str(out), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 

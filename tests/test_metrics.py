@@ -199,3 +199,10 @@ def test_compiled_walk_and_vectorized_tally_give_the_same_metrics_on_a_learners_
                 np.testing.assert_allclose(values, plain[key], rtol=1e-13, atol=0, err_msg=key)
             else:
                 assert values.tobytes() == plain[key].tobytes(), key
+
+
+def test_a_step_outside_the_learners_episodes_is_an_index_error_not_a_stray_write():
+    # classic 3's hand-made records have episodes 0, 1, 2: with episodes=2 the third lies outside.
+    task = paper_task("classic", 3)
+    with pytest.raises(IndexError, match="outside the learner's"):
+        run_metrics(records(classic_3_rows(), 1), GridParams.build(task, 1), episodes=2)

@@ -270,21 +270,31 @@ def run_compiled(learner, ints: torch.Tensor | None, gains: torch.Tensor | None,
         >>> run_compiled(learner, None, None, limit=500, sync_every=64, threads=2)[0] > 0
         True
     """
-    batch = learner.state.batch_size
-    count = min(thread_count(threads), batch)
-    bounds = [batch * i // count for i in range(count + 1)]
+    batch, count = learner.state.batch_size, thread_count(threads)
 
     def launch(arguments, limit_: int, learning: bool) -> None:
-        def part(i: int) -> None:
-            _runs(bounds[i], bounds[i + 1], *arguments, limit_, learning)
-
-        if count == 1:
-            part(0)
-            return
-        with ThreadPoolExecutor(count) as pool:  # the kernel releases the GIL
-            list(pool.map(part, range(count)))
+        over_threads(batch, count, lambda first, last: _runs(first, last, *arguments, limit_, learning))
 
     return run_kernel(learner, ints, gains, limit, sync_every, torch.Tensor.numpy, launch)
+
+
+def over_threads(items: int, count: int, work) -> None:
+    """``work(first, last)`` over ``range(items)`` split into ``count`` contiguous shares (at most one
+    per item), each on its own Python thread; ``work`` is a compiled kernel that releases the GIL.
+
+    Examples:
+        >>> shares = []
+        >>> over_threads(5, 2, lambda first, last: shares.append((first, last)))
+        >>> sorted(shares)
+        [(0, 2), (2, 5)]
+    """
+    count = max(1, min(count, items))
+    bounds = [items * i // count for i in range(count + 1)]
+    if count == 1:
+        work(0, items)
+        return
+    with ThreadPoolExecutor(count) as pool:
+        list(pool.map(lambda i: work(bounds[i], bounds[i + 1]), range(count)))
 
 
 def rounded_product(a, b):

@@ -27,7 +27,6 @@ Examples:
 from __future__ import annotations
 
 import math
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -194,7 +193,7 @@ def compiled_tally(records: Records, params: GridParams, episodes: int, normaliz
     its bit for bit, except the agent reading's: its ``exp`` and ``log`` come from the C library,
     torch's vectorised ones can differ in the last bit.
     """
-    from .compiled import threads  # the compiled loop's thread count
+    from .compiled import over_threads, threads  # the compiled loop's threads
 
     records = records.cpu()
     runs = records.batch_size[1]
@@ -211,17 +210,7 @@ def compiled_tally(records: Records, params: GridParams, episodes: int, normaliz
                       np.full((runs, episodes), -1, dtype=np.int64), np.zeros((runs, episodes)),
                       np.zeros((2, runs, num_states)), np.zeros((4, runs, num_states)))
     outputs = (tally.sums, tally.counts, tally.goals, tally.episode_steps, tally.grid_sums, tally.grid_counts)
-    count = max(1, min(threads(), runs))
-    bounds = [runs * i // count for i in range(count + 1)]
-
-    def part(i: int) -> None:
-        _compiled_walk(bounds[i], bounds[i + 1], *columns, gains, *statics, *outputs)
-
-    if count == 1:
-        part(0)
-    else:
-        with ThreadPoolExecutor(count) as pool:  # the walk releases the GIL
-            list(pool.map(part, range(count)))
+    over_threads(runs, threads(), lambda first, last: _compiled_walk(first, last, *columns, gains, *statics, *outputs))
     return tally
 
 

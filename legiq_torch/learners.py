@@ -316,8 +316,8 @@ class TabularLearner(nn.Module):
     def make_env(self, online_update: bool = True) -> EnvBase:
         """The learner's grids with their step limit and the agent's env transforms;
         with ``online_update`` (the default) the agent learns on every ``env.step``."""
-    # TorchRL is imported where it is used: the fast loop and the reproduction never load it
-    # (its import is about 0.4 s of every `legiq reproduce`).
+        # TorchRL is imported where it is used: the fast loop and the reproduction never load it
+        # (its import is about 0.4 s of every `legiq reproduce`).
         from torchrl.envs import TransformedEnv
 
         from .env import GridWorldEnv

@@ -3,8 +3,8 @@
 :meth:`~legiq_torch.learners.TabularLearner.run` writes every run's steps
 into two buffers, ``ints`` ``[K, B, F]`` (the fields of
 :data:`~legiq_torch.learners.RECORD_FIELDS`) and ``gains`` ``[K, B, G]``;
-:class:`StepRecords` names their columns (views, no copies but the two flags
-and the reward) and slices them together, as a ``TensorDict`` of batch size
+:class:`StepRecords` names their columns (views; the two flags and the reward
+are made on first use) and slices them together, as a ``TensorDict`` of batch size
 ``[K, B]`` would, without importing tensordict (about a second of a
 reproduction's start, most of it the ``torch._dynamo`` that tensordict loads).
 
@@ -32,9 +32,8 @@ def _reward(ints: dict[str, torch.Tensor]) -> torch.Tensor:
     return (ints["goal_entered"] >= 0).float() * GOAL_REWARD
 
 
-# The columns computed from the written ones on first use (a reproduction reads none of them).
-_DERIVED = {"active": lambda ints: ints["active"].bool(), "explore": lambda ints: ints["explore"].bool(),
-            "reward": _reward}
+# The columns computed from the written ones on first use (the metrics walk reads the flags as written).
+_DERIVED = {**{name: lambda ints, name=name: ints[name].bool() for name in _FLAGS}, "reward": _reward}
 
 
 class StepRecords(Mapping):

@@ -317,16 +317,17 @@ class DQNTrainer:
     and PyTorch state dicts: the networks (online and target, in the loss),
     the optimiser, the replay buffers (storage, write positions, generators),
     the tabular agent's tables and counters, the baseline's epsilon, the
-    trainer's torch random stream (epsilon-greedy draws), the episode in progress of every
-    grid (the collector's current tensordict) and the records so far. A
-    trainer built the same way and given it with :meth:`load_state_dict`
-    continues as the original would have.
+    trainer's torch random stream (epsilon-greedy draws), the episode in
+    progress of every grid (the collector's current tensordict) and the
+    records so far. A trainer built the same way and given it with
+    :meth:`load_state_dict` continues as the original would have.
 
     ``EGreedyModule`` (and the collector's first reset) draw from torch's
-    global generator. The trainer owns that stream: it swaps its own state in (seeded by the first
-    seed, :data:`EXPLORATION_STREAM` above it) and torch's back out, so a
-    training's draws do not depend on what ran before it in the process, and
-    trainings give the same results in one process or in several.
+    global generator. The trainer owns that stream: it swaps its own state in
+    (seeded by the first seed, :data:`EXPLORATION_STREAM` above it) and
+    torch's back out, so a training's draws do not depend on what ran before
+    it in the process, and trainings give the same results in one process or
+    in several.
     """
 
     def __init__(self, tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,

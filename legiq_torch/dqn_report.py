@@ -31,7 +31,7 @@ import numpy as np
 
 from .plots import _figure, _legend_outside, _save
 from .report import fmt_summary, table
-from .results_schema import cell_id, find_cell, find_comparison
+from .results_schema import algorithm_label, find_cell, find_comparison
 from .statistics import Z95
 
 # The paper's metrics, observer reading (key, label, digits).
@@ -225,7 +225,7 @@ def bench_section(document: dict) -> str:
     load = document["load_average"]
     rows, seen = [], set()
     for cell in document["cells"]:
-        name = cell_id("", 0, cell["algorithm"], cell["variant"]).split(" ", 2)[2]  # the agent and its variant
+        name = algorithm_label(cell["algorithm"], cell["variant"])
         if "frames_per_second" not in cell or (name, cell["size"]) in seen:
             continue
         seen.add((name, cell["size"]))

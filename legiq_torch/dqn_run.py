@@ -41,7 +41,7 @@ from .metrics import run_metrics
 from .options import check_integer
 from .outputs import write_json_atomic
 from .progress import progress_bar
-from .results_schema import SCHEMA, cell_id, find_cell
+from .results_schema import SCHEMA, algorithm_label, cell_id, find_cell
 from .statistics import summarize
 from .tasks import paper_task
 
@@ -157,10 +157,6 @@ def tabular_cells(args: DQNRunArgs, progress: bool) -> tuple[list[dict], list[di
     return cells, comparisons, sources
 
 
-def _load() -> list[float]:
-    return [float(v) for v in Path("/proc/loadavg").read_text().split()[:3]] if os.path.exists("/proc/loadavg") else []
-
-
 def train_cells(job: tuple[DQNRunArgs, DQNConfig, int, str, dict, bool]) -> list[dict]:
     """One training (``agent`` at ``size``, every task and seed batched, its learner config changed by
     ``variant``) and its cells: the job of a worker."""
@@ -178,7 +174,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     The trainings run in ``args.workers`` processes, the largest size first; each training owns its
     random streams (:class:`~legiq_torch.dqn.DQNTrainer`), so the results do not depend on the workers."""
     args = args.resolved()
-    start, load_start = time.perf_counter(), _load()
+    start, load_start = time.perf_counter(), list(os.getloadavg())
     trainings = [(size, agent, {}) for size in sorted(args.sizes, reverse=True) for agent in args.agents]
     if "legible_dqn" in args.agents:
         trainings += [(args.sizes[0], "legible_dqn", {"legibility_weight": beta, "q_temperature": tau})
@@ -188,7 +184,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     # one training in this process shows its own bar over frames; workers show the bar over trainings
     inner = None if args.progress and workers == 1 else False
     jobs = [(args, dqn, size, agent, variant, inner) for size, agent, variant in trainings]
-    labels = [cell_id("", size, agent, variant).strip() for size, agent, variant in trainings]
+    labels = [f"{size} {algorithm_label(agent, variant)}" for size, agent, variant in trainings]
     # workers share the cores; one training here keeps the process's threads
     outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_one_core_worker if workers > 1 else None,
                                  labels=labels, on_done=lambda _: bar.update(1))
@@ -220,7 +216,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
         "dqn_wall_seconds": dqn_wall,
         "dqn_frames_per_second": frames / dqn_wall,
         "wall_seconds": time.perf_counter() - start,
-        "load_average": {"start": load_start, "end": _load()},
+        "load_average": {"start": load_start, "end": list(os.getloadavg())},
         "workers": workers,
         "versions": versions(),
     }

@@ -113,10 +113,19 @@ class Document(TypedDict):
     checks: dict  # the structural check of claim A (legiq_torch.structure)
 
 
+def algorithm_label(algorithm: str, variant: dict | None = None) -> str:
+    """The algorithm and its variant, as a cell id ends.
+
+    Examples:
+        >>> algorithm_label("legible_dqn", {"legibility_weight": 4.0})
+        'legible_dqn legibility_weight=4.0'
+    """
+    return algorithm + "".join(f" {k}={v}" for k, v in (variant or {}).items())
+
+
 def cell_id(task: str, size: int, algorithm: str, variant: dict | None = None) -> str:
     """The id of a cell (see the module docstring)."""
-    suffix = "".join(f" {k}={v}" for k, v in (variant or {}).items())
-    return f"{task} {size} {algorithm}{suffix}"
+    return f"{task} {size} {algorithm_label(algorithm, variant)}"
 
 
 def find_cell(results: Document, task: str, size: int, algorithm: str, variant: dict | None = None) -> Cell | None:

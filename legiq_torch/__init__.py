@@ -1,5 +1,9 @@
 """legiq_torch: legible tabular Q-learning (policy shaping with legibility scores) on TorchRL.
 
+The public names of the subpackages most users start from; each loads on first use,
+so ``import legiq_torch`` costs little (no TorchRL, no numba). The layers and what each
+package owns are in ``docs/architecture.md``.
+
 Examples:
     >>> from legiq_torch import LegibleQLearner, paper_config, paper_task
     >>> learner = LegibleQLearner(paper_task("classic", 3), paper_config("modified", 3), runs=4, seed=0)
@@ -7,50 +11,37 @@ Examples:
     4
 """
 
-from importlib import import_module
+from importlib import metadata
 
-from .agent import LegibleAgent, OriginalAgent, TabularAgent
-from .config import LearnerConfig, paper_config
-from .kernels import GridParams, grid_step
-from .learners import LegibleQLearner, OriginalQLearner, make_learner
-from .update import TabularUpdate
-from .tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, Task, layout_task, load_task, paper_task, parse_layout
+from legiq_torch.core.exports import lazy_exports
 
-__version__ = "0.1.0"
+__version__ = metadata.version("legiq-torch")
 
-# The TorchRL classes, imported on first use (PEP 562): the fast loop and the
-# reproduction never load TorchRL.
-_TORCHRL_EXPORTS = {"GridWorldEnv": ".env", "CellFeatures": ".transforms", "EpisodePath": ".transforms",
-                    "OnlineUpdate": ".transforms"}
-
-
-def __getattr__(name: str):
-    if name in _TORCHRL_EXPORTS:
-        return getattr(import_module(_TORCHRL_EXPORTS[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-__all__ = [
-    "CellFeatures",
-    "EpisodePath",
-    "GridParams",
-    "GridWorldEnv",
-    "LayoutError",
-    "LearnerConfig",
-    "LegibleAgent",
-    "LegibleQLearner",
-    "OnlineUpdate",
-    "OriginalAgent",
-    "OriginalQLearner",
-    "PAPER_SIZES",
-    "PAPER_TASKS",
-    "TabularAgent",
-    "TabularUpdate",
-    "Task",
-    "grid_step",
-    "layout_task",
-    "load_task",
-    "make_learner",
-    "paper_config",
-    "paper_task",
-    "parse_layout",
-]
+# Each name and the module (under legiq_torch) that defines it.
+_EXPORTS = {
+    "CellFeatures": "envs.transforms",
+    "EpisodePath": "agents.transforms",
+    "GridParams": "core.grid",
+    "GridWorldEnv": "envs.grid_world",
+    "LayoutError": "core.tasks",
+    "LearnerConfig": "core.config",
+    "LegibleAgent": "agents.tabular_agent",
+    "LegibleQLearner": "agents.learners",
+    "OnlineUpdate": "agents.transforms",
+    "OriginalAgent": "agents.tabular_agent",
+    "OriginalQLearner": "agents.learners",
+    "PAPER_SIZES": "core.tasks",
+    "PAPER_TASKS": "core.tasks",
+    "TabularAgent": "agents.tabular_agent",
+    "TabularUpdate": "agents.update",
+    "Task": "core.tasks",
+    "grid_step": "core.grid",
+    "layout_task": "core.tasks",
+    "load_task": "core.tasks",
+    "make_learner": "agents.learners",
+    "paper_config": "core.config",
+    "paper_task": "core.tasks",
+    "parse_layout": "core.tasks",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

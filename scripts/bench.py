@@ -7,7 +7,7 @@ Same as the console command ``legiq bench``.
 
 import sys
 
-from legiq_torch.bench import main
+from legiq_torch.bench.throughput import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -3,13 +3,13 @@
     python scripts/dqn.py [--quick] [--tasks classic,behind,between] [--sizes 9,15] [--seeds 20]
                           [--envs 4] [--out reports/dqn] [--double-dqn] [--learning-rate 0.001] ...
 
-The hyperparameters are the fields of legiq_torch.dqn_run.DQNRunArgs (what is run) and
-legiq_torch.dqn.DQNConfig (the agents), one flag each; ``--help`` lists them.
+The hyperparameters are the fields of legiq_torch.deep.run.DQNRunArgs (what is run) and
+legiq_torch.deep.training.DQNConfig (the agents), one flag each; ``--help`` lists them.
 """
 
 import sys
 
-from legiq_torch.dqn_run import main
+from legiq_torch.deep.run import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -5,7 +5,7 @@
 The placement rules are in ``legiq_torch/goal_layouts.py``.
 """
 
-from legiq_torch.goal_layouts import main
+from legiq_torch.core.goal_layouts import main
 
 if __name__ == "__main__":
     main()

@@ -8,7 +8,7 @@ Same as the console command ``legiq reproduce``; ``--help`` lists every option.
 
 import sys
 
-from legiq_torch.cli import reproduce
+from legiq_torch.cli.commands import reproduce
 
 if __name__ == "__main__":
     sys.exit(reproduce())

@@ -4,12 +4,12 @@
                               [--readings 240] [--reading-runs 20] [--seed 0] [--out reports] [--no-progress]
 
 Same as the console command ``legiq scaling``. The hyperparameters are the fields of
-legiq_torch.scaling_run.ScalingArgs, one flag each; ``--help`` lists them.
+legiq_torch.study.scaling_run.ScalingArgs, one flag each; ``--help`` lists them.
 """
 
 import sys
 
-from legiq_torch.scaling_run import main
+from legiq_torch.study.scaling_run import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -7,10 +7,10 @@ import math
 from collections import deque
 
 from legiq_torch import Task, layout_task
-from legiq_torch.goal_layouts import generated_task
+from legiq_torch.core.goal_layouts import generated_task
 
 # The same env, learner and metric checks for G = 2, 3, 4 and 6 goals: the paper's classic,
-# then layouts of legiq_torch.goal_layouts on small grids (the committed ones start at size 9).
+# then layouts of legiq_torch.core.goal_layouts on small grids (the committed ones start at size 9).
 ANY_GOALS = ("classic_5", "ring3goals_5", "edge4goals_5", "ring6goals_5")
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from legiq_torch.experiment import ExperimentSpec, run_experiment
+from legiq_torch.experiment.run import ExperimentSpec, run_experiment
 
 SMALL = ExperimentSpec(runs=6, sizes=(3, 5), sweep_runs=3, workers=1)
 

@@ -35,7 +35,7 @@ def _run(command: list[str], cwd: Path, env: dict[str, str]) -> subprocess.Compl
 @pytest.fixture(scope="module")
 def clean_env() -> dict[str, str]:
     """The environment without the variables that would point imports or layouts at the checkout."""
-    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LEGIQ_ENVS", "PYTHONHOME")}
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "LEGIQ_LAYOUTS", "PYTHONHOME")}
 
 
 @pytest.fixture(scope="module")
@@ -119,8 +119,8 @@ def test_wheel_holds_every_layout_file_as_package_data(built_wheel):
 @pytest.mark.slow
 def test_installed_wheel_is_imported_and_reads_its_layouts(wheel_venv, clean_env, tmp_path):
     probe = (
-        "import legiq_torch, legiq_torch.tasks as t; "
-        "print(legiq_torch.__file__); print(t.envs_dir()); "
+        "import legiq_torch, legiq_torch.core.tasks as t; "
+        "print(legiq_torch.__file__); print(t.layouts_dir()); "
         "print(t.paper_task('classic', 3).goals, t.available_sizes('between'))"
     )
     result = _run([str(_venv_python(wheel_venv)), "-c", probe], cwd=tmp_path, env=clean_env)
@@ -154,8 +154,8 @@ def test_editable_install_maps_the_layout_package_to_the_envs_folder(tmp_path, s
     venv = _fresh_venv(tmp_path, clean_env)
     _install(venv, clean_env, "--no-build-isolation", "-e", str(source_copy))
     probe = (
-        "import importlib.resources as r, legiq_torch.tasks as t; "
-        "print(r.files('legiq_torch.layouts'), t.envs_dir())"
+        "import importlib.resources as r, legiq_torch.core.tasks as t; "
+        "print(r.files('legiq_torch.core.layouts'), t.layouts_dir())"
     )
     result = _run([str(_venv_python(venv)), "-c", probe], cwd=tmp_path, env=clean_env)
     assert result.returncode == 0, result.stderr

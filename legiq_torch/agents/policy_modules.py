@@ -1,0 +1,372 @@
+"""The agents' policy as TorchRL modules, one piece of the step rule each.
+
+The policy is a ``TensorDictSequential`` of small modules with explicit keys,
+in the order of :func:`legiq_torch.core.step_rule.choose_action`, each calling one
+function of the step rule:
+
+* :class:`EpisodeContextModule`: the episode's target goal and known goals at
+  its first step, the explore draw and the tie-break keys;
+* :class:`QTable`: ``action_value`` ``Q[target_goal, observation, :]``;
+* :class:`LegibilityFeatures`: each action's known next cell and its legibility;
+* :class:`LegibilityShaper` and :class:`LeastLegibleExplorer` (modified), or
+  :class:`GreedyExploit` and :class:`UniformExplorer` (original): the exploit
+  and explore scores;
+* :class:`ExploreOrExploit`: the ``action``.
+
+The shaper and the explorers are pure: they know nothing of where
+``action_value`` came from, so any module writing ``action_value`` ``[*, A]``
+(a Q-network) can replace :class:`QTable`. The modules that read the agent's
+tables hold it without registering it; the policy registers it once as
+``policy.agent``, so ``policy.state_dict()`` and ``policy.to(device)`` cover
+the tables. No module changes a table.
+
+**Exploration type.** Under ``ExplorationType.RANDOM`` (TorchRL's default) the
+policy draws from the agent's decision streams and advances their counter
+``agent.decision_step``; under ``DETERMINISTIC``, ``MODE`` or ``MEAN`` it never
+explores and draws nothing: ties go to the lowest action index and a new
+episode targets the lowest-index known goal.
+
+Inputs with any batch shape whose number of elements is the agent's number of
+runs are accepted (``[B]``, or ``[workers, B]`` from a batched env).
+
+Examples:
+    >>> from legiq_torch import LegibleAgent, GridWorldEnv, paper_config, paper_task
+    >>> env = GridWorldEnv(paper_task("classic", 3), batch_size=4, max_steps=25)
+    >>> agent = LegibleAgent.from_env(env, paper_config("modified", 3))
+    >>> env = env.append_transform(agent.env_transforms())
+    >>> rollout = env.rollout(10, agent.policy(), break_when_any_done=False)
+    >>> sorted(k for k in ("action_value", "exploit_score", "explore") if k in rollout.keys())
+    ['action_value', 'exploit_score', 'explore']
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torchrl.data import Composite, Unbounded
+from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
+
+from legiq_torch.core.scores import (
+    LegibilityInputs,
+    ShapingOptions,
+    exploit_scores,
+    explore_or_exploit,
+    explore_scores,
+    legibility_inputs,
+    log_uniform_prior,
+    q_values,
+    uniform_explore_scores,
+)
+from legiq_torch.core.step_rule import EpisodeContext, active_runs, begin_step, exploring
+
+
+def _flat(tensordict: TensorDictBase, key: str, runs: int, *feature: int) -> torch.Tensor:
+    """``tensordict[key]`` as ``[R, *feature]``, with a clear error when it is missing or mis-sized."""
+    value = tensordict.get(key, None)
+    if value is None:
+        raise KeyError(
+            f"{key!r}: the policy needs it in the tensordict; build the env with the agent's transforms "
+            "(env.append_transform(agent.env_transforms()))"
+        )
+    if value.numel() != runs * max(1, torch.Size(feature).numel()):
+        raise ValueError(f"{key!r}: expected {runs} runs, got shape {tuple(value.shape)}")
+    return value.reshape(runs, *feature)
+
+
+def _set(tensordict: TensorDictBase, key: str, value: torch.Tensor) -> None:
+    """Writes ``value`` ``[R, *feature]`` under ``key`` with the tensordict's batch shape."""
+    tensordict.set(key, value.reshape(*tensordict.batch_size, *value.shape[1:]))
+
+
+class _ReadsAgent(TensorDictModuleBase):
+    """A module that reads an agent's tables; the agent is held, not registered."""
+
+    def __init__(self, agent, in_keys: list, out_keys: list) -> None:
+        super().__init__()
+        object.__setattr__(self, "agent", agent)  # registered once, by the policy
+        self.in_keys, self.out_keys = in_keys, out_keys
+
+
+class EpisodeContextModule(_ReadsAgent):
+    """The step's context: at a run's first step (``step_count == 0``) its
+    ``target_goal`` and ``known_goals``; the ``explore`` flag and the
+    ``action_keys`` (tie-break keys) of the step's random decisions."""
+
+    def __init__(self, agent) -> None:
+        super().__init__(
+            agent,
+            ["observation", "step_count", "target_goal", "known_goals", "start_cell"],
+            ["target_goal", "known_goals", "explore", "action_keys"],
+        )
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        agent = self.agent
+        runs, goals = agent.runs, agent.num_goals
+        params, tables = agent.step_params(), agent.tables()
+        if exploration_type() in (ExplorationType.RANDOM, None):
+            draws = agent.draws(int(agent.decision_step))
+            agent.decision_step += 1
+            explore = exploring(params, tables, draws.explore_uniform)
+        else:
+            draws = agent.deterministic_draws()
+            explore = torch.zeros(runs, dtype=torch.bool, device=agent.q.device)
+        cell = _flat(tensordict, "observation", runs)
+        context = EpisodeContext(
+            _flat(tensordict, "target_goal", runs),
+            _flat(tensordict, "known_goals", runs, goals),
+            _flat(tensordict, "start_cell", runs),
+        )
+        step = _flat(tensordict, "step_count", runs)
+        context = begin_step(params, tables, context, cell, step, draws.goal_keys, active_runs(params, tables))
+        _set(tensordict, "target_goal", context.target)
+        _set(tensordict, "known_goals", context.known)
+        _set(tensordict, "explore", explore)
+        _set(tensordict, "action_keys", draws.action_keys)
+        return tensordict
+
+
+class QTable(_ReadsAgent):
+    """``action_value`` ``[*, A]``: the agent's ``Q[target_goal, observation, :]``."""
+
+    def __init__(self, agent) -> None:
+        super().__init__(agent, ["observation", "target_goal"], ["action_value"])
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        agent = self.agent
+        cell, target = _flat(tensordict, "observation", agent.runs), _flat(tensordict, "target_goal", agent.runs)
+        _set(tensordict, "action_value", q_values(agent.q, cell, target, agent.step_params().index))
+        return tensordict
+
+
+class LegibilityFeatures(_ReadsAgent):
+    """Each action's known next cell and its legibility, from the agent's F and D tables."""
+
+    def __init__(self, agent) -> None:
+        super().__init__(
+            agent,
+            ["observation", "step_count", "target_goal", "known_goals", "start_cell"],
+            list(LegibilityInputs._fields),
+        )
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        agent = self.agent
+        runs, params = agent.runs, agent.step_params()
+        known = _flat(tensordict, "known_goals", runs, agent.num_goals)
+        inputs = legibility_inputs(
+            agent.feedback,
+            agent.distances,
+            known,
+            _flat(tensordict, "target_goal", runs),
+            _flat(tensordict, "observation", runs),
+            _flat(tensordict, "step_count", runs),
+            _flat(tensordict, "start_cell", runs),
+            params.log_prior.index_select(0, known.sum(dim=-1)),
+            params.options.normalize,
+            params.index,
+            params.options.legibility_score,
+        )
+        for key, value in zip(self.out_keys, inputs):
+            _set(tensordict, key, value)
+        return tensordict
+
+
+# The shaping options the exploit score reads (normalize and legibility_score act in LegibilityFeatures).
+_SHAPER_OPTIONS = ("q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature")
+
+
+class LegibilityShaper(TensorDictModuleBase):
+    """Legibility policy shaping of the exploit choice (docs/algorithms.md section 3, Algorithm 1).
+
+    Reads ``action_value`` ``[*, A]`` from any source (a Q-table, a network)
+    and writes ``exploit_score`` ``[*, A]``: ``log(L * squash(Q))``, or the
+    prior where legibility is unknown; plain ``Q`` below ``min_goals`` known
+    goals, and zeros (a uniform choice) while none is known.
+
+    Args:
+        options: the :class:`~legiq_torch.core.scores.ShapingOptions` (per-run ``[R]``
+            tensors are held as buffers, so they move with the module).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> shaper = LegibilityShaper(ShapingOptions())
+        >>> td = TensorDict(action_value=torch.zeros(1, 4), log_legibility=torch.tensor([[-1.0, -2.0, -3.0, -4.0]]),
+        ...     legibility_known=torch.ones(1, 4, dtype=torch.bool), known_goals=torch.ones(1, 2, dtype=torch.bool),
+        ...     batch_size=[1])
+        >>> shaper(td)["exploit_score"]
+        tensor([[-1.6931, -2.6931, -3.6931, -4.6931]])
+    """
+
+    def __init__(self, options: ShapingOptions) -> None:
+        super().__init__()
+        self._scalars = {}
+        for name in _SHAPER_OPTIONS:
+            value = getattr(options, name)
+            if isinstance(value, torch.Tensor):
+                self.register_buffer(name, value, persistent=False)
+            else:
+                self._scalars[name] = value
+        self.in_keys = ["action_value", "log_legibility", "legibility_known", "known_goals"]
+        self.out_keys = ["exploit_score"]
+
+    @property
+    def options(self) -> ShapingOptions:
+        return ShapingOptions(**{n: self._scalars[n] if n in self._scalars else getattr(self, n) for n in _SHAPER_OPTIONS})
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action_value = tensordict.get("action_value")
+        num_actions = action_value.shape[-1]
+        action_value = action_value.reshape(-1, num_actions)
+        inputs = LegibilityInputs(
+            next_cells=None,
+            feedback_known=None,
+            log_legibility=tensordict.get("log_legibility").reshape(-1, num_actions).to(action_value.dtype),
+            legibility_known=tensordict.get("legibility_known").reshape(-1, num_actions),
+        )
+        known = tensordict.get("known_goals")
+        num_known = known.reshape(-1, known.shape[-1]).sum(dim=-1)
+        prior = log_uniform_prior(num_known, action_value.dtype)
+        _set(tensordict, "exploit_score", exploit_scores(action_value, inputs, num_known, prior, self.options))
+        return tensordict
+
+
+class LeastLegibleExplorer(TensorDictModuleBase):
+    """The modified algorithm's exploration scores: untried actions first, then
+    unknown distances, then the least legible action (ties at random)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.in_keys = ["feedback_known", "log_legibility", "legibility_known", "target_goal"]
+        self.out_keys = ["explore_score"]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        feedback_known = tensordict.get("feedback_known")
+        num_actions = feedback_known.shape[-1]
+        inputs = LegibilityInputs(
+            next_cells=None,
+            feedback_known=feedback_known.reshape(-1, num_actions),
+            log_legibility=tensordict.get("log_legibility").reshape(-1, num_actions),
+            legibility_known=tensordict.get("legibility_known").reshape(-1, num_actions),
+        )
+        _set(tensordict, "explore_score", explore_scores(inputs, tensordict.get("target_goal").reshape(-1) >= 0))
+        return tensordict
+
+
+class GreedyExploit(TensorDictModuleBase):
+    """The original algorithm's exploit scores: ``action_value`` itself (greedy, random ties)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.in_keys = ["action_value"]
+        self.out_keys = ["exploit_score"]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict.set("exploit_score", tensordict.get("action_value"))
+        return tensordict
+
+
+class UniformExplorer(TensorDictModuleBase):
+    """The original algorithm's explore scores: all equal (a uniformly random action)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.in_keys = ["action_value"]
+        self.out_keys = ["explore_score"]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict.set("explore_score", uniform_explore_scores(tensordict.get("action_value")))
+        return tensordict
+
+
+class ExploreOrExploit(TensorDictModuleBase):
+    """``action``: the best ``explore_score`` where ``explore``, else the best
+    ``exploit_score``, ties to the largest of ``action_keys``."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.in_keys = ["explore", "explore_score", "exploit_score", "action_keys"]
+        self.out_keys = ["action"]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        score = tensordict.get("exploit_score")
+        num_actions = score.shape[-1]
+        action = explore_or_exploit(
+            tensordict.get("explore").reshape(-1),
+            tensordict.get("explore_score").reshape(-1, num_actions),
+            score.reshape(-1, num_actions),
+            tensordict.get("action_keys").reshape(-1, num_actions),
+        )
+        _set(tensordict, "action", action)
+        return tensordict
+
+
+class AgentPolicy(TensorDictSequential):
+    """A ``TensorDictSequential`` of policy modules with the agent registered
+    once as ``agent`` (its tables are the policy's buffers).
+
+    Its :attr:`spec` describes every output, so a TorchRL collector learns the
+    output keys from it instead of calling the policy once on a dummy input
+    (which would advance the decision streams).
+    """
+
+    def __init__(self, agent, *modules: TensorDictModuleBase) -> None:
+        super().__init__(*modules)
+        self.agent = agent
+
+    @property
+    def spec(self) -> Composite | None:
+        """The specs of the policy's outputs (``None`` where a replaced Q-module
+        needs inputs the agent does not know)."""
+        agent = self.agent
+        shape, device = agent.batch_shape, agent.q.device
+        long = dict(dtype=torch.int64, device=device)
+        probe = TensorDict(
+            observation=torch.zeros(shape, **long),
+            step_count=torch.zeros(*shape, 1, **long),
+            target_goal=torch.full(shape, -1, **long),
+            known_goals=torch.zeros(*shape, agent.num_goals, dtype=torch.bool, device=device),
+            start_cell=torch.zeros(shape, **long),
+            batch_size=shape,
+            device=device,
+        )
+        try:
+            with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():  # draws nothing
+                out = self(probe)
+        except KeyError:
+            return None
+        return Composite(
+            {key: Unbounded(shape=value.shape, dtype=value.dtype, device=device)
+             for key, value in out.items() if key in self.out_keys},
+            shape=shape,
+            device=device,
+        )
+
+
+def make_policy(
+    agent,
+    q_module: TensorDictModuleBase | None = None,
+    features: TensorDictModuleBase | None = None,
+    network: TensorDictModuleBase | None = None,
+) -> AgentPolicy:
+    """The policy of ``agent`` (an ``OriginalAgent`` or ``LegibleAgent``).
+
+    Args:
+        agent: the agent whose tables the policy reads.
+        q_module: a module writing ``action_value`` to use instead of the
+            agent's :class:`QTable` (e.g. a Q-network).
+        features: a module writing the :class:`LegibilityFeatures` keys to use
+            instead of it (modified agent), e.g. distances from a network.
+        network: a module run first, before the episode context (so it may
+            read only the env's keys), e.g. the goal heads of a Q-network that
+            ``q_module`` reads. Its parameters are then the policy's
+            ``module.0``, where TorchRL's weight sync looks for a value
+            network laid out as ``TensorDictSequential(network)``.
+    """
+    q_module = q_module if q_module is not None else QTable(agent)
+    if agent.modified:
+        features = features if features is not None else LegibilityFeatures(agent)
+        scoring = [features, LegibilityShaper(agent.options), LeastLegibleExplorer()]
+    else:
+        scoring = [GreedyExploit(), UniformExplorer()]
+    first = [network] if network is not None else []
+    return AgentPolicy(agent, *first, EpisodeContextModule(agent), q_module, *scoring, ExploreOrExploit())

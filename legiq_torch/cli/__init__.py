@@ -1,0 +1,21 @@
+"""The console commands (``legiq ...``) and their argument handling. Nothing imports this package."""
+
+from legiq_torch.core.exports import lazy_exports
+
+# Each public name and the module that defines it, imported on first use.
+_EXPORTS = {
+    "Parser": "arguments",
+    "add_dataclass_flags": "arguments",
+    "add_engine_arguments": "arguments",
+    "bench": "commands",
+    "check_device": "arguments",
+    "compile_kernels": "commands",
+    "dqn": "commands",
+    "field_docs": "arguments",
+    "main": "commands",
+    "reproduce": "commands",
+    "reproduce_parser": "commands",
+    "scaling": "commands",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -1,0 +1,236 @@
+"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq bench``, ``legiq dqn``,
+``legiq scaling`` (:mod:`legiq_torch.study.scaling_run`) and ``legiq compile`` (the compiled backend's
+kernels into numba's on-disk cache).
+
+Bad arguments (the output folder and the device included) exit with status 2
+and a one-line error, before any work and before anything is written.
+``reproduce`` builds its folder aside and swaps it in whole (see
+:mod:`legiq_torch.experiment.output_folders`); finished loops are checkpointed beside it, so an
+interrupt (status 130, SIGTERM 143) or a dead worker (status 1) loses only
+the loops that were running, and ``--resume`` picks them up.
+
+Examples:
+    $ legiq reproduce --runs 8 --sizes 3 5 --out my-reports --quiet
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from legiq_torch.cli.arguments import Parser, add_engine_arguments, check_device
+from legiq_torch.core.config import BACKENDS
+from legiq_torch.experiment.local_engine import (
+    Checkpoints,
+    Interrupted,
+    NotEnoughMemory,
+    WorkerDied,
+    raise_on_sigterm,
+)
+from legiq_torch.experiment.run import ExperimentSpec, checkpoint_spec, run_experiment
+from legiq_torch.core.options import add_option_arguments, options_from_arguments
+from legiq_torch.experiment.output_folders import OutputError, OutputFolder, work_dir, write_json_atomic
+from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, paper_task
+
+
+def _integer(low: int, high: int | None, expected: str):
+    """An argparse type: an integer ``low <= value`` (``< high`` when given), else ``expected`` in the error."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if value < low or (high is not None and value >= high):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {value}")
+        return value
+
+    return parse
+
+
+_positive = _integer(1, None, "an integer >= 1")
+_count = _integer(0, None, "an integer >= 0")
+_seed = _integer(0, 1 << 32, "an integer in [0, 2**32)")
+
+
+def reproduce_parser() -> argparse.ArgumentParser:
+    parser = Parser(prog="legiq reproduce", description="Run the paper's experiment and write reports/.")
+    parser.add_argument("--runs", type=_positive, default=150, help="learning runs per task, size and algorithm")
+    parser.add_argument("--tasks", nargs="+", default=list(PAPER_TASKS), help="task names (layouts legiq_torch/core/layouts/{task}_{size}.txt)")
+    parser.add_argument("--sizes", nargs="+", type=_positive, default=list(PAPER_SIZES), help="grid sizes")
+    parser.add_argument("--seed", type=_seed, default=0, help="experiment seed, 0 <= seed < 2**32")
+    parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--workers", type=_count, default=0, help="worker processes (0: one per core, at most 4)")
+    parser.add_argument("--resume", action="store_true", help="reuse the loops an interrupted run of the same spec finished")
+    parser.add_argument("--no-ablation", dest="ablation", action="store_false", help="skip the option ablation")
+    parser.add_argument("--no-controls", dest="controls", action="store_false",
+                        help="skip the controls (2x2 algorithm x decay, normalize at every size, the decay sweep)")
+    parser.add_argument("--replicates", type=int, default=0,
+                        help="extra replicates of the paper's cells on disjoint runs, for verdict stability")
+    parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
+    add_option_arguments(parser)  # --distances ... --dtype, from the options registry
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
+                        help="learning loop (auto: compiled on the CPU when numba imports, cuda on a GPU "
+                             "when numba's CUDA target finds it)")
+    add_engine_arguments(parser)
+    return parser
+
+
+# The layouts make_figures reads besides the experiment's: the optimal paths
+# (classic 5) and the trajectories (classic 9).
+FIGURE_LAYOUTS = (("classic", 5), ("classic", 9))
+EXIT_SIGNALLED = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def _duplicates(values: list) -> list:
+    return sorted({v for v in values if values.count(v) > 1}, key=values.index)
+
+
+def reproduce(argv: list[str] | None = None) -> int:
+    """``legiq reproduce``: runs the experiment, writes results.json, figures and REPORT.md."""
+    parser = reproduce_parser()
+    args = parser.parse_args(argv)
+
+    for flag, values in (("--tasks", args.tasks), ("--sizes", args.sizes)):
+        if _duplicates(values):
+            parser.error(f"{flag}: {', '.join(map(str, _duplicates(values)))} given more than once")
+    options = options_from_arguments(args)
+    try:
+        spec = ExperimentSpec(
+            runs=args.runs,
+            tasks=tuple(args.tasks),
+            sizes=tuple(args.sizes),
+            seed=args.seed,
+            device=args.device,
+            options=options,
+            ablation=args.ablation,
+            controls=args.controls,
+            workers=args.workers,
+            replicates=args.replicates,
+            backend=args.backend,
+            engine=args.engine,
+            ray_address=args.ray_address,
+        )
+        check_device(args.device)
+        if args.figures:
+            _check_figure_layouts()
+        folder = OutputFolder(args.out)
+    except (LayoutError, OutputError, ValueError) as error:
+        parser.error(str(error))
+    except OSError as error:
+        parser.error(f"--out: cannot write beside {args.out} ({error.strerror})")
+    torch.set_num_threads(1)  # the batched step is overhead-bound; threads only contend
+    raise_on_sigterm()
+    with folder:
+        checkpoints = Checkpoints(work_dir(folder.target), checkpoint_spec(spec))
+        try:
+            return _reproduce_into(folder, checkpoints, spec, args)
+        except NotEnoughMemory as error:
+            parser.error(str(error))
+        except (KeyboardInterrupt, WorkerDied) as error:
+            return _stopped(error, folder, checkpoints)
+
+
+def _check_figure_layouts() -> None:
+    for name, size in FIGURE_LAYOUTS:
+        try:
+            paper_task(name, size)
+        except LayoutError as error:
+            raise LayoutError(f"{error} (the figures need it; --no-figures skips them)") from None
+
+
+def _reproduce_into(folder, checkpoints, spec, args) -> int:
+    began = time.perf_counter()
+    results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
+                             resume=args.resume, notice=lambda line: print(line, file=sys.stderr))
+    write_json_atomic(results, folder.path / "results.json")
+    figures = []
+    if args.figures:
+        # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
+        # so that ``--no-figures`` runs (and bench, dqn) start without it.
+        from legiq_torch.report.figures import make_figures
+        from legiq_torch.report.markdown import write_report
+
+        figures = make_figures(results, folder.path / "figures", workers=min(4, os.cpu_count() or 1))
+        write_report(results, folder.path, figures)
+    folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
+    checkpoints.remove()
+    print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures, "
+          f"{folder.target.name}/MANIFEST.json; experiment {results['wall_seconds']:.1f} s, "
+          f"total {time.perf_counter() - began:.1f} s")
+    return 0
+
+
+def _stopped(error: BaseException, folder, checkpoints) -> int:
+    """One line for an interrupted run or a dead worker; the exit status."""
+    kept = len(list(checkpoints.folder.glob("loop-*.json")))
+    what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
+    state = "holds the new run" if folder.committed else "left as it was"
+    sys.stderr.write(f"legiq reproduce: {what}; {folder.target} {state}; {kept} finished loops kept in "
+                     f"{checkpoints.folder} (rerun with --resume to reuse them)\n")
+    if isinstance(error, Interrupted):
+        return EXIT_SIGNALLED["SIGTERM"]
+    return EXIT_SIGNALLED["SIGINT"] if isinstance(error, KeyboardInterrupt) else 1
+
+
+def bench(argv: list[str]) -> int:
+    """``legiq bench``: :func:`legiq_torch.bench.throughput.main`."""
+    # Imported on use, as dqn and scaling below: bench loads matplotlib and dqn TorchRL's collectors,
+    # which ``legiq reproduce`` does not need.
+    from legiq_torch.bench.throughput import main as bench_main
+
+    return bench_main(argv)
+
+
+def dqn(argv: list[str]) -> int:
+    """``legiq dqn``: :func:`legiq_torch.deep.run.main`."""
+    from legiq_torch.deep.run import main as dqn_main
+
+    return dqn_main(argv)
+
+
+def scaling(argv: list[str]) -> int:
+    """``legiq scaling``: :func:`legiq_torch.study.scaling_run.main` (its report draws with matplotlib)."""
+    from legiq_torch.study.scaling_run import main as scaling_main
+
+    return scaling_main(argv)
+
+
+def compile_kernels(argv: list[str]) -> int:
+    """``legiq compile``: :func:`legiq_torch.agents.learners.warm_up_compiled`, so that the first run of the
+    compiled backend after an install does not pay numba's compile (the set-up script runs it)."""
+    parser = Parser(prog="legiq compile", description="Compiles the compiled backend's numba kernels (the learning "
+                    "loop and the metrics' walk) into numba's on-disk cache, once per install (about 6 s).")
+    parser.parse_args(argv)
+    from legiq_torch.backends.cpu import available
+    from legiq_torch.agents.learners import warm_up_compiled
+
+    if not available():
+        print("numba is not installed (the 'compiled' extra): nothing to compile; the torch backend needs none")
+        return 0
+    began = time.perf_counter()
+    warm_up_compiled()
+    print(f"compiled the kernels into numba's cache in {time.perf_counter() - began:.1f} s")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``legiq {reproduce,bench,dqn,scaling,compile} ...``."""
+    argv = sys.argv[1:] if argv is None else argv
+    commands = {"reproduce": reproduce, "bench": bench, "dqn": dqn, "scaling": scaling, "compile": compile_kernels}
+    usage = ("usage: legiq {reproduce,bench,dqn,scaling,compile} [options]; see legiq reproduce --help, "
+             "legiq bench --help, legiq dqn --help, legiq scaling --help, legiq compile --help\n")
+    if argv[:1] in (["-h"], ["--help"]):
+        sys.stdout.write(usage)
+        return 0
+    if not argv or argv[0] not in commands:
+        sys.stderr.write(usage)
+        return 2
+    return commands[argv[0]](argv[1:])

@@ -1,0 +1,279 @@
+"""Grid tasks: layouts read from text files, with their exact goal distances.
+
+A layout is an ASCII map, one grid row a line: ``S`` the start, ``G`` a goal,
+``.`` a free cell, ``#`` a wall. A line starting with ``# `` (hash, space) is a
+comment (a grid row never holds a space); blank lines, whitespace around a
+row and a leading UTF-8 byte-order mark are ignored. A file is UTF-8 text of
+at most ``MAX_LAYOUT_BYTES``, at most ``MAX_SIDE`` rows and ``MAX_GOALS`` goals
+(checked before any distance is computed). Goals are numbered in
+reading order (top to bottom, left to right), which gives the paper's order
+for its three tasks (docs/algorithms.md section 1).
+
+Examples:
+    >>> task = paper_task("classic", 3)
+    >>> task.start, task.goals
+    (1, (6, 8))
+    >>> task.distances[:, task.start].tolist()  # V_g(start), BFS steps
+    [3.0, 3.0]
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import torch
+
+if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
+
+PAPER_TASKS = ("classic", "behind", "between")
+PAPER_SIZES = (3, 5, 9)
+# Row and column offsets of the actions 0 up, 1 down, 2 left, 3 right.
+ACTION_OFFSETS = ((-1, 0), (1, 0), (0, -1), (0, 1))
+NUM_ACTIONS = len(ACTION_OFFSETS)
+_CELLS = {"S", "G", ".", "#"}
+MAX_SIDE = 255  # run ids hold the size in 8 bits (experiment.run_id)
+MAX_GOALS = 32  # the paper's tasks have 2 and 3; every step scores each goal
+MAX_LAYOUT_BYTES = 1 << 20  # far above a 255 x 255 grid with comments
+
+
+class LayoutError(ValueError):
+    """A layout file that does not describe a valid task."""
+
+
+def layouts_dir() -> Traversable:
+    """The folder of layout files: ``$LEGIQ_LAYOUTS``, else the package data ``legiq_torch/core/layouts/``
+    (their one source, found through ``importlib.resources`` in a checkout and installed alike).
+
+    Examples:
+        >>> layouts_dir().joinpath("classic_3.txt").is_file()
+        True
+    """
+    override = os.environ.get("LEGIQ_LAYOUTS")
+    if override:
+        return Path(override)
+    return resources.files(__package__).joinpath("layouts")
+
+
+@dataclass(frozen=True)
+class Task:
+    """A square grid with one start, ``G >= 1`` goals and optional walls.
+
+    Attributes:
+        name: the task's name (the layout file's stem by default).
+        size: ``N``, the grid side; cells are ``s = r * N + c``.
+        start: the start cell.
+        goals: the goal cells, goal ``g`` at ``goals[g]``.
+        walls: the blocked cells.
+        distances: ``[G, S]`` float tensor, exact BFS steps ``V_g(s)`` from each
+            cell to each goal over paths that enter no other goal (entering a
+            goal ends the episode); ``inf`` where unreachable, on walls and on
+            the other goals' cells.
+    """
+
+    name: str
+    size: int
+    start: int
+    goals: tuple[int, ...]
+    walls: frozenset[int] = frozenset()
+    distances: torch.Tensor = field(repr=False, compare=False, default=None)
+
+    @property
+    def num_states(self) -> int:
+        return self.size * self.size
+
+    @property
+    def num_goals(self) -> int:
+        return len(self.goals)
+
+    def next_cell(self, cell: int, action: int) -> int:
+        """The cell reached by ``action`` from ``cell`` (in place off the grid or into a wall)."""
+        r, c = divmod(cell, self.size)
+        dr, dc = ACTION_OFFSETS[action]
+        nr, nc = r + dr, c + dc
+        if not (0 <= nr < self.size and 0 <= nc < self.size) or nr * self.size + nc in self.walls:
+            return cell
+        return nr * self.size + nc
+
+    def transitions(self) -> torch.Tensor:
+        """``[S, A]`` int64 table of next cells."""
+        return torch.tensor(
+            [[self.next_cell(s, a) for a in range(NUM_ACTIONS)] for s in range(self.num_states)],
+            dtype=torch.int64,
+        )
+
+    def observer_posterior(self) -> torch.Tensor:
+        """``[S, G]`` observer legibility ``P(g | start -> s)`` (docs/algorithms.md section 5).
+
+        The Dragan posterior with exact distances and a uniform prior:
+        ``softmax_g(V_g(start) - V_g(s) - C(start -> s))``; the path cost
+        ``C`` is the same for every goal and cancels, so it is left out.
+        Cells from which some goal is unreachable get the limit of the
+        softmax (that goal's probability is 0).
+        """
+        v = self.distances  # [G, S]
+        logits = v[:, self.start : self.start + 1] - v  # [G, S]
+        return torch.softmax(logits, dim=0).T.contiguous().nan_to_num(0.0)
+
+
+def bfs_distances(size: int, goals: tuple[int, ...], walls: frozenset[int]) -> torch.Tensor:
+    """Exact shortest-path steps ``[G, S]`` from every cell to every goal."""
+    probe = Task("bfs", size, goals[0], goals, walls)
+    num_states = size * size
+    # Moves are symmetric on a grid (off-grid and walls only ever block), so BFS
+    # outward from the goal over free cells gives the steps from each cell to it.
+    # Entering any goal ends the episode, so no path passes through another
+    # goal: those cells stay at inf (the agent standing there intended them).
+    rows = []
+    for goal in goals:
+        dist = [math.inf] * num_states
+        dist[goal] = 0.0
+        queue = deque([goal])
+        while queue:
+            cell = queue.popleft()
+            for action in range(NUM_ACTIONS):
+                nxt = probe.next_cell(cell, action)
+                if dist[nxt] == math.inf and nxt not in goals:
+                    dist[nxt] = dist[cell] + 1.0
+                    queue.append(nxt)
+        rows.append(dist)
+    return torch.tensor(rows, dtype=torch.float64)
+
+
+def parse_layout(text: str, source: str = "<string>", name: str | None = None) -> Task:
+    """Parses a layout's text into a :class:`Task`; ``source`` names it in errors.
+
+    Raises:
+        LayoutError: the text is empty, not square, has an unknown character,
+            no start or several, no goal, or a goal unreachable from the start.
+    """
+
+    def fail(line: int | None, problem: str) -> LayoutError:
+        where = f"{source}, line {line}" if line is not None else source
+        return LayoutError(f"{where}: {problem}")
+
+    rows: list[tuple[int, str]] = []
+    for number, raw in enumerate(text.removeprefix("\ufeff").splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("# "):
+            continue
+        unknown = next(((c, char) for c, char in enumerate(line) if char not in _CELLS), None)
+        if unknown is not None:
+            c, char = unknown
+            if line.startswith("#"):
+                raise fail(number, f"{line[:20]!r} is neither a row nor a comment; a comment starts with '# ' "
+                                   "(hash, space)")
+            raise fail(number, f"unknown character {char!r} in column {c + 1}; expected one of 'S', 'G', '.', '#'")
+        rows.append((number, line))
+        if len(rows) > MAX_SIDE:
+            raise fail(number, f"more than {MAX_SIDE} rows; a layout is at most {MAX_SIDE} x {MAX_SIDE}")
+    if not rows:
+        raise fail(None, "empty layout: expected N lines of N cells from 'S', 'G', '.', '#'")
+    size = len(rows)
+    start = None
+    goals: list[int] = []
+    walls: set[int] = set()
+    for r, (number, line) in enumerate(rows):
+        if len(line) != size:
+            raise fail(number, f"row has {len(line)} cells, expected {size} (the layout must be square)")
+        for c, char in enumerate(line):
+            cell = r * size + c
+            if char == "S":
+                if start is not None:
+                    raise fail(number, f"second start 'S' in column {c + 1}; a layout has exactly one")
+                start = cell
+            elif char == "G":
+                goals.append(cell)
+            elif char == "#":
+                walls.add(cell)
+    if start is None:
+        raise fail(None, "no start 'S'; a layout has exactly one")
+    if not goals:
+        raise fail(None, "no goal 'G'; a layout has at least one")
+    if len(goals) > MAX_GOALS:
+        raise fail(None, f"{len(goals)} goals 'G'; a layout has at most {MAX_GOALS}")
+    distances = bfs_distances(size, tuple(goals), frozenset(walls))
+    for g, goal in enumerate(goals):
+        if math.isinf(distances[g, start].item()):
+            r, c = divmod(goal, size)
+            raise fail(rows[r][0], f"goal {g} in column {c + 1} is unreachable from the start")
+    return Task(name or "layout", size, start, tuple(goals), frozenset(walls), distances)
+
+
+def load_task(path: str | os.PathLike | Traversable) -> Task:
+    """Loads a layout file (a path or a package resource) into a :class:`Task` named after the file's stem.
+
+    Examples:
+        >>> load_task(layouts_dir() / "between_5.txt").start
+        12
+    """
+    if isinstance(path, str):
+        path = Path(path)
+    try:
+        with path.open("rb") as handle:  # a Path, or a Traversable of the installed package
+            data = handle.read(MAX_LAYOUT_BYTES + 1)
+    except OSError as error:
+        raise LayoutError(f"{path}: cannot read the layout ({error.strerror})") from None
+    if len(data) > MAX_LAYOUT_BYTES:
+        raise LayoutError(f"{path}: larger than {MAX_LAYOUT_BYTES} bytes; a layout is at most {MAX_SIDE} x {MAX_SIDE}")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise LayoutError(f"{path}: not UTF-8 text (byte 0x{data[error.start]:02x} at offset {error.start})") from None
+    return parse_layout(text, source=str(path), name=Path(path.name).stem)
+
+
+def paper_task(name: str, size: int) -> Task:
+    """One of the paper's tasks, ``name`` in ``PAPER_TASKS``, from the layout ``{name}_{size}.txt``.
+
+    Any size with a layout file works (the repository ships 3, 5, 9 and a few
+    larger ones); a missing file raises a :class:`LayoutError` naming it.
+    """
+    if name not in PAPER_TASKS:
+        raise LayoutError(f"unknown task {name!r}; expected one of {', '.join(PAPER_TASKS)}")
+    return layout_task(name, size)
+
+
+def layout_task(name: str, size: int) -> Task:
+    """The task of any layout file ``{name}_{size}.txt`` in :func:`layouts_dir`: the paper's
+    tasks, and the others there (``classic3goals``, ``corners``, the generated
+    ``edge{G}goals`` and ``ring{G}goals`` of :mod:`legiq_torch.core.goal_layouts`).
+
+    Examples:
+        >>> layout_task("ring4goals", 9).num_goals
+        4
+    """
+    path = layouts_dir() / f"{name}_{size}.txt"
+    if not path.is_file():
+        names = layout_names()
+        if name not in names:
+            raise LayoutError(f"unknown task {name!r}; expected one of {', '.join(names)}")
+        raise LayoutError(f"{path}: no layout for task {name!r} at size {size}")
+    return load_task(path)
+
+
+def _layout_files() -> list[tuple[str, int]]:
+    """``(task name, size)`` of every ``{name}_{size}.txt`` in :func:`layouts_dir`."""
+    found = []
+    for path in layouts_dir().iterdir():
+        stem, _, suffix = Path(path.name).stem.rpartition("_")
+        if path.name.endswith(".txt") and stem and suffix.isdigit():
+            found.append((stem, int(suffix)))
+    return found
+
+
+def layout_names() -> list[str]:
+    """The task names with a layout file, the paper's first, then the others sorted."""
+    others = sorted({name for name, _ in _layout_files()} - set(PAPER_TASKS))
+    return list(PAPER_TASKS) + others
+
+
+def available_sizes(name: str) -> list[int]:
+    """The sizes with a layout file for task ``name``."""
+    return sorted(size for stem, size in _layout_files() if stem == name)

@@ -1,0 +1,57 @@
+"""Legible deep RL: goal-conditioned Q-networks behind the same shaper, their losses, training with
+TorchRL's stack, the DQN run and its report."""
+
+from legiq_torch.core.exports import lazy_exports
+
+# Each public name and the module that defines it, imported on first use.
+_EXPORTS = {
+    "AgentParts": "training",
+    "AllGoalsDQNLoss": "losses",
+    "DQNAgent": "training",
+    "DQNConfig": "training",
+    "DQNRunArgs": "run",
+    "DQNTrainer": "training",
+    "GoalHeadsMLP": "networks",
+    "LegibilityPotentialShaping": "potential_shaping",
+    "MemberDQNLoss": "losses",
+    "NetworkLegibilityFeatures": "network_distances",
+    "SeedBatchedLinear": "networks",
+    "SeedBatchedMLP": "networks",
+    "SeedReplayBuffer": "seed_replay",
+    "TabularLearning": "torchrl_trainer",
+    "TargetGoalSelect": "networks",
+    "Training": "training",
+    "bench_section": "report",
+    "build_dqn": "training",
+    "build_legible_dqn": "training",
+    "build_potential_dqn": "training",
+    "gain_difference": "report",
+    "goal_heads": "networks",
+    "goal_q_module": "networks",
+    "legibility_features": "network_distances",
+    "main": "run",
+    "make_agent": "training",
+    "make_cell": "run",
+    "make_trainer": "torchrl_trainer",
+    "network_distances": "network_distances",
+    "observer_potential": "potential_shaping",
+    "plot_dqn_curves": "report",
+    "record_and_learn": "training",
+    "render_dqn_report": "report",
+    "run": "run",
+    "section_metrics": "report",
+    "section_verdict": "report",
+    "section_weights": "report",
+    "seed_batched_mlp": "networks",
+    "seed_means": "losses",
+    "seed_networks": "networks",
+    "tabular_cells": "run",
+    "target_goal_value": "networks",
+    "train": "training",
+    "train_cells": "run",
+    "with_potential_shaping": "potential_dqn",
+    "write_bench_section": "report",
+    "write_dqn_report": "report",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -1,0 +1,440 @@
+"""DQN agents on the grids, trained with TorchRL's own stack: plain DQN, legible DQN and potential DQN.
+
+Three agents, each a network trained off-policy from a replay buffer:
+
+* ``"dqn"``, the baseline: an MLP over
+  :class:`~legiq_torch.envs.transforms.CellFeatures` writing ``action_value``
+  ``[*, A]``, TorchRL's ``QValueModule`` and ``EGreedyModule`` (epsilon
+  annealed by frames), and TorchRL's ``DQNLoss`` on the task's reward.
+* ``"legible_dqn"``: a goal-conditioned network
+  (:func:`~legiq_torch.deep.networks.goal_q_module`) behind the modified agent's
+  own policy (:meth:`~legiq_torch.agents.tabular_agent.TabularAgent.policy` with
+  ``q_module``): the same :class:`~legiq_torch.agents.policy_modules.LegibilityShaper` and
+  :class:`~legiq_torch.agents.policy_modules.LeastLegibleExplorer` as the tabular agent,
+  the paper's epsilon schedule per episode, and the all-goals loss
+  (:class:`~legiq_torch.deep.losses.AllGoalsDQNLoss`). The legibility features
+  read the agent's feedback and optimal-steps tables, which stay its map of
+  the world as in the paper, learned by
+  :class:`~legiq_torch.agents.update.TabularUpdate` from the same transitions.
+* ``"potential_dqn"``: legible DQN's network and loss on goal rewards shaped
+  by the observer's posterior, greedy on the target head
+  (:mod:`legiq_torch.deep.potential_dqn`).
+
+All run through a TorchRL ``Collector`` over a ``GridWorldEnv`` with the
+tabular agent's transforms (for the baseline, an
+:class:`~legiq_torch.agents.tabular_agent.OriginalAgent` keeps the same tables as
+bookkeeping for the agent-legibility metric and counts its episodes), a
+``SoftUpdate`` target network and Adam (the baseline's loss is ``DQNLoss`` summed
+per member, :class:`~legiq_torch.deep.losses.MemberDQNLoss`). Every step is recorded as the
+learners' fast loop records it, so :func:`legiq_torch.results.metrics.run_metrics`
+scores both agents with the paper's metrics.
+
+**Seeds and tasks run batched.** One training holds ``M = T * S``
+independent runs, one per task (of ``T``, one size) and seed (of ``S``),
+each with its own network (a :class:`~legiq_torch.deep.networks.SeedBatchedMLP`
+member), target network, replay buffer
+(:class:`~legiq_torch.deep.seed_replay.SeedReplayBuffer`), tables and ``envs``
+grids: member ``m = t * S + s`` is seed ``seeds[s]`` on task ``t``, its grids
+``m * envs .. m * envs + envs - 1`` of one batched env; it draws its
+network, replay samples and decisions (run stream ``seeds[s] * envs + e``,
+:mod:`legiq_torch.core.random_streams`) from its seed, the same on every task.
+Adam and ``SoftUpdate`` act element by element and the losses sum each
+member's mean, so one optimiser over the stacked parameters is ``M``
+optimisers. A legible DQN seed in a batch
+therefore trains as it would alone (tested); the baseline's exploration
+draws come from torch's global generator over the whole batch
+(``EGreedyModule``), so its seeds are independent but not batch-invariant.
+The ``envs`` grids of one seed share its network: they are one learner
+acting in parallel.
+
+New agents: :data:`AGENT_BUILDERS` maps a name to a builder
+(:class:`AgentParts` to :class:`DQNAgent`); adding an agent is adding an entry.
+
+Examples:
+    >>> from legiq_torch import paper_task
+    >>> from legiq_torch.core.config import paper_config
+    >>> agent = make_agent([paper_task("classic", 3), paper_task("behind", 3)], paper_config("modified", 3),
+    ...                    DQNConfig(hidden=(8,)), agent="legible_dqn", seeds=(0, 1), envs=2)
+    >>> agent.env.rollout(5, agent.policy, break_when_any_done=False)["goal_action_value"].shape  # 2 tasks x 2 seeds x 2
+    torch.Size([8, 5, 2, 4])
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from typing import Callable, Sequence
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.modules import EGreedyModule, QValueModule
+from torchrl.objectives import SoftUpdate
+
+from legiq_torch.agents.tabular_agent import TabularAgent
+from legiq_torch.core.config import LearnerConfig
+from legiq_torch.deep.losses import LOSS_FUNCTIONS, AllGoalsDQNLoss, MemberDQNLoss
+from legiq_torch.envs.grid_world import GridWorldEnv
+from legiq_torch.deep.network_distances import DISTANCE_SOURCES, legibility_features
+from legiq_torch.deep.networks import goal_q_module, seed_batched_mlp
+from legiq_torch.core.options import check_integer, check_real
+from legiq_torch.core.scores import legibility_gains
+from legiq_torch.deep.potential_dqn import NAME as POTENTIAL_DQN
+from legiq_torch.deep.potential_dqn import with_potential_shaping
+from legiq_torch.core.progress import progress_bar
+from legiq_torch.deep.seed_replay import SeedReplayBuffer
+from legiq_torch.core.tasks import NUM_ACTIONS, Task
+from legiq_torch.envs.transforms import CellFeatures
+from legiq_torch.agents.update import TabularUpdate
+
+# What a transition in the replay buffer keeps (both losses' inputs).
+_BUFFER_KEYS = ("cell_features", "action", ("next", "cell_features"), ("next", "reward"), ("next", "goal_reward"),
+                ("next", "done"), ("next", "terminated"))
+# The trainer's torch random stream (EGreedyModule's draws) is seeded by its first seed plus this,
+# apart from the networks' initialisations (the seed itself) and the replay samplers' (2**20 above it).
+EXPLORATION_STREAM = 1 << 21
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """The DQN agents' hyperparameters (the tabular schedule, episodes and
+    step limit come from the :class:`~legiq_torch.core.config.LearnerConfig`)."""
+
+    hidden: tuple[int, ...] = (64, 64)  # widths of the Q-network's hidden layers
+    learning_rate: float = 1e-3  # Adam's step size
+    gamma: float = 0.85  # discount factor of the TD target (the paper's)
+    batch_size: int = 32  # transitions per gradient step and network, sampled uniformly from its buffer
+    buffer_size: int = 5_000  # replay buffer capacity per network, in transitions
+    steps_per_batch: int = 4  # env steps per collector batch (times the grids)
+    updates_per_batch: int = 1  # gradient steps after each collector batch
+    learning_starts: int = 256  # transitions in the buffer before the first gradient step
+    target_update: float = 0.98  # SoftUpdate's eps: target <- eps * target + (1 - eps) * online
+    double_dqn: bool = False  # next action from the online network, its value from the target
+    loss_function: str = "smooth_l1"  # TorchRL distance_loss: l2, l1 or smooth_l1
+    eps_init: float = 1.0  # the baseline's EGreedyModule: epsilon at frame 0
+    eps_end: float = 0.05  # the baseline's epsilon after annealing
+    anneal_frames: int = 3000  # frames over which the baseline's epsilon anneals linearly
+    distances: str = "tables"  # legible DQN's legibility distances: the agent's tables, or the network's own
+
+    def __post_init__(self) -> None:
+        if not self.hidden or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in self.hidden):
+            raise ValueError(f"hidden: expected one or more layer widths >= 1, got {self.hidden!r}")
+        check_real("learning_rate", self.learning_rate, 0.0, low_open=True)
+        check_real("gamma", self.gamma, 0.0, 1.0)
+        for name in ("batch_size", "buffer_size", "steps_per_batch", "anneal_frames"):
+            check_integer(name, getattr(self, name), minimum=1)
+        check_integer("updates_per_batch", self.updates_per_batch, minimum=0)
+        check_integer("learning_starts", self.learning_starts, minimum=0)
+        check_real("target_update", self.target_update, 0.0, 1.0, low_open=True)
+        check_real("eps_init", self.eps_init, 0.0, 1.0)
+        check_real("eps_end", self.eps_end, 0.0, 1.0)
+        if self.distances not in DISTANCE_SOURCES:
+            raise ValueError(f"distances: expected one of {', '.join(DISTANCE_SOURCES)}, got {self.distances!r}")
+        if self.loss_function not in LOSS_FUNCTIONS:
+            raise ValueError(f"loss_function: expected one of {', '.join(LOSS_FUNCTIONS)}, got {self.loss_function!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class DQNAgent:
+    """The pieces of one agent: its tabular agent, env, policy, loss and the
+    baseline's ``EGreedyModule`` (``None`` for an agent whose policy writes ``explore``)."""
+
+    name: str
+    tabular: TabularAgent
+    env: TransformedEnv
+    policy: TensorDictSequential
+    loss: torch.nn.Module
+    egreedy: EGreedyModule | None
+    members: tuple[int, ...]  # the seed of each member (task and seed) of the batch, one network each
+
+    def seed_loss(self, sample: TensorDictBase) -> torch.Tensor:
+        """``[M]`` each member's loss on a member-major ``sample``; their sum is the training loss
+        (the loss's ``loss``), so each member's gradient is its own."""
+        return self.loss(sample)["seed_loss"]
+
+
+@dataclass
+class AgentParts:
+    """What an agent builder gets: the run's settings, the batched grids and their features."""
+
+    tasks: tuple[Task, ...]
+    config: LearnerConfig
+    dqn: "DQNConfig"
+    seeds: tuple[int, ...]
+    envs: int
+    base: GridWorldEnv
+    features: CellFeatures
+
+    @property
+    def members(self) -> tuple[int, ...]:
+        """The seed of each member ``t * S + s`` (one network each)."""
+        return self.seeds * len(self.tasks)
+
+    def tabular(self, algorithm: str) -> TabularAgent:
+        """The tabular agent of ``algorithm`` on the batched grids: member ``m``'s grid ``e`` is run stream
+        ``members[m] * envs + e`` of experiment seed 0."""
+        run_ids = torch.tensor([seed * self.envs + e for seed in self.members for e in range(self.envs)])
+        return TabularAgent.from_env(self.base, self.config.replace(algorithm=algorithm), seed=0, run_ids=run_ids)
+
+    def env(self, tabular: TabularAgent) -> TransformedEnv:
+        """The batched grids with ``tabular``'s transforms, then the ``CellFeatures`` the networks read and
+        TorchRL's ``RewardSum`` (``reward_sum``, what TorchRL's trainers log)."""
+        env = TransformedEnv(self.base, tabular.env_transforms())
+        env.append_transform(self.features)
+        env.append_transform(RewardSum(in_keys=["reward"], out_keys=["reward_sum"]))
+        return env
+
+
+def build_dqn(parts: AgentParts) -> DQNAgent:
+    """The baseline: a seed-batched MLP, ``QValueModule``, ``EGreedyModule`` and ``DQNLoss``."""
+    tabular, dqn = parts.tabular("original"), parts.dqn
+    env = parts.env(tabular)
+    spec = env.action_spec_unbatched
+    network = TensorDictModule(seed_batched_mlp(parts.features.num_features, NUM_ACTIONS, dqn.hidden, parts.members),
+                               in_keys=["cell_features"], out_keys=["action_value"])
+    actor = TensorDictSequential(network, QValueModule(spec=spec))
+    egreedy = EGreedyModule(spec, eps_init=dqn.eps_init, eps_end=dqn.eps_end, annealing_num_steps=dqn.anneal_frames)
+    loss = MemberDQNLoss(actor, action_space=spec, loss_function=dqn.loss_function, delay_value=True,
+                         double_dqn=dqn.double_dqn, members=len(parts.members))
+    loss.make_value_estimator(gamma=dqn.gamma)
+    return DQNAgent("dqn", tabular, env, TensorDictSequential(actor, egreedy), loss, egreedy, parts.members)
+
+
+def build_legible_dqn(parts: AgentParts) -> DQNAgent:
+    """Legible DQN: the modified agent's policy over a seed-batched goal-conditioned network, the all-goals loss."""
+    tabular, dqn = parts.tabular("modified"), parts.dqn
+    q = goal_q_module(parts.features.num_features, tabular.num_goals, dqn.hidden, seeds=parts.members)
+    heads, head_of_target = q[0], q[1]
+    # The heads run first, so the policy's module.0 is the loss's TensorDictSequential(heads): TorchRL's
+    # weight sync (DQNTrainer pushes the loss's value network to the collector) finds its keys.
+    features = legibility_features(dqn.distances, tabular, heads, parts.features, dqn.gamma)
+    policy = tabular.policy(q_module=head_of_target, network=heads, features=features)
+    loss = AllGoalsDQNLoss(TensorDictSequential(heads), dqn.gamma, dqn.loss_function, dqn.double_dqn,
+                           seeds=len(parts.members))
+    return DQNAgent("legible_dqn", tabular, parts.env(tabular), policy, loss, None, parts.members)
+
+
+def build_potential_dqn(parts: AgentParts) -> DQNAgent:
+    """Potential-based reward shaping on legible DQN's network (:mod:`legiq_torch.deep.potential_dqn`)."""
+    return with_potential_shaping(build_legible_dqn(parts), parts.dqn.gamma)
+
+
+# The agents by name; the first is the baseline the others are compared with.
+AGENT_BUILDERS: dict[str, Callable[[AgentParts], DQNAgent]] = {
+    "dqn": build_dqn, "legible_dqn": build_legible_dqn, POTENTIAL_DQN: build_potential_dqn}
+AGENTS = tuple(AGENT_BUILDERS)
+
+
+def make_agent(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
+               seeds: Sequence[int] = (0,), envs: int = 4) -> DQNAgent:
+    """Builds ``agent`` (a key of :data:`AGENT_BUILDERS`) for every task (one size) and seed, ``envs`` grids each."""
+    if agent not in AGENT_BUILDERS:
+        raise ValueError(f"agent: expected one of {', '.join(AGENT_BUILDERS)}, got {agent!r}")
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"seeds: expected distinct seeds >= 0, got {seeds!r}")
+    check_integer("envs", envs, minimum=1)
+    tasks = (tasks,) if isinstance(tasks, Task) else tuple(tasks)
+    task_id = torch.arange(len(tasks)).repeat_interleave(len(seeds) * envs)  # task-major grids
+    base = GridWorldEnv(tasks, len(tasks) * len(seeds) * envs, max_steps=config.max_steps, task_id=task_id)
+    features = CellFeatures(tasks[0].size, len(tasks))
+    return AGENT_BUILDERS[agent](AgentParts(tasks, config, dqn, seeds, envs, base, features))
+
+
+@dataclass
+class Training:
+    """What :func:`train` returns.
+
+    Attributes:
+        agent: the trained :class:`DQNAgent`.
+        records: ``[K, M * envs]`` per-step records in the learners' format
+            (:func:`legiq_torch.results.metrics.run_metrics` reads them); member ``m``'s
+            grids are columns ``m * envs .. m * envs + envs - 1``.
+        losses: ``[updates, M]`` each member's loss at each gradient step.
+        frames: env steps taken by each member (over its grids).
+        wall_seconds: the training's wall time (all members).
+    """
+
+    agent: DQNAgent
+    records: TensorDict
+    losses: torch.Tensor
+    frames: int
+    wall_seconds: float
+
+
+def record_and_learn(agent: DQNAgent, batch: TensorDictBase) -> TensorDict:
+    """Applies a collector batch ``[envs, T]`` to the tabular agent's tables in
+    time order and returns its ``[T, envs]`` step records, each taken from the
+    tables before its step (as the learners' fast loop records)."""
+    tabular = agent.tabular
+    update, index, episodes = TabularUpdate(tabular), tabular.step_params().index, tabular.config.episodes
+    rows = []
+    for t in range(batch.shape[-1]):
+        step = batch[..., t]
+        after = step.get("next")
+        if agent.egreedy is None:
+            explore = step.get("explore")
+        else:  # an epsilon-greedy step explored if it left the greedy action
+            explore = step.get("action") != step.get("action_value").argmax(dim=-1)
+        start_cells = index.goal_cells + step.get("start_cell")[:, None]
+        rows.append(TensorDict(
+            run=torch.arange(tabular.runs),
+            episode=tabular.episode.clone(),
+            step=step.get("step_count").reshape(-1),
+            explore=explore.reshape(-1),
+            known_goals=tabular.known.sum(dim=1),
+            cell=step.get("observation").reshape(-1),
+            target_goal=step.get("target_goal", torch.full((tabular.runs,), -1)).reshape(-1),
+            next_cell=after.get("observation"),
+            goal_entered=after.get("goal_id"),
+            active=tabular.episode < episodes,
+            legibility_gain=legibility_gains(tabular.distances, start_cells, after.get("observation"), index),
+            batch_size=[tabular.runs],
+        ))
+        update.learn_step(step, after)
+    return torch.stack(rows)
+
+
+class DQNTrainer:
+    """One training of a DQN agent over a batch of tasks and seeds, batch by batch, that can be checkpointed and resumed.
+
+    Holds the agent, a ``SoftUpdate`` target network, Adam, the per-seed replay
+    buffers and the ``Collector``; :meth:`run` trains until every grid has
+    completed ``config.episodes`` episodes or each seed has taken
+    ``max_frames`` env steps (over its grids). Only the steps of grids still
+    within their episodes enter their seed's buffer. Gradient steps start
+    once every seed holds ``learning_starts`` transitions; as every grid is
+    active until it completes its episodes, all seeds reach it at the same
+    batch, the one a seed alone would.
+
+    :meth:`state_dict` holds everything a resumed training needs, as TorchRL
+    and PyTorch state dicts: the networks (online and target, in the loss),
+    the optimiser, the replay buffers (storage, write positions, generators),
+    the tabular agent's tables and counters, the baseline's epsilon, the
+    trainer's torch random stream (epsilon-greedy draws), the episode in
+    progress of every grid (the collector's current tensordict) and the
+    records so far. A trainer built the same way and given it with
+    :meth:`load_state_dict` continues as the original would have.
+
+    ``EGreedyModule`` (and the collector's first reset) draw from torch's
+    global generator. The trainer owns that stream: it swaps its own state in
+    (seeded by the first seed, :data:`EXPLORATION_STREAM` above it) and
+    torch's back out, so a training's draws do not depend on what ran before
+    it in the process, and trainings give the same results in one process or
+    in several.
+    """
+
+    def __init__(self, tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
+                 seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None) -> None:
+        self.built = built = make_agent(tasks, config, dqn, agent, seeds, envs)
+        self.dqn, self.episodes, self.envs = dqn, config.episodes, envs
+        self.size = built.env.base_env.params.tasks[0].size  # N, for the progress bar
+        self.updater = SoftUpdate(built.loss, eps=dqn.target_update)
+        self.optimizer = torch.optim.Adam(built.loss.parameters(), lr=dqn.learning_rate)
+        self.buffer = SeedReplayBuffer(dqn.buffer_size, built.members, dqn.batch_size)
+        self.limit = max_frames if max_frames is not None else envs * config.episodes * config.max_steps
+        self.records: list[TensorDict] = []
+        self.losses: list[torch.Tensor] = []  # [S] each gradient step's loss of every seed
+        self.frames, self.wall_seconds = 0, 0.0
+        self.torch_rng = torch.Generator().manual_seed(EXPLORATION_STREAM + int(seeds[0])).get_state()
+        with self._own_stream():  # the collector's first reset draws from it too
+            self.collector = Collector(built.env, built.policy, total_frames=-1,
+                                       frames_per_batch=built.tabular.runs * dqn.steps_per_batch)
+
+    @contextmanager
+    def _own_stream(self):
+        """Torch's global generator holds the trainer's stream inside, and its own state again after."""
+        with torch.random.fork_rng(devices=[]):
+            torch.set_rng_state(self.torch_rng)
+            yield
+            self.torch_rng = torch.get_rng_state()
+
+    @property
+    def finished(self) -> bool:
+        return self.frames >= self.limit or not bool((self.built.tabular.episode < self.episodes).any())
+
+    def run(self, batches: int | None = None, progress: bool | None = False) -> Training:
+        """Trains for ``batches`` more collector batches (default: until finished); ``progress``: a bar
+        over each member's env steps (``None``: on a terminal)."""
+        built, members = self.built, len(self.built.members)
+        start = time.perf_counter()
+        iterator = iter(self.collector)
+        row_seed = (torch.arange(built.tabular.runs) // self.envs).repeat_interleave(self.dqn.steps_per_batch)  # [grids * T]
+        bar = progress_bar(self.limit, progress, f"{built.name} N={self.size}", leave=True)
+        with self._own_stream():
+            self._train(iterator, row_seed, batches, bar)
+        bar.close()
+        self.wall_seconds += time.perf_counter() - start
+        losses = torch.stack(self.losses) if self.losses else torch.zeros(0, members)
+        return Training(built, torch.cat(self.records), losses, self.frames, self.wall_seconds)
+
+    def _train(self, iterator, row_seed: torch.Tensor, batches: int | None, bar) -> None:
+        """Collector batches until finished or ``batches`` of them."""
+        built, dqn, members = self.built, self.dqn, len(self.built.members)
+        done = 0
+        while not self.finished and (batches is None or done < batches):
+            batch = next(iterator)  # [M * envs, steps_per_batch]
+            steps = record_and_learn(built, batch)  # [steps_per_batch, M * envs]
+            active = steps["active"].transpose(0, 1).reshape(-1)
+            self.records.append(steps)
+            self.buffer.extend(batch.reshape(-1)[active].select(*_BUFFER_KEYS), row_seed[active])
+            if int(self.buffer.counts.min()) >= max(dqn.learning_starts, 1):
+                for _ in range(dqn.updates_per_batch):
+                    sample = self.buffer.sample()  # [M * batch_size]
+                    per_seed = built.seed_loss(sample)  # [M]
+                    self.optimizer.zero_grad()
+                    per_seed.sum().backward()
+                    self.optimizer.step()
+                    self.updater.step()
+                    self.losses.append(per_seed.detach())
+            self.frames += batch.numel() // members
+            bar.update(batch.numel() // members)
+            if built.egreedy is not None:
+                built.egreedy.step(batch.numel() // members)
+            done += 1
+
+    def state_dict(self) -> dict:
+        built = self.built
+        return {
+            "loss": built.loss.state_dict(),
+            "policy": built.policy.state_dict(),
+            "tabular": built.tabular.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "torch_rng": self.torch_rng.clone(),
+            "carry": self.collector._carrier.clone(),  # the episode in progress of every grid
+            "records": torch.cat(self.records) if self.records else None,
+            "losses": [v.clone() for v in self.losses],
+            "frames": self.frames,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        built = self.built
+        built.loss.load_state_dict(state["loss"])
+        built.policy.load_state_dict(state["policy"])
+        built.tabular.load_state_dict(state["tabular"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.torch_rng = state["torch_rng"].clone()
+        self.collector._carrier = state["carry"].clone()
+        self.records = [state["records"]] if state["records"] is not None else []
+        self.losses, self.frames = [v.clone() for v in state["losses"]], state["frames"]
+
+    def shutdown(self) -> None:
+        self.collector.shutdown()
+
+
+def train(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
+          seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None,
+          progress: bool | None = False) -> Training:
+    """Trains ``agent`` for every task and seed on ``envs`` grids each, to the end (a :class:`DQNTrainer` run once)."""
+    trainer = DQNTrainer(tasks, config, dqn, agent, seeds, envs, max_frames)
+    training = trainer.run(progress=progress)
+    trainer.shutdown()
+    return training

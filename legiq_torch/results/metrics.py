@@ -1,0 +1,398 @@
+"""The paper's metrics (docs/algorithms.md section 5), per run, from the step records.
+
+Legibility of a step is the legibility of the cell it entered, for one goal
+of its episode, under three readings:
+
+* **observer** (the headline): the Dragan posterior ``P(G* | S' -> x)`` with
+  the task's exact distances and a uniform prior
+  (:meth:`legiq_torch.core.tasks.Task.observer_posterior`), ``G*`` the goal the
+  episode ended in; episodes that end in no goal are left out (their share is
+  ``no_goal_episode_fraction``, shown beside every legibility number);
+* **target**: the same posterior for the episode's target goal ``E`` (the
+  modified algorithm's; the original has none, so ``G*``), and for episodes
+  with neither the chance level ``1 / G``: no episode is left out;
+* **agent**: the section 3 score ``L(x, G*)`` with the agent's own tables at
+  the time of the step (:func:`legiq_torch.core.scores.agent_legibility`); steps
+  whose ``G*`` the agent did not know yet have no agent score.
+
+Each reading gives per run: exploitation legibility with both goals known
+minus one goal known (section VI.A), exploitation minus exploration
+legibility (VI.B) and its two parts, and the mean over all steps.
+
+Examples:
+    >>> READINGS, LEGIBILITY_METRICS[:2]
+    (('observer', 'target', 'agent'), ('exploit_legibility_both_minus_one', 'exploit_minus_explore_legibility'))
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+try:
+    import numba
+except ImportError:  # the optional extra "compiled" is not installed: the vectorised tally sums the same floats
+    numba = None
+
+from legiq_torch.core.grid import GOAL_REWARD, GridParams
+from legiq_torch.core.scores import agent_legibility, log_prior_table
+
+if TYPE_CHECKING:
+    from tensordict import TensorDict
+
+    from legiq_torch.results.step_records import StepRecords
+
+    # ``[K, B]`` step records: a fast loop's, or a TensorDict with the same fields (the DQN trainings')
+    Records = StepRecords | TensorDict
+
+SLICES = 5  # reward over time: 20% slices of the episodes
+READINGS = ("observer", "target", "agent")
+LEGIBILITY_METRICS = (
+    "exploit_legibility_both_minus_one",
+    "exploit_minus_explore_legibility",
+    "mean_step_legibility",
+    "exploit_legibility",
+    "explore_legibility",
+)
+
+# The record fields the metrics read.
+_FIELDS = ("run", "episode", "step", "cell", "explore", "known_goals", "target_goal", "next_cell", "goal_entered",
+           "legibility_gain")
+
+
+def taken_steps(records: Records) -> dict[str, torch.Tensor]:
+    """The ``[N]`` steps actually taken (``records["active"]``), flattened across runs: a field name
+    to its ``[N]`` column (``[N, G]`` for ``legibility_gain``)."""
+    records = records.cpu()
+    taken = records["active"].flatten().nonzero().squeeze(1)
+    return {key: records[key].flatten(0, 1).index_select(0, taken) for key in _FIELDS}
+
+
+def episode_goals(steps: dict[str, torch.Tensor], runs: int, episodes: int) -> torch.Tensor:
+    """``[B, E]`` the goal each episode ended in (-1 none), from taken steps."""
+    column = steps["column"] if "column" in steps.keys() else steps["run"].long()
+    entered = steps["goal_entered"].long()
+    hit = entered >= 0  # the steps that entered a goal: the only ones that raise the maximum
+    goal = torch.full((runs * episodes,), -1, dtype=torch.int64)
+    goal.scatter_reduce_(0, column[hit] * episodes + steps["episode"][hit].long(), entered[hit], "amax")
+    return goal.view(runs, episodes)
+
+
+def masked_group_sums(group: np.ndarray, groups: int, values: np.ndarray,
+                      masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per group, the sum and the count of the ``values[N]`` selected by each
+    mask of ``masks`` ``[M, N]`` (bool), ``group[N]`` in ``[0, groups)``; each
+    sum adds its values in step order (numpy's ``bincount``), as the compiled
+    walk does.
+
+    Returns:
+        ``([M, groups], [M, groups])`` float64 sums and counts.
+
+    Examples:
+        >>> sums, counts = masked_group_sums(np.array([0, 2, 0]), 3, np.array([0.5, 1.0, 2.0]),
+        ...                                  np.array([[True, True, True], [False, True, True]]))
+        >>> sums.tolist(), counts.tolist()
+        ([[2.5, 0.0, 1.0], [2.0, 0.0, 1.0]], [[2.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
+    """
+    group, values = np.ascontiguousarray(group, dtype=np.int64), np.ascontiguousarray(values, dtype=np.float64)
+    sums = np.stack([np.bincount(group[m], values[m], minlength=groups) for m in masks]).astype(np.float64)
+    counts = np.stack([np.bincount(group[m], minlength=groups) for m in masks]).astype(np.float64)
+    return sums.reshape(len(masks), groups), counts.reshape(len(masks), groups)
+
+
+def step_legibility(
+    steps: dict[str, torch.Tensor], params: GridParams, goals: torch.Tensor, normalize: bool | torch.Tensor
+) -> dict[str, torch.Tensor]:
+    """Legibility of every ``[N]`` taken step under each reading (nan where a
+    step has no score: observer and agent outside episodes that ended in a goal,
+    agent where the goal was unknown to it); ``"ended"`` ``[N]`` bool marks the
+    steps of episodes that ended in a goal. ``normalize`` is the agent's option
+    (or ``[B]``, each run's), used for its own score."""
+    run, column = steps["run"].long(), steps["column"]
+    gstar = goals.view(-1).index_select(0, column * goals.shape[1] + steps["episode"].long())  # [N]
+    ended = gstar >= 0
+    posterior = params.observer_posterior.cpu().to(torch.float64)  # [cells of every grid, G]
+    num_goals = posterior.shape[1]
+    rows = (params.row_offset.cpu().index_select(0, run) + steps["next_cell"].long()) * num_goals  # [N]
+
+    def on_goal(goal: torch.Tensor) -> torch.Tensor:  # [N] P(goal | S' -> x) of each step's cell x
+        return posterior.take(rows + goal.clamp(min=0))
+
+    observer = torch.where(ended, on_goal(gstar), math.nan)
+    target = steps["target_goal"].long()
+    aim = torch.where(target >= 0, target, gstar)
+    on_target = torch.where(aim >= 0, on_goal(aim), 1.0 / num_goals)
+    normalize = normalize.cpu().index_select(0, run) if isinstance(normalize, torch.Tensor) else normalize
+    agent = agent_legibility(steps["legibility_gain"], steps["step"].long() + 1, normalize, goal=gstar.clamp(min=0))
+    agent = torch.where(ended, agent, math.nan)
+    return {"observer": observer, "target": on_target, "agent": agent, "ended": ended}
+
+
+@dataclass
+class StepTally:
+    """What the metrics need of a batch's taken steps, summed per run in step order.
+
+    Attributes:
+        sums: ``[3, 5, B]`` float64, per reading of :data:`READINGS` and mask of :data:`MASKS`, the sum of
+            the steps' legibility (steps without a score left out).
+        counts: ``[3, 5, B]`` float64, how many steps each sum adds.
+        goals: ``[B, E]`` int64, the goal each episode ended in (-1 none).
+        episode_steps: ``[B, E]`` float64, the steps of each episode.
+        grid_sums: ``[2, B, S]`` float64, the observer legibility summed per cell entered, by exploit
+            and explore steps of episodes that ended in a goal.
+        grid_counts: ``[4, B, S]`` float64, the steps counted by ``grid_sums``, then every exploit
+            and every explore step entering each cell.
+    """
+
+    sums: np.ndarray
+    counts: np.ndarray
+    goals: np.ndarray
+    episode_steps: np.ndarray
+    grid_sums: np.ndarray
+    grid_counts: np.ndarray
+
+
+# The step masks of each reading's sums: exploit with every goal known, exploit with one goal known,
+# exploit, explore, every step.
+MASKS = ("exploit_every_goal_known", "exploit_one_goal_known", "exploit", "explore", "every")
+
+
+def vectorized_tally(steps: dict[str, torch.Tensor], params: GridParams, runs: int, episodes: int,
+                     normalize: bool | torch.Tensor) -> StepTally:
+    """The :class:`StepTally` of taken ``steps`` (:func:`taken_steps` with a ``"column"``), by whole-batch
+    torch and numpy passes (:func:`masked_group_sums`)."""
+    goals = episode_goals(steps, runs, episodes)  # [B, E]
+    legibility = step_legibility(steps, params, goals, normalize)
+    num_goals, num_states = params.num_goals, params.num_states
+    run, episode = steps["column"].numpy(), steps["episode"].numpy().astype(np.int64)
+    explore, known = steps["explore"].numpy(), steps["known_goals"].numpy()
+    exploit = ~explore
+    masks = np.stack([exploit & (known == num_goals), exploit & (known == 1), exploit, explore,
+                      np.ones_like(explore)])
+    sums, counts = zip(*(masked_group_sums(run, runs, values, masks & ~np.isnan(values))
+                         for values in (legibility[reading].numpy() for reading in READINGS)))
+    _, (per_episode,) = masked_group_sums(run * episodes + episode, runs * episodes, np.zeros(run.shape),
+                                          np.ones((1, run.size), dtype=bool))
+    cell = run * num_states + steps["next_cell"].numpy()
+    observer, scored = legibility["observer"].numpy(), legibility["ended"].numpy()
+    grid_sums, grid_counts = masked_group_sums(cell, runs * num_states, observer,
+                                               np.stack([exploit & scored, explore & scored, exploit, explore]))
+    return StepTally(np.stack(sums), np.stack(counts), goals.numpy(), per_episode.reshape(runs, episodes),
+                     grid_sums[:2].reshape(2, runs, num_states), grid_counts.reshape(4, runs, num_states))
+
+
+def compiled_tally(records: Records, params: GridParams, episodes: int, normalize: bool | torch.Tensor) -> StepTally:
+    """The :class:`StepTally` of ``records`` ``[K, B]`` by one compiled walk over them (numba), the
+    batch's columns split over the compiled loop's threads.
+
+    Every sum adds the same values in the same order as :func:`vectorized_tally`, so the sums are
+    its bit for bit, except the agent reading's: its ``exp`` and ``log`` come from the C library,
+    torch's vectorised ones can differ in the last bit.
+    """
+    from legiq_torch.backends.cpu import over_threads, threads  # the compiled loop's threads
+
+    records = records.cpu()
+    runs = records.batch_size[1]
+    num_goals, num_states = params.num_goals, params.num_states
+    column = getattr(records, "written", records.__getitem__)  # StepRecords' flags as written: no bool copies
+    columns = [column(key).numpy() for key in ("active", "episode", "step", "next_cell", "explore", "known_goals",
+                                                "target_goal", "goal_entered", "run")]
+    gains = records["legibility_gain"].numpy()
+    total = params.row_offset.numel()
+    per_run = (normalize.cpu() if isinstance(normalize, torch.Tensor) else torch.tensor(bool(normalize)).expand(total))
+    statics = (params.observer_posterior.cpu().to(torch.float64).numpy(), params.row_offset.cpu().numpy(),
+               per_run.to(torch.bool).contiguous().numpy(), log_prior_table(num_goals, torch.float64).numpy())
+    tally = StepTally(np.zeros((len(READINGS), len(MASKS), runs)), np.zeros((len(READINGS), len(MASKS), runs)),
+                      np.full((runs, episodes), -1, dtype=np.int64), np.zeros((runs, episodes)),
+                      np.zeros((2, runs, num_states)), np.zeros((4, runs, num_states)))
+    outputs = (tally.sums, tally.counts, tally.goals, tally.episode_steps, tally.grid_sums, tally.grid_counts)
+    over_threads(runs, threads(), lambda first, last: _compiled_walk(first, last, *columns, gains, *statics, *outputs))
+    return tally
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, inline="always")
+    def _add(sums, counts, reading, mask, column, value):
+        sums[reading, mask, column] += value
+        counts[reading, mask, column] += 1.0
+
+    @numba.njit(cache=True)
+    def _agent_score(gains, k, c, goal, steps_next, normalize, log_prior):
+        """:func:`legiq_torch.core.scores.agent_legibility` of one recorded step for ``goal``."""
+        num_goals = gains.shape[2]
+        known = 0
+        for g in range(num_goals):
+            value = np.float64(gains[k, c, g])
+            if not math.isnan(value) and value != math.inf:
+                known += 1
+        own = np.float64(gains[k, c, goal])
+        if math.isnan(own) or own == math.inf:
+            return math.nan  # the goal was unknown to the agent
+        prior = log_prior[known]
+        if own == -math.inf:
+            return math.exp(prior)
+        if not normalize:
+            return math.exp((own - steps_next) + prior)
+        top = -math.inf  # -logsumexp over the usable goals of gain_g - gain_goal, as torch.logsumexp
+        for g in range(num_goals):
+            value = np.float64(gains[k, c, g])
+            if not math.isnan(value) and abs(value) != math.inf:
+                top = max(top, value - own)
+        total = 0.0
+        for g in range(num_goals):
+            value = np.float64(gains[k, c, g])
+            if not math.isnan(value) and abs(value) != math.inf:
+                total += math.exp((value - own) - top)
+        return math.exp(-(math.log(total) + top))
+
+    @numba.njit(cache=True, nogil=True)
+    def _compiled_walk(first, last, active, episode, step, next_cell, explore, known, target, entered, run, gains,
+                       posterior, row_offset, normalize, log_prior, sums, counts, goals, episode_steps,
+                       grid_sums, grid_counts):
+        """:func:`compiled_tally` of columns ``first .. last - 1``, a column at a time: its episodes'
+        goals, then its steps' scores added in step order (the compiled loop writes each run's steps
+        together, :meth:`~legiq_torch.agents.learners.TabularLearner.run`)."""
+        num_steps, num_goals = active.shape[0], posterior.shape[1]
+        chance = 1.0 / num_goals
+        for c in range(first, last):
+            for k in range(num_steps):
+                if active[k, c]:
+                    e = episode[k, c]
+                    if e < 0 or e >= goals.shape[1] or next_cell[k, c] < 0 or next_cell[k, c] >= grid_counts.shape[2]:
+                        raise IndexError("run_metrics: a taken step's episode or cell lies outside the learner's")
+                    episode_steps[c, e] += 1.0
+                    goals[c, e] = max(goals[c, e], entered[k, c])
+            for k in range(num_steps):
+                if not active[k, c]:
+                    continue
+                gstar = goals[c, episode[k, c]]
+                ended = gstar >= 0
+                b = run[k, c]
+                row = row_offset[b] + next_cell[k, c]
+                observer = posterior[row, gstar] if ended else math.nan
+                aim = target[k, c] if target[k, c] >= 0 else gstar
+                on_target = posterior[row, aim] if aim >= 0 else chance
+                agent = _agent_score(gains, k, c, gstar, step[k, c] + 1, normalize[b], log_prior) if ended else math.nan
+                x, n = explore[k, c], known[k, c]
+                for reading in range(3):
+                    value = observer if reading == 0 else (on_target if reading == 1 else agent)
+                    if math.isnan(value):
+                        continue
+                    if x:
+                        _add(sums, counts, reading, 3, c, value)
+                    else:
+                        if n == num_goals:
+                            _add(sums, counts, reading, 0, c, value)
+                        if n == 1:
+                            _add(sums, counts, reading, 1, c, value)
+                        _add(sums, counts, reading, 2, c, value)
+                    _add(sums, counts, reading, 4, c, value)
+                cell = next_cell[k, c]
+                phase = 1 if x else 0
+                grid_counts[2 + phase, c, cell] += 1.0
+                if ended:
+                    grid_sums[phase, c, cell] += observer
+                    grid_counts[phase, c, cell] += 1.0
+
+
+def _means(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    return np.where(count > 0, total / np.maximum(count, 1.0), math.nan)
+
+
+def run_metrics(
+    records: Records, params: GridParams, episodes: int, normalize: bool | torch.Tensor = False
+) -> dict[str, np.ndarray]:
+    """Per-run metrics of one batch (``records`` ``[K, B]`` from a learner with
+    ``episodes`` episodes and the ``normalize`` option, or ``[B]`` per run of the
+    learner's whole batch), or of consecutive columns ``records[:, i:j]`` of it.
+
+    The steps are tallied by :func:`compiled_tally` where numba imports, else by
+    :func:`vectorized_tally`.
+
+    Returns:
+        ``[B]`` arrays (nan where a run has no value) named
+        ``"{reading}/{metric}"`` for every reading of :data:`READINGS` and
+        metric of :data:`LEGIBILITY_METRICS`, and ``episode_all_goals_found``
+        (the episode, from 1, by whose end every goal was visited; the episode
+        count where never), ``censored`` (bool: never), ``reward_slice_{1..5}``
+        (mean return per 20% slice), ``reward_mean`` (over all episodes) and
+        ``no_goal_episode_fraction``; ``[B, E]`` ``episode_return`` and
+        ``episode_steps``; ``[B, S]`` ``visits_exploit``, ``visits_explore``
+        (steps entering each cell) and ``legibility_exploit``,
+        ``legibility_explore`` (their summed observer legibility).
+    """
+    runs = records.batch_size[1]
+    first = int(records["run"][0, 0])
+    if isinstance(normalize, torch.Tensor):
+        mine = normalize[first : first + runs]
+        if bool((mine == mine[0]).all()):
+            normalize = bool(mine[0])  # one option for every run here: the agent's score computed once, not both ways
+    if numba is not None:
+        tally = compiled_tally(records, params, episodes, normalize)
+    else:
+        steps = taken_steps(records)
+        steps["column"] = steps["run"].long() - first  # the run's column in ``records``
+        tally = vectorized_tally(steps, params, runs, episodes, normalize)
+    return metrics_of_tally(tally, params, episodes)
+
+
+def metrics_of_tally(tally: StepTally, params: GridParams, episodes: int) -> dict[str, np.ndarray]:
+    """:func:`run_metrics`' metrics from a batch's :class:`StepTally`."""
+    out: dict[str, np.ndarray] = {}
+    for r, reading in enumerate(READINGS):
+        both, one, exploit, explore, every = _means(tally.sums[r], tally.counts[r])
+        out.update({
+            f"{reading}/exploit_legibility_both_minus_one": both - one,
+            f"{reading}/exploit_minus_explore_legibility": exploit - explore,
+            f"{reading}/mean_step_legibility": every,
+            f"{reading}/exploit_legibility": exploit,
+            f"{reading}/explore_legibility": explore,
+        })
+    goals = torch.from_numpy(tally.goals)  # [B, E]
+    episode_index = torch.arange(episodes).expand_as(goals)
+    found_at = torch.stack([torch.where(goals == g, episode_index, episodes).amin(dim=1)
+                            for g in range(params.num_goals)], 1)
+    last_found = found_at.amax(dim=1)  # the first episode index by whose end every goal was visited
+    censored = last_found >= episodes
+    returns = (goals >= 0).to(torch.float64) * GOAL_REWARD  # [B, E]
+    bounds = [episodes * i // SLICES for i in range(SLICES + 1)]
+    for j, (lo, hi) in enumerate(zip(bounds, bounds[1:]), start=1):
+        out[f"reward_slice_{j}"] = returns[:, lo:hi].mean(dim=1).numpy()
+    out.update({
+        "episode_all_goals_found": torch.where(censored, episodes, last_found + 1).to(torch.float64).numpy(),
+        "censored": censored.numpy(),
+        "reward_mean": returns.mean(dim=1).numpy(),
+        "no_goal_episode_fraction": (goals < 0).to(torch.float64).mean(dim=1).numpy(),
+        "episode_return": returns.numpy(),
+        "episode_steps": tally.episode_steps,
+        "visits_exploit": tally.grid_counts[2],
+        "legibility_exploit": tally.grid_sums[0],
+        "scored_exploit": tally.grid_counts[0],
+        "visits_explore": tally.grid_counts[3],
+        "legibility_explore": tally.grid_sums[1],
+        "scored_explore": tally.grid_counts[1],
+    })
+    return out
+
+
+def run_episodes(records: Records, run: int) -> list[dict]:
+    """The episodes of batch column ``run`` of ``records``: per episode
+    ``episode``, ``cells`` (its first cell, then each cell entered), ``explore``
+    (a flag per move) and ``goal`` (-1 none)."""
+    mine = taken_steps(records[:, run : run + 1])
+    episode = mine["episode"].numpy()
+    order = np.argsort(episode, kind="stable")  # [N] each episode's steps together, in step order
+    cell, entered = mine["cell"].numpy()[order], mine["next_cell"].numpy()[order]
+    explore, goal = mine["explore"].numpy()[order], mine["goal_entered"].numpy()[order]
+    starts = np.flatnonzero(np.diff(episode[order], prepend=-1))  # each episode's first step
+    out = []
+    for lo, hi in zip(starts, [*starts[1:], order.size]):
+        reached = goal[lo:hi][goal[lo:hi] >= 0]
+        out.append({"episode": int(episode[order[lo]]), "cells": [int(cell[lo]), *entered[lo:hi].tolist()],
+                    "explore": explore[lo:hi].tolist(), "goal": int(reached[-1]) if reached.size else -1})
+    return out

@@ -1,0 +1,416 @@
+"""``SCALING.md`` and its figures (``figures/scaling_*.png``), drawn from a ``scaling.json`` document.
+
+Every number comes from the document (:func:`legiq_torch.study.scaling_run.run`);
+the figures use the style helpers of :mod:`legiq_torch.report.figures`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+from matplotlib.ticker import NullLocator
+
+from legiq_torch.results.result_cells import FOUND
+from legiq_torch.report.claims import fmt, fmt_effect, load_claims
+from legiq_torch.report.figures import COLORS, _difference_errors, _figure, _legend_outside, _save
+from legiq_torch.report.markdown import _label, fmt_summary, table
+from legiq_torch.study.scaling import SCHEDULES
+
+TASK_MARKERS = {"classic": "o", "behind": "s", "between": "^"}
+SCHEDULE_LINES = {"paper": "-", "matched": "--"}
+SCALING_CAPTIONS = {
+    "scaling_differences.png": "Each of the paper's four metrics, mod - orig (Welch 95% interval) against the grid "
+    "side N, per task; solid: the paper's decays, dashed: both algorithms at the modified's decay.",
+    "scaling_cost.png": "Cost per run against N: seconds (learning loop, and loop with the metrics, amortised over "
+    "the batch) and bytes (the agent's state, and the estimated peak of its step records and metrics).",
+    "scaling_goals.png": "More goals, N = 9: each metric of each algorithm (mean over runs, 95% interval) against "
+    "the number of goals G, one line per layout family (edge, ring; classic is G = 2).",
+    "scaling_direction.png": "Direction-aware legibility, classic: the modified with each legibility score minus "
+    "the original (solid, Welch) and minus the modified with the paper's score (dashed, paired), 95% intervals, "
+    "against N.",
+    "scaling_readings.png": "The reading search: the distance to the paper of every reading and legibility score, "
+    "ranked (left), and the closest reading's deviation from each numeric figure in units of the paper's margin "
+    "(right).",
+}
+
+
+def _digits(metric: str) -> int:
+    return 2 if metric in (FOUND, "reward_mean") else 3
+
+
+def _errorbar(ax, xs: list[float], items: list[dict], **style) -> None:
+    """Differences (or summaries as ``{"difference": mean, "ci95"}``) with their 95% intervals at ``xs``."""
+    points = [_difference_errors(item) for item in items]
+    ax.errorbar(xs, [p[0] for p in points], yerr=[[p[1] for p in points], [p[2] for p in points]], capsize=3,
+                **style)
+
+
+def _legend_and_hide(axes, used: int) -> None:
+    """The legend on the first panel; the panels after the first ``used`` hidden."""
+    axes[0][0].legend(fontsize=7)
+    for ax in axes.ravel()[used:]:
+        ax.set_visible(False)
+
+
+def plot_differences(document: dict, out_dir) -> Path:
+    metrics = document["metrics"]
+    fig, axes = _figure(11, 7.5, 2, 2, sharex=True)
+    sizes = sorted({d["size"] for d in document["differences"]})
+    for ax, metric in zip(axes.ravel(), metrics):
+        for schedule in SCHEDULES:
+            for k, task in enumerate(TASK_MARKERS):
+                rows = [d for d in document["differences"] if d["metric"] == metric and d["schedule"] == schedule
+                        and d["task"] == task]
+                if not rows:
+                    continue
+                shift = 1 + 0.03 * (k - 1) + (0.012 if schedule == "matched" else 0.0)  # apart on the log axis
+                _errorbar(ax, [d["size"] * shift for d in rows], rows, marker=TASK_MARKERS[task],
+                          ls=SCHEDULE_LINES[schedule], ms=4, lw=1, label=f"{task}, {schedule} decays")
+        ax.axhline(0.0, color="black", lw=0.8)
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.set_xticks(sizes)
+        ax.set_xticklabels([str(s) for s in sizes])
+        ax.set_title(_label(metric), fontsize=9)
+        ax.set_ylabel("mod - orig")
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("grid side N")
+    _legend_outside(axes[0][1])
+    return _save(fig, out_dir, "scaling_differences.png")
+
+
+def plot_cost(document: dict, out_dir) -> Path:
+    fig, axes = _figure(11, 4, 1, 2)
+    for algorithm in ("original", "modified"):
+        rows = [c for c in document["costs"] if c["algorithm"] == algorithm]
+        sizes = [c["size"] for c in rows]
+        seconds, bytes_ = axes[0]
+        seconds.plot(sizes, [c["seconds_per_run"] for c in rows], "o-", color=COLORS[algorithm],
+                     label=f"{algorithm}, loop and metrics")
+        seconds.plot(sizes, [c["loop_seconds_per_run"] for c in rows], "o:", color=COLORS[algorithm],
+                     label=f"{algorithm}, learning loop")
+        bytes_.plot(sizes, [c["state_bytes_per_run"] for c in rows], "o-", color=COLORS[algorithm],
+                    label=f"{algorithm}, agent state")
+        bytes_.plot(sizes, [c["peak_bytes_per_run"] for c in rows], "o:", color=COLORS[algorithm],
+                    label=f"{algorithm}, records and metrics (peak)")
+    for ax, unit in zip(axes[0], ("seconds per run", "bytes per run")):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("grid side N")
+        ax.set_ylabel(unit)
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].legend(fontsize=7)
+    axes[0][1].legend(fontsize=7)
+    return _save(fig, out_dir, "scaling_cost.png")
+
+
+def plot_readings(document: dict, out_dir) -> Path:
+    readings = document["readings"]
+    fig, axes = _figure(11, 4, 1, 2)
+    ranked, bars = axes[0]
+    for score, color in zip(("observer", "target", "agent"), ("black", "#2ca02c", "#9467bd")):
+        distances = sorted(r["distance"] for r in readings["all"] if r["score"] == score and
+                           math.isfinite(r["distance"]))
+        ranked.plot(np.arange(1, len(distances) + 1), distances, ".", ms=3, color=color, label=f"{score} score")
+    ranked.axhline(1.0, color="red", lw=0.8, label="within the paper's margins (1)")
+    ranked.set_yscale("log")
+    ranked.set_xlabel("readings, closest first")
+    ranked.set_ylabel("distance to the paper (RMS of z)")
+    ranked.legend(fontsize=7)
+    closest = readings["ranked"][0]
+    ids = list(closest["deviations"])
+    z = [(d["ours"] - d["paper"]) / d["margin"] for d in closest["deviations"].values()]
+    default = readings["default"]["deviations"]
+    x = np.arange(len(ids))
+    bars.bar(x - 0.2, z, 0.4, color="#ff7f0e", label="closest reading")
+    bars.bar(x + 0.2, [(default[i]["ours"] - default[i]["paper"]) / default[i]["margin"] for i in ids], 0.4,
+             color="#1f77b4", label="the defaults' reading")
+    bars.axhspan(-1, 1, color="grey", alpha=0.2, label="within the margin")
+    bars.set_xticks(x)
+    bars.set_xticklabels(ids)
+    bars.set_ylabel("(ours - paper) / margin")
+    bars.axhline(0.0, color="black", lw=0.8)
+    bars.legend(fontsize=7)
+    for ax in axes[0]:
+        ax.grid(alpha=0.3)
+    return _save(fig, out_dir, "scaling_readings.png")
+
+
+def _family(task: str) -> str:
+    """A layout's family: ``ring6goals`` -> ``ring``; a paper task is its own."""
+    return re.sub(r"\d+goals$", "", task)
+
+
+def plot_goals(document: dict, out_dir) -> Path:
+    goals = document["goals"]
+    metrics = list(goals["cells"][0]["metrics"])[:-1]  # the section's metrics, not the no-goal share
+    count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
+    families = list(dict.fromkeys(_family(t) for t in count))
+    fig, axes = _figure(12, 7, 2, 3)
+    for ax, metric in zip(axes.ravel(), metrics):
+        for algorithm in ("original", "modified"):
+            for k, family in enumerate(families):
+                cells = sorted((c for c in goals["cells"] if c["algorithm"] == algorithm and
+                                _family(c["task"]) == family), key=lambda c: count[c["task"]])
+                _errorbar(ax, [count[c["task"]] + 0.06 * (k - 1) for c in cells],
+                          [{"difference": c["metrics"][metric]["mean"], "ci95": c["metrics"][metric]["ci95"]}
+                           for c in cells], marker="osv^D"[k % 5], ls=("-", "--", ":")[k % 3],
+                          color=COLORS[algorithm], label=f"{algorithm}, {family}")
+        ax.set_title(_label(metric), fontsize=9)
+        ax.set_xticks(sorted(set(count.values())))
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("goals G")
+    _legend_and_hide(axes, len(metrics))
+    return _save(fig, out_dir, "scaling_goals.png")
+
+
+def plot_direction(document: dict, out_dir) -> Path:
+    direction = document["direction"]
+    rows = direction["differences"]
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    fig, axes = _figure(12, 7.5, 2, 3)
+    for ax, metric in zip(axes.ravel(), metrics):
+        for k, (score, versus) in enumerate((s, v) for s in direction["scores"]
+                                            for v in dict.fromkeys(r["versus"] for r in rows)):
+            mine = [r for r in rows if r["metric"] == metric and r["versus"] == versus and r["value"] == score]
+            _errorbar(ax, [r["size"] * (1 + 0.03 * k) for r in mine], mine, marker="o",
+                      ls="-" if versus == "original" else "--", label=f"{score} - {versus}")
+        ax.axhline(0.0, color="black", lw=0.8)
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.set_xticks(direction["sizes"])
+        ax.set_xticklabels([str(n) for n in direction["sizes"]])
+        ax.set_title(_label(metric), fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("difference")
+    for ax in axes[-1]:
+        ax.set_xlabel("grid side N")
+    _legend_and_hide(axes, len(metrics))
+    return _save(fig, out_dir, "scaling_direction.png")
+
+
+def make_scaling_figures(document: dict, out_dir) -> list[Path]:
+    """Every figure of ``SCALING.md`` into ``out_dir``."""
+    figures = [plot_differences(document, out_dir), plot_cost(document, out_dir), plot_readings(document, out_dir)]
+    if document.get("goals"):
+        figures.append(plot_goals(document, out_dir))
+    if document.get("direction"):
+        figures.append(plot_direction(document, out_dir))
+    return figures
+
+
+def _figure_lines(out_dir: Path, path: Path) -> list[str]:
+    caption = SCALING_CAPTIONS[path.name]
+    rel = Path(os.path.relpath(path.resolve(), out_dir.resolve())).as_posix()
+    return [f"**{caption}**", "", f"![{caption}]({rel})", ""]
+
+
+def _figure_named(out_dir: Path, figures: list[Path], name: str) -> list[str]:
+    return [line for path in figures if path.name == name for line in _figure_lines(out_dir, path)]
+
+
+def _effect(row: dict, metric: str) -> str:
+    if metric == FOUND:
+        return fmt_effect(row, 1) + " (" + fmt_effect(row, relative=True) + ")"
+    return fmt_effect(row, _digits(metric))
+
+
+def _shared(timing: dict) -> str:
+    """A note when the 1-minute load average rose above the core count: other processes shared the cores."""
+    busiest = max(timing["loadavg_start"][0], timing["loadavg_end"][0])
+    return " (above the core count: other processes shared the machine)" if busiest > timing["cpus"] else ""
+
+
+def section_run(document: dict) -> list[str]:
+    timing, args = document["timing"], document["args"]
+    rule = document["rule"]
+    lines = ["## The run", "",
+             f"Sizes N = {', '.join(str(r['size']) for r in document['runs'])}, tasks {', '.join(args['tasks'])}, "
+             f"seed {args['seed']}, the compiled (numba) loop where it runs. Wall time **{timing['wall_seconds']:.0f} s** "
+             f"(study {timing['study_seconds']:.0f} s, reading search {timing['search_seconds']:.0f} s, goals and "
+             f"direction {timing.get('sections_seconds', 0.0):.0f} s), "
+             f"{timing['cpu_seconds']:.0f} s of CPU time over all threads, on "
+             f"{timing['cpus']} cores, torch threads {timing['torch_threads']}; load average (1, 5, 15 min) "
+             f"{', '.join(f'{x:.2f}' for x in timing['loadavg_start'])} at the start and "
+             f"{', '.join(f'{x:.2f}' for x in timing['loadavg_end'])} at the end{_shared(timing)}.", "",
+             f"**The scaling rule**: episodes = {rule['episodes']}, step limit = {rule['max_steps']}. The paper's "
+             "three sizes lie exactly on these lines, which the rule extends. Decays: " + rule["decays"] + ".", ""]
+    runs = {r["size"]: r["runs"] for r in document["runs"]}
+    lines += table(["N", "episodes", "step limit", "decay original (paper)", "decay modified", "runs per cell"],
+                   [[s["size"], s["episodes"], s["max_steps"], s["decay_original_paper"], s["decay_modified_paper"],
+                     runs[s["size"]]] for s in rule["sizes"]])
+    return lines + ["", "Runs per cell fall with N to bound the compute: a run at N = 51 costs about 2 s on an "
+                    "idle core (the metrics of its step records, up to 780k steps, dominate; see the cost table). "
+                    "The direction-aware scores run in the torch loop (the compiled one scores only the paper's "
+                    "legibility), whose cost is its sequential steps.", ""]
+
+
+def section_sizes(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    lines = ["## Larger worlds: mod - orig against N", "",
+             "Each cell below is mod - orig with its Welch 95% interval over the runs of each algorithm "
+             "(the episode all goals were found: the difference of restricted means, censored at the episode "
+             "count, and the relative difference). *paper*: each algorithm at its paper decay; *matched*: both at "
+             "the modified's (at N = 5 the two decays are equal and the schedules coincide).", ""]
+    sizes = [r["size"] for r in document["runs"]]
+    tasks = document["args"]["tasks"]
+    for metric in document["metrics"]:
+        lines += [f"### {_label(metric)}", ""]
+        rows = []
+        for schedule in SCHEDULES:
+            for task in tasks:
+                by_size = {d["size"]: d for d in document["differences"] if d["metric"] == metric
+                           and d["schedule"] == schedule and d["task"] == task}
+                rows.append([schedule, task] + [_effect(by_size[s], metric) if s in by_size else "n/a"
+                                                for s in sizes])
+        lines += table(["decays", "task"] + [f"N = {s}" for s in sizes], rows) + [""]
+    lines += _trend_lines(document)
+    for path in figures[:2]:
+        lines += _figure_lines(out_dir, path)
+    lines += ["### Cost per run", ""]
+    lines += table(["N", "algorithm", "runs", "s per run (loop)", "s per run (loop + metrics)", "agent steps per run",
+                    "state bytes per run", "records + metrics peak bytes per run"],
+                   [[c["size"], c["algorithm"], c["runs"], f"{c['loop_seconds_per_run']:.4f}",
+                     f"{c['seconds_per_run']:.4f}", f"{c['agent_steps_per_run']:,.0f}",
+                     f"{c['state_bytes_per_run']:,.0f}", f"{c['peak_bytes_per_run']:,.0f}"]
+                    for c in document["costs"]])
+    return lines + [""]
+
+
+def _trend_lines(document: dict) -> list[str]:
+    """Per metric and schedule, the sizes where mod - orig is significant (p < 0.05, unadjusted) each way."""
+    lines = ["### Where the difference holds", ""]
+    for metric in document["metrics"]:
+        parts = []
+        for schedule in SCHEDULES:
+            rows = [d for d in document["differences"] if d["metric"] == metric and d["schedule"] == schedule]
+            up = [f"{d['task']} {d['size']}" for d in rows if d["p"] < 0.05 and d["difference"] > 0]
+            down = [f"{d['task']} {d['size']}" for d in rows if d["p"] < 0.05 and d["difference"] < 0]
+            parts.append(f"{schedule} decays: higher at {', '.join(up) or 'none'}; lower at {', '.join(down) or 'none'}")
+        lines.append(f"* {_label(metric)} (mod - orig, p < 0.05 unadjusted) — " + "; ".join(parts) + ".")
+    return lines + [""]
+
+
+def _reading_text(reading: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in reading.items())
+
+
+def section_readings(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    readings = document["readings"]
+    claims = {c["id"]: c for c in load_claims()["claims"]}
+    numeric = readings["numeric_claims"]
+    lines = ["## The reading that reproduces the paper", "",
+             f"A reading is one value of each specification option (distances, normalize, q_squash, unknown_score), "
+             f"of the min-goals threshold (1 or 2) and of each algorithm's decay ({', '.join(map(str, readings['decays']))}; "
+             f"*paper*: the paper's table), read with one legibility score (observer, target or agent). The space holds "
+             f"{readings['space']} readings of the options and decays; {readings['drawn']} were drawn (numpy, seed "
+             f"{document['args']['seed']}, the defaults' reading always among them) and each was read with the three "
+             f"scores. Their configurations ran at N = {', '.join(map(str, readings['sizes']))}, "
+             f"{readings['runs']} runs per task and configuration, sharing {readings['loops']} batched loops "
+             "(shaping options and decays are per run in a batch; the original's cells are shared by the readings "
+             "that differ only in options it ignores).", "",
+             "**Distance to the paper**: the root mean square, over the paper's numeric section VI figures "
+             f"({', '.join(c['id'] for c in numeric)}: "
+             + "; ".join(f"{c['id']} {c['cells'][0]} {'%+.0f%%' % (100 * c['value']) if c['relative'] else '%+.2f' % c['value']}"
+                         f" ± {'%.0f%%' % (100 * c['margin']) if c['relative'] else '%.2f' % c['margin']}" for c in numeric)
+             + ") of (ours - paper) / the paper's margin. 1 means every figure is off by one margin on average; "
+             "ties go to the reading whose verdicts agree with more tallied claims.", ""]
+    rows = []
+    for rank, r in enumerate(readings["ranked"][:10], start=1):
+        rows.append([rank, _reading_text(r["reading"]), r["score"], fmt(r["distance"], 2), r["agrees"]]
+                    + [fmt(r["deviations"][c["id"]]["ours"], 3, True) for c in numeric])
+    default = readings["default"]
+    rows.append(["defaults", _reading_text(default["reading"]), default["score"], fmt(default["distance"], 2),
+                 default["agrees"]] + [fmt(default["deviations"][c["id"]]["ours"], 3, True) for c in numeric])
+    rows.append(["the paper", "", "", "0", ""] + [fmt(c["value"], 3, True) for c in numeric])
+    lines += table(["rank", "reading", "score", "distance", "claims agreed"] + [c["id"] for c in numeric], rows)
+    best = readings["ranked"][0]
+    tallied = len(best["verdicts"])
+    lines += ["", f"**Closest**: {_reading_text(best['reading'])}, {best['score']} score, distance "
+              f"{fmt(best['distance'], 2)} (the defaults' reading: {fmt(default['distance'], 2)}); its verdicts agree "
+              f"with {best['agrees']} of {tallied} tallied claims. Its figures off by more than one margin: "
+              + (", ".join(f"{i} ({fmt(d['ours'], 3, True)} vs {fmt(d['paper'], 2, True)})"
+                           for i, d in best["deviations"].items()
+                           if not math.isfinite(d["ours"]) or abs(d["ours"] - d["paper"]) > d["margin"]) or "none")
+              + ".", ""]
+    missing = readings["unreproduced"]
+    lines += [f"**No reading reproduces** ({len(missing)} of the tallied claims: no drawn reading's verdict is "
+              "*agrees*):", ""]
+    lines += [f"* {i}: {claims[i]['claim']}" for i in missing] or ["* none"]
+    lines += [""]
+    return lines + _figure_named(out_dir, figures, "scaling_readings.png")
+
+
+def section_goals(goals: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
+    lines = [f"Each layout at N = {goals['size']} with the paper's size-{goals['size']} schedule, "
+              f"{goals['runs']} runs per algorithm. *both - one* reads *all goals known - one known*; the "
+              "observer's prior is uniform over the goals; *all goals found* needs every goal.", ""]
+    metrics = list(goals["cells"][0]["metrics"])[:-1]
+    rows = []
+    for task in sorted(count, key=count.get):
+        for algorithm in ("original", "modified"):
+            cell = next(c for c in goals["cells"] if c["task"] == task and c["algorithm"] == algorithm)
+            rows.append([count[task], task, algorithm] + [fmt_summary(cell["metrics"][m], _digits(m)) for m in metrics]
+                        + [fmt(cell["survival"].get("censored_fraction"), 2)])
+    lines += table(["G", "layout", "algorithm"] + [_label(m) for m in metrics] + ["share never finding all goals"],
+                   rows) + ["", "mod - orig:", ""]
+    rows = []
+    for task in sorted(count, key=count.get):
+        by_metric = {d["metric"]: d for d in goals["differences"] if d["task"] == task}
+        rows.append([count[task], task] + [_effect(by_metric[m], m) for m in metrics])
+    lines += table(["G", "layout"] + [_label(m) for m in metrics], rows) + [""]
+    return lines + _figure_named(out_dir, figures, "scaling_goals.png")
+
+
+def section_direction(direction: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    lines = ["The modified with each direction-aware legibility score (option `legibility_score`, "
+              "docs/algorithms.md) on classic at N = " + ", ".join(map(str, direction["sizes"])) + " (runs: "
+              + ", ".join(f"{r['runs']} at {r['size']}" for r in direction["runs"]) + "), against the original "
+              "(Welch) and against the modified with the paper's score (paired: the same seeds).", ""]
+    rows = direction["differences"]
+    metrics = list(dict.fromkeys(r["metric"] for r in rows))
+    table_rows = []
+    for score in direction["scores"]:
+        for versus in dict.fromkeys(r["versus"] for r in rows):
+            for size in direction["sizes"]:
+                by_metric = {r["metric"]: r for r in rows if r["value"] == score and r["versus"] == versus
+                             and r["size"] == size}
+                table_rows.append([score, versus, size] + [_effect(by_metric[m], m) for m in metrics])
+    lines += table(["score", "minus", "N"] + [_label(m) for m in metrics], table_rows) + [""]
+    return lines + _figure_named(out_dir, figures, "scaling_direction.png")
+
+
+def render_scaling_report(document: dict, out_dir, figures: list[Path]) -> str:
+    """The text of ``SCALING.md`` (figure links relative to ``out_dir``)."""
+    out_dir = Path(out_dir)
+    lines = ["# Beyond the paper: larger worlds, the reading that reproduces the paper, more goals, direction", "",
+             "Generated by `legiq_torch.study.scaling_report` from `scaling.json` (`legiq scaling`, "
+             "`python scripts/scaling.py`). Every number below comes from that document.", ""]
+    lines += section_run(document)
+    lines += section_sizes(document, out_dir, figures)
+    lines += section_readings(document, out_dir, figures)
+    for title, key, flag, section in (("More than two goals", "goals", "goal_tasks", section_goals),
+                                      ("Direction-aware legibility", "direction", "direction_scores",
+                                       section_direction)):
+        lines += [f"## {title}", ""]
+        lines += section(document[key], out_dir, figures) if document.get(key) else \
+            [f"Not run (no `{flag}` given).", ""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_scaling_report(document: dict, out_dir) -> Path:
+    """Writes the figures and ``out_dir/SCALING.md``; returns its path."""
+    out_dir = Path(out_dir)
+    figures = make_scaling_figures(document, out_dir / "figures")
+    path = out_dir / "SCALING.md"
+    tmp = out_dir / ".SCALING.md.tmp"
+    tmp.write_text(render_scaling_report(document, out_dir, figures))
+    os.replace(tmp, path)
+    return path

@@ -1,0 +1,150 @@
+"""The console command: bad arguments are refused with one line and status 2 before any work.
+
+Every case fails before the experiment, so the commands run in this process
+(``main`` raises ``SystemExit`` for argparse's errors).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from legiq_torch.cli.commands import main
+
+ROOT = Path(__file__).resolve().parents[2]
+SMALL = ["--runs", "2", "--sizes", "3", "--no-ablation", "--quiet"]
+
+
+@dataclass
+class Done:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture
+def legiq(capsys):
+    def run(*args: str) -> Done:
+        try:
+            code = main(list(args))
+        except SystemExit as stop:
+            code = stop.code
+        out, err = capsys.readouterr()
+        return Done(code, out, err)
+
+    return run
+
+
+def test_help_exits_0_and_a_missing_command_exits_2(legiq):
+    done = legiq("--help")
+    assert done.returncode == 0 and "legiq {reproduce,bench,dqn,scaling,compile}" in done.stdout and not done.stderr
+    assert legiq().returncode == 2 and legiq("nope").returncode == 2
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--seed", "-1"], "--seed: expected an integer in [0, 2**32), got -1"),
+        (["--seed", str(2**32)], "--seed: expected an integer in [0, 2**32), got 4294967296"),
+        (["--sizes", "3", "3"], "--sizes: 3 given more than once"),
+        (["--tasks", "classic", "between", "classic"], "--tasks: classic given more than once"),
+        (["--workers", "-1"], "--workers: expected an integer >= 0, got -1"),
+        (["--device", "meta"], "--device: cannot use 'meta'"),
+        (["--device", "nonsense"], "device: expected a torch device such as 'cpu' or 'cuda', got 'nonsense'"),
+        # 10**6 runs x 3 tasks at N = 3 need about 300 GB of records: refused, not a raw 75 GB allocation.
+        (["--runs", str(10**6)], "not enough memory: the largest loop"),
+    ],
+)
+def test_reproduce_refuses_bad_arguments_in_one_line_with_status_2(legiq, tmp_path, args, message):
+    done = legiq("reproduce", *SMALL, "--out", str(tmp_path / "out"), *args)
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def _file(tmp_path: Path) -> Path:
+    (tmp_path / "file").write_text("x")
+    return tmp_path / "file"
+
+
+def _figures_file(tmp_path: Path) -> Path:
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "figures").write_text("x")
+    return tmp_path / "out"
+
+
+@pytest.mark.parametrize(
+    "target, message",
+    [
+        (_file, "is a file; expected a folder"),
+        (lambda p: _file(p) / "out", "file is a file; expected a folder above"),
+        (_figures_file, "figures is a file; the run writes a folder there"),
+        (lambda p: Path("/proc/legiq-out"), "--out: cannot write beside /proc/legiq-out"),
+    ],
+)
+def test_reproduce_checks_the_output_folder_before_any_work(legiq, tmp_path, target, message):
+    out = target(tmp_path)
+    before = sorted(tmp_path.rglob("*"))
+    began = time.perf_counter()
+    done = legiq("reproduce", *SMALL, "--out", str(out))
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert sorted(tmp_path.rglob("*")) == before
+    assert time.perf_counter() - began < 5  # refused at start, not after the experiment (about 30 s here)
+
+
+def test_the_current_folder_is_refused_as_output(legiq, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    done = legiq("reproduce", *SMALL, "--out", ".")
+    assert done.returncode == 2 and "holds the current folder" in done.stderr
+
+
+def test_a_layouts_folder_lacking_the_figures_sizes_is_refused(legiq, tmp_path, monkeypatch):
+    envs = tmp_path / "envs"
+    envs.mkdir()
+    for name in ("classic", "behind", "between"):
+        (envs / f"{name}_3.txt").write_text((ROOT / "envs" / f"{name}_3.txt").read_text())
+    monkeypatch.setenv("LEGIQ_LAYOUTS", str(envs))
+    done = legiq("reproduce", *SMALL, "--out", str(tmp_path / "out"))
+    assert done.returncode == 2 and "classic' at size 5 (the figures need it; --no-figures skips them)" in done.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--device", "meta"], "--device: cannot use 'meta'"),
+        (["--device", "cuda:7"], "--device: cannot use 'cuda:7'"),
+        (["--out", "{file}"], "is a file; expected a folder"),
+    ],
+)
+def test_bench_checks_device_and_out_before_benchmarking(legiq, tmp_path, args, message):
+    (tmp_path / "file").write_text("x")
+    args = [a.format(file=tmp_path / "file") for a in args]
+    done = legiq("bench", "--quick", *args)
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_no_controls_and_backend_flags_reach_the_spec():
+    from legiq_torch.cli.commands import reproduce_parser
+
+    args = reproduce_parser().parse_args(["--no-controls", "--backend", "torch"])
+    assert args.controls is False and args.backend == "torch"
+    assert reproduce_parser().parse_args([]).controls is True
+
+
+def test_reproduce_without_figures_never_imports_torchrl_tensordict_nor_matplotlib(tmp_path):
+    probe = ("import sys; from legiq_torch.cli.commands import main; "
+             f"status = main(['reproduce', '--runs', '2', '--sizes', '3', '--no-figures', '--quiet', '--out', {str(tmp_path / 'out')!r}]); "
+             "print(status, sorted({m.split('.')[0] for m in sys.modules} & {'torchrl', 'tensordict', 'matplotlib'}))")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[-2] == "0 []"  # the command's status, then the modules it loaded

@@ -1,0 +1,201 @@
+"""Fault injection on small runs: killed parents and workers, interrupts, two writers.
+
+Each test checks that the output folder then holds exactly one consistent run
+(its manifest's hashes match) or the untouched earlier one, and that no process
+of the run survives. The runs are real ``legiq reproduce`` processes
+(``--runs 2 --sizes 3 --no-ablation``), so the file is marked slow.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from legiq_torch.experiment.output_folders import verify_output, work_dir
+
+pytestmark = pytest.mark.slow
+SMALL = ["--runs", "2", "--sizes", "3", "--no-ablation", "--quiet", "--workers", "2"]
+CODE = "import sys; from legiq_torch.cli.commands import main; sys.exit(main())"
+# The run under test takes Ctrl-C as a terminal gives it (KeyboardInterrupt), even where the suite
+# itself was started in the background, whose children inherit SIGINT ignored.
+INTERRUPTIBLE = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); " + CODE
+TIMEOUT = 300
+
+
+def start(out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", INTERRUPTIBLE, "reproduce", *SMALL, "--out", str(out), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _stat(pid: int) -> tuple[int, str] | None:
+    """(parent pid, state) of a live process; None when it is gone or a zombie."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = text.rsplit(")", 1)[1].split()
+    return (int(fields[1]), fields[0]) if fields[0] != "Z" else None
+
+
+def descendants(pid: int) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and (stat := _stat(int(entry.name))) is not None:
+            children.setdefault(stat[0], []).append(int(entry.name))
+    found, todo = set(), [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child)
+    return found
+
+
+def workers_of(pid: int) -> list[int]:
+    return [p for p in descendants(pid) if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()]
+
+
+def wait_for(condition, what: str, process: subprocess.Popen | None = None, timeout: float = TIMEOUT):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        if process is not None and process.poll() is not None:
+            pytest.fail(f"the run ended (status {process.returncode}) before {what}: {process.stderr.read()}")
+        time.sleep(0.05)
+    pytest.fail(f"timed out waiting for {what}")
+
+
+def assert_none_survive(pids: set[int], within: float = 30.0) -> None:
+    # A worker orphaned while still importing torch exits as soon as its import ends.
+    wait_for(lambda: not any(_stat(p) for p in pids) or None, f"the end of processes {sorted(pids)}", timeout=within)
+
+
+def checkpoints(out: Path) -> list[Path]:
+    return list(work_dir(out.resolve()).glob("*/loop-*.json"))
+
+
+def temp_results(out: Path) -> list[Path]:
+    """The new run's results.json in its temporary folder, before the swap: once swapped, that folder's
+    name holds the earlier run (its manifest included) until it is removed."""
+    return [p for p in out.parent.glob(f".{out.name}.legiq-tmp-*/results.json")
+            if not (p.parent / "MANIFEST.json").exists()]
+
+
+def _cells(folder: Path) -> str:
+    return json.dumps(json.loads((folder / "results.json").read_text())["cells"], sort_keys=True)
+
+
+@pytest.fixture(scope="module")
+def earlier(tmp_path_factory) -> Path:
+    """A finished run of the small spec (seed 0), with figures."""
+    out = tmp_path_factory.mktemp("earlier") / "out"
+    done = subprocess.run([sys.executable, "-c", CODE, "reproduce", *SMALL, "--out", str(out)],
+                          capture_output=True, text=True, timeout=TIMEOUT)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+@pytest.fixture
+def out(tmp_path, earlier) -> Path:
+    """A copy of the earlier run, the target of the run under test."""
+    target = tmp_path / "out"
+    shutil.copytree(earlier, target)
+    return target
+
+
+def assert_untouched(out: Path, earlier: Path) -> None:
+    assert verify_output(out) == verify_output(earlier)
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in earlier.iterdir())
+
+
+POINTS = {
+    "workers started": lambda p, out: len(workers_of(p.pid)) == 2,
+    "a loop checkpointed": lambda p, out: checkpoints(out),
+    "figure stage": lambda p, out: temp_results(out),
+}
+
+
+@pytest.mark.parametrize("point", list(POINTS))
+def test_a_killed_parent_leaves_no_process_and_the_earlier_folder_or_a_new_whole_one(out, earlier, point):
+    process = start(out, "--seed", "5")
+    family = wait_for(lambda: descendants(process.pid) if POINTS[point](process, out) else None, point, process)
+    family |= descendants(process.pid)
+    process.kill()
+    process.wait()
+    assert_none_survive(family)
+    assert_untouched(out, earlier)
+
+
+def test_finished_loops_of_a_killed_run_are_resumed_and_give_the_same_results(out, earlier):
+    process = start(out)
+    wait_for(lambda: checkpoints(out), "a loop checkpointed", process)
+    family = descendants(process.pid)
+    process.kill()
+    process.wait()
+    assert_none_survive(family)
+    done = subprocess.run([sys.executable, "-c", CODE, "reproduce", *SMALL, "--out", str(out), "--resume",
+                           "--no-figures"], capture_output=True, text=True, timeout=TIMEOUT)
+    assert done.returncode == 0, done.stderr
+    assert "resuming: " in done.stderr and " of 2 loops finished earlier" in done.stderr
+    assert verify_output(out)["seed"] == 0 and _cells(out) == _cells(earlier)
+    assert not work_dir(out.resolve()).exists()  # the checkpoints go once the run is in place
+    assert sorted(p.name for p in out.parent.iterdir()) == ["out"]  # no temporary folder either
+
+
+@pytest.mark.parametrize("signum, status, point", [(signal.SIGTERM, 143, "workers started"),
+                                                   (signal.SIGINT, 130, "figure stage")])
+def test_sigterm_or_sigint_ends_the_run_promptly_with_one_line(out, earlier, signum, status, point):
+    process = start(out, "--seed", "5")
+    wait_for(lambda: POINTS[point](process, out), point, process)
+    family = descendants(process.pid)
+    sent = time.monotonic()
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=60)
+    assert time.monotonic() - sent < 10, "the run kept going after the signal"
+    assert process.returncode == status, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "interrupted; " in lines[0] and "left as it was" in lines[0]
+    assert_none_survive(family, within=5)
+    assert_untouched(out, earlier)
+    kept = [work_dir(out).name] if checkpoints(out) else []  # the finished loops, for --resume
+    assert sorted(p.name for p in out.parent.iterdir()) == sorted(["out", *kept])
+
+
+def test_a_worker_killed_by_sigkill_ends_the_run_with_one_line_and_a_memory_hint(out, earlier):
+    process = start(out, "--seed", "5")
+    workers = wait_for(lambda: workers_of(process.pid) if len(workers_of(process.pid)) == 2 else None,
+                       "workers started", process)
+    family = descendants(process.pid)
+    os.kill(workers[0], signal.SIGKILL)
+    _, stderr = process.communicate(timeout=60)
+    lines = stderr.strip().splitlines()
+    # The kill may land before the worker took a loop (it then dies idle, still mid-run for the pool).
+    assert process.returncode == 1 and len(lines) == 1, stderr
+    assert "a worker died of SIGKILL while running the " in lines[0] and "out-of-memory killer" in lines[0]
+    assert "finished loops kept in" in lines[0] and "--resume" in lines[0]
+    assert_none_survive(family, within=5)
+    assert_untouched(out, earlier)
+
+
+def test_two_writers_on_one_folder_leave_one_whole_run(out):
+    # One writes figures and REPORT.md, the other results.json only: whichever swaps in last,
+    # the folder holds exactly its files (no REPORT.md of the other next to its results.json).
+    first, second = start(out, "--seed", "1"), start(out, "--seed", "2", "--no-figures")
+    for process in (first, second):
+        _, stderr = process.communicate(timeout=TIMEOUT)
+        assert process.returncode == 0, stderr
+    manifest = verify_output(out)
+    assert manifest["seed"] in (1, 2)
+    assert json.loads((out / "results.json").read_text())["seed"] == manifest["seed"]
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert files == sorted([*manifest["files"], "MANIFEST.json"])
+    assert sorted(p.name for p in out.parent.iterdir()) == ["out"]

@@ -1,0 +1,213 @@
+"""The DQN agents trained through TorchRL's collector: finite losses, learning on a fixed batch,
+the tabular agent's own shaper and explorer, the baseline's annealed epsilon."""
+
+from __future__ import annotations
+
+import json
+import runpy
+from pathlib import Path
+
+import pytest
+import torch
+
+from legiq_torch import LegibleAgent, paper_task
+from legiq_torch.core.config import paper_config
+from legiq_torch.deep.training import DQNConfig, DQNTrainer, make_agent, train
+from legiq_torch.deep.run import DQNRunArgs, main, run
+from legiq_torch.results.metrics import LEGIBILITY_METRICS
+from legiq_torch.agents.policy_modules import LeastLegibleExplorer, LegibilityShaper
+
+TASK = paper_task("classic", 3)
+SMALL = DQNConfig(hidden=(32,), batch_size=32, learning_starts=32, anneal_frames=200)
+
+
+def _config(episodes=20):
+    return paper_config("modified", 3, episodes=episodes)
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_training_through_the_collector_gives_finite_losses(agent):
+    training = train(TASK, _config(), SMALL, agent=agent, seeds=(0,), envs=4, max_frames=400)
+    assert 400 <= training.frames < 400 + 4 * SMALL.steps_per_batch
+    assert training.losses.shape[0] > 20 and training.losses.shape[1] == 1
+    assert bool(training.losses.isfinite().all())
+    assert training.records.batch_size == (training.frames // 4, 4)
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_loss_decreases_on_a_fixed_batch(agent):
+    built = make_agent(TASK, _config(), SMALL, agent=agent, seeds=(0,), envs=4)
+    batch = built.env.rollout(50, built.policy, break_when_any_done=False).reshape(-1)  # [200] transitions
+    optimizer = torch.optim.Adam(built.loss.parameters(), lr=1e-2)
+    values = []
+    for _ in range(60):  # the target network stays fixed: a regression on fixed targets
+        value = built.seed_loss(batch).sum()  # one seed: its mean loss
+        optimizer.zero_grad()
+        value.backward()
+        optimizer.step()
+        values.append(float(value.detach()))
+    assert values[-1] < 0.5 * values[0]
+
+
+def test_legible_dqn_uses_the_tabular_agents_shaper_and_explorer():
+    built = make_agent(TASK, _config(), SMALL, agent="legible_dqn", seeds=(0,), envs=2)
+    tabular_policy = LegibleAgent.from_env(built.env, _config(), seed=0).policy()
+    types = [type(m) for m in built.policy.module]
+    assert LegibilityShaper in types and LeastLegibleExplorer in types
+    assert [t for t in types if t in (LegibilityShaper, LeastLegibleExplorer)] == [
+        type(m) for m in tabular_policy.module if isinstance(m, (LegibilityShaper, LeastLegibleExplorer))
+    ]
+    assert "goal_action_value" in built.policy.out_keys
+
+
+def test_baseline_epsilon_anneals_by_frames_to_its_end_value():
+    training = train(TASK, _config(), SMALL, agent="dqn", seeds=(0,), envs=4, max_frames=240)
+    # 240 frames > anneal_frames = 200: epsilon went linearly from 1.0 to its floor 0.05.
+    assert float(training.agent.egreedy.eps) == pytest.approx(SMALL.eps_end)
+
+
+def test_training_stops_once_every_grid_has_completed_its_episodes():
+    training = train(TASK, _config(episodes=3), SMALL, agent="legible_dqn", seeds=(0, 1), envs=2)
+    assert training.agent.tabular.episode.tolist() == [3, 3, 3, 3]  # 2 seeds x 2 grids
+
+
+def test_unknown_agent_is_rejected():
+    with pytest.raises(ValueError, match="agent: expected one of dqn, legible_dqn"):
+        make_agent(TASK, _config(), SMALL, agent="ppo", seeds=(0,), envs=1)
+
+
+@pytest.mark.parametrize("field, value", [("hidden", ()), ("learning_rate", 0.0), ("loss_function", "huber")])
+def test_bad_hyperparameters_are_rejected(field, value):
+    with pytest.raises(ValueError, match=field):
+        DQNConfig(**{field: value})
+
+
+def test_quick_run_writes_every_agents_cells_in_the_results_format(tmp_path):
+    assert main(["--quick", "--out", str(tmp_path), "--no-progress", "--hidden", "32", "--tabular-runs", "4"]) == 0
+    document = json.loads((tmp_path / "results.json").read_text())
+    assert [c["id"] for c in document["cells"]] == [
+        "classic 3 dqn", "classic 3 legible_dqn", "classic 3 potential_dqn",
+        "classic 3 legible_dqn legibility_weight=0.25 q_temperature=1.0",  # the quick run's one swept weight
+        "classic 3 original", "classic 3 modified"]
+    for cell in document["cells"][:4]:
+        assert cell["runs"] == 3 and cell["episodes"] == 20 and cell["dqn"]["hidden"] == [32]
+        assert {f"observer/{m}" for m in LEGIBILITY_METRICS} | {"episode_all_goals_found", "reward_slice_5"} <= set(
+            cell["metrics"])
+        assert len(cell["values"]["observer/mean_step_legibility"]) == 3  # one value per seed
+        assert 0.0 < cell["metrics"]["observer/mean_step_legibility"]["mean"] <= 1.0
+        assert len(cell["curves"]["reward"]["mean"]) == 20 and cell["frames_per_second"] > 0
+    assert document["cells"][4]["runs"] == 4  # the tabular cells, run here (the reference has 50 episodes at N = 3)
+    swept = "classic 3 legible_dqn legibility_weight=0.25 q_temperature=1.0"
+    assert [c["id"] for c in document["comparisons"]] == [
+        "classic 3 legible_dqn - classic 3 dqn", "classic 3 potential_dqn - classic 3 dqn", f"{swept} - classic 3 dqn",
+        "classic 3 legible_dqn - classic 3 modified", "classic 3 potential_dqn - classic 3 modified",
+        f"{swept} - classic 3 modified", "classic 3 modified - classic 3 original"]
+    summary = (tmp_path / "DQN.md").read_text()
+    assert "| classic | 3 | legible_dqn | 3 | 20 |" in summary and "keep the tabular algorithm's legibility gain" in summary
+    assert "## The weight on legibility" in summary and "| classic | 0.25 | 1 |" in summary
+    assert (tmp_path / "learning_curves_dqn.png").stat().st_size > 0
+
+
+def test_command_line_rejects_a_bad_hyperparameter(capsys):
+    with pytest.raises(SystemExit):
+        main(["--quick", "--learning-rate", "-1"])
+    assert "learning_rate: expected a finite number > 0" in capsys.readouterr().err
+
+
+def test_script_is_the_command_line(monkeypatch, capsys):
+    monkeypatch.setattr("sys.argv", ["dqn.py", "--help"])
+    with pytest.raises(SystemExit) as exit_info:
+        runpy.run_path(str(Path(__file__).parents[2] / "scripts" / "dqn.py"), run_name="__main__")
+    assert exit_info.value.code == 0
+    assert "--double-dqn" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--agents", "dqn,ppo"], "agents: expected some of dqn, legible_dqn, potential_dqn, got dqn, ppo"),
+    (["--legibility-weight", "-1"], "legibility_weight: expected a finite number >= 0"),
+    (["--seeds", "1"], "seeds: expected an integer >= 2"),
+    (["--sweep-temperatures", "0"], "q_temperature: expected a finite number > 0"),
+    (["--sweep-weights", "1"], "expected settings other than the run's own (beta, tau) = (1.0, 1.0)"),
+    (["--sweep-weights", "2,2"], "and each once"),
+    (["--episodes", "10,20,30"], "episodes: expected one value or one per size"),
+])
+def test_command_line_rejects_bad_run_arguments(flags, message, capsys):
+    with pytest.raises(SystemExit):
+        main(["--quick", *flags])
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
+def test_resumed_training_continues_as_the_uninterrupted_one(agent, tmp_path):
+    def trainer():
+        return DQNTrainer(TASK, _config(episodes=500), SMALL, agent=agent, seeds=(3, 4), envs=2)
+
+    whole = trainer()
+    whole.run(batches=30)
+    torch.save(whole.state_dict(), tmp_path / "half.pt")
+    expected = whole.run(batches=30)
+    resumed = trainer()
+    resumed.load_state_dict(torch.load(tmp_path / "half.pt", weights_only=False))
+    got = resumed.run(batches=30)
+    assert got.frames == expected.frames == 60 * 2 * SMALL.steps_per_batch  # 60 batches of 2 grids per seed
+    assert torch.equal(got.losses, expected.losses)
+    for key, value in expected.records.items():  # gains of goals not yet known are nan
+        torch.testing.assert_close(got.records[key], value, rtol=0, atol=0, equal_nan=True)
+    for mine, theirs in [(resumed.built.policy, whole.built.policy), (resumed.built.tabular, whole.built.tabular),
+                         (resumed.built.loss, whole.built.loss)]:  # networks, epsilon, tables, target network
+        for a, b in zip(mine.state_dict().values(), theirs.state_dict().values()):
+            torch.testing.assert_close(a, b, rtol=0, atol=0, equal_nan=True)
+
+
+def test_the_policy_acts_with_the_weights_the_loss_trains():
+    trainer = DQNTrainer(TASK, _config(), SMALL, agent="legible_dqn", seeds=(0,), envs=2, max_frames=400)
+    before = {k: v.clone() for k, v in trainer.built.policy.state_dict().items() if "body" in k}
+    trainer.run()
+    after = trainer.built.policy.state_dict()
+    assert before and all(not torch.equal(v, after[k]) for k, v in before.items())
+
+
+def test_a_legible_dqn_seed_in_a_batch_trains_exactly_as_it_would_alone():
+    # Seed 1 is grids 2-3 of the batch of seeds (0, 1, 2); alone it is grids 0-1. Its network init, replay
+    # slots and draws, decision streams (run ids 2, 3) and gradients (a sum of per-seed means) are its own.
+    batch = train(TASK, _config(episodes=500), SMALL, agent="legible_dqn", seeds=(0, 1, 2), envs=2, max_frames=600)
+    alone = train(TASK, _config(episodes=500), SMALL, agent="legible_dqn", seeds=(1,), envs=2, max_frames=600)
+    assert batch.frames == alone.frames == 600 and alone.losses.shape[0] > 50  # 75 batches, one update each
+    for key, value in alone.records.items():
+        if key != "run":  # the column index in the batch
+            torch.testing.assert_close(batch.records[key][:, 2:4], value, rtol=0, atol=0, equal_nan=True)
+    torch.testing.assert_close(batch.losses[:, 1], alone.losses[:, 0], rtol=1e-5, atol=1e-7)
+
+
+def test_baseline_seeds_start_from_their_own_networks():
+    # The baseline's exploration draws are torch's global ones over the whole batch (EGreedyModule), so only
+    # its parts are per seed: seed 1's initial network in a batch is the network of seed 1 alone.
+    batch = make_agent(TASK, _config(), SMALL, agent="dqn", seeds=(0, 1), envs=1)
+    alone = make_agent(TASK, _config(), SMALL, agent="dqn", seeds=(1,), envs=1)
+    for a, b in zip(batch.loss.value_network_params.values(True, True), alone.loss.value_network_params.values(True, True)):
+        torch.testing.assert_close(a[1:], b, rtol=0, atol=0)
+
+
+def test_a_training_does_not_depend_on_what_drew_from_torch_before_it():
+    # The baseline's EGreedyModule draws from torch's global generator; the trainer swaps in its own
+    # stream, so global draws in between change nothing, and torch's own stream is left where it was.
+    first = train(TASK, _config(episodes=4), SMALL, agent="dqn", seeds=(0, 1), envs=1)
+    torch.manual_seed(123)
+    torch.rand(1000)
+    before = torch.get_rng_state()
+    second = train(TASK, _config(episodes=4), SMALL, agent="dqn", seeds=(0, 1), envs=1)
+    assert torch.equal(torch.get_rng_state(), before)
+    assert torch.equal(first.records["next_cell"], second.records["next_cell"])
+    assert torch.equal(first.losses, second.losses)
+
+
+def test_the_run_gives_the_same_cells_in_worker_processes_as_in_this_one(tmp_path):
+    def cells(workers):
+        args = DQNRunArgs(quick=True, agents=("dqn", "legible_dqn"), tabular_runs=0, workers=workers, progress=False,
+                          out=str(tmp_path / str(workers)))
+        document = run(args, SMALL)
+        assert document["workers"] == workers
+        timing = {"wall_seconds", "frames_per_second"}
+        return json.dumps([{k: v for k, v in c.items() if k not in timing} for c in document["cells"]])  # nan == nan
+
+    assert cells(2) == cells(1)

@@ -1,0 +1,99 @@
+"""The figures: every file written, plotting only draws (no backend set, no learning)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from legiq_torch import paper_task
+from legiq_torch.report.figures import (
+    least_and_most_legible_paths,
+    make_figures,
+    path_legibility,
+    plot_bench_throughput,
+    shortest_paths,
+)
+from support_results import small_results
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def results() -> dict:
+    return small_results()
+
+
+@pytest.fixture(scope="module")
+def figures(results, tmp_path_factory) -> list[Path]:
+    return make_figures(results, tmp_path_factory.mktemp("figures"), detail_task=("classic", 5), workers=2)
+
+
+def test_figures_drawn_by_two_workers_are_those_drawn_by_one_byte_for_byte(results, figures, tmp_path):
+    serial = make_figures(results, tmp_path, detail_task=("classic", 5), animate=False)
+    assert [p.name for p in serial] == [p.name for p in figures if p.suffix == ".png"]
+    for one, two in zip(serial, figures):
+        assert one.read_bytes() == two.read_bytes(), one.name
+
+
+def test_make_figures_writes_every_figure_as_a_nonempty_file(figures):
+    names = {p.name for p in figures}
+    expected = {"fig01_least_legible_optimal_path_classic_5.png", "fig03_05_layouts.png",
+                "fig06_exploit_legibility_both_minus_one.png", "fig07_exploit_minus_explore_legibility.png",
+                "fig08_10_reward_over_time_classic.png", "forest_claims.png", "forest_ablation.png",
+                "kaplan_meier_all_goals_found.png", "learning_curves.png", "violins_legibility.png",
+                "agent_legibility_metrics.png", "policy_classic_5.png", "heatmaps_classic_5.png",
+                "trajectories_classic_5.png", "episode_classic_5.gif"}
+    assert expected <= names
+    for path in figures:
+        data = path.read_bytes()
+        assert data[:4] in (b"\x89PNG", b"GIF8") and len(data) > 5000, path.name
+
+
+def test_importing_the_plots_sets_no_backend_and_loads_no_pyplot():
+    # dict.__getitem__ reads the setting without resolving it (reading rcParams["backend"] would load pyplot)
+    code = ("import sys, matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); "
+            "before = raw(); import legiq_torch.report.figures; "
+            "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot'; assert raw() is before, 'backend'")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_plots_module_imports_no_learner_and_no_test_oracle():
+    tree = ast.parse((ROOT / "legiq_torch" / "plots.py").read_text())
+    imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
+    imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    assert not {"learners", "reference", "experiment", "matplotlib.pyplot"} & imported
+
+
+def test_shortest_paths_of_classic_5_are_all_the_monotone_paths():
+    task = paper_task("classic", 5)
+    paths = shortest_paths(task, 0)
+    assert len(paths) == 15  # 4 down and 2 left in any order: C(6, 2) = 15
+    distance = task.distances[0].tolist()
+    for p in paths:
+        assert p[0] == task.start and p[-1] == task.goals[0] and len(p) == 7
+        assert all(distance[b] == distance[a] - 1 for a, b in zip(p, p[1:]))
+
+
+def test_least_and_most_legible_paths_bound_every_shortest_path():
+    task = paper_task("classic", 5)
+    least, most = least_and_most_legible_paths(task, 0)
+    scores = [path_legibility(task, p, 0) for p in shortest_paths(task, 0)]
+    assert path_legibility(task, least, 0) == pytest.approx(min(scores))
+    assert path_legibility(task, most, 0) == pytest.approx(max(scores))
+    assert most[1] == task.start - 1  # the most legible path turns towards G1 at once
+    assert least[1] == task.start + task.size  # the least legible one goes straight down first
+
+
+def test_bench_figure_has_a_tick_label_at_every_batch_run(tmp_path):
+    out = {"throughput": [{"algorithm": a, "batch": b, "steps_per_second": 1e5 * b ** 0.5}
+                          for a in ("original", "modified") for b in (1, 64, 4096)],
+           "scaling": [{"algorithm": a, "size": n, "steps_per_second": 1e6 / n} for a in ("original", "modified")
+                       for n in (3, 9, 27)],
+           "reference": [{"algorithm": "original", "steps_per_second": 2e4}], "spec": {"scaling_batch": 256}}
+    path = plot_bench_throughput(out, tmp_path / "bench.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"

@@ -25,7 +25,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 # What a source distribution holds; the rest of the checkout plays no part in a build.
-BUILD_INPUTS = ("pyproject.toml", "README.md", "LICENSE", "legiq_torch", "envs")
+BUILD_INPUTS = ("pyproject.toml", "README.md", "LICENSE", "legiq_torch")
 
 
 def _run(command: list[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
@@ -111,9 +111,8 @@ def test_wheel_builds_without_deprecation_warnings(built_wheel):
 @pytest.mark.slow
 def test_wheel_holds_every_layout_file_as_package_data(built_wheel):
     with zipfile.ZipFile(built_wheel[0]) as wheel:
-        shipped = sorted(Path(name).name for name in wheel.namelist() if name.startswith("legiq_torch/layouts/"))
-    expected = sorted(path.name for path in (ROOT / "envs").glob("*.txt")) + ["__init__.py"]
-    assert shipped == sorted(expected)
+        shipped = sorted(Path(name).name for name in wheel.namelist() if name.startswith("legiq_torch/core/layouts/"))
+    assert shipped == sorted(path.name for path in (ROOT / "legiq_torch" / "core" / "layouts").glob("*.txt"))
 
 
 @pytest.mark.slow
@@ -150,16 +149,16 @@ def test_installed_console_script_reproduces_a_tiny_experiment(wheel_venv, clean
 
 
 @pytest.mark.slow
-def test_editable_install_maps_the_layout_package_to_the_envs_folder(tmp_path, source_copy, clean_env):
+def test_editable_install_reads_the_layouts_of_the_checkout(tmp_path, source_copy, clean_env):
     venv = _fresh_venv(tmp_path, clean_env)
     _install(venv, clean_env, "--no-build-isolation", "-e", str(source_copy))
     probe = (
         "import importlib.resources as r, legiq_torch.core.tasks as t; "
-        "print(r.files('legiq_torch.core.layouts'), t.layouts_dir())"
+        "print(r.files('legiq_torch.core') / 'layouts', t.layouts_dir())"
     )
     result = _run([str(_venv_python(venv)), "-c", probe], cwd=tmp_path, env=clean_env)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.split() == [str(source_copy / "envs")] * 2
+    assert result.stdout.split() == [str(source_copy / "legiq_torch" / "core" / "layouts")] * 2
 
 
 # Text that ties the repository to one machine or to files it does not hold.

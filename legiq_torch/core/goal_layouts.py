@@ -17,7 +17,7 @@ Two families, for odd sizes ``N >= 3`` and ``G >= 1`` goals (docs/algorithms.md 
   nearer than another: a uniform prior is also the observer's first guess.
 
 :func:`write_layouts` writes every family for :data:`GOAL_COUNTS` x
-:data:`SIZES` into a folder (the repository's ``envs/``, with the header
+:data:`SIZES` into a folder (the package's ``core/layouts/``, with the header
 comment every layout there has); ``python scripts/goal_layouts.py`` runs it.
 A test checks that the committed files equal :func:`layout_text`.
 
@@ -159,11 +159,11 @@ def write_layouts(folder: str | Path, **selection) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """``python scripts/goal_layouts.py [--out DIR]``: writes the generated layouts (default: ``envs``,
-    the repository's layout folder when run from its root)."""
+    """``python scripts/goal_layouts.py [--out DIR]``: writes the generated layouts (default: the
+    package's layout folder ``core/layouts/``, their one source)."""
     parser = argparse.ArgumentParser(description="Write the layouts with 3, 4 and 6 goals (edge and ring families).")
-    parser.add_argument("--out", type=Path, default=Path("envs"),
-                        help="folder to write into (default: envs, the layout folder of the repository's root)")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "layouts",
+                        help="folder to write into (default: the package's layout folder, core/layouts)")
     args = parser.parse_args(argv)
     if not args.out.is_dir():
         parser.error(f"--out: {args.out} is not a folder")

@@ -62,11 +62,16 @@ def test_importing_the_plots_sets_no_backend_and_loads_no_pyplot():
     assert done.returncode == 0, done.stderr
 
 
-def test_the_plots_module_imports_no_learner_and_no_test_oracle():
-    tree = ast.parse((ROOT / "legiq_torch" / "plots.py").read_text())
-    imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
-    imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
-    assert not {"learners", "reference", "experiment", "matplotlib.pyplot"} & imported
+def test_the_report_modules_import_no_learner_no_test_oracle_and_no_pyplot():
+    imported = set()
+    for path in (ROOT / "legiq_torch" / "report").glob("*.py"):
+        tree = ast.parse(path.read_text())
+        imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
+        imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    reached = {name for name in imported if name.startswith(("legiq_torch.agents", "legiq_torch.testing",
+                                                               "legiq_torch.experiment", "matplotlib.pyplot"))}
+    assert any(name.startswith("legiq_torch.results") for name in imported)  # the scan sees the imports
+    assert reached == set()
 
 
 def test_shortest_paths_of_classic_5_are_all_the_monotone_paths():

@@ -1,0 +1,100 @@
+"""The architecture's rules, checked on the code (docs/architecture.md).
+
+* the import-linter contracts of ``.importlinter`` hold, and fail on a wrong import;
+* every package's lazy exports resolve, and ``import legiq_torch`` loads neither TorchRL nor numba;
+* no module over 450 lines and no function over 60, but the stated exceptions.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "legiq_torch"
+LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
+PACKAGES = sorted(p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file())
+# The two long pieces the project keeps whole: the compiled step rule (one run's loop in one
+# function, so numba compiles it as one body) and the plain-Python oracle (its rules side by side).
+LONG_MODULES = {"backends/cpu_kernel.py", "testing/oracle.py"}
+LONG_FUNCTIONS = {("backends/cpu_kernel.py", "run_one")}
+MODULE_LINES, FUNCTION_LINES = 450, 60
+
+
+def lint_imports(cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(LINT_IMPORTS), "--no-cache"], cwd=cwd, capture_output=True, text=True, timeout=120,
+                          env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(cwd)})
+
+
+def test_the_import_contracts_hold():
+    done = lint_imports(ROOT)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert " 0 broken" in done.stdout
+
+
+@pytest.mark.parametrize("module, wrong", [
+    ("core/grid.py", "from legiq_torch.agents import learners"),  # a lower layer reaching up
+    ("report/verdicts.py", "from legiq_torch.experiment import run"),  # report reading the experiment
+    ("core/tasks.py", "import tensordict"),  # core beyond torch
+])
+def test_a_wrong_import_breaks_a_contract(tmp_path, module, wrong):
+    shutil.copytree(PACKAGE, tmp_path / "legiq_torch", ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    shutil.copy(ROOT / ".importlinter", tmp_path / ".importlinter")
+    path = tmp_path / "legiq_torch" / module
+    path.write_text(path.read_text() + f"\n{wrong}  # deliberately wrong\n")
+    done = lint_imports(tmp_path)
+    assert done.returncode == 1, done.stdout[-3000:]
+    assert "BROKEN" in done.stdout and module.replace("/", ".").removesuffix(".py") in done.stdout
+
+
+@pytest.mark.parametrize("package", ["legiq_torch", *(f"legiq_torch.{name}" for name in PACKAGES)])
+def test_every_export_resolves_to_its_module(package):
+    module = importlib.import_module(package)
+    assert module.__all__ == sorted(module._EXPORTS)
+    for name in module.__all__:
+        value = getattr(module, name)
+        if callable(value):  # a class or function: defined where the table says
+            assert value.__module__ == f"{package}.{module._EXPORTS[name]}", name
+
+
+def test_importing_the_package_loads_neither_torchrl_nor_numba():
+    code = ("import sys, legiq_torch; from legiq_torch import LegibleQLearner, paper_config, paper_task; "
+            "print(sorted(m for m in ('torchrl', 'tensordict', 'numba') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "[]"
+
+
+def _sources():
+    return sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def test_no_module_is_over_450_lines_but_the_kernel_and_the_oracle():
+    long = {p.relative_to(PACKAGE).as_posix(): len(p.read_text().splitlines()) for p in _sources()}
+    long = {name: lines for name, lines in long.items() if lines > MODULE_LINES}
+    assert set(long) <= LONG_MODULES, long
+
+
+def test_no_function_is_over_60_lines_but_the_stated_exceptions():
+    long = []
+    for path in _sources():
+        name = path.relative_to(PACKAGE).as_posix()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > FUNCTION_LINES and (name, node.name) not in LONG_FUNCTIONS:
+                    long.append((name, node.name, lines))
+    assert long == []
+
+
+def test_each_long_exception_says_why_in_its_docstring():
+    for module, function in LONG_FUNCTIONS:
+        tree = ast.parse((PACKAGE / module).read_text())
+        node = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == function)
+        assert "one function" in (ast.get_docstring(node) or ""), (module, function)

@@ -120,9 +120,7 @@ class TabularAgent(nn.Module):
         self.register_buffer("epsilon", epsilon, persistent=False)
         self.register_buffer("epsilon_rows", epsilon_rows, persistent=False)
         self.register_buffer("log_prior", log_prior_table(num_goals, dtype, device), persistent=False)
-        options = shaping or ShapingOptions(
-            **config.shaping(), legibility_weight=config.legibility_weight, q_temperature=config.q_temperature
-        )
+        options = shaping or ShapingOptions(**config.shaping())
         self._scalar_options = {}
         for name in _OPTION_FIELDS:
             value = getattr(options, name)

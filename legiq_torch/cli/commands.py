@@ -75,7 +75,7 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--replicates", type=int, default=0,
                         help="extra replicates of the paper's cells on disjoint runs, for verdict stability")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
-    add_option_arguments(parser)  # --distances ... --dtype, from the options registry
+    add_option_arguments(parser)  # --distances ... --q-temperature, from the options registry
     parser.add_argument("--backend", choices=BACKENDS, default="auto",
                         help="learning loop (auto: compiled on the CPU when numba imports, cuda on a GPU "
                              "when numba's CUDA target finds it)")

@@ -13,13 +13,25 @@ Examples:
     Traceback (most recent call last):
     ...
     ValueError: decay: expected a finite number >= 0, got inf
+    >>> LearnerConfig(legibility_weight=-1)
+    Traceback (most recent call last):
+    ...
+    ValueError: legibility_weight: expected a finite number >= 0, got -1
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
-from legiq_torch.core.options import OPTIONS, SHAPING_OPTIONS, SPEC_OPTIONS, check_integer, check_real, option
+from legiq_torch.core.options import (
+    OPTIONS,
+    SHAPING_OPTIONS,
+    check_integer,
+    check_options,
+    check_real,
+    option,
+    option_record,
+)
 
 ALGORITHMS = option("algorithm").choices
 # The allowed values of each choice option, by field name.
@@ -54,26 +66,23 @@ class LearnerConfig:
     min_goals: int = option("min_goals").default
     legibility_score: str = option("legibility_score").default
     dtype: str = option("dtype").default
-    # The shaped score beta * log L + log squash(Q / tau) (legiq_torch.core.scores.ShapingOptions);
-    # beta = tau = 1 is Algorithm 1.
-    legibility_weight: float = 1.0  # beta >= 0
-    q_temperature: float = 1.0  # tau > 0
+    # beta and tau of the shaped score beta * log L + log squash(Q / tau)
+    # (legiq_torch.core.scores.exploit_scores); beta = tau = 1 is Algorithm 1.
+    legibility_weight: float = option("legibility_weight").default
+    q_temperature: float = option("q_temperature").default
 
     def __post_init__(self) -> None:
-        for o in OPTIONS:
-            o.check(getattr(self, o.name))
+        check_options(self)
         check_integer("episodes", self.episodes, minimum=1)
         check_integer("max_steps", self.max_steps, minimum=1)
         check_real("alpha", self.alpha, 0.0, 1.0, low_open=True)
         check_real("gamma", self.gamma, 0.0, 1.0)
         check_real("epsilon_start", self.epsilon_start, 0.0, 1.0)
         check_real("decay", self.decay, 0.0)
-        check_real("legibility_weight", self.legibility_weight, 0.0)
-        check_real("q_temperature", self.q_temperature, 0.0, low_open=True)
 
     def options(self) -> dict:
-        """The specification options of this config (recorded in every result file)."""
-        return {name: getattr(self, name) for name in SPEC_OPTIONS}
+        """The specification options of this config (the ``options`` record of every result file)."""
+        return option_record(self)
 
     def shaping(self) -> dict:
         """The options that shape the action choice, as keyword arguments of
@@ -81,7 +90,8 @@ class LearnerConfig:
 
         Examples:
             >>> LearnerConfig(min_goals=1).shaping()
-            {'normalize': False, 'q_squash': 'logistic', 'unknown_score': 'prior', 'min_goals': 1, 'legibility_score': 'paper'}
+            {'normalize': False, 'q_squash': 'logistic', 'unknown_score': 'prior', 'min_goals': 1, \
+'legibility_score': 'paper', 'legibility_weight': 1.0, 'q_temperature': 1.0}
         """
         return {name: getattr(self, name) for name in SHAPING_OPTIONS}
 

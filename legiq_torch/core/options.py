@@ -1,13 +1,20 @@
 """The options registry: every specification option and configuration choice, once.
 
 Each :class:`Option` holds a :class:`~legiq_torch.core.config.LearnerConfig`
-field's name, its allowed values, default, command-line flag, help text and
-the alternative the ablation runs. The config's validation, the command-line
-flags (:func:`add_option_arguments`), the ablation
-(:func:`ablation_alternatives`) and the option record of every result
-(:data:`SPEC_OPTIONS`) are built from :data:`OPTIONS`. The rules behind each
-option are in ``docs/algorithms.md``; why each default was chosen is in
-``docs/readings.md``.
+field's name, its allowed values (choices, an integer minimum or a real
+interval), default, command-line flag, help text, the alternative the ablation
+runs, how a batch of runs holds it and the values the compiled kernel runs.
+Everything else is derived from :data:`OPTIONS`: the config's validation
+(:func:`check_options`), the command-line flags (:func:`add_option_arguments`),
+the ablation (:func:`ablation_alternatives`), the option record of every result
+(:func:`option_record`), the field lists of the agent and its shaper
+(:func:`option_names`), the per-run encoding of
+:meth:`~legiq_torch.core.scores.ShapingOptions.per_run` (:attr:`Option.batch`,
+:meth:`Option.encode`) and what the compiled kernel cannot run
+(:func:`compiled_unsupported`). Each derivation takes the registry as an
+argument (``OPTIONS`` by default). The rules behind each option are in
+``docs/algorithms.md``, the registry's fields and the recipe for a new option
+in ``docs/options.md``, why each default was chosen in ``docs/readings.md``.
 
 The checks :func:`check_integer` and :func:`check_real` also validate the
 numeric hyperparameters of the config; every check raises a one-line
@@ -18,6 +25,10 @@ Examples:
     (('logistic', 'paper'), 'paper')
     >>> ablation_alternatives()[0]
     ('distances', 'relaxed')
+    >>> option("q_temperature").check(0)
+    Traceback (most recent call last):
+    ...
+    ValueError: q_temperature: expected a finite number > 0, got 0
     >>> check_integer("episodes", 1.5, minimum=1)
     Traceback (most recent call last):
     ...
@@ -34,10 +45,22 @@ from dataclasses import dataclass
 from typing import Any
 
 # Where an option acts: "learner" picks the learner or its number type (a
-# configuration choice); "update" changes how the agent's tables learn and
-# "shaping" how it chooses actions (both are specification options, recorded
-# in every result and ablated).
-ROLES = ("learner", "update", "shaping")
+# configuration choice); "update" changes how the agent's tables learn;
+# "legibility" how the legibility of a move is scored (LegibilityFeatures, read
+# by the exploit and the explore choice); "exploit" how the exploit score
+# combines legibility and Q (LegibilityShaper). All but "learner" are
+# specification options: recorded in every result and passed to both algorithms.
+OPTION_ROLES = ("learner", "update", "legibility", "exploit")
+# The roles of the specification options, and of the options of the action choice.
+SPEC_ROLES = ("update", "legibility", "exploit")
+SHAPING_ROLES = ("legibility", "exploit")
+# How ShapingOptions.per_run holds a "legibility" or "exploit" option over a batch:
+# "per_run" a [B] tensor of every run's value; "per_run_if_mixed" the one value
+# where every run has it (so the batch computes only that value's rule), else a
+# [B] tensor; "shared" one value for the whole batch (a batch mixing values is refused).
+BATCH_MODES = ("per_run", "per_run_if_mixed", "shared")
+# The command-line metavar of the options that are not a choice, by kind.
+_METAVARS = {"bool": "{true,false}", "integer": "N", "real": "X"}
 
 
 def check_integer(name: str, value: Any, minimum: int) -> int:
@@ -51,17 +74,22 @@ def check_integer(name: str, value: Any, minimum: int) -> int:
     return number
 
 
-def check_real(name: str, value: Any, low: float, high: float = math.inf, low_open: bool = False) -> float:
-    """``value`` as a ``float`` if it is a finite real number in ``[low, high]`` (``(low, high]`` with ``low_open``)."""
-    if low_open:
-        interval = f"in ({low:g}, {high:g}]" if high < math.inf else f"> {low:g}"
-    else:
-        interval = f"in [{low:g}, {high:g}]" if high < math.inf else f">= {low:g}"
+def interval_text(low: float, high: float = math.inf, low_open: bool = False, high_open: bool = False) -> str:
+    """The interval from ``low`` to ``high`` as the checks name it: ``">= 0"``, ``"> 0"``, ``"in (0, 1]"``."""
+    if high == math.inf:
+        return f"> {low:g}" if low_open else f">= {low:g}"
+    return f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+
+
+def check_real(name: str, value: Any, low: float, high: float = math.inf, low_open: bool = False,
+               high_open: bool = False) -> float:
+    """``value`` as a ``float`` if it is a finite real number in ``[low, high]`` (an end left out where it is open)."""
     ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
     if ok:
-        ok = (low < value if low_open else low <= value) and value <= high
+        ok = (low < value if low_open else low <= value) and (value < high if high_open else value <= high)
     if not ok:
-        raise ValueError(f"{name}: expected a finite number {interval}, got {value!r}")
+        raise ValueError(f"{name}: expected a finite number {interval_text(low, high, low_open, high_open)}, "
+                         f"got {value!r}")
     return float(value)
 
 
@@ -77,19 +105,26 @@ def parse_bool(text: str) -> bool:
 
 @dataclass(frozen=True)
 class Option:
-    """One config field that is a choice: its values, default, flag and ablation alternative.
+    """One config field that is an option: its values, default, flag, ablation, batching and compiled support.
 
     Attributes:
         name: the :class:`~legiq_torch.core.config.LearnerConfig` field.
         default: the default value.
         help: one line for ``--help`` and the docs.
-        role: where it acts, one of :data:`ROLES`.
-        choices: the allowed values; ``(False, True)`` for a boolean, empty
-            for an integer option.
+        role: where it acts, one of :data:`OPTION_ROLES`.
+        choices: the allowed values of a choice; ``(False, True)`` for a
+            boolean; empty for an integer or a real option.
         minimum: an integer option's smallest value.
+        bounds: a real option's ``(low, high)`` (``high`` may be ``math.inf``).
+        open_ends: whether ``low`` and ``high`` are left out of a real option's interval.
         flag: the command-line flag, ``None`` for none.
         alternative: the value the ablation runs instead of the default,
             ``None`` where the option is not ablated.
+        batch: how a batch of runs holds the option, one of :data:`BATCH_MODES`
+            (read for the "legibility" and "exploit" roles).
+        compiled: the values the compiled kernel runs; ``None``: every value.
+        compiled_note: what the compiled kernel does instead, completing
+            "the compiled loop ..." in :func:`compiled_unsupported`'s reason.
     """
 
     name: str
@@ -98,18 +133,50 @@ class Option:
     role: str
     choices: tuple = ()
     minimum: int | None = None
+    bounds: tuple[float, float] | None = None
+    open_ends: tuple[bool, bool] = (False, False)
     flag: str | None = None
     alternative: Any = None
+    batch: str = "per_run"
+    compiled: tuple | None = None
+    compiled_note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.role not in OPTION_ROLES:
+            raise ValueError(f"role: expected one of {', '.join(OPTION_ROLES)}, got {self.role!r} for {self.name!r}")
+        if self.batch not in BATCH_MODES:
+            raise ValueError(f"batch: expected one of {', '.join(BATCH_MODES)}, got {self.batch!r} for {self.name!r}")
+        if bool(self.choices) + (self.minimum is not None) + (self.bounds is not None) != 1:
+            raise ValueError(f"{self.name}: expected exactly one of choices, minimum and bounds")
 
     @property
     def is_bool(self) -> bool:
         return self.choices == (False, True)
 
+    @property
+    def kind(self) -> str:
+        """``"bool"``, ``"integer"``, ``"real"`` or ``"choice"``."""
+        if self.is_bool:
+            return "bool"
+        if self.minimum is not None:
+            return "integer"
+        return "real" if self.bounds is not None else "choice"
+
+    @property
+    def expected(self) -> str:
+        """What a value must be, as the one-line errors say it (a number option's)."""
+        if self.kind == "integer":
+            return f"an integer >= {self.minimum}"
+        return f"a finite number {interval_text(*self.bounds, *self.open_ends)}"
+
     def check(self, value: Any) -> Any:
         """``value`` if it is allowed, else a one-line ``ValueError`` naming the field."""
-        if self.minimum is not None:
+        kind = self.kind
+        if kind == "integer":
             return check_integer(self.name, value, self.minimum)
-        if self.is_bool:
+        if kind == "real":
+            return check_real(self.name, value, *self.bounds, *self.open_ends)
+        if kind == "bool":
             if not isinstance(value, bool):
                 raise ValueError(f"{self.name}: expected True or False, got {value!r}")
             return value
@@ -119,14 +186,30 @@ class Option:
 
     def parse(self, text: str) -> Any:
         """The option's value from command-line ``text`` (an ``argparse`` type)."""
-        if self.is_bool:
+        kind = self.kind
+        if kind == "bool":
             return parse_bool(text)
-        if self.minimum is not None:
+        if kind in ("integer", "real"):
             try:
-                return check_integer(self.name, int(text), self.minimum)
+                return self.check(int(text) if kind == "integer" else float(text))
             except ValueError:
-                raise argparse.ArgumentTypeError(f"expected an integer >= {self.minimum}, got {text!r}") from None
+                raise argparse.ArgumentTypeError(f"expected {self.expected}, got {text!r}") from None
         return text
+
+    def encode(self, value: Any) -> bool | int | float:
+        """The number a per-run ``[B]`` tensor holds for ``value``: a boolean,
+        integer or real value itself (as a Python ``bool``, ``int`` or ``float``);
+        a choice its index in :attr:`choices`, as a bool where there are two
+        (True for the second)."""
+        kind = self.kind
+        if kind != "choice":
+            return {"bool": bool, "integer": operator.index, "real": float}[kind](value)
+        index = self.choices.index(value)
+        return bool(index) if len(self.choices) == 2 else index
+
+    def decode(self, number: bool | int | float) -> Any:
+        """The value a per-run entry ``number`` stands for (the inverse of :meth:`encode`)."""
+        return self.choices[int(number)] if self.kind == "choice" else number
 
 
 OPTIONS: tuple[Option, ...] = (
@@ -142,37 +225,64 @@ OPTIONS: tuple[Option, ...] = (
     ),
     Option(
         "normalize", False, "divide the legibility score by its sum over the known goals (Dragan et al.)",
-        "shaping", choices=(False, True), flag="--normalize", alternative=True,
+        "legibility", choices=(False, True), flag="--normalize", alternative=True,
     ),
     Option(
         "q_squash", "logistic", "squash of Q in the exploit score: 1/(1+e^-q), or the literal 1/(1+e^q) of Algorithm 1",
-        "shaping", choices=("logistic", "paper"), flag="--q-squash", alternative="paper",
+        "exploit", choices=("logistic", "paper"), flag="--q-squash", alternative="paper",
     ),
     Option(
         "unknown_score", "prior", "exploit score of an action without a legibility: P(E), or P(E) * squash(Q)",
-        "shaping", choices=("prior", "prior_times_q"), flag="--unknown-score", alternative="prior_times_q",
+        "exploit", choices=("prior", "prior_times_q"), flag="--unknown-score", alternative="prior_times_q",
     ),
     Option(
         "min_goals", 2, "known goals from which legibility shapes the exploit choice",
-        "shaping", minimum=1, flag="--min-goals", alternative=1,
+        "exploit", minimum=1, flag="--min-goals", alternative=1,
     ),
     Option(
         "legibility_score", "paper",
         "score of a move s -> x: the paper's legibility of the cell x, or a direction-aware score of the move: "
         "progress (the target's share of the move's progress over the known goals) or posterior_ratio "
         "(the change of the observer's posterior of the target, P(E|path+x) / P(E|path))",
-        "shaping", choices=("paper", "progress", "posterior_ratio"), flag="--legibility-score",
+        "legibility", choices=("paper", "progress", "posterior_ratio"), flag="--legibility-score",
+        batch="per_run_if_mixed", compiled=("paper",), compiled_note="scores the paper's legibility",
     ),
     Option(
         "dtype", "float32", "float type of the Q and optimal-steps tables", "learner",
         choices=("float32", "float64"), flag="--dtype",
     ),
+    # beta and tau of the shaped score beta * log L + log squash(Q / tau); beta = tau = 1 is Algorithm 1.
+    # Not ablated: the compiled kernel and the oracle run only 1 (docs/options.md).
+    Option(
+        "legibility_weight", 1.0,
+        "weight beta of log L (and of log P(E) where L is unknown) in the exploit score "
+        "beta * log L + log squash(Q / tau); 1 is Algorithm 1",
+        "exploit", bounds=(0.0, math.inf), flag="--legibility-weight", batch="shared",
+        compiled=(1.0,), compiled_note="scores Algorithm 1 (legibility_weight = 1)",
+    ),
+    Option(
+        "q_temperature", 1.0, "temperature tau of Q in the exploit score's squash(Q / tau); 1 is Algorithm 1",
+        "exploit", bounds=(0.0, math.inf), open_ends=(True, False), flag="--q-temperature", batch="shared",
+        compiled=(1.0,), compiled_note="scores Algorithm 1 (q_temperature = 1)",
+    ),
 )
 _BY_NAME = {o.name: o for o in OPTIONS}
-# The specification options: recorded in every result, ablated, passed to both algorithms.
-SPEC_OPTIONS = tuple(o.name for o in OPTIONS if o.role != "learner")
-# The options that change only the action choice (per-run shaping options).
-SHAPING_OPTIONS = tuple(o.name for o in OPTIONS if o.role == "shaping")
+
+
+def option_names(*roles: str, options: tuple[Option, ...] = OPTIONS) -> tuple[str, ...]:
+    """The names of the options of ``roles`` (:data:`OPTION_ROLES`), in registry order.
+
+    Examples:
+        >>> option_names("exploit")
+        ('q_squash', 'unknown_score', 'min_goals', 'legibility_weight', 'q_temperature')
+    """
+    return tuple(o.name for o in options if o.role in roles)
+
+
+# The specification options: recorded in every result, passed to both algorithms.
+SPEC_OPTIONS = option_names(*SPEC_ROLES)
+# The options of the action choice (the fields of ShapingOptions, per-run in a batch).
+SHAPING_OPTIONS = option_names(*SHAPING_ROLES)
 
 
 def option(name: str) -> Option:
@@ -183,37 +293,79 @@ def option(name: str) -> Option:
         raise KeyError(f"unknown option {name!r}; expected one of {', '.join(_BY_NAME)}") from None
 
 
-def ablation_alternatives() -> tuple[tuple[str, Any], ...]:
+def check_options(config: Any, options: tuple[Option, ...] = OPTIONS) -> None:
+    """Checks ``config``'s field of every option (:meth:`Option.check`): a one-line ``ValueError`` naming the first bad one."""
+    for o in options:
+        o.check(getattr(config, o.name))
+
+
+def option_record(config: Any, options: tuple[Option, ...] = OPTIONS) -> dict[str, Any]:
+    """The specification options of ``config`` by name, in registry order (the ``options`` record of every result)."""
+    return {name: getattr(config, name) for name in option_names(*SPEC_ROLES, options=options)}
+
+
+def ablation_alternatives(options: tuple[Option, ...] = OPTIONS) -> tuple[tuple[str, Any], ...]:
     """``(name, alternative)`` of each ablated option, in registry order.
 
     Examples:
         >>> [name for name, _ in ablation_alternatives()]
         ['distances', 'normalize', 'q_squash', 'unknown_score', 'min_goals']
     """
-    return tuple((o.name, o.alternative) for o in OPTIONS if o.alternative is not None)
+    return tuple((o.name, o.alternative) for o in options if o.alternative is not None)
 
 
-def add_option_arguments(parser: argparse.ArgumentParser) -> None:
+def compiled_unsupported(values: dict[str, Any], options: tuple[Option, ...] = OPTIONS) -> str | None:
+    """Why the compiled kernel cannot run ``values`` (``None``: it can): the one-line reason
+    naming the first option, in registry order, with a value outside its :attr:`Option.compiled`.
+
+    ``values`` maps option names to a value, or to the list of every run's value
+    of a batch that mixes them (:meth:`~legiq_torch.core.scores.ShapingOptions.run_values`);
+    names outside the registry are ignored.
+
+    Examples:
+        >>> compiled_unsupported({"legibility_score": "paper", "legibility_weight": 1.0}) is None
+        True
+        >>> compiled_unsupported({"q_temperature": 0.5})
+        'the compiled loop scores Algorithm 1 (q_temperature = 1), got q_temperature=0.5'
+        >>> compiled_unsupported({"legibility_score": ["paper", "posterior_ratio"]})
+        "the compiled loop scores the paper's legibility, got legibility_score=indices [0, 2] per run"
+    """
+    for o in options:
+        if o.compiled is None or o.name not in values:
+            continue
+        value = values[o.name]
+        per_run = isinstance(value, list)
+        if all(v in o.compiled for v in (value if per_run else [value])):
+            continue
+        note = o.compiled_note or f"runs only {o.name} in {o.compiled}"
+        if per_run:
+            shown = f"{'indices ' if o.kind == 'choice' else ''}{[o.encode(v) for v in value]} per run"
+        else:
+            shown = repr(value)
+        return f"the compiled loop {note}, got {o.name}={shown}"
+    return None
+
+
+def add_option_arguments(parser: argparse.ArgumentParser, options: tuple[Option, ...] = OPTIONS) -> None:
     """Adds a flag for each option that has one; an absent flag leaves its value ``None``.
 
     Examples:
         >>> parser = argparse.ArgumentParser()
         >>> add_option_arguments(parser)
-        >>> options_from_arguments(parser.parse_args(["--normalize", "true", "--min-goals", "1"]))
-        {'normalize': True, 'min_goals': 1}
+        >>> options_from_arguments(parser.parse_args(["--normalize", "true", "--legibility-weight", "0.5"]))
+        {'normalize': True, 'legibility_weight': 0.5}
     """
-    for o in OPTIONS:
+    for o in options:
         if o.flag is None:
             continue
-        kind = "specification option" if o.role != "learner" else "configuration"
+        kind = "specification option" if o.role in SPEC_ROLES else "configuration"
         text = f"{o.help} ({kind}; default: {str(o.default).lower() if o.is_bool else o.default})"
-        if o.is_bool or o.minimum is not None:
-            metavar = "{true,false}" if o.is_bool else "N"
-            parser.add_argument(o.flag, dest=o.name, type=o.parse, default=None, metavar=metavar, help=text)
-        else:
+        if o.kind == "choice":
             parser.add_argument(o.flag, dest=o.name, choices=o.choices, default=None, help=text)
+        else:
+            parser.add_argument(o.flag, dest=o.name, type=o.parse, default=None, metavar=_METAVARS[o.kind], help=text)
 
 
-def options_from_arguments(args: argparse.Namespace) -> dict[str, Any]:
+def options_from_arguments(args: argparse.Namespace, options: tuple[Option, ...] = OPTIONS) -> dict[str, Any]:
     """The options given on the command line (flags added by :func:`add_option_arguments`)."""
-    return {o.name: getattr(args, o.name) for o in OPTIONS if o.flag is not None and getattr(args, o.name) is not None}
+    return {o.name: getattr(args, o.name) for o in options if o.flag is not None and getattr(args, o.name) is not None}

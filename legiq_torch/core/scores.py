@@ -25,7 +25,7 @@ from legiq_torch.core.legibility import (
     log_squash_per_run,
     tie_break_argmax,
 )
-from legiq_torch.core.options import option
+from legiq_torch.core.options import OPTIONS, SHAPING_ROLES, Option, option
 
 # The legibility scores of option ``legibility_score``; a per-run ``[B]`` tensor
 # holds each run's index in this tuple.
@@ -36,15 +36,20 @@ LEGIBILITY_SCORES = option("legibility_score").choices
 # bounded by a few thousand, so these levels sit strictly above them.
 _UNKNOWN_FEEDBACK = 2.0e30
 _UNKNOWN_DISTANCE = 1.0e30
+# The dtype of a per-run [B] option tensor, by the type of Option.encode's numbers.
+_CODE_DTYPES = {bool: torch.bool, int: torch.int64, float: torch.float64}
 
 
 @dataclass(frozen=True)
 class ShapingOptions:
-    """The legibility shaper's options (docs/algorithms.md section 3).
+    """The legibility shaper's options (docs/algorithms.md section 3): the
+    "legibility" and "exploit" options of the registry
+    (:data:`~legiq_torch.core.options.SHAPING_OPTIONS`), with its defaults.
 
     Each field holds one value for the whole batch, or (from :meth:`per_run`)
     a ``[B]`` tensor with a value per run, so that one batch can hold several
-    configurations (the experiment's ablation does).
+    configurations (the experiment's ablation does); the registry's
+    :attr:`~legiq_torch.core.options.Option.batch` says which.
 
     Attributes:
         normalize: divide the score by its sum over the known goals (Dragan et al.).
@@ -69,43 +74,45 @@ class ShapingOptions:
             (:meth:`per_run` keeps one string where every run has the same).
     """
 
-    normalize: bool | torch.Tensor = False
-    q_squash: str | torch.Tensor = "logistic"
-    unknown_score: str | torch.Tensor = "prior"
-    min_goals: int | torch.Tensor = 2
-    legibility_weight: float = 1.0
-    q_temperature: float = 1.0
-    legibility_score: str | torch.Tensor = "paper"
+    normalize: bool | torch.Tensor = option("normalize").default
+    q_squash: str | torch.Tensor = option("q_squash").default
+    unknown_score: str | torch.Tensor = option("unknown_score").default
+    min_goals: int | torch.Tensor = option("min_goals").default
+    legibility_weight: float = option("legibility_weight").default
+    q_temperature: float = option("q_temperature").default
+    legibility_score: str | torch.Tensor = option("legibility_score").default
 
     @classmethod
-    def per_run(cls, options: list["ShapingOptions"], device: torch.device | str = "cpu") -> "ShapingOptions":
-        """The options of a batch whose run ``b`` uses ``options[b]`` (all with
-        the same ``legibility_weight`` and ``q_temperature``); a ``legibility_score``
-        shared by every run stays one string, so that the batch computes only that score."""
+    def per_run(cls, options: list["ShapingOptions"], device: torch.device | str = "cpu",
+                registry: tuple[Option, ...] = OPTIONS) -> "ShapingOptions":
+        """The options of a batch whose run ``b`` uses ``options[b]``, each held as its
+        registry entry's :attr:`~legiq_torch.core.options.Option.batch` says: a ``[B]``
+        tensor of the runs' values (:meth:`~legiq_torch.core.options.Option.encode`) for
+        ``"per_run"``, and for ``"per_run_if_mixed"`` where the runs differ; else the one
+        value. A ``"shared"`` option that the runs mix is a ``ValueError`` naming it."""
+        if not options:
+            raise ValueError("options: expected the options of at least one run, got none")
+        held = {}
+        for entry in (o for o in registry if o.role in SHAPING_ROLES):
+            values = [getattr(o, entry.name) for o in options]
+            if entry.batch != "per_run" and len(set(values)) == 1:
+                held[entry.name] = values[0]
+            elif entry.batch == "shared":
+                raise ValueError(f"{entry.name}: expected one value for the whole batch, got {sorted(set(values))}")
+            else:
+                codes = [entry.encode(v) for v in values]
+                held[entry.name] = torch.tensor(codes, dtype=_CODE_DTYPES[type(codes[0])], device=device)
+        return cls(**held)
 
-        def column(values, dtype):
-            return torch.tensor(values, dtype=dtype, device=device)
-
-        def shared(name):
-            values = {getattr(o, name) for o in options}
-            if len(values) != 1:
-                raise ValueError(f"{name}: expected one value for the whole batch, got {sorted(values)}")
-            return values.pop()
-
-        scores = [o.legibility_score for o in options]
-        if len(set(scores)) == 1:
-            score = scores[0]
-        else:
-            score = column([LEGIBILITY_SCORES.index(name) for name in scores], torch.int64)
-        return cls(
-            normalize=column([o.normalize for o in options], torch.bool),
-            q_squash=column([o.q_squash == "paper" for o in options], torch.bool),
-            unknown_score=column([o.unknown_score == "prior_times_q" for o in options], torch.bool),
-            min_goals=column([o.min_goals for o in options], torch.int64),
-            legibility_weight=shared("legibility_weight"),
-            q_temperature=shared("q_temperature"),
-            legibility_score=score,
-        )
+    def run_values(self, registry: tuple[Option, ...] = OPTIONS) -> dict:
+        """Each option by name: its value, or for a per-run ``[B]`` tensor the list of
+        every run's value (:meth:`~legiq_torch.core.options.Option.decode`), as
+        :func:`~legiq_torch.core.options.compiled_unsupported` reads them."""
+        values = {}
+        for entry in (o for o in registry if o.role in SHAPING_ROLES):
+            value = getattr(self, entry.name)
+            values[entry.name] = [entry.decode(c) for c in value.tolist()] if isinstance(value, torch.Tensor) else value
+        return values
 
     @property
     def paper_score(self) -> bool:

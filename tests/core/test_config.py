@@ -41,6 +41,27 @@ def test_config_out_of_range_value_raises_value_error_naming_the_field(field, va
 
 
 @pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("legibility_weight", -1, "legibility_weight: expected a finite number >= 0, got -1"),
+        ("q_temperature", 0, "q_temperature: expected a finite number > 0, got 0"),
+        ("q_temperature", math.inf, "q_temperature: expected a finite number > 0, got inf"),
+        ("legibility_weight", True, "legibility_weight: expected a finite number >= 0, got True"),
+    ],
+)
+def test_config_beta_and_tau_are_checked_by_the_registry_with_a_one_line_error(field, value, message):
+    with pytest.raises(ValueError) as info:
+        LearnerConfig(**{field: value})
+    assert str(info.value) == message
+
+
+def test_config_accepts_beta_zero_and_any_positive_tau():
+    cfg = LearnerConfig(legibility_weight=0.0, q_temperature=0.1)
+    assert (cfg.legibility_weight, cfg.q_temperature) == (0.0, 0.1)
+    assert cfg.options()["legibility_weight"] == 0.0 and cfg.options()["q_temperature"] == 0.1
+
+
+@pytest.mark.parametrize(
     "field, value",
     [
         ("algorithm", "dqn"),
@@ -155,6 +176,8 @@ def test_config_defaults_are_the_design_defaults():
         "unknown_score": "prior",
         "min_goals": 2,
         "legibility_score": "paper",
+        "legibility_weight": 1.0,
+        "q_temperature": 1.0,
     }
     assert cfg.dtype == "float32"
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -325,6 +326,46 @@ def test_legibility_scores_are_per_run_in_a_batch(classic5):
     )
     want = torch.tensor(list(_STATE_A_WANT.values()), dtype=F64)
     assert torch.allclose(inputs.log_legibility.exp(), want, rtol=1e-12, atol=0)
+
+
+def test_per_run_holds_each_option_as_the_registry_says():
+    # "per_run": always a [B] tensor (a two-valued choice as bool, True for its second value);
+    # "per_run_if_mixed": one value where every run has it; "shared": one value, and a mix is refused.
+    batch = ShapingOptions.per_run([ShapingOptions()] * 2)
+    assert batch.normalize.tolist() == [False, False] and batch.q_squash.dtype == torch.bool
+    assert batch.min_goals.dtype == torch.int64 and batch.legibility_score == "paper"
+    assert (batch.legibility_weight, batch.q_temperature) == (1.0, 1.0)  # floats: the beta = tau = 1 fast path
+    mixed = ShapingOptions.per_run([ShapingOptions(q_temperature=2.0),
+                                    ShapingOptions(q_squash="paper", unknown_score="prior_times_q", min_goals=1,
+                                                   q_temperature=2.0)])
+    assert mixed.q_squash.tolist() == [False, True] and mixed.unknown_score.tolist() == [False, True]
+    assert mixed.min_goals.tolist() == [2, 1] and mixed.q_temperature == 2.0
+    with pytest.raises(ValueError, match=r"^q_temperature: expected one value for the whole batch, got \[0.5, 1.0\]$"):
+        ShapingOptions.per_run([ShapingOptions(), ShapingOptions(q_temperature=0.5)])
+    with pytest.raises(ValueError, match=r"^options: expected the options of at least one run, got none$"):
+        ShapingOptions.per_run([])
+    assert ShapingOptions.per_run([ShapingOptions(min_goals=np.int64(1))]).min_goals.dtype == torch.int64
+
+
+def test_run_values_decode_the_per_run_tensors():
+    batch = ShapingOptions.per_run([ShapingOptions(), ShapingOptions(q_squash="paper", legibility_score="progress")])
+    values = batch.run_values()
+    assert values["q_squash"] == ["logistic", "paper"] and values["legibility_score"] == ["paper", "progress"]
+    assert values["normalize"] == [False, False] and values["min_goals"] == [2, 2]
+    assert values["legibility_weight"] == 1.0
+    assert ShapingOptions(q_squash="paper").run_values()["q_squash"] == "paper"
+
+
+def test_default_beta_and_tau_keep_algorithm_1s_scores_bit_for_bit():
+    # beta = tau = 1 as floats (what a config and per_run give) adds no operation to Algorithm 1's score.
+    action_value = torch.tensor([[0.3, -1.2, 2.5, 0.0]], dtype=F64)
+    inputs = LegibilityInputs(None, None, torch.tensor([[-1.0, -2.5, -0.25, -4.0]], dtype=F64),
+                              torch.tensor([[True, False, True, True]]))
+    log_prior = torch.tensor([-math.log(2)], dtype=F64)
+    got = exploit_scores(action_value, inputs, torch.tensor([2]), log_prior, ShapingOptions())
+    want = torch.where(inputs.legibility_known, inputs.log_legibility + torch.nn.functional.logsigmoid(action_value),
+                       log_prior[:, None])
+    assert torch.equal(got, want)
 
 
 def _agent_legibility(dist, next_cell, steps_taken, normalize):

@@ -47,6 +47,7 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 
+from legiq_torch.core.options import option_names
 from legiq_torch.core.scores import (
     LegibilityInputs,
     ShapingOptions,
@@ -171,8 +172,9 @@ class LegibilityFeatures(_ReadsAgent):
         return tensordict
 
 
-# The shaping options the exploit score reads (normalize and legibility_score act in LegibilityFeatures).
-_SHAPER_OPTIONS = ("q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature")
+# The shaping options the exploit score reads: the registry's "exploit" role (the "legibility"
+# ones, normalize and legibility_score, act in LegibilityFeatures).
+_SHAPER_OPTIONS = option_names("exploit")
 
 
 class LegibilityShaper(TensorDictModuleBase):

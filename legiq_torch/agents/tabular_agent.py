@@ -37,6 +37,7 @@ from torch import nn
 
 from legiq_torch.core.tables import BatchIndex
 from legiq_torch.core.config import LearnerConfig
+from legiq_torch.core.options import SHAPING_OPTIONS
 from legiq_torch.core.scores import ShapingOptions, epsilon_table, log_prior_table
 from legiq_torch.core.random_streams import DecisionStream, Draws
 from legiq_torch.core.step_rule import StepParams, Tables
@@ -48,12 +49,10 @@ if TYPE_CHECKING:
 
     from legiq_torch.agents.policy_modules import AgentPolicy
 
-# Buffers that hold the agent's per-run options (shaping and decay), rebuilt into
-# ShapingOptions / epsilon tables; they are configuration, not learned, so they
-# are not saved in the state dict.
-_OPTION_FIELDS = (
-    "normalize", "q_squash", "unknown_score", "min_goals", "legibility_weight", "q_temperature", "legibility_score",
-)
+# The options the agent holds (ShapingOptions' fields, from the registry): per-run ones as
+# buffers (and the decays as epsilon tables), rebuilt into ShapingOptions; they are
+# configuration, not learned, so they are not saved in the state dict.
+_OPTION_FIELDS = SHAPING_OPTIONS
 
 
 class TabularAgent(nn.Module):

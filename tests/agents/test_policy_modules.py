@@ -14,6 +14,7 @@ from torchrl.collectors import Collector
 from support_agents import ALGORITHMS, agent_env, config, small_learner
 from legiq_torch import GridWorldEnv, LegibleAgent, OnlineUpdate, paper_task
 from legiq_torch.agents.policy_modules import (
+    _SHAPER_OPTIONS,
     EpisodeContextModule,
     ExploreOrExploit,
     GreedyExploit,
@@ -23,6 +24,7 @@ from legiq_torch.agents.policy_modules import (
     QTable,
     UniformExplorer,
 )
+from legiq_torch.core.options import option_names
 from legiq_torch.core.scores import LegibilityInputs, ShapingOptions, exploit_scores, explore_scores
 
 F64 = torch.float64
@@ -35,6 +37,15 @@ def test_modified_policy_is_the_documented_sequence_of_modules():
         EpisodeContextModule, QTable, LegibilityFeatures, LegibilityShaper, LeastLegibleExplorer, ExploreOrExploit
     ]
     assert policy.module[3].options == ShapingOptions()
+
+
+def test_the_shaper_holds_the_registrys_exploit_options_of_the_agent():
+    assert _SHAPER_OPTIONS == option_names("exploit")
+    assert {"legibility_weight", "q_temperature"} <= set(_SHAPER_OPTIONS)
+    shaper = small_learner("modified", legibility_weight=0.5, q_temperature=2.0).policy().module[3]
+    assert shaper.options == ShapingOptions(legibility_weight=0.5, q_temperature=2.0)
+    per_run = LegibilityShaper(ShapingOptions.per_run([ShapingOptions(), ShapingOptions(q_squash="paper")]))
+    assert per_run.q_squash.tolist() == [False, True]  # a buffer, so it moves with the module
 
 
 def test_original_policy_is_greedy_with_uniform_exploration():

@@ -14,6 +14,9 @@ from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration
 
 from support_agents import ALGORITHMS, TABLES, agent_env, assert_same_tables, config, make_base_env, small_learner
 from legiq_torch import GridWorldEnv, LegibleAgent, OnlineUpdate, OriginalAgent, TabularAgent, paper_task
+from legiq_torch.agents.tabular_agent import _OPTION_FIELDS
+from legiq_torch.core.options import SHAPING_OPTIONS
+from legiq_torch.core.scores import ShapingOptions
 
 def test_from_env_rejects_an_env_that_is_not_a_grid_and_a_config_of_the_other_algorithm():
     from torchrl.envs import PendulumEnv
@@ -24,6 +27,17 @@ def test_from_env_rejects_an_env_that_is_not_a_grid_and_a_config_of_the_other_al
     with pytest.raises(ValueError, match="algorithm: LegibleAgent runs 'modified'"):
         LegibleAgent.from_env(env, config("original"))
     assert type(TabularAgent.from_env(env, config("original"))) is OriginalAgent
+
+
+def test_the_agent_holds_the_registrys_shaping_options_from_its_config_or_per_run():
+    assert _OPTION_FIELDS == SHAPING_OPTIONS
+    env = GridWorldEnv(paper_task("classic", 3), 2)
+    agent = LegibleAgent.from_env(env, config("modified", legibility_weight=0.5, q_temperature=2.0))
+    assert agent.options == ShapingOptions(legibility_weight=0.5, q_temperature=2.0)
+    shaping = ShapingOptions.per_run([ShapingOptions(), ShapingOptions(min_goals=1)])
+    mixed = LegibleAgent.from_env(env, config("modified"), shaping=shaping)
+    assert mixed.option_min_goals.tolist() == [2, 1] and mixed.options.legibility_score == "paper"
+    assert not any(name.startswith("option_") for name in mixed.state_dict())  # configuration, not learned
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)

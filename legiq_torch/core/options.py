@@ -281,7 +281,7 @@ def option_names(*roles: str, options: tuple[Option, ...] = OPTIONS) -> tuple[st
 
 # The specification options: recorded in every result, passed to both algorithms.
 SPEC_OPTIONS = option_names(*SPEC_ROLES)
-# The options of the action choice (the fields of ShapingOptions, per-run in a batch).
+# The options of the action choice (the fields of ShapingOptions; a batch holds each as its batch mode says).
 SHAPING_OPTIONS = option_names(*SHAPING_ROLES)
 
 
@@ -294,7 +294,8 @@ def option(name: str) -> Option:
 
 
 def check_options(config: Any, options: tuple[Option, ...] = OPTIONS) -> None:
-    """Checks ``config``'s field of every option (:meth:`Option.check`): a one-line ``ValueError`` naming the first bad one."""
+    """Checks ``config``'s field of every option (:meth:`Option.check`): a one-line
+    ``ValueError`` naming the first bad one."""
     for o in options:
         o.check(getattr(config, o.name))
 

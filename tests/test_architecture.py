@@ -98,3 +98,42 @@ def test_each_long_exception_says_why_in_its_docstring():
         tree = ast.parse((PACKAGE / module).read_text())
         node = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == function)
         assert "one function" in (ast.get_docstring(node) or ""), (module, function)
+
+
+def _public_definitions(package: str) -> dict[str, str]:
+    """``{name: module}`` of the public classes and functions defined at the top of ``package``'s modules."""
+    found = {}
+    for path in sorted((PACKAGE / package).glob("*.py")):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_"):
+                found.setdefault(node.name, path.stem)
+    return found
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_package_exports_each_public_class_and_function_of_its_modules(package):
+    module = importlib.import_module(f"legiq_torch.{package}")
+    exported = {name: where for name, where in module._EXPORTS.items() if callable(getattr(module, name))}
+    modules = {path.stem for path in (PACKAGE / package).glob("*.py")}
+    # A function named as a module of its package (deep.run.run) is reached through the module: the
+    # package's attribute of that name is the module once it is imported.
+    definitions = {name: where for name, where in _public_definitions(package).items()
+                   if where != "exports" and name not in modules}
+    assert exported == definitions
+
+
+def test_a_function_level_import_of_the_package_says_why_it_is_deferred():
+    # A deferred import of one of the package's own modules is visible to the contracts (import-linter
+    # reads function bodies too), and says on its line why it is not at the top: a heavy optional
+    # dependency behind it (TorchRL, numba, matplotlib), or the time it would add to a light command.
+    silent = []
+    for path in _sources():
+        lines = path.read_text().splitlines()
+        for function in ast.walk(ast.parse("\n".join(lines))):
+            if not isinstance(function, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(function):
+                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("legiq_torch") \
+                        and "#" not in lines[node.lineno - 1] and "#" not in lines[node.end_lineno - 1]:
+                    silent.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert sorted(set(silent)) == []

@@ -17,7 +17,6 @@ _EXPORTS = {
     "available_bytes": "local_engine",
     "check_target": "output_folders",
     "checkpoint_spec": "run",
-    "claim_a_check": "claim_a_check",
     "code_digest": "local_engine",
     "compare_all": "run",
     "file_mode": "output_folders",

@@ -1,13 +1,13 @@
-"""The paper's experiment: its spec and run, the engines that run its loops (local processes, Ray),
-checkpoints and the output folders."""
+"""The paper's experiment: its spec, run and comparisons, the engines that run its loops (local
+processes, Ray), checkpoints and the output folders."""
 
 from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
-    "Checkpoints": "local_engine",
-    "Configuration": "run",
-    "ExperimentSpec": "run",
+    "Checkpoints": "checkpoints",
+    "Configuration": "spec",
+    "ExperimentSpec": "spec",
     "Interrupted": "local_engine",
     "NotEnoughMemory": "local_engine",
     "OutputError": "output_folders",
@@ -16,10 +16,11 @@ _EXPORTS = {
     "WorkerDied": "local_engine",
     "available_bytes": "local_engine",
     "check_target": "output_folders",
-    "checkpoint_spec": "run",
+    "checkpoint_spec": "spec",
     "claim_a_check": "claim_a_check",
-    "code_digest": "local_engine",
-    "compare_all": "run",
+    "code_digest": "checkpoints",
+    "compare_all": "comparisons",
+    "experiment_jobs": "spec",
     "file_mode": "output_folders",
     "fit_workers": "local_engine",
     "init_one_core_worker": "run",
@@ -32,7 +33,7 @@ _EXPORTS = {
     "remove_stale_temps": "output_folders",
     "require_ray": "ray_engine",
     "run_experiment": "run",
-    "run_id": "run",
+    "run_id": "spec",
     "run_loops": "local_engine",
     "run_size": "run",
     "verify_output": "output_folders",

@@ -1,13 +1,15 @@
-"""Running the experiment's batched loops: worker processes, checkpoints, signals, memory.
+"""Running the experiment's batched loops: worker processes, signals, memory (and the checkpoints of
+:mod:`legiq_torch.experiment.checkpoints`).
 
 A loop is an opaque picklable job; :func:`run_loops` returns each job's
 output in order. Loops run in spawned, single-threaded worker processes
 (or in this process with one worker) under these rules:
 
-* **Checkpoints.** With a checkpoint folder every finished loop's output is
-  written there at once (``loop-{index}.json``), so a crash, an interrupt or
-  a killed worker loses only the loops still running; ``resume`` reads the
-  folder's loops back instead of running them again.
+* **Checkpoints.** With a :class:`~legiq_torch.experiment.checkpoints.Checkpoints`
+  folder every finished loop's output is written there at once
+  (``loop-{index}.json``), so a crash, an interrupt or a killed worker loses
+  only the loops still running; ``resume`` reads the folder's loops back
+  instead of running them again.
 * **No orphans.** A worker exits when its parent dies (``PR_SET_PDEATHSIG``
   on Linux, and a thread polling ``os.getppid()`` everywhere); it ignores
   SIGINT, which the parent handles. When the parent stops early (an error,
@@ -28,21 +30,18 @@ Examples:
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import json
 import multiprocessing
 import os
-import shutil
 import signal
 import sys
 import threading
 import time
 import traceback
 from multiprocessing.connection import wait
-from pathlib import Path
 from typing import Callable, Sequence
 
-from legiq_torch.experiment.output_folders import write_json_atomic
+from legiq_torch.experiment.checkpoints import Checkpoints
 
 # Resident memory of a worker before its loop: the interpreter with torch
 # and torchrl imported (measured 420 to 440 MiB), rounded up.
@@ -117,54 +116,6 @@ def fit_workers(peaks: Sequence[int], wanted: int, available: int | None, labels
         f"not enough memory: the largest loop{label} needs about {(largest[0] + WORKER_BASE_BYTES) / 2**30:.1f} GiB, "
         f"{available / 2**30:.1f} GiB available; use fewer --runs (about {max(0.0, share):.0%} of them would fit)"
     )
-
-
-def code_digest() -> str:
-    """The sha256 of the package's source files: checkpoints of other code are not reused."""
-    digest = hashlib.sha256()
-    package = Path(__file__).resolve().parent.parent
-    for path in sorted(package.rglob("*.py")):
-        digest.update(path.relative_to(package).as_posix().encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()
-
-
-class Checkpoints:
-    """The finished loops of one spec, one JSON file each, under ``root / key``.
-
-    Args:
-        root: the work folder (beside the output folder).
-        spec: the JSON-able description of what is run; with the package's
-            code it gives the key, so only identical work is reused.
-    """
-
-    def __init__(self, root: str | os.PathLike, spec: dict) -> None:
-        text = json.dumps(spec, sort_keys=True, default=repr) + code_digest()
-        self.folder = Path(root) / hashlib.sha256(text.encode()).hexdigest()[:16]
-
-    def path(self, index: int) -> Path:
-        return self.folder / f"loop-{index:03d}.json"
-
-    def finished(self, count: int) -> dict[int, object]:
-        """The readable checkpoints among loops ``0 .. count - 1``, by index."""
-        done = {}
-        for index in range(count):
-            try:
-                done[index] = json.loads(self.path(index).read_text())
-            except (OSError, ValueError):
-                continue
-        return done
-
-    def save(self, index: int, output) -> None:
-        write_json_atomic(output, self.path(index))
-
-    def remove(self) -> None:
-        """Deletes this spec's checkpoints, with any temporary file a killed writer left
-        among them (the folder is this spec's alone), and the work folder when it is left empty."""
-        shutil.rmtree(self.folder, ignore_errors=True)
-        try:
-            self.folder.parent.rmdir()
-        except OSError:
-            pass
 
 
 def _exit_with_parent(parent: int) -> None:

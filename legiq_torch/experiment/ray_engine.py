@@ -4,7 +4,7 @@ Optional: ``pip install 'legiq-torch[ray]'``. :func:`legiq_torch.experiment.loca
 hands the loops still to run to :meth:`RayEngine.run`, which submits each as
 one Ray task and gives each output back to the driver (this process) as it
 finishes. So the loops are the local engine's loops, cut the same way (one
-batched learner per task, :func:`legiq_torch.experiment.run._jobs`); each is a
+batched learner per task, :func:`legiq_torch.experiment.spec.experiment_jobs`); each is a
 deterministic function of its inputs, and the results document is the same
 whichever engine ran them. What Ray adds:
 

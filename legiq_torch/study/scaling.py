@@ -12,9 +12,9 @@ both algorithms the modified's paper decay (the experiment's 2x2 control:
 the original rerun at the modified's decay, same seeds), so a difference
 that remains is not the exploration schedule's.
 
-**The study** (:func:`scaling_jobs`, :func:`run_jobs`, :func:`scaling_document`)
+**The study** (:func:`scaling_jobs`, :func:`run_jobs`, :func:`scaling_differences`)
 runs every task at every size as jobs of the experiment's kind (a size and a
-list of :class:`~legiq_torch.experiment.run.Configuration`, one batched learner
+list of :class:`~legiq_torch.experiment.spec.Configuration`, one batched learner
 each, split into run chunks that fit :data:`MAX_LOOP_BYTES` and merged back
 with :func:`~legiq_torch.results.result_cells.merge_cells`), and reports each of the paper's
 four metrics (:data:`STUDY_METRICS`) as mod - orig with its Welch 95%
@@ -53,15 +53,8 @@ from legiq_torch.results.result_cells import FOUND, compare_cells, merge_cells
 from legiq_torch.report.claims import evaluate_claims, load_claims
 from legiq_torch.core.config import ALGORITHMS, LearnerConfig, paper_config
 from legiq_torch.experiment.local_engine import run_loops
-from legiq_torch.experiment.run import (
-    Configuration,
-    ExperimentSpec,
-    Job,
-    loop_engine,
-    loop_label,
-    loop_peak_bytes,
-    run_size,
-)
+from legiq_torch.experiment.run import loop_engine, loop_label, loop_peak_bytes, run_size
+from legiq_torch.experiment.spec import Configuration, ExperimentSpec, Job
 from legiq_torch.results.metrics import LEGIBILITY_METRICS, SLICES
 from legiq_torch.core.options import option
 from legiq_torch.core.progress import progress_bar

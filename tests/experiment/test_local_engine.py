@@ -7,14 +7,8 @@ import signal
 
 import pytest
 
-from legiq_torch.experiment.local_engine import (
-    WORKER_BASE_BYTES,
-    Checkpoints,
-    NotEnoughMemory,
-    WorkerDied,
-    fit_workers,
-    run_loops,
-)
+from legiq_torch.experiment.checkpoints import Checkpoints
+from legiq_torch.experiment.local_engine import WORKER_BASE_BYTES, NotEnoughMemory, WorkerDied, fit_workers, run_loops
 
 GIB = 2**30
 

@@ -20,8 +20,10 @@ except ImportError as error:  # never skipped: the test extra installs ray
 
 from legiq_torch.cli.commands import reproduce
 from legiq_torch.experiment import ray_engine
-from legiq_torch.experiment.local_engine import Checkpoints, NotEnoughMemory, WorkerDied, run_loops
-from legiq_torch.experiment.run import ExperimentSpec, _jobs, checkpoint_spec, run_experiment, what_ran
+from legiq_torch.experiment.checkpoints import Checkpoints
+from legiq_torch.experiment.local_engine import NotEnoughMemory, WorkerDied, run_loops
+from legiq_torch.experiment.run import run_experiment, what_ran
+from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec, experiment_jobs
 from legiq_torch.experiment.ray_engine import RayEngine
 
 # Both algorithms at N = 3 with the controls and a decay sweep of 2 runs per
@@ -38,7 +40,7 @@ def ray_instance():
 
 
 def test_the_tiny_sweep_is_two_jobs():
-    assert len(_jobs(ExperimentSpec(**TINY))) == 2
+    assert len(experiment_jobs(ExperimentSpec(**TINY))) == 2
 
 
 def test_ray_and_local_engines_write_the_same_results_document(ray_instance, tmp_path, capsys):

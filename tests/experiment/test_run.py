@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -13,17 +12,12 @@ import pytest
 import torch
 
 from legiq_torch import paper_task
+from legiq_torch.agents.learners import make_learner
+from legiq_torch.core.config import paper_config
+from legiq_torch.core.scores import ShapingOptions
+from legiq_torch.experiment.run import run_experiment, run_size, what_ran
+from legiq_torch.experiment.spec import DECAY_SWEEP, Configuration, ExperimentSpec
 from legiq_torch.results.result_cells import merge_cells
-from legiq_torch.experiment.run import (
-    DECAY_SWEEP,
-    MAX_BATCH_RUNS,
-    Configuration,
-    ExperimentSpec,
-    _jobs,
-    run_experiment,
-    run_size,
-    what_ran,
-)
 from legiq_torch.results.schema import SCHEMA, cell_id, find_cell, find_comparison
 from legiq_torch.results.statistics import paired, welch
 from support_results import run_single_threaded
@@ -111,18 +105,6 @@ def test_ablation_switches_each_option_once_per_task(small_results):
     assert switched == {(t, o) for t in ("classic", "between") for o in options}
 
 
-def test_jobs_are_picklable_batches_within_the_run_limit_and_distances_alone():
-    jobs = _jobs(ExperimentSpec())
-    pickle.dumps(jobs)
-    for size, configurations in jobs:
-        assert sum(c.runs for c in configurations) * 3 <= MAX_BATCH_RUNS
-        assert len({c.config.algorithm for c in configurations}) == 1
-        if any(dict(c.variant).get("distances") for c in configurations):
-            assert len(configurations) == 1
-    nine = [job for job in jobs if job[0] == 9]
-    assert len(nine) == 4  # two shaping/decay batches and the distances loop of the modified, one original
-
-
 def test_a_configuration_repeated_in_one_batch_gives_the_same_runs():
     spec = ExperimentSpec(runs=3, tasks=("classic",), sizes=(3,))
     config = spec.config("modified", 3)
@@ -165,23 +147,6 @@ def test_a_different_seed_changes_the_results(small_results):
     assert other["cells"][0]["values"][key] != small_results["cells"][0]["values"][key]
 
 
-def test_bad_specs_raise_errors_naming_the_problem():
-    with pytest.raises(ValueError, match="runs"):
-        ExperimentSpec(runs=0)
-    with pytest.raises(ValueError, match="unknown task 'nope'"):
-        ExperimentSpec(tasks=("nope",))
-    with pytest.raises(ValueError, match="no layout for task 'classic' at size 7"):
-        ExperimentSpec(sizes=(7,))
-    with pytest.raises(ValueError, match="q_squash"):
-        ExperimentSpec(options={"q_squash": "sideways"})
-    with pytest.raises(ValueError, match=r"tasks, sizes: expected sequences such as \('classic',\)"):
-        ExperimentSpec(tasks="classic")  # before: "unknown task 'c'"
-    with pytest.raises(ValueError, match=r"seed: expected an integer in \[0, 2\*\*32\), got -1"):
-        ExperimentSpec(seed=-1)
-    with pytest.raises(ValueError, match="sweep_runs: expected an integer >= 0, got -1"):
-        ExperimentSpec(sweep_runs=-1)
-
-
 # -- the command line ---------------------------------------------------------------------------
 
 
@@ -222,10 +187,6 @@ def test_reproduce_writes_results_figures_and_report_in_a_reduced_run(tmp_path):
 
 
 def test_a_batch_mixing_shaping_options_equals_one_batch_per_configuration():
-    from legiq_torch.core.config import paper_config
-    from legiq_torch.agents.learners import make_learner
-    from legiq_torch.core.scores import ShapingOptions
-
     task = paper_task("between", 5)
     configs = [paper_config("modified", 5, episodes=30), paper_config("modified", 5, episodes=30, normalize=True),
                paper_config("modified", 5, episodes=30, q_squash="paper"),
@@ -247,15 +208,3 @@ def test_a_batch_mixing_shaping_options_equals_one_batch_per_configuration():
         assert torch.equal(mixed_result.records["action"][: result.steps, block][taken], result.records["action"][taken])
     # the configurations really differ
     assert not torch.equal(mixed.state.q[:runs], mixed.state.q[2 * runs : 3 * runs])
-
-
-def test_run_ids_pack_size_task_and_run_and_reject_what_does_not_fit():
-    from legiq_torch.experiment.run import run_id
-
-    # 9 << 24 | 2 << 20 | 5 = 150994944 + 2097152 + 5
-    assert run_id(2, 9, 5) == 150994944 + 2097152 + 5
-    assert len({run_id(t, s, r) for t in (0, 15) for s in (3, 255) for r in (0, 2**20 - 1)}) == 8
-    for task_index, size, run, name in [(16, 9, 0, "task_index"), (0, 256, 0, "size"), (0, 9, 2**20, "run"),
-                                        (-1, 9, 0, "task_index")]:
-        with pytest.raises(ValueError, match=f"run_id: {name} must be in"):
-            run_id(task_index, size, run)

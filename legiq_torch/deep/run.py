@@ -172,7 +172,7 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     tabular cells, and writes ``results.json``, ``DQN.md`` and the figure to ``args.out``; returns the document.
 
     The trainings run in ``args.workers`` processes, the largest size first; each training owns its
-    random streams (:class:`~legiq_torch.deep.training.DQNTrainer`), so the results do not depend on the workers."""
+    random streams (:class:`~legiq_torch.deep.training.SeedBatchedTrainer`), so the results do not depend on the workers."""
     args = args.resolved()
     start, load_start = time.perf_counter(), list(os.getloadavg())
     trainings = [(size, agent, {}) for size in sorted(args.sizes, reverse=True) for agent in args.agents]

@@ -212,7 +212,7 @@ def build_legible_dqn(parts: AgentParts) -> DQNAgent:
     q = goal_q_module(parts.features.num_features, tabular.num_goals, dqn.hidden, seeds=parts.members)
     heads, head_of_target = q[0], q[1]
     # The heads run first, so the policy's module.0 is the loss's TensorDictSequential(heads): TorchRL's
-    # weight sync (DQNTrainer pushes the loss's value network to the collector) finds its keys.
+    # weight sync (its DQNTrainer pushes the loss's value network to the collector) finds its keys.
     features = legibility_features(dqn.distances, tabular, heads, parts.features, dqn.gamma)
     policy = tabular.policy(q_module=head_of_target, network=heads, features=features)
     loss = AllGoalsDQNLoss(TensorDictSequential(heads), dqn.gamma, dqn.loss_function, dqn.double_dqn,
@@ -301,7 +301,7 @@ def record_and_learn(agent: DQNAgent, batch: TensorDictBase) -> TensorDict:
     return torch.stack(rows)
 
 
-class DQNTrainer:
+class SeedBatchedTrainer:
     """One training of a DQN agent over a batch of tasks and seeds, batch by batch, that can be checkpointed and resumed.
 
     Holds the agent, a ``SoftUpdate`` target network, Adam, the per-seed replay
@@ -433,8 +433,8 @@ class DQNTrainer:
 def train(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
           seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None,
           progress: bool | None = False) -> Training:
-    """Trains ``agent`` for every task and seed on ``envs`` grids each, to the end (a :class:`DQNTrainer` run once)."""
-    trainer = DQNTrainer(tasks, config, dqn, agent, seeds, envs, max_frames)
+    """Trains ``agent`` for every task and seed on ``envs`` grids each, to the end (a :class:`SeedBatchedTrainer` run once)."""
+    trainer = SeedBatchedTrainer(tasks, config, dqn, agent, seeds, envs, max_frames)
     training = trainer.run(progress=progress)
     trainer.shutdown()
     return training

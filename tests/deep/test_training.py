@@ -12,7 +12,7 @@ import torch
 
 from legiq_torch import LegibleAgent, paper_task
 from legiq_torch.core.config import paper_config
-from legiq_torch.deep.training import DQNConfig, DQNTrainer, make_agent, train
+from legiq_torch.deep.training import DQNConfig, SeedBatchedTrainer, make_agent, train
 from legiq_torch.deep.run import DQNRunArgs, main, run
 from legiq_torch.results.metrics import LEGIBILITY_METRICS
 from legiq_torch.agents.policy_modules import LeastLegibleExplorer, LegibilityShaper
@@ -140,7 +140,7 @@ def test_command_line_rejects_bad_run_arguments(flags, message, capsys):
 @pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
 def test_resumed_training_continues_as_the_uninterrupted_one(agent, tmp_path):
     def trainer():
-        return DQNTrainer(TASK, _config(episodes=500), SMALL, agent=agent, seeds=(3, 4), envs=2)
+        return SeedBatchedTrainer(TASK, _config(episodes=500), SMALL, agent=agent, seeds=(3, 4), envs=2)
 
     whole = trainer()
     whole.run(batches=30)
@@ -160,7 +160,7 @@ def test_resumed_training_continues_as_the_uninterrupted_one(agent, tmp_path):
 
 
 def test_the_policy_acts_with_the_weights_the_loss_trains():
-    trainer = DQNTrainer(TASK, _config(), SMALL, agent="legible_dqn", seeds=(0,), envs=2, max_frames=400)
+    trainer = SeedBatchedTrainer(TASK, _config(), SMALL, agent="legible_dqn", seeds=(0,), envs=2, max_frames=400)
     before = {k: v.clone() for k, v in trainer.built.policy.state_dict().items() if "body" in k}
     trainer.run()
     after = trainer.built.policy.state_dict()

@@ -7,7 +7,7 @@ Same as the console command ``legiq bench``.
 
 import sys
 
-from legiq_torch.bench.throughput import main
+from legiq_torch.cli.bench_command import main
 
 if __name__ == "__main__":
     sys.exit(main())

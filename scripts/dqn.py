@@ -9,7 +9,7 @@ legiq_torch.deep.training.DQNConfig (the agents), one flag each; ``--help`` list
 
 import sys
 
-from legiq_torch.deep.run import main
+from legiq_torch.cli.dqn_command import main
 
 if __name__ == "__main__":
     sys.exit(main())

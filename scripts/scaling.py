@@ -9,7 +9,7 @@ legiq_torch.study.scaling_run.ScalingArgs, one flag each; ``--help`` lists them.
 
 import sys
 
-from legiq_torch.study.scaling_run import main
+from legiq_torch.cli.scaling_command import main
 
 if __name__ == "__main__":
     sys.exit(main())

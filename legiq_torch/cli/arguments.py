@@ -1,5 +1,5 @@
-"""Argument handling shared by the console commands (:mod:`legiq_torch.cli.commands`, :mod:`legiq_torch.bench.throughput`,
-:mod:`legiq_torch.deep.run`, :mod:`legiq_torch.study.scaling_run`).
+"""Argument handling shared by the console commands (:mod:`legiq_torch.cli.commands`,
+:mod:`legiq_torch.cli.bench_command`, :mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`).
 
 Examples:
     >>> Parser(prog="legiq x").parse_args([])

@@ -1,6 +1,7 @@
-"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq bench``, ``legiq dqn``,
-``legiq scaling`` (:mod:`legiq_torch.study.scaling_run`) and ``legiq compile`` (the compiled backend's
-kernels into numba's on-disk cache).
+"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq compile`` (the compiled
+backend's kernels into numba's on-disk cache) and the ``legiq`` dispatcher, which also runs
+``legiq bench``, ``legiq dqn`` and ``legiq scaling`` (:mod:`legiq_torch.cli.bench_command`,
+:mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`).
 
 Bad arguments (the output folder and the device included) exit with status 2
 and a one-line error, before any work and before anything is written.
@@ -25,14 +26,10 @@ import torch
 
 from legiq_torch.cli.arguments import Parser, add_engine_arguments, check_device
 from legiq_torch.core.config import BACKENDS
-from legiq_torch.experiment.local_engine import (
-    Checkpoints,
-    Interrupted,
-    NotEnoughMemory,
-    WorkerDied,
-    raise_on_sigterm,
-)
-from legiq_torch.experiment.run import ExperimentSpec, checkpoint_spec, run_experiment
+from legiq_torch.experiment.checkpoints import Checkpoints
+from legiq_torch.experiment.local_engine import Interrupted, NotEnoughMemory, WorkerDied, raise_on_sigterm
+from legiq_torch.experiment.run import run_experiment
+from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec
 from legiq_torch.core.options import add_option_arguments, options_from_arguments
 from legiq_torch.experiment.output_folders import OutputError, OutputFolder, work_dir, write_json_atomic
 from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, paper_task
@@ -181,24 +178,24 @@ def _stopped(error: BaseException, folder, checkpoints) -> int:
 
 
 def bench(argv: list[str]) -> int:
-    """``legiq bench``: :func:`legiq_torch.bench.throughput.main`."""
+    """``legiq bench``: :func:`legiq_torch.cli.bench_command.main`."""
     # Imported on use, as dqn and scaling below: bench loads matplotlib and dqn TorchRL's collectors,
     # which ``legiq reproduce`` does not need.
-    from legiq_torch.bench.throughput import main as bench_main
+    from legiq_torch.cli.bench_command import main as bench_main
 
     return bench_main(argv)
 
 
 def dqn(argv: list[str]) -> int:
-    """``legiq dqn``: :func:`legiq_torch.deep.run.main`."""
-    from legiq_torch.deep.run import main as dqn_main
+    """``legiq dqn``: :func:`legiq_torch.cli.dqn_command.main`."""
+    from legiq_torch.cli.dqn_command import main as dqn_main
 
     return dqn_main(argv)
 
 
 def scaling(argv: list[str]) -> int:
-    """``legiq scaling``: :func:`legiq_torch.study.scaling_run.main` (its report draws with matplotlib)."""
-    from legiq_torch.study.scaling_run import main as scaling_main
+    """``legiq scaling``: :func:`legiq_torch.cli.scaling_command.main` (its report draws with matplotlib)."""
+    from legiq_torch.cli.scaling_command import main as scaling_main
 
     return scaling_main(argv)
 

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from legiq_torch.bench.report import BENCH_BEGIN, BENCH_END
 from legiq_torch.report.figures import _figure, _legend_outside, _save
 from legiq_torch.report.markdown import fmt_summary, table
 from legiq_torch.results.schema import algorithm_label, find_cell, find_comparison
@@ -215,9 +216,6 @@ def write_dqn_report(document: dict, out_dir: Path) -> Path:
     path = out_dir / "DQN.md"
     path.write_text(render_dqn_report(document))
     return path
-
-
-BENCH_BEGIN, BENCH_END = "<!-- dqn-run: written by scripts/dqn.py -->", "<!-- /dqn-run -->"
 
 
 def bench_section(document: dict) -> str:

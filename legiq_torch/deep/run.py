@@ -1,4 +1,5 @@
-"""The DQN run: every DQN agent on the paper's tasks, beside the tabular algorithms, scored with the paper's metrics.
+"""What ``legiq dqn`` runs (:mod:`legiq_torch.cli.dqn_command`): the DQN agents on the paper's tasks, scored
+beside the tabular algorithms with the paper's metrics.
 
 :func:`run` trains each agent of :data:`~legiq_torch.deep.training.AGENT_BUILDERS` at
 each size, every task and seed in one batched training
@@ -16,27 +17,23 @@ modified minus original. The report (:mod:`legiq_torch.deep.report`) goes to
 
 A seed is one independent run: its own network, target network, replay
 buffer, optimiser state and tables, on one grid, like a tabular run.
-
-:func:`main` is the command line (``python scripts/dqn.py``), its flags made
-from the fields of :class:`DQNRunArgs` and :class:`~legiq_torch.deep.training.DQNConfig`.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-from legiq_torch.cli.arguments import add_dataclass_flags
 from legiq_torch.results.result_cells import cell_values, compare_cells, summarize_cell
 from legiq_torch.core.config import LearnerConfig, paper_config
 from legiq_torch.deep.training import AGENTS, DQNConfig, Training, train
 from legiq_torch.deep.report import write_bench_section, write_dqn_report
 from legiq_torch.experiment.local_engine import run_loops
-from legiq_torch.experiment.run import ExperimentSpec, init_one_core_worker, run_experiment, versions
+from legiq_torch.experiment.run import init_one_core_worker, run_experiment, versions
+from legiq_torch.experiment.spec import ExperimentSpec
 from legiq_torch.results.metrics import run_metrics
 from legiq_torch.core.options import check_integer
 from legiq_torch.experiment.output_folders import write_json_atomic
@@ -172,32 +169,15 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     tabular cells, and writes ``results.json``, ``DQN.md`` and the figure to ``args.out``; returns the document.
 
     The trainings run in ``args.workers`` processes, the largest size first; each training owns its
-    random streams (:class:`~legiq_torch.deep.training.SeedBatchedTrainer`), so the results do not depend on the workers."""
+    random streams (:class:`~legiq_torch.deep.training.SeedBatchedTrainer`), so the results do not depend
+    on the workers."""
     args = args.resolved()
     start, load_start = time.perf_counter(), list(os.getloadavg())
-    trainings = [(size, agent, {}) for size in sorted(args.sizes, reverse=True) for agent in args.agents]
-    if "legible_dqn" in args.agents:
-        trainings += [(args.sizes[0], "legible_dqn", {"legibility_weight": beta, "q_temperature": tau})
-                      for beta, tau in args.sweep()]
-    workers = min(args.workers or min(4, os.cpu_count() or 1), len(trainings))
-    bar = progress_bar(len(trainings), show=None if args.progress else False, label="dqn", unit="training")
-    # one training in this process shows its own bar over frames; workers show the bar over trainings
-    inner = None if args.progress and workers == 1 else False
-    jobs = [(args, dqn, size, agent, variant, inner) for size, agent, variant in trainings]
-    labels = [f"{size} {algorithm_label(agent, variant)}" for size, agent, variant in trainings]
-    # workers share the cores; one training here keeps the process's threads
-    outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_one_core_worker if workers > 1 else None,
-                                 labels=labels, on_done=lambda _: bar.update(1))
-    bar.close()
-    cells, comparisons = [cell for output in outputs for cell in output], []
-    cells.sort(key=lambda c: (args.sizes.index(c["size"]), args.tasks.index(c["task"]), bool(c["variant"]),
-                              args.agents.index(c["algorithm"]) if c["algorithm"] in args.agents else len(args.agents)))
+    cells, workers = train_all(args, dqn)
     dqn_wall = time.perf_counter() - start
     baseline = args.agents[0]
-    for cell in cells:
-        if cell["algorithm"] != baseline:
-            comparisons.append(compare_cells(cell, find_cell({"cells": cells}, cell["task"], cell["size"], baseline),
-                                             "dqn", pairs=False))
+    comparisons = [compare_cells(cell, find_cell({"cells": cells}, cell["task"], cell["size"], baseline), "dqn",
+                                 pairs=False) for cell in cells if cell["algorithm"] != baseline]
     tabular, tabular_comparisons, sources = tabular_cells(args, args.progress) if args.tabular_runs else ([], [], {})
     for cell in cells:
         modified = find_cell({"cells": tabular}, cell["task"], cell["size"], "modified")
@@ -227,27 +207,24 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
     return document
 
 
-
-
-def main(argv: list[str] | None = None) -> int:
-    """The command line of the DQN run (``python scripts/dqn.py --quick``)."""
-    parser = argparse.ArgumentParser(prog="legiq dqn", description=__doc__.splitlines()[0])
-    add_dataclass_flags(parser, DQNRunArgs)
-    add_dataclass_flags(parser, DQNConfig)
-    given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
-    try:
-        args = DQNRunArgs(**{k: v for k, v in given.items() if k in {f.name for f in fields(DQNRunArgs)}})
-        dqn = DQNConfig(**{k: v for k, v in given.items() if k in {f.name for f in fields(DQNConfig)}})
-    except ValueError as error:
-        parser.error(str(error))
-    document = run(args, dqn)
-    for cell in document["cells"]:
-        leg = cell["metrics"]["observer/mean_step_legibility"]
-        speed = f", {cell['frames_per_second']:.0f} frames/s" if "frames_per_second" in cell else ""
-        print(f"{cell['task']} N={cell['size']} {cell['algorithm']}: mean step legibility {leg['mean']:.3f} "
-              f"[{leg['ci95'][0]:.3f}, {leg['ci95'][1]:.3f}], reward last 20% "
-              f"{cell['metrics']['reward_slice_5']['mean']:.2f}{speed}")
-    print(f"DQN: {document['dqn_frames']} frames in {document['dqn_wall_seconds']:.0f} s "
-          f"({document['dqn_frames_per_second']:.0f} frames/s); whole run {document['wall_seconds']:.0f} s")
-    print(f"wrote {Path(document['args']['out']) / 'results.json'}")
-    return 0
+def train_all(args: DQNRunArgs, dqn: DQNConfig) -> tuple[list[dict], int]:
+    """Every training of ``args`` (each agent at each size, the largest first, and legible DQN's sweep at
+    the first size) in ``args.workers`` processes; their cells in the report's order, and the workers used."""
+    trainings = [(size, agent, {}) for size in sorted(args.sizes, reverse=True) for agent in args.agents]
+    if "legible_dqn" in args.agents:
+        trainings += [(args.sizes[0], "legible_dqn", {"legibility_weight": beta, "q_temperature": tau})
+                      for beta, tau in args.sweep()]
+    workers = min(args.workers or min(4, os.cpu_count() or 1), len(trainings))
+    bar = progress_bar(len(trainings), show=None if args.progress else False, label="dqn", unit="training")
+    # one training in this process shows its own bar over frames; workers show the bar over trainings
+    inner = None if args.progress and workers == 1 else False
+    jobs = [(args, dqn, size, agent, variant, inner) for size, agent, variant in trainings]
+    labels = [f"{size} {algorithm_label(agent, variant)}" for size, agent, variant in trainings]
+    # workers share the cores; one training here keeps the process's threads
+    outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_one_core_worker if workers > 1 else None,
+                                 labels=labels, on_done=lambda _: bar.update(1))
+    bar.close()
+    cells = [cell for output in outputs for cell in output]
+    cells.sort(key=lambda c: (args.sizes.index(c["size"]), args.tasks.index(c["task"]), bool(c["variant"]),
+                              args.agents.index(c["algorithm"]) if c["algorithm"] in args.agents else len(args.agents)))
+    return cells, workers

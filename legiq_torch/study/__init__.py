@@ -6,7 +6,6 @@ from legiq_torch.core.exports import lazy_exports
 _EXPORTS = {
     "ScalingArgs": "scaling_run",
     "difference_rows": "scaling",
-    "main": "scaling_run",
     "make_scaling_figures": "scaling_report",
     "numeric_claims": "scaling",
     "option_differences": "scaling",

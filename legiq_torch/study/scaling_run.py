@@ -1,12 +1,13 @@
-"""The scaling study as a command (``legiq scaling``, ``python scripts/scaling.py``).
+"""The scaling study's run: what ``legiq scaling`` (:mod:`legiq_torch.cli.scaling_command`) runs.
 
-What it runs is :class:`ScalingArgs`, one flag per field. :func:`run` reads
-top to bottom: the study's loops (:mod:`legiq_torch.study.scaling`), its
-differences and costs; the reading search's loops and ranking; the goals
-section (layouts with G = 2, 3, 4 and 6 goals at N = 9) and the
-direction-aware section (the option ``legibility_score`` on classic). It
-returns the ``scaling.json`` document, which :func:`main` writes with the
-figures and ``SCALING.md`` (:mod:`legiq_torch.study.scaling_report`).
+What it runs is :class:`ScalingArgs` (the command has one flag per field).
+:func:`run` runs its four parts in order: the study's loops
+(:mod:`legiq_torch.study.scaling`), its differences and costs; the reading
+search's loops and ranking; the goals section (layouts with G = 2, 3, 4 and
+6 goals at N = 9) and the direction-aware section (the option
+``legibility_score`` on classic). It returns the ``scaling.json`` document,
+which the command writes with the figures and ``SCALING.md``
+(:mod:`legiq_torch.study.scaling_report`).
 
 Runs per cell (the defaults) keep the full run within 15 minutes on 2 cores
 shared with other work: a run at N = 51 costs about 2 s on an idle core (its
@@ -24,14 +25,11 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 
 import torch
 
-from legiq_torch.cli.arguments import Parser, add_dataclass_flags
-from legiq_torch.experiment.run import ExperimentSpec, versions
-from legiq_torch.experiment.output_folders import write_json_atomic
-from legiq_torch.study.scaling_report import write_scaling_report
+from legiq_torch.experiment.run import versions
+from legiq_torch.experiment.spec import ExperimentSpec
 from legiq_torch.core.options import option
 from legiq_torch.study.scaling import (
     GOAL_TASKS,
@@ -131,55 +129,14 @@ def run(args: ScalingArgs) -> dict:
     """The study and the search; the ``scaling.json`` document."""
     args = args.resolved()
     load_start, began, cpu_began = os.getloadavg(), time.perf_counter(), time.process_time()
-
-    # 1. The scaling study: every task, size, algorithm and schedule, in batched loops.
-    study = _spec(args, args.sizes)
     runs = dict(zip(args.sizes, args.runs))
-    cells, loops = run_jobs(study, scaling_jobs(study, runs), args.progress, "scaling loops")
-    differences = scaling_differences(cells, args.tasks, args.sizes)
-    costs = scaling_costs(cells, loops, args.sizes)
+    cells, differences, costs = _study(args, runs)
     study_seconds = time.perf_counter() - began
-
-    # 2. The reading search: the drawn readings' configurations share batched loops, each
-    #    reading is decided against the paper's claims and ranked by its distance to the paper.
-    search = _spec(args, args.reading_sizes)
-    readings = sample_readings(args.readings, args.seed)
-    reading_cells, reading_loops = run_jobs(search, reading_jobs(search, readings, args.reading_runs),
-                                            args.progress, "reading loops")
-    ranked = rank_readings(reading_cells, readings, args.tasks, args.reading_sizes, args.progress)
+    readings = _readings(args)
     search_seconds = time.perf_counter() - began - study_seconds
-
-    # 3. More goals: each layout's original and modified at N = 9 (the paper's schedule).
-    #    The layouts of one goal count share a batch (an experiment's tasks must agree on it).
-    goals = None
-    if args.goal_tasks:
-        counts = {t: layout_task(t, GOALS_SIZE).num_goals for t in args.goal_tasks}
-        goal_cells, differences_by_goals = [], []
-        for count in sorted(set(counts.values())):
-            tasks = tuple(t for t in args.goal_tasks if counts[t] == count)
-            spec = _spec(args, (GOALS_SIZE,), tasks)
-            cells_of_count, _ = run_jobs(spec, scaling_jobs(spec, {GOALS_SIZE: args.goal_runs}, ("paper",)),
-                                         args.progress, f"loops with {count} goals")
-            goal_cells += cells_of_count
-            differences_by_goals += scaling_differences(cells_of_count, tasks, (GOALS_SIZE,), ("paper",),
-                                                        SECTION_METRICS)
-        goals = {"size": GOALS_SIZE, "runs": args.goal_runs,
-                 "layouts": [{"task": t, "goals": counts[t]} for t in args.goal_tasks],
-                 "cells": [slim_cell(c) for c in goal_cells], "differences": differences_by_goals}
-
-    # 4. Direction-aware legibility: the modified with each score against the original and the paper's score.
-    direction = None
-    if args.direction_scores:
-        spec = _spec(args, args.direction_sizes, ("classic",))
-        direction_cells, _ = run_jobs(spec, option_jobs(spec, {n: runs[n] for n in args.direction_sizes},
-                                                        "legibility_score", args.direction_scores),
-                                      args.progress, "direction loops")
-        direction = {"sizes": list(args.direction_sizes), "scores": list(args.direction_scores),
-                     "runs": [{"size": n, "runs": runs[n]} for n in args.direction_sizes],
-                     "differences": option_differences(direction_cells, ("classic",), args.direction_sizes,
-                                                       "legibility_score", args.direction_scores, SECTION_METRICS)}
+    goals = _goals(args) if args.goal_tasks else None
+    direction = _direction(args, runs) if args.direction_scores else None
     sections_seconds = time.perf_counter() - began - study_seconds - search_seconds
-
     return {
         "schema": 1,
         "versions": versions(),
@@ -190,18 +147,7 @@ def run(args: ScalingArgs) -> dict:
         "cells": [slim_cell(c) for c in cells],
         "differences": differences,
         "costs": costs,
-        "readings": {
-            "space": len(reading_space()), "drawn": len(readings), "decays": list(READING_DECAYS),
-            "sizes": list(args.reading_sizes), "runs": args.reading_runs,
-            "loops": len(reading_loops), "cells": len(reading_cells),
-            "numeric_claims": [{k: c[k] for k in ("id", "cells", "metric", "value", "margin")} |
-                               {"relative": c.get("relative", False)} for c in numeric_claims()],
-            "ranked": ranked[:KEPT_READINGS],
-            "all": [{"reading": r["reading"], "score": r["score"], "distance": r["distance"], "agrees": r["agrees"]}
-                    for r in ranked],
-            "default": next(r for r in ranked if r["reading"] == readings[0] and r["score"] == "observer"),
-            "unreproduced": unreproduced_claims(ranked),
-        },
+        "readings": readings,
         "goals": goals,
         "direction": direction,
         "timing": {"wall_seconds": time.perf_counter() - began, "cpu_seconds": time.process_time() - cpu_began,
@@ -212,23 +158,62 @@ def run(args: ScalingArgs) -> dict:
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    """The command line (``legiq scaling``, ``python scripts/scaling.py --quick``)."""
-    parser = Parser(prog="legiq scaling", description=__doc__.splitlines()[0])
-    add_dataclass_flags(parser, ScalingArgs)
-    given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
-    try:
-        args = ScalingArgs(**given)
-        args.resolved()
-    except ValueError as error:
-        parser.error(str(error))
-    torch.set_num_threads(1)
-    document = run(args)
-    out = Path(args.out)
-    write_json_atomic(document, out / "scaling.json")
-    report = write_scaling_report(document, out)
-    timing = document["timing"]
-    print(f"wrote {out / 'scaling.json'}, {report} and its figures; {timing['wall_seconds']:.0f} s "
-          f"(load average {timing['loadavg_start'][0]:.2f} -> {timing['loadavg_end'][0]:.2f} on {timing['cpus']} cores)")
-    return 0
+def _study(args: ScalingArgs, runs: dict[int, int]) -> tuple[list[dict], list[dict], list[dict]]:
+    """1. The scaling study: every task, size, algorithm and schedule, in batched loops; its cells,
+    differences and costs."""
+    study = _spec(args, args.sizes)
+    cells, loops = run_jobs(study, scaling_jobs(study, runs), args.progress, "scaling loops")
+    return cells, scaling_differences(cells, args.tasks, args.sizes), scaling_costs(cells, loops, args.sizes)
 
+
+def _readings(args: ScalingArgs) -> dict:
+    """2. The reading search: the drawn readings' configurations share batched loops, each reading is
+    decided against the paper's claims and ranked by its distance to the paper; its section of the document."""
+    search = _spec(args, args.reading_sizes)
+    readings = sample_readings(args.readings, args.seed)
+    reading_cells, reading_loops = run_jobs(search, reading_jobs(search, readings, args.reading_runs),
+                                            args.progress, "reading loops")
+    ranked = rank_readings(reading_cells, readings, args.tasks, args.reading_sizes, args.progress)
+    return {
+        "space": len(reading_space()), "drawn": len(readings), "decays": list(READING_DECAYS),
+        "sizes": list(args.reading_sizes), "runs": args.reading_runs,
+        "loops": len(reading_loops), "cells": len(reading_cells),
+        "numeric_claims": [{k: c[k] for k in ("id", "cells", "metric", "value", "margin")} |
+                           {"relative": c.get("relative", False)} for c in numeric_claims()],
+        "ranked": ranked[:KEPT_READINGS],
+        "all": [{"reading": r["reading"], "score": r["score"], "distance": r["distance"], "agrees": r["agrees"]}
+                for r in ranked],
+        "default": next(r for r in ranked if r["reading"] == readings[0] and r["score"] == "observer"),
+        "unreproduced": unreproduced_claims(ranked),
+    }
+
+
+def _goals(args: ScalingArgs) -> dict:
+    """3. More goals: each layout's original and modified at N = 9 (the paper's schedule); its section.
+    The layouts of one goal count share a batch (an experiment's tasks must agree on it)."""
+    counts = {t: layout_task(t, GOALS_SIZE).num_goals for t in args.goal_tasks}
+    goal_cells, differences_by_goals = [], []
+    for count in sorted(set(counts.values())):
+        tasks = tuple(t for t in args.goal_tasks if counts[t] == count)
+        spec = _spec(args, (GOALS_SIZE,), tasks)
+        cells_of_count, _ = run_jobs(spec, scaling_jobs(spec, {GOALS_SIZE: args.goal_runs}, ("paper",)),
+                                     args.progress, f"loops with {count} goals")
+        goal_cells += cells_of_count
+        differences_by_goals += scaling_differences(cells_of_count, tasks, (GOALS_SIZE,), ("paper",),
+                                                    SECTION_METRICS)
+    return {"size": GOALS_SIZE, "runs": args.goal_runs,
+            "layouts": [{"task": t, "goals": counts[t]} for t in args.goal_tasks],
+            "cells": [slim_cell(c) for c in goal_cells], "differences": differences_by_goals}
+
+
+def _direction(args: ScalingArgs, runs: dict[int, int]) -> dict:
+    """4. Direction-aware legibility: the modified with each score against the original and the paper's
+    score, on classic; its section."""
+    spec = _spec(args, args.direction_sizes, ("classic",))
+    direction_cells, _ = run_jobs(spec, option_jobs(spec, {n: runs[n] for n in args.direction_sizes},
+                                                    "legibility_score", args.direction_scores),
+                                  args.progress, "direction loops")
+    return {"sizes": list(args.direction_sizes), "scores": list(args.direction_scores),
+            "runs": [{"size": n, "runs": runs[n]} for n in args.direction_sizes],
+            "differences": option_differences(direction_cells, ("classic",), args.direction_sizes,
+                                              "legibility_score", args.direction_scores, SECTION_METRICS)}

@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 
 from legiq_torch.core.config import PAPER_SCHEDULE
-from legiq_torch.experiment.run import Configuration, ExperimentSpec, loop_peak_bytes
+from legiq_torch.cli.scaling_command import main
+from legiq_torch.experiment.run import loop_peak_bytes
+from legiq_torch.experiment.spec import Configuration, ExperimentSpec
 from legiq_torch.study.scaling import (
     MODIFIED_ONLY,
     pack_jobs,
@@ -29,7 +31,7 @@ from legiq_torch.study.scaling import (
     scaling_jobs,
     schedule_decay,
 )
-from legiq_torch.study.scaling_run import ScalingArgs, main
+from legiq_torch.study.scaling_run import ScalingArgs
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -1,6 +1,6 @@
-"""``legiq bench``: throughput, scaling and memory of the learners, with every
-ratio measured in one run against the plain-Python reference and the TorchRL
-rollout path. Writes ``BENCH.md`` and a plot.
+"""The benchmark's measurements (``legiq bench``): throughput, scaling and memory of the learners, with
+every ratio measured in one run against the plain-Python reference and the TorchRL rollout path
+(:func:`run_bench`; :mod:`legiq_torch.bench.report` writes them into ``BENCH.md`` and a plot).
 
 Agent-steps per second = (steps actually taken, summed over runs) / wall time.
 The fast loop runs without per-step records (``record=False``) unless stated;
@@ -12,7 +12,8 @@ backend (``cuda``, one thread per run) gets its rows when a CUDA device is
 present, with its first call (JIT) timed; without one the report says so.
 
 Examples:
-    $ legiq bench --quick --out my-bench
+    >>> find_row([{"backend": "torch", "batch": 150}, {"backend": "torch", "batch": 1024}], batch=1024)
+    {'backend': 'torch', 'batch': 1024}
 """
 
 from __future__ import annotations
@@ -24,22 +25,18 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, fields, replace
-from pathlib import Path
 
 import torch
 
-from legiq_torch.backends import cpu as compiled
-from legiq_torch.core.config import BACKENDS, paper_config
-from legiq_torch.deep.report import BENCH_BEGIN, BENCH_END
-from legiq_torch.cli.arguments import Parser, check_device
-from legiq_torch.experiment.run import ExperimentSpec, run_experiment
-from legiq_torch.core.grid import grid_step
 from legiq_torch.agents.learners import make_learner, warm_up_compiled
-from legiq_torch.experiment.output_folders import OutputError, check_target
-from legiq_torch.report.figures import plot_bench_throughput
-from legiq_torch.testing.oracle import run_reference_batch
+from legiq_torch.backends import cpu as compiled
+from legiq_torch.core.config import paper_config
+from legiq_torch.core.grid import grid_step
 from legiq_torch.core.step_rule import EpisodeContext, choose_action
 from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, paper_task
+from legiq_torch.experiment.run import run_experiment
+from legiq_torch.experiment.spec import ExperimentSpec
+from legiq_torch.testing.oracle import run_reference_batch
 
 
 @dataclass(frozen=True)
@@ -254,45 +251,12 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
         warm_up_compiled()  # this process's throughput rows are warm
     out["import_seconds"] = import_seconds()
     log(f"import legiq_torch, fresh process: {out['import_seconds']:.2f} s")
-    classic9 = paper_task("classic", 9)
     for algorithm in ("original", "modified"):
-        for backend, threads in _loops(spec):
-            name = "fast loop " if backend == "torch" else f"{backend} x{threads}"
-            for batch in spec.batches:
-                row = fast_loop_throughput(algorithm, classic9, batch, spec.steps, spec.device, backend, threads)
-                out["throughput"].append(row)
-                log(f"{name} {algorithm:8s} N=9  B={batch:6d}: {row['steps_per_second'] / 1e6:8.3f} M steps/s "
-                    f"({row['us_per_batched_step']:.0f} us per batched step, {row['state_bytes_per_run']} B/run)")
-            for size in spec.sizes:
-                row = fast_loop_throughput(algorithm, paper_task("classic", size), spec.scaling_batch, spec.steps,
-                                           spec.device, backend, threads)
-                out["scaling"].append(row)
-                log(f"{name} {algorithm:8s} N={size:<3d} B={spec.scaling_batch}: "
-                    f"{row['steps_per_second'] / 1e6:8.3f} M steps/s")
-        for batch in spec.rollout_batches:
-            row = rollout_throughput(algorithm, classic9, batch, spec.rollout_steps, spec.device)
-            out["rollout"].append(row)
-            log(f"rollout    {algorithm:8s} N=9  B={batch:6d}: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
-        row = reference_throughput(algorithm, classic9, spec.reference_runs)
-        out["reference"].append(row)
-        log(f"reference  {algorithm:8s} N=9  {spec.reference_runs} runs: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
+        _loop_rows(spec, algorithm, out, log)
     out["gpu"] = gpu_rows(spec, log)
     if "missing" in out["gpu"]:
         log(f"cuda backend: not measured: {out['gpu']['missing']}")
-    for backend in spec.backends:
-        for workers in (0, 2) if backend == "compiled" else (0,):  # compiled: 0 means in-process
-            began = time.perf_counter()
-            experiment = ExperimentSpec(runs=spec.reproduction_runs, ablation=False, controls=False, device=spec.device,
-                                        backend=backend, workers=workers)
-            results = run_experiment(experiment, progress=False)
-            row = {"backend": backend, "workers": results["workers"], "seconds": time.perf_counter() - began,
-                   "loop_seconds": sum(loop["wall_seconds"] for loop in results["loops"]),
-                   "agent_steps": sum(c["agent_steps"] for c in results["cells"]),
-                   "process_seconds": reproduce_process_seconds(spec.reproduction_runs, backend) if workers == 0 else None}
-            out["reproduction"].append(row)
-            log(f"reproduction {backend} (18 cells x {spec.reproduction_runs} runs, metrics included, "
-                f"{row['workers']} worker(s)): {row['seconds']:.2f} s"
-                + (f"; as a process: {row['process_seconds']:.2f} s" if row["process_seconds"] else ""))
+    out["reproduction"] = reproduction_rows(spec, log)
     if spec.reference_reproduction:
         seconds, steps = reference_reproduction_seconds(spec.reproduction_runs)
         out["reference_reproduction_seconds"], out["reference_reproduction_agent_steps"] = seconds, steps
@@ -308,7 +272,55 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
     return out
 
 
-def _find(rows: list[dict], **match) -> dict | None:
+def _loop_rows(spec: BenchSpec, algorithm: str, out: dict, log) -> None:
+    """``algorithm``'s rows on classic (each learning loop's throughput on classic 9 and against the size,
+    the rollout path's and the reference's), appended to ``out``'s lists."""
+    classic9 = paper_task("classic", 9)
+    for backend, threads in _loops(spec):
+        name = "fast loop " if backend == "torch" else f"{backend} x{threads}"
+        for batch in spec.batches:
+            row = fast_loop_throughput(algorithm, classic9, batch, spec.steps, spec.device, backend, threads)
+            out["throughput"].append(row)
+            log(f"{name} {algorithm:8s} N=9  B={batch:6d}: {row['steps_per_second'] / 1e6:8.3f} M steps/s "
+                f"({row['us_per_batched_step']:.0f} us per batched step, {row['state_bytes_per_run']} B/run)")
+        for size in spec.sizes:
+            row = fast_loop_throughput(algorithm, paper_task("classic", size), spec.scaling_batch, spec.steps,
+                                       spec.device, backend, threads)
+            out["scaling"].append(row)
+            log(f"{name} {algorithm:8s} N={size:<3d} B={spec.scaling_batch}: "
+                f"{row['steps_per_second'] / 1e6:8.3f} M steps/s")
+    for batch in spec.rollout_batches:
+        row = rollout_throughput(algorithm, classic9, batch, spec.rollout_steps, spec.device)
+        out["rollout"].append(row)
+        log(f"rollout    {algorithm:8s} N=9  B={batch:6d}: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
+    row = reference_throughput(algorithm, classic9, spec.reference_runs)
+    out["reference"].append(row)
+    log(f"reference  {algorithm:8s} N=9  {spec.reference_runs} runs: {row['steps_per_second'] / 1e6:8.3f} M steps/s")
+
+
+def reproduction_rows(spec: BenchSpec, log=print) -> list[dict]:
+    """The paper's 18 cells (``spec.reproduction_runs`` runs each, metrics included) timed with each backend
+    (the compiled one also in 2 workers); the rows without workers are also timed as a ``legiq reproduce`` process."""
+    rows = []
+    for backend in spec.backends:
+        for workers in (0, 2) if backend == "compiled" else (0,):  # compiled: 0 means in-process
+            began = time.perf_counter()
+            experiment = ExperimentSpec(runs=spec.reproduction_runs, ablation=False, controls=False, device=spec.device,
+                                        backend=backend, workers=workers)
+            results = run_experiment(experiment, progress=False)
+            row = {"backend": backend, "workers": results["workers"], "seconds": time.perf_counter() - began,
+                   "loop_seconds": sum(loop["wall_seconds"] for loop in results["loops"]),
+                   "agent_steps": sum(c["agent_steps"] for c in results["cells"]),
+                   "process_seconds": reproduce_process_seconds(spec.reproduction_runs, backend) if workers == 0 else None}
+            rows.append(row)
+            log(f"reproduction {backend} (18 cells x {spec.reproduction_runs} runs, metrics included, "
+                f"{row['workers']} worker(s)): {row['seconds']:.2f} s"
+                + (f"; as a process: {row['process_seconds']:.2f} s" if row["process_seconds"] else ""))
+    return rows
+
+
+def find_row(rows: list[dict], **match) -> dict | None:
+    """The first of ``rows`` whose items include ``match``; ``None`` when none does."""
     for row in rows:
         if all(row.get(k) == v for k, v in match.items()):
             return row
@@ -324,14 +336,14 @@ def ratios(out: dict) -> list[tuple[str, float | None]]:
         label = "fast loop" if backend == "torch" else backend
         for batch in (150, 1024, 16384):
             for algorithm in ("modified", "original"):
-                fast = _find(throughput, backend=backend, algorithm=algorithm, batch=batch)
+                fast = find_row(throughput, backend=backend, algorithm=algorithm, batch=batch)
                 if fast:
                     rows.append((f"{algorithm} {label} / plain Python, classic 9, B={batch}",
                                  fast["steps_per_second"] / ref[algorithm]))
     for backend in ("compiled x1", "compiled x2"):
         for batch in (150, 1024, 16384):
-            fast = _find(throughput, backend=backend, algorithm="modified", batch=batch)
-            eager = _find(throughput, backend="torch", algorithm="modified", batch=batch)
+            fast = find_row(throughput, backend=backend, algorithm="modified", batch=batch)
+            eager = find_row(throughput, backend="torch", algorithm="modified", batch=batch)
             if fast and eager:
                 rows.append((f"modified {backend} / eager torch loop, classic 9, B={batch}",
                              fast["steps_per_second"] / eager["steps_per_second"]))
@@ -339,20 +351,20 @@ def ratios(out: dict) -> list[tuple[str, float | None]]:
         if row["algorithm"] == "modified":
             rows.append((f"modified cuda (GPU) / plain Python (CPU), classic 9, B={row['batch']}",
                          row["steps_per_second"] / ref["modified"]))
-            eager = _find(throughput, backend="torch", algorithm="modified", batch=row["batch"])
+            eager = find_row(throughput, backend="torch", algorithm="modified", batch=row["batch"])
             if eager:
                 rows.append((f"modified cuda (GPU) / eager torch loop ({out['spec']['device']}), classic 9, "
                              f"B={row['batch']}", row["steps_per_second"] / eager["steps_per_second"]))
-    mod = _find(throughput, backend="torch", algorithm="modified", batch=1024)
-    orig = _find(throughput, backend="torch", algorithm="original", batch=1024)
+    mod = find_row(throughput, backend="torch", algorithm="modified", batch=1024)
+    orig = find_row(throughput, backend="torch", algorithm="original", batch=1024)
     if mod and orig:
         rows.append(("modified / original cost per agent-step, B=1024", orig["steps_per_second"] / mod["steps_per_second"]))
     for row in out["rollout"]:
-        fast = _find(throughput, backend="torch", algorithm=row["algorithm"], batch=row["batch"])
+        fast = find_row(throughput, backend="torch", algorithm=row["algorithm"], batch=row["batch"])
         if fast:
             rows.append((f"{row['algorithm']} fast loop / env.rollout, B={row['batch']}",
                          fast["steps_per_second"] / row["steps_per_second"]))
-    torch_row = _find(out["reproduction"], backend="torch")
+    torch_row = find_row(out["reproduction"], backend="torch")
     if "reference_reproduction_seconds" in out:
         for row in out["reproduction"]:
             rows.append((f"reproduction: plain Python / batched {row['backend']}, {row['workers']} worker(s) (same 18 cells)",
@@ -367,157 +379,3 @@ def ratios(out: dict) -> list[tuple[str, float | None]]:
         rows.append((f"modified best agent-steps/s (M), {backend}, classic 9, B={best['batch']}",
                      best["steps_per_second"] / 1e6))
     return sorted(rows, key=lambda r: "best" in r[0])
-
-
-def write_bench_report(out: dict, folder: Path) -> Path:
-    """``BENCH.md`` and ``figures/bench_throughput.png`` in ``folder``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    plot_bench_throughput(out, folder / "figures" / "bench_throughput.png")
-
-    lines = ["# Benchmark", "", f"Device: `{out['spec']['device']}`, torch threads: {out['threads']['torch']}; "
-             "`compiled xT` is the compiled backend on T threads. "
-             "Every figure below comes from one run of `scripts/bench.py`. "
-             f"Load average (1 min) at its start and end: {out['load_average'][0]:.1f}, {out['load_average'][1]:.1f} "
-             f"on {os.cpu_count()} cores: other processes share the machine when it exceeds 1.", ""]
-    if "jit_seconds" in out:
-        lines += [f"Compiled backend, first call in a fresh process: **{out['jit_seconds']['cold']:.2f} s** with an "
-                  f"empty numba cache (JIT), **{out['jit_seconds']['cached']:.2f} s** from the on-disk cache.", ""]
-    lines += [f"`import legiq_torch` in a fresh process: {out['import_seconds']:.2f} s.", "",
-              "## Fast loop, classic 9", "",
-              "| backend | algorithm | B | agent-steps/s | us per batched step | state bytes/run | peak RSS (MiB) |",
-              "|---|---|---|---|---|---|---|"]
-    for r in out["throughput"]:
-        lines.append(f"| {r['backend']} | {r['algorithm']} | {r['batch']} | {r['steps_per_second']:,.0f} "
-                     f"| {r['us_per_batched_step']:.0f} | {r['state_bytes_per_run']} | {r['peak_rss_bytes'] / 2**20:.0f} |")
-    lines += ["", f"## Fast loop vs grid size, B = {out['spec']['scaling_batch']}", "",
-              "| backend | algorithm | N | agent-steps/s | state bytes/run |", "|---|---|---|---|---|"]
-    for r in out["scaling"]:
-        lines.append(f"| {r['backend']} | {r['algorithm']} | {r['size']} | {r['steps_per_second']:,.0f} "
-                     f"| {r['state_bytes_per_run']} |")
-    lines += ["", "## GPU backend (`cuda`, one CUDA thread per run), classic 9", ""]
-    gpu = out.get("gpu", {"missing": "not run"})
-    if "missing" in gpu:
-        lines.append(f"Not measured: {gpu['missing']}.")
-    else:
-        lines += [f"Device: {gpu['device']}; first call (JIT, in this process): {gpu['jit_seconds']:.2f} s.", "",
-                  "| algorithm | B | agent-steps/s | us per batched step |", "|---|---|---|---|"]
-        for r in gpu["rows"]:
-            lines.append(f"| {r['algorithm']} | {r['batch']} | {r['steps_per_second']:,.0f} "
-                         f"| {r['us_per_batched_step']:.1f} |")
-    lines += ["", "## TorchRL `env.rollout(policy=...)`, classic 9", "", "| algorithm | B | agent-steps/s |", "|---|---|---|"]
-    for r in out["rollout"]:
-        lines.append(f"| {r['algorithm']} | {r['batch']} | {r['steps_per_second']:,.0f} |")
-    lines += ["", "## Plain-Python reference, classic 9", "", "| algorithm | runs | agent-steps/s |", "|---|---|---|"]
-    for r in out["reference"]:
-        lines.append(f"| {r['algorithm']} | {r['runs']} | {r['steps_per_second']:,.0f} |")
-    lines += ["", f"## Reproduction, 18 cells x {out['spec']['reproduction_runs']} runs", "",
-              "In-process: `run_experiment`, metrics included; as a process: "
-              "`legiq reproduce --no-ablation --no-controls --no-figures`, import and workers included.", "",
-              "| backend | workers | in-process (s) | of which learning loops (s, summed) | as a process (s) | agent-steps |",
-              "|---|---|---|---|---|---|"]
-    for r in out["reproduction"]:
-        process = f"{r['process_seconds']:.2f}" if r["process_seconds"] else "-"
-        lines.append(f"| {r['backend']} | {r['workers']} | **{r['seconds']:.2f}** | {r['loop_seconds']:.2f} | {process} "
-                     f"| {r['agent_steps']:,} |")
-    lines.append("")
-    if "reference_reproduction_seconds" in out:
-        lines.append(f"Plain-Python reference, the same 18 cells: **{out['reference_reproduction_seconds']:.2f} s** "
-                     f"({out['reference_reproduction_agent_steps']:,} agent-steps).")
-    if "torch_compile" in out:
-        lines += ["", "## Rejected candidate: `torch.compile` of the batched step", "",
-                  "`torch.compile(dynamic=True)` of one batched step (modified, classic 9, masked updates).", "",
-                  "| B | first call, compiling (s) | compiled us/step | eager us/step (same masked step) |",
-                  "|---|---|---|---|"]
-        for r in out["torch_compile"]:
-            lines.append(f"| {r['batch']} | {r['compiled_first_seconds']:.1f} | {r['compiled_us_per_step']:.0f} "
-                         f"| {r['eager_us_per_step']:.0f} |")
-    lines += ["", "## Ratios (all measured in this run)", "", "| ratio | value |", "|---|---|"]
-    for name, value in out["ratios"]:
-        lines.append(f"| {name} | {value:.2f} |")
-    lines += _targets(out)
-    lines += ["", f"Process peak RSS at the end: {out['peak_rss_bytes'] / 2**20:.0f} MiB.", "",
-              "Timings measured by hand, apart from this script (the reproduction as a user times it): "
-              "[TIMINGS.md](TIMINGS.md).", "",
-              "![throughput](figures/bench_throughput.png)", ""]
-    path = folder / "BENCH.md"
-    path.write_text("\n".join(lines) + kept_dqn_section(path))
-    return path
-
-
-def kept_dqn_section(path: Path) -> str:
-    """The DQN run's frames/s section of the old ``BENCH.md`` (``scripts/dqn.py`` writes it, between
-    its markers), kept so that a bench run does not drop it; ``""`` when there is none."""
-    text = path.read_text() if path.exists() else ""
-    if BENCH_BEGIN not in text or BENCH_END not in text:
-        return ""
-    return "\n" + BENCH_BEGIN + text.split(BENCH_BEGIN, 1)[1].split(BENCH_END, 1)[0] + BENCH_END + "\n"
-
-
-def _targets(out: dict) -> list[str]:
-    """The performance targets next to this run's figures (2 CPU cores)."""
-    rows = []
-    reproduction = min(out["reproduction"], key=lambda r: r["seconds"], default=None)
-    if reproduction:
-        rows.append((f"18 paper cells x {out['spec']['reproduction_runs']} runs in-process, metrics included",
-                     "<= 2 s", f"{reproduction['seconds']:.2f} s ({reproduction['backend']}, "
-                     f"{reproduction['workers']} worker(s); loops {reproduction['loop_seconds']:.2f} s)"))
-    processes = [r for r in out["reproduction"] if r["process_seconds"]]
-    if processes:
-        best = min(processes, key=lambda r: r["process_seconds"])
-        rows.append(("`legiq reproduce --no-ablation --no-controls --no-figures` as a process", "<= 8 s",
-                     f"{best['process_seconds']:.2f} s ({best['backend']}, warm numba cache)"))
-    large = [r for r in out["throughput"] if r["algorithm"] == "modified" and r["batch"] >= 1024]
-    if large:
-        best = max(large, key=lambda r: r["steps_per_second"])
-        reference = _find(out["reference"], algorithm="modified")["steps_per_second"]
-        rows.append(("modified classic 9, B >= 1024", ">= 10 M agent-steps/s",
-                     f"{best['steps_per_second'] / 1e6:.2f} M ({best['backend']}, B={best['batch']})"))
-        rows.append(("same, against the plain-Python reference", ">= 50x",
-                     f"{best['steps_per_second'] / reference:.1f}x"))
-    gpu = out.get("gpu", {"missing": "not run"})
-    gpu_modified = [r for r in gpu.get("rows", []) if r["algorithm"] == "modified"]
-    if gpu_modified:
-        best = max(gpu_modified, key=lambda r: r["steps_per_second"])
-        gpu_value = f"{best['steps_per_second'] / 1e6:.1f} M ({gpu['device']}, B={best['batch']})"
-    else:
-        gpu_value = f"not measured: {gpu.get('missing', 'no modified row')}"
-    rows.append(("one H100, large B (modified classic 9, cuda backend)", ">= 100 M agent-steps/s", gpu_value))
-    per_run = {r["state_bytes_per_run"] for r in out["throughput"] if r["algorithm"] == "modified"}
-    rows.append(("memory per run (modified, classic 9)", "unchanged or lower",
-                 "the same tensors on every backend: " + ", ".join(f"{b} B" for b in sorted(per_run))))
-    lines = ["", "## Targets (2 CPU cores)", "", "| figure | target | this run |", "|---|---|---|"]
-    return lines + [f"| {name} | {target} | {value} |" for name, target, value in rows]
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="legiq bench", description="Benchmark the learners.")
-    parser.add_argument("--quick", action="store_true", help="a small run for the tests")
-    parser.add_argument("--out", type=Path, default=Path("reports"), help="folder of BENCH.md")
-    parser.add_argument("--device", default="cpu", help="torch device")
-    parser.add_argument("--backend", choices=BACKENDS, default="auto",
-                        help="learning loops to measure (auto: every one that runs here)")
-    args = parser.parse_args(argv)
-    try:
-        check_device(args.device)
-        check_target(args.out, {"BENCH.md": False, "figures": True}, swapped=False)
-        selected = compiled.select_backend(args.backend, args.device)
-    except (OutputError, ValueError) as error:
-        parser.error(str(error))
-    torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound
-    spec = QUICK if args.quick else BenchSpec()
-    if args.backend == "auto":
-        backends = ("torch", selected) if selected != "torch" else ("torch",)
-    else:
-        backends = (selected,)
-    spec = BenchSpec(**{**spec.__dict__, "device": args.device, "backends": backends})
-    out = run_bench(spec)
-    path = write_bench_report(out, args.out)
-    print()
-    for name, value in out["ratios"]:
-        print(f"{name:60s} {value:10.2f}")
-    print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,51 @@
+"""The benchmark as a command (``legiq bench``, ``python scripts/bench.py``): the measurements of
+:func:`legiq_torch.bench.measure.run_bench` written into ``BENCH.md`` and a plot
+(:func:`legiq_torch.bench.report.write_bench_report`), the ratios printed.
+
+Examples:
+    $ legiq bench --quick --out my-bench
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from legiq_torch.backends import cpu as compiled
+from legiq_torch.bench.measure import QUICK, BenchSpec, run_bench
+from legiq_torch.bench.report import write_bench_report
+from legiq_torch.cli.arguments import Parser, check_device
+from legiq_torch.core.config import BACKENDS
+from legiq_torch.experiment.output_folders import OutputError, check_target
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line (``legiq bench``, ``python scripts/bench.py --quick``)."""
+    parser = Parser(prog="legiq bench", description="Benchmark the learners.")
+    parser.add_argument("--quick", action="store_true", help="a small run for the tests")
+    parser.add_argument("--out", type=Path, default=Path("reports"), help="folder of BENCH.md")
+    parser.add_argument("--device", default="cpu", help="torch device")
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
+                        help="learning loops to measure (auto: every one that runs here)")
+    args = parser.parse_args(argv)
+    try:
+        check_device(args.device)
+        check_target(args.out, {"BENCH.md": False, "figures": True}, swapped=False)
+        selected = compiled.select_backend(args.backend, args.device)
+    except (OutputError, ValueError) as error:
+        parser.error(str(error))
+    torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound
+    spec = QUICK if args.quick else BenchSpec()
+    if args.backend == "auto":
+        backends = ("torch", selected) if selected != "torch" else ("torch",)
+    else:
+        backends = (selected,)
+    spec = BenchSpec(**{**spec.__dict__, "device": args.device, "backends": backends})
+    out = run_bench(spec)
+    path = write_bench_report(out, args.out)
+    print()
+    for name, value in out["ratios"]:
+        print(f"{name:60s} {value:10.2f}")
+    print(f"wrote {path}")
+    return 0

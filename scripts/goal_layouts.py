@@ -2,7 +2,7 @@
 
     python scripts/goal_layouts.py [--out envs]
 
-The placement rules are in ``legiq_torch/goal_layouts.py``.
+The placement rules are in ``legiq_torch/core/goal_layouts.py``.
 """
 
 from legiq_torch.core.goal_layouts import main

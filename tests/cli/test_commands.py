@@ -109,7 +109,7 @@ def test_a_layouts_folder_lacking_the_figures_sizes_is_refused(legiq, tmp_path, 
     envs = tmp_path / "envs"
     envs.mkdir()
     for name in ("classic", "behind", "between"):
-        (envs / f"{name}_3.txt").write_text((ROOT / "envs" / f"{name}_3.txt").read_text())
+        (envs / f"{name}_3.txt").write_text((ROOT / "legiq_torch" / "core" / "layouts" / f"{name}_3.txt").read_text())
     monkeypatch.setenv("LEGIQ_LAYOUTS", str(envs))
     done = legiq("reproduce", *SMALL, "--out", str(tmp_path / "out"))
     assert done.returncode == 2 and "classic' at size 5 (the figures need it; --no-figures skips them)" in done.stderr

@@ -12,7 +12,7 @@ _EXPORTS = {
     "compile_kernels": "commands",
     "dqn": "commands",
     "field_docs": "arguments",
-    "main": "commands",
+    "main": "bench_command",
     "reproduce": "commands",
     "reproduce_parser": "commands",
     "scaling": "commands",

@@ -5,13 +5,14 @@ from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
-    "ClaimRow": "claims",
+    "ClaimRow": "claim_items",
     "animate_episodes": "figures",
     "direction": "verdicts",
     "evaluate_claims": "claims",
-    "fmt": "claims",
-    "fmt_effect": "claims",
-    "fmt_p": "claims",
+    "finite": "verdicts",
+    "fmt": "formatting",
+    "fmt_effect": "formatting",
+    "fmt_p": "formatting",
     "fmt_summary": "markdown",
     "holm_families": "claims",
     "largest": "verdicts",

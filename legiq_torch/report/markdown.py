@@ -20,8 +20,10 @@ from typing import Iterable, Sequence
 
 from legiq_torch.report import verdicts as v
 from legiq_torch.results.result_cells import FOUND
-from legiq_torch.report.claims import ClaimRow, evaluate_claims, fmt, fmt_effect, fmt_p, holm_families, load_claims
+from legiq_torch.report.claim_items import ClaimRow
+from legiq_torch.report.claims import evaluate_claims, holm_families, load_claims
 from legiq_torch.report.figures import FIGURE_CAPTIONS
+from legiq_torch.report.formatting import fmt, fmt_effect, fmt_p
 from legiq_torch.results.schema import cell_id, find_cell, find_comparison, main_comparison, tasks_and_sizes
 from legiq_torch.results.statistics import Z95
 
@@ -198,7 +200,7 @@ def _share(paper: dict, matched: dict) -> str:
     """``matched / paper`` difference with a delta-method interval (independent
     estimates); only where the paper-design difference is significant (raw p < 0.05)."""
     d0, d1 = paper.get("difference", math.nan), matched.get("difference", math.nan)
-    if not (v._finite(d0) and v._finite(d1)) or d0 == 0:
+    if not (v.finite(d0) and v.finite(d1)) or d0 == 0:
         return "n/a"
     if not paper.get("p", 1.0) < 0.05:
         return "- (no paper-design difference)"

@@ -69,7 +69,13 @@ RULES = {
 }
 
 
-def _finite(x) -> bool:
+def finite(x) -> bool:
+    """A real number (not a bool) that is neither NaN nor infinite.
+
+    Examples:
+        >>> finite(0.5), finite(math.nan), finite(True), finite(None)
+        (True, False, False, False)
+    """
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
@@ -82,13 +88,13 @@ def _effect(item: dict, relative: bool = False) -> tuple[float, float, float]:
 
 
 def _usable(items: Sequence[dict], relative: bool = False) -> list[dict]:
-    return [i for i in items if i and _finite(_effect(i, relative)[0])]
+    return [i for i in items if i and finite(_effect(i, relative)[0])]
 
 
 def significant(item: dict, alpha: float = 0.05) -> bool:
     """Holm p below ``alpha``."""
     p = item.get("p_holm", math.nan)
-    return _finite(p) and p < alpha
+    return finite(p) and p < alpha
 
 
 def of_flags(flags: Sequence[bool]) -> str:
@@ -107,7 +113,7 @@ def no_difference(items: Sequence[dict], alpha: float = 0.05, relative: bool = F
     states = []
     for i in items:
         p_eq = i.get("equivalence_p_holm", math.nan)
-        if _finite(p_eq) and p_eq < alpha:
+        if finite(p_eq) and p_eq < alpha:
             states.append("equivalent")
         elif significant(i, alpha):
             states.append("different")
@@ -145,10 +151,10 @@ def magnitude(items: Sequence[dict], value: float, margin: float, alpha: float =
         return NO_DATA
     item = items[0]
     mean, lo, hi = _effect(item, relative)
-    half = (hi - lo) / 2 if _finite(lo) and _finite(hi) else math.inf
+    half = (hi - lo) / 2 if finite(lo) and finite(hi) else math.inf
     if abs(mean - value) <= margin + 1e-12 and half <= margin + 1e-12:
         return AGREES
-    if _finite(lo) and lo <= value <= hi:
+    if finite(lo) and lo <= value <= hi:
         return UNDERPOWERED
     if significant(item, alpha):
         return PARTLY if mean * value > 0 else OPPOSITE
@@ -157,7 +163,7 @@ def magnitude(items: Sequence[dict], value: float, margin: float, alpha: float =
 
 def largest(items: Sequence[tuple[tuple[str, int], dict]], claimed: tuple[str, int]) -> tuple[str, tuple[str, int]]:
     """Rule ``largest`` over ``((task, size), item)`` pairs; returns the verdict and the largest cell."""
-    scored = [(abs(i["difference"]), cell) for cell, i in items if i and _finite(i.get("difference"))]
+    scored = [(abs(i["difference"]), cell) for cell, i in items if i and finite(i.get("difference"))]
     if not scored:
         return NO_DATA, ("", 0)
     best = max(scored)[1]
@@ -182,7 +188,7 @@ def same_set(observed: set, expected: set) -> str:
 
 def ratio_at_least(ratios: Sequence[float], value: float) -> str:
     """Rule ``memory``."""
-    ratios = [r for r in ratios if _finite(r)]
+    ratios = [r for r in ratios if finite(r)]
     if not ratios:
         return NO_DATA
     if all(r >= value for r in ratios):

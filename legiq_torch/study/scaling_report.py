@@ -15,7 +15,8 @@ import numpy as np
 from matplotlib.ticker import NullLocator
 
 from legiq_torch.results.result_cells import FOUND
-from legiq_torch.report.claims import fmt, fmt_effect, load_claims
+from legiq_torch.report.claims import load_claims
+from legiq_torch.report.formatting import fmt, fmt_effect
 from legiq_torch.report.figures import COLORS, _difference_errors, _figure, _legend_outside, _save
 from legiq_torch.report.markdown import _label, fmt_summary, table
 from legiq_torch.study.scaling import SCHEDULES

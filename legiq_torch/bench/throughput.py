@@ -36,7 +36,7 @@ from legiq_torch.experiment.run import ExperimentSpec, run_experiment
 from legiq_torch.core.grid import grid_step
 from legiq_torch.agents.learners import make_learner, warm_up_compiled
 from legiq_torch.experiment.output_folders import OutputError, check_target
-from legiq_torch.report.figures import plot_bench_throughput
+from legiq_torch.report.bench_figures import plot_bench_throughput
 from legiq_torch.testing.oracle import run_reference_batch
 from legiq_torch.core.step_rule import EpisodeContext, choose_action
 from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, paper_task

@@ -29,7 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from legiq_torch.report.figures import _figure, _legend_outside, _save
+from legiq_torch.report.figure_style import (
+    figure as _figure,
+    legend_outside as _legend_outside,
+    save as _save,
+)
 from legiq_torch.report.markdown import fmt_summary, table
 from legiq_torch.results.schema import algorithm_label, find_cell, find_comparison
 from legiq_torch.results.statistics import Z95

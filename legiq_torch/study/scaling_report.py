@@ -17,7 +17,13 @@ from matplotlib.ticker import NullLocator
 from legiq_torch.results.result_cells import FOUND
 from legiq_torch.report.claims import load_claims
 from legiq_torch.report.formatting import fmt, fmt_effect
-from legiq_torch.report.figures import COLORS, _difference_errors, _figure, _legend_outside, _save
+from legiq_torch.report.figure_style import (
+    COLORS,
+    difference_errors as _difference_errors,
+    figure as _figure,
+    legend_outside as _legend_outside,
+    save as _save,
+)
 from legiq_torch.report.markdown import _label, fmt_summary, table
 from legiq_torch.study.scaling import SCHEDULES
 

@@ -10,13 +10,9 @@ from pathlib import Path
 import pytest
 
 from legiq_torch import paper_task
-from legiq_torch.report.figures import (
-    least_and_most_legible_paths,
-    make_figures,
-    path_legibility,
-    plot_bench_throughput,
-    shortest_paths,
-)
+from legiq_torch.report.bench_figures import plot_bench_throughput
+from legiq_torch.report.figures import make_figures
+from legiq_torch.report.path_figures import least_and_most_legible_paths, path_legibility, shortest_paths
 from support_results import small_results
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -56,17 +52,22 @@ def test_make_figures_writes_every_figure_as_a_nonempty_file(figures):
 def test_importing_the_plots_sets_no_backend_and_loads_no_pyplot():
     # dict.__getitem__ reads the setting without resolving it (reading rcParams["backend"] would load pyplot)
     code = ("import sys, matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); "
-            "before = raw(); import legiq_torch.report.figures; "
+            "before = raw(); import legiq_torch.report.figures, legiq_torch.report.bench_figures; "
             "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot'; assert raw() is before, 'backend'")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
 
 
-def test_the_plots_module_imports_no_learner_and_no_test_oracle():
-    tree = ast.parse((ROOT / "legiq_torch" / "plots.py").read_text())
+FIGURE_MODULES = ("figure_style", "result_figures", "path_figures", "bench_figures", "figures")
+
+
+@pytest.mark.parametrize("name", FIGURE_MODULES)
+def test_the_figure_modules_import_no_learner_and_no_test_oracle(name):
+    tree = ast.parse((ROOT / "legiq_torch" / "report" / f"{name}.py").read_text())
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
     imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
-    assert not {"learners", "reference", "experiment", "matplotlib.pyplot"} & imported
+    forbidden = ("legiq_torch.agents", "legiq_torch.testing", "legiq_torch.experiment", "matplotlib.pyplot")
+    assert not [m for m in imported if m.startswith(forbidden)]
 
 
 def test_shortest_paths_of_classic_5_are_all_the_monotone_paths():

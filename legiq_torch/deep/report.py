@@ -34,7 +34,7 @@ from legiq_torch.report.figure_style import (
     legend_outside as _legend_outside,
     save as _save,
 )
-from legiq_torch.report.markdown import fmt_summary, table
+from legiq_torch.report.markdown_parts import fmt_summary, table
 from legiq_torch.results.schema import algorithm_label, find_cell, find_comparison
 from legiq_torch.results.statistics import Z95
 

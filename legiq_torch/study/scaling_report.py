@@ -16,7 +16,6 @@ from matplotlib.ticker import NullLocator
 
 from legiq_torch.results.result_cells import FOUND
 from legiq_torch.report.claims import load_claims
-from legiq_torch.report.formatting import fmt, fmt_effect
 from legiq_torch.report.figure_style import (
     COLORS,
     difference_errors as _difference_errors,
@@ -24,7 +23,8 @@ from legiq_torch.report.figure_style import (
     legend_outside as _legend_outside,
     save as _save,
 )
-from legiq_torch.report.markdown import _label, fmt_summary, table
+from legiq_torch.report.formatting import fmt, fmt_effect
+from legiq_torch.report.markdown_parts import fmt_summary, label as _label, table
 from legiq_torch.study.scaling import SCHEDULES
 
 TASK_MARKERS = {"classic": "o", "behind": "s", "between": "^"}

@@ -1,0 +1,281 @@
+"""The sections of ``REPORT.md`` on the paper's design: what was run, the claims and
+their verdicts, their sensitivity to the reading and their stability over replicates,
+where we do not reproduce the paper, the DQN link, the figures and every number.
+
+No result number is written here: the text around the numbers is templates, the
+numbers come from the results document and the claim rows of
+:mod:`legiq_torch.report.claims`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+from legiq_torch.report import verdicts as v
+from legiq_torch.report.claim_items import ClaimRow
+from legiq_torch.report.claims import evaluate_claims, holm_families, load_claims
+from legiq_torch.report.figures import FIGURE_CAPTIONS
+from legiq_torch.report.formatting import fmt, fmt_effect, fmt_p
+from legiq_torch.report.markdown_parts import LEGIBILITY, different_decays, dropped_shares, fmt_summary, table
+from legiq_torch.results.result_cells import FOUND
+from legiq_torch.results.schema import find_cell, main_comparison, tasks_and_sizes
+
+READING_TITLES = {"observer": "observer score, ending goal (headline)",
+                  "target": "observer score, target goal, no episode dropped",
+                  "agent": "agent's own score"}
+
+
+# -- what was run --------------------------------------------------------------------
+
+
+def section_run(results: dict) -> list[str]:
+    spec = results.get("spec", {})
+    tasks, sizes = tasks_and_sizes(results)
+    runs = spec.get("runs", "n/a")
+    lines = ["## What was run", "",
+             f"* Learning runs (the paper's \"learning periods\") per task, size and algorithm: {runs} (the paper: 150).",
+             f"* Tasks: {', '.join(tasks)}; grid sizes: {', '.join(map(str, sizes))}; seed {results.get('seed')}; "
+             f"device {results.get('device', 'n/a')}; {results.get('workers', 'n/a')} worker processes.",
+             f"* Wall time of the experiment: {fmt(results.get('wall_seconds'), 1)} s (all loops below, controls "
+             f"included).",
+             f"* Controls: {'yes' if spec.get('controls') else 'no'}; decay sweep: {spec.get('sweep_runs', 0)} runs per "
+             f"task and rate; replicates for verdict stability: {spec.get('replicates', 0)}.", ""]
+    if spec.get("options"):
+        lines += [f"* Option overrides for both algorithms: `{spec['options']}`.", ""]
+    rows = []
+    for s in sizes:
+        o, m = (find_cell(results, tasks[0], s, a) for a in ("original", "modified"))
+        base = o or m
+        rows.append([str(s), str(base["episodes"]), str(base["max_steps"]), fmt(o["decay"], 3) if o else "n/a",
+                     fmt(m["decay"], 3) if m else "n/a"])
+    lines += ["The paper's schedule (section V.D), as run:", ""]
+    lines += table(["size", "episodes", "step limit", "decay original", "decay modified"], rows)
+    main = [c for c in results["cells"] if c["role"] == "main"]
+    if main:
+        config = main[0]["config"]
+        lines += ["", f"* alpha = {fmt(config['alpha'], 3)}, gamma = {fmt(config['gamma'], 3)}, epsilon_0 = "
+                  f"{fmt(config['epsilon_start'], 3)}; epsilon_e = epsilon_0 * exp(-decay * e); table dtype "
+                  f"{config.get('dtype', 'n/a')}."]
+        modified = next((c for c in main if c["algorithm"] == "modified"), None)
+        if modified:
+            lines.append("* Specification options (docs/algorithms.md section 6) of the modified algorithm: "
+                         + ", ".join(f"`{k}={val}`" for k, val in modified["options"].items()) + ".")
+    versions = results.get("versions", {})
+    if versions:
+        lines.append("* Versions: " + ", ".join(f"{k} {val}" for k, val in versions.items()) + ".")
+    loops = results.get("loops", [])
+    if loops:
+        lines += ["", "Batched loops (every task of a size in one batch; the configurations name what each switches "
+                  "from the paper's):", ""]
+        lines += table(["size", "algorithm", "runs", "configurations", "wall s"],
+                       [[str(l["size"]), l["algorithm"], str(l["runs"]), "; ".join(l["configurations"]),
+                         fmt(l["wall_seconds"], 1)] for l in loops])
+    lines += ["", "Metrics (docs/metrics.md) are computed per run, then summarised over runs (mean with a "
+              "Student-t 95% interval). Legibility is the observer's posterior P(G | S' -> x) with exact distances "
+              "for the goal the episode ended in (headline; episodes that end in no goal are dropped, their share is "
+              "printed beside every legibility number), or for the episode's target goal with no episode dropped "
+              "(`target`), or the agent's own section 3 score (`agent`). \"Episode all goals found\" is a time "
+              "right-censored at the episode count: Kaplan-Meier medians, the restricted mean (the mean of "
+              "min(time, episodes)), log-rank and Mann-Whitney tests. Modified - original comparisons are Welch; "
+              "comparisons of one algorithm's configurations are paired (their runs share seeds).", ""]
+    return lines
+
+
+# -- claims --------------------------------------------------------------------------
+
+
+def _tally_text(row: ClaimRow, claim: dict) -> str:
+    if row.tally:
+        return "yes"
+    return f"sensitivity: {row.sensitivity}" if row.sensitivity else f"no (restates {claim.get('restates', '-')})"
+
+
+def section_claims(results: dict, rows: list[ClaimRow]) -> list[str]:
+    claims = {c["id"]: c for c in load_claims()["claims"]}
+    alpha = load_claims()["alpha"]
+    lines = ["## The paper's claims and ours", "",
+             f"Each row: our mod - orig difference (95% interval; relative claims and the episode all goals found in "
+             f"% of the original's restricted mean), the raw and Holm-adjusted p of each comparison named (Holm over "
+             f"every comparison the claims name; episode all goals found by log-rank), for \"no difference\" claims "
+             f"the TOST equivalence test (Holm over those tests) with its margin, and the verdict by the rule named "
+             f"(alpha = {alpha}). The paper's claims with their numbers are the data file `legiq_torch/claims.json`.",
+             ""]
+    lines += table(["id", "section", "claim", "paper", "ours", "p raw", "p Holm", "equivalence (TOST)", "verdict",
+                    "rule", "tallied"],
+                   [[r.id, r.section, r.claim, r.paper, r.ours, r.p_raw or "-", r.p_holm or "-", r.equivalence or "-",
+                     f"**{r.verdict}**", r.rule, _tally_text(r, claims[r.id])] for r in rows])
+    families = holm_families(results)
+    lines += ["", f"Holm families: {families['difference tallied']} difference tests decide the tallied claims "
+              f"(each test once), {families['difference other']} more only the other rows; "
+              f"{families['equivalence tallied']} and {families['equivalence other']} equivalence tests."]
+    tallied = [r for r in rows if r.tally]
+    counts = {name: sum(r.verdict == name for r in tallied) for name in v.VERDICTS}
+    lines += ["", f"Tally of the {len(tallied)} independent claims (rows that restate others or read a claim another "
+              "way are not counted): " + ", ".join(f"{name}: {n}" for name, n in counts.items() if n) + ".", "",
+              "Rules (`legiq_torch.report.verdicts`):", ""]
+    used = [k for k in v.RULES if any(r.rule == k for r in rows)]
+    lines += [f"* {v.RULES[k]}" for k in used]
+    lines += ["", "A claim whose cells were not run is *not run*; one without a usable comparison is *no data*. The "
+              "margins of \"no difference\" claims are not the paper's (it states none); each row's source is in "
+              "`claims.json`.", "",
+              "*Section VI.C.1 as printed* names classic 5 both as \"about 30% less time ... margin of error of 10%\" "
+              "and as \"no significant difference\"; its first sentence names classic 3 and classic 9, so row `C1c` "
+              "reads the 10% sentence as classic 9 and row `C1c-lit` takes it as printed.", ""]
+    return lines
+
+
+def section_stability(results: dict, rows: list[ClaimRow]) -> list[str]:
+    replicates = results.get("spec", {}).get("replicates", 0)
+    lines = ["## Verdict stability", ""]
+    if not replicates:
+        return lines + ["No replicates in these results (`replicates=0`, the default, which keeps the reproduction "
+                        "within its time budget). `python scripts/reproduce.py --replicates 4` reruns the paper's "
+                        "design on 4 more disjoint sets of runs and shows here how often each verdict holds over the 5.",
+                        ""]
+    per_replicate = [evaluate_claims(results, "observer", ({"replicate": k}, {"replicate": k}))
+                     for k in range(1, replicates + 1)]
+    lines += [f"The paper's design rerun on {replicates} more sets of {results['spec']['runs']} runs per cell (disjoint "
+              f"decision streams: statistically, other master seeds); the verdict of each claim over all "
+              f"{replicates + 1} sets, and how often the most frequent verdict holds.", ""]
+    out = []
+    for i, row in enumerate(rows):
+        verdicts = [row.verdict] + [rep[i].verdict for rep in per_replicate]
+        mode, share = v.stability(verdicts)
+        out.append([row.id, row.verdict, ", ".join(verdicts[1:]), mode, f"{round(share * len(verdicts))} of "
+                    f"{len(verdicts)}"])
+    return lines + table(["id", "verdict (main runs)", "verdicts (replicates)", "most frequent", "holds in"], out) + [""]
+
+
+# -- sensitivity ----------------------------------------------------------------------------
+
+
+def section_sensitivity(results: dict, rows: list[ClaimRow]) -> list[str]:
+    lines = ["## Sensitivity of the legibility verdicts", "",
+             "The legibility claims decided again under other readings and cell pairs (not tallied): the target-goal "
+             "reading, the agent's own score, the modified with `normalize=True`, and both algorithms at matched "
+             "decays.", ""]
+    tasks, sizes = tasks_and_sizes(results)
+    variants = [("target goal", "target", ({}, {})), ("agent score", "agent", ({}, {}))]
+    big = max(sizes)
+    variants.append(("normalize=True", "observer", ({"normalize": True}, {})))
+    decays = different_decays(results, tasks[0], big)
+    if decays is not None:
+        variants.append((f"both at the original's size-{big} decay", "observer", ({"decay": decays[0]}, {})))
+        variants.append((f"both at the modified's size-{big} decay", "observer", ({}, {"decay": decays[1]})))
+    evaluated = [(name, {r.id: r for r in evaluate_claims(results, reading, pair)}) for name, reading, pair in variants]
+    out = []
+    for row in rows:
+        if row.group not in ("A", "B", "D") or row.id not in evaluated[0][1]:
+            continue
+        cells = [row.id, row.verdict]
+        for _, by_id in evaluated:
+            other = by_id.get(row.id)
+            if other is None or other.verdict == v.NOT_RUN:
+                cells.append("not run")
+            else:
+                cells.append(f"{other.verdict}: {other.ours}")
+        out.append(cells)
+    lines += table(["id", "headline"] + [name for name, _, _ in variants], out)
+    lines += ["", f"The matched-decay columns use the size-{big} decays, so they decide the claims on the size-{big} "
+              "cells only.", ""]
+    return lines
+
+
+# -- figures and numbers -------------------------------------------------------------------------
+
+
+DQN_SECTION = ["## Legible DQN", "",
+               "The paper's shaper behind neural Q-networks (legible DQN, beside a DQN baseline and the tabular "
+               "algorithms) on the same tasks at N = 9 and 15: [dqn/DQN.md](dqn/DQN.md), written by "
+               "`scripts/dqn.py` with its own results.", ""]
+
+
+def section_dqn(out_dir: Path) -> list[str]:
+    """A link to the DQN run's report where ``out_dir/dqn/DQN.md`` exists."""
+    return DQN_SECTION if (Path(out_dir) / "dqn" / "DQN.md").exists() else []
+
+
+def section_figures(out_dir: Path, figures: Sequence[os.PathLike]) -> list[str]:
+    lines = ["## Figures", ""]
+    if not figures:
+        return lines + ["No figures were made.", ""]
+    for path in figures:
+        path = Path(path)
+        rel = Path(os.path.relpath(path.resolve(), out_dir.resolve())).as_posix()
+        caption = FIGURE_CAPTIONS.get(path.name, path.stem.replace("_", " "))
+        lines += [f"**{caption}**", "", f"![{caption}]({rel})", ""]
+    return lines
+
+
+def section_numbers(results: dict) -> list[str]:
+    tasks, sizes = tasks_and_sizes(results)
+    keys = [(t, s) for s in sizes for t in tasks if main_comparison(results, t, s)]
+    lines = ["## All numbers of the paper's design", "",
+             "Means over runs with 95% intervals; `n` is the number of runs with a value; `dropped` the share of "
+             "episodes left out of the reading (no goal reached; the target reading drops none); mod - orig Welch, "
+             "with raw p.", ""]
+    for reading in ("observer", "target", "agent"):
+        for name in LEGIBILITY:
+            metric = f"{reading}/{name}"
+            lines += [f"### {LEGIBILITY[name]}, {READING_TITLES[reading]}", ""]
+            rows = []
+            for t, s in keys:
+                o, m = find_cell(results, t, s, "original"), find_cell(results, t, s, "modified")
+                c = main_comparison(results, t, s)["metrics"][metric]
+                dropped = "0% / 0%" if reading == "target" else dropped_shares(o, m)
+                digits = 3 if reading != "agent" else 2
+                rows.append([t, str(s), fmt_summary(o["metrics"][metric], digits), str(o["metrics"][metric]["n"]),
+                             fmt_summary(m["metrics"][metric], digits), str(m["metrics"][metric]["n"]), dropped,
+                             fmt_effect(c, digits), fmt_p(c["p"])])
+            lines += table(["task", "size", "original", "n", "modified", "n", "dropped (orig / mod)", "mod - orig",
+                            "p"], rows) + [""]
+    lines += ["### episode all goals found (right-censored at the episode count)", ""]
+    rows = []
+    for t, s in keys:
+        o, m = find_cell(results, t, s, "original"), find_cell(results, t, s, "modified")
+        c = main_comparison(results, t, s)
+        km = [x["survival"] for x in (o, m)]
+        rows.append([t, str(s)] + [f"{fmt(k['median'], 0)} [{fmt(k['median_ci95'][0], 0)}, {fmt(k['median_ci95'][1], 0)}]"
+                                   for k in km]
+                    + [fmt(k["restricted_mean"], 2) for k in km] + [f"{fmt(100 * k['censored_fraction'], 1)}%"
+                                                                     for k in km]
+                    + [fmt_effect(c["metrics"][FOUND], relative=True), fmt_p(c["survival"]["logrank_p"]),
+                       fmt_p(c["survival"]["mannwhitney_p"])])
+    lines += table(["task", "size", "median orig [95%]", "median mod [95%]", "restricted mean orig",
+                    "restricted mean mod", "censored orig", "censored mod", "mod / orig - 1 (restricted mean)",
+                    "log-rank p", "Mann-Whitney p"], rows) + [""]
+    lines += ["### reward over time (mean episode return per 20% slice; 10 per episode reaching a goal)", ""]
+    rows = []
+    for t, s in keys:
+        o, m = find_cell(results, t, s, "original"), find_cell(results, t, s, "modified")
+        c = main_comparison(results, t, s)
+        for j in range(1, 6):
+            key = f"reward_slice_{j}"
+            rows.append([t, str(s), str(j), fmt_summary(o["metrics"][key], 2), fmt_summary(m["metrics"][key], 2),
+                         fmt_effect(c["metrics"][key], 2), fmt_p(c["metrics"][key]["p"])])
+    return lines + table(["task", "size", "slice", "original", "modified", "mod - orig", "p"], rows) + [""]
+
+
+def section_differences(results: dict, rows: list[ClaimRow]) -> list[str]:
+    lines = ["## Where we do not reproduce the paper, in short", ""]
+    off = [r for r in rows if r.tally and r.verdict not in (v.AGREES, v.NOT_RUN)]
+    if not off:
+        return lines + ["Every tallied claim that was run agrees.", ""]
+    lines += ["The tallied claims that do not agree, and where the controls above bear on them:", ""]
+    pointers = {"A": "the structural finding (claim A cannot hold with `normalize=False`) and the `normalize=True` "
+                     "control",
+                "B": "the 2x2 design (how much of the difference is the exploration schedule) and the exploit / "
+                     "explore parts",
+                "C1": "the 2x2 design and the decay sweep (the schedules were tuned for discovery); the Kaplan-Meier "
+                      "medians",
+                "C2": "the 2x2 design (the reward at matched epsilon) and the saturation of rewards at 10",
+                "D": "the claims they restate"}
+    pointers_by_rule = {"memory": "the state bytes per run in the claim table (BENCH.md also measures the cost per "
+                                  "step)"}
+    for r in off:
+        where = pointers_by_rule.get(r.rule, pointers.get(r.group, "above"))
+        lines.append(f"* `{r.id}` {r.claim}: **{r.verdict}** ({r.rule}); see {where}.")
+    return lines + [""]
+

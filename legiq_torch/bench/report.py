@@ -16,7 +16,7 @@ import os
 from pathlib import Path
 
 from legiq_torch.bench.measure import find_row
-from legiq_torch.report.figures import plot_bench_throughput
+from legiq_torch.report.bench_figures import plot_bench_throughput
 
 # The markers of the DQN run's section inside BENCH.md.
 BENCH_BEGIN, BENCH_END = "<!-- dqn-run: written by scripts/dqn.py -->", "<!-- /dqn-run -->"

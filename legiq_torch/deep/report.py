@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from legiq_torch.bench.report import BENCH_BEGIN, BENCH_END
-from legiq_torch.report.figures import _figure, _legend_outside, _save
-from legiq_torch.report.markdown import fmt_summary, table
+from legiq_torch.report.figure_style import figure, legend_outside, save
+from legiq_torch.report.markdown_parts import fmt_summary, table
 from legiq_torch.results.schema import algorithm_label, find_cell, find_comparison
 from legiq_torch.results.statistics import Z95
 
@@ -168,7 +168,7 @@ def section_weights(document: dict) -> list[str]:
 def plot_dqn_curves(document: dict, out_dir: Path) -> Path:
     """Reward per episode, mean with 95% bands, of every agent and tabular algorithm, a panel per task and size."""
     groups = _groups(document)
-    fig, axes = _figure(3.0 * len(groups) + 1.5, 3.2, 1, len(groups))
+    fig, axes = figure(3.0 * len(groups) + 1.5, 3.2, 1, len(groups))
     for col, (task, size) in enumerate(groups):
         ax = axes[0][col]
         for algorithm in _algorithms(document):
@@ -184,8 +184,8 @@ def plot_dqn_curves(document: dict, out_dir: Path) -> Path:
         ax.set_xlabel("episode")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("reward per episode")
-    _legend_outside(axes[0][-1])
-    return _save(fig, out_dir, FIGURE)
+    legend_outside(axes[0][-1])
+    return save(fig, out_dir, FIGURE)
 
 
 def render_dqn_report(document: dict, figure: str = FIGURE) -> str:

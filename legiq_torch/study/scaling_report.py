@@ -1,7 +1,7 @@
 """``SCALING.md`` and its figures (``figures/scaling_*.png``), drawn from a ``scaling.json`` document.
 
 Every number comes from the document (:func:`legiq_torch.study.scaling_run.run`);
-the figures use the style helpers of :mod:`legiq_torch.report.figures`.
+the figures use the style helpers of :mod:`legiq_torch.report.figure_style`.
 """
 
 from __future__ import annotations
@@ -15,9 +15,10 @@ import numpy as np
 from matplotlib.ticker import NullLocator
 
 from legiq_torch.results.result_cells import FOUND
-from legiq_torch.report.claims import fmt, fmt_effect, load_claims
-from legiq_torch.report.figures import COLORS, _difference_errors, _figure, _legend_outside, _save
-from legiq_torch.report.markdown import _label, fmt_summary, table
+from legiq_torch.report.claims import load_claims
+from legiq_torch.report.figure_style import COLORS, difference_errors, figure, legend_outside, save
+from legiq_torch.report.formatting import fmt, fmt_effect
+from legiq_torch.report.markdown_parts import fmt_summary, label, table
 from legiq_torch.study.scaling import SCHEDULES
 
 TASK_MARKERS = {"classic": "o", "behind": "s", "between": "^"}
@@ -44,7 +45,7 @@ def _digits(metric: str) -> int:
 
 def _errorbar(ax, xs: list[float], items: list[dict], **style) -> None:
     """Differences (or summaries as ``{"difference": mean, "ci95"}``) with their 95% intervals at ``xs``."""
-    points = [_difference_errors(item) for item in items]
+    points = [difference_errors(item) for item in items]
     ax.errorbar(xs, [p[0] for p in points], yerr=[[p[1] for p in points], [p[2] for p in points]], capsize=3,
                 **style)
 
@@ -58,7 +59,7 @@ def _legend_and_hide(axes, used: int) -> None:
 
 def plot_differences(document: dict, out_dir) -> Path:
     metrics = document["metrics"]
-    fig, axes = _figure(11, 7.5, 2, 2, sharex=True)
+    fig, axes = figure(11, 7.5, 2, 2, sharex=True)
     sizes = sorted({d["size"] for d in document["differences"]})
     for ax, metric in zip(axes.ravel(), metrics):
         for schedule in SCHEDULES:
@@ -75,17 +76,17 @@ def plot_differences(document: dict, out_dir) -> Path:
         ax.xaxis.set_minor_locator(NullLocator())
         ax.set_xticks(sizes)
         ax.set_xticklabels([str(s) for s in sizes])
-        ax.set_title(_label(metric), fontsize=9)
+        ax.set_title(label(metric), fontsize=9)
         ax.set_ylabel("mod - orig")
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("grid side N")
-    _legend_outside(axes[0][1])
-    return _save(fig, out_dir, "scaling_differences.png")
+    legend_outside(axes[0][1])
+    return save(fig, out_dir, "scaling_differences.png")
 
 
 def plot_cost(document: dict, out_dir) -> Path:
-    fig, axes = _figure(11, 4, 1, 2)
+    fig, axes = figure(11, 4, 1, 2)
     for algorithm in ("original", "modified"):
         rows = [c for c in document["costs"] if c["algorithm"] == algorithm]
         sizes = [c["size"] for c in rows]
@@ -106,12 +107,12 @@ def plot_cost(document: dict, out_dir) -> Path:
         ax.grid(alpha=0.3, which="both")
     axes[0][0].legend(fontsize=7)
     axes[0][1].legend(fontsize=7)
-    return _save(fig, out_dir, "scaling_cost.png")
+    return save(fig, out_dir, "scaling_cost.png")
 
 
 def plot_readings(document: dict, out_dir) -> Path:
     readings = document["readings"]
-    fig, axes = _figure(11, 4, 1, 2)
+    fig, axes = figure(11, 4, 1, 2)
     ranked, bars = axes[0]
     for score, color in zip(("observer", "target", "agent"), ("black", "#2ca02c", "#9467bd")):
         distances = sorted(r["distance"] for r in readings["all"] if r["score"] == score and
@@ -138,7 +139,7 @@ def plot_readings(document: dict, out_dir) -> Path:
     bars.legend(fontsize=7)
     for ax in axes[0]:
         ax.grid(alpha=0.3)
-    return _save(fig, out_dir, "scaling_readings.png")
+    return save(fig, out_dir, "scaling_readings.png")
 
 
 def _family(task: str) -> str:
@@ -151,7 +152,7 @@ def plot_goals(document: dict, out_dir) -> Path:
     metrics = list(goals["cells"][0]["metrics"])[:-1]  # the section's metrics, not the no-goal share
     count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
     families = list(dict.fromkeys(_family(t) for t in count))
-    fig, axes = _figure(12, 7, 2, 3)
+    fig, axes = figure(12, 7, 2, 3)
     for ax, metric in zip(axes.ravel(), metrics):
         for algorithm in ("original", "modified"):
             for k, family in enumerate(families):
@@ -161,20 +162,20 @@ def plot_goals(document: dict, out_dir) -> Path:
                           [{"difference": c["metrics"][metric]["mean"], "ci95": c["metrics"][metric]["ci95"]}
                            for c in cells], marker="osv^D"[k % 5], ls=("-", "--", ":")[k % 3],
                           color=COLORS[algorithm], label=f"{algorithm}, {family}")
-        ax.set_title(_label(metric), fontsize=9)
+        ax.set_title(label(metric), fontsize=9)
         ax.set_xticks(sorted(set(count.values())))
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("goals G")
     _legend_and_hide(axes, len(metrics))
-    return _save(fig, out_dir, "scaling_goals.png")
+    return save(fig, out_dir, "scaling_goals.png")
 
 
 def plot_direction(document: dict, out_dir) -> Path:
     direction = document["direction"]
     rows = direction["differences"]
     metrics = list(dict.fromkeys(r["metric"] for r in rows))
-    fig, axes = _figure(12, 7.5, 2, 3)
+    fig, axes = figure(12, 7.5, 2, 3)
     for ax, metric in zip(axes.ravel(), metrics):
         for k, (score, versus) in enumerate((s, v) for s in direction["scores"]
                                             for v in dict.fromkeys(r["versus"] for r in rows)):
@@ -186,14 +187,14 @@ def plot_direction(document: dict, out_dir) -> Path:
         ax.xaxis.set_minor_locator(NullLocator())
         ax.set_xticks(direction["sizes"])
         ax.set_xticklabels([str(n) for n in direction["sizes"]])
-        ax.set_title(_label(metric), fontsize=9)
+        ax.set_title(label(metric), fontsize=9)
         ax.grid(alpha=0.3)
     for ax in axes[:, 0]:
         ax.set_ylabel("difference")
     for ax in axes[-1]:
         ax.set_xlabel("grid side N")
     _legend_and_hide(axes, len(metrics))
-    return _save(fig, out_dir, "scaling_direction.png")
+    return save(fig, out_dir, "scaling_direction.png")
 
 
 def make_scaling_figures(document: dict, out_dir) -> list[Path]:
@@ -261,7 +262,7 @@ def section_sizes(document: dict, out_dir: Path, figures: list[Path]) -> list[st
     sizes = [r["size"] for r in document["runs"]]
     tasks = document["args"]["tasks"]
     for metric in document["metrics"]:
-        lines += [f"### {_label(metric)}", ""]
+        lines += [f"### {label(metric)}", ""]
         rows = []
         for schedule in SCHEDULES:
             for task in tasks:
@@ -293,7 +294,7 @@ def _trend_lines(document: dict) -> list[str]:
             up = [f"{d['task']} {d['size']}" for d in rows if d["p"] < 0.05 and d["difference"] > 0]
             down = [f"{d['task']} {d['size']}" for d in rows if d["p"] < 0.05 and d["difference"] < 0]
             parts.append(f"{schedule} decays: higher at {', '.join(up) or 'none'}; lower at {', '.join(down) or 'none'}")
-        lines.append(f"* {_label(metric)} (mod - orig, p < 0.05 unadjusted) — " + "; ".join(parts) + ".")
+        lines.append(f"* {label(metric)} (mod - orig, p < 0.05 unadjusted) — " + "; ".join(parts) + ".")
     return lines + [""]
 
 
@@ -359,13 +360,13 @@ def section_goals(goals: dict, out_dir: Path, figures: list[Path]) -> list[str]:
             cell = next(c for c in goals["cells"] if c["task"] == task and c["algorithm"] == algorithm)
             rows.append([count[task], task, algorithm] + [fmt_summary(cell["metrics"][m], _digits(m)) for m in metrics]
                         + [fmt(cell["survival"].get("censored_fraction"), 2)])
-    lines += table(["G", "layout", "algorithm"] + [_label(m) for m in metrics] + ["share never finding all goals"],
+    lines += table(["G", "layout", "algorithm"] + [label(m) for m in metrics] + ["share never finding all goals"],
                    rows) + ["", "mod - orig:", ""]
     rows = []
     for task in sorted(count, key=count.get):
         by_metric = {d["metric"]: d for d in goals["differences"] if d["task"] == task}
         rows.append([count[task], task] + [_effect(by_metric[m], m) for m in metrics])
-    lines += table(["G", "layout"] + [_label(m) for m in metrics], rows) + [""]
+    lines += table(["G", "layout"] + [label(m) for m in metrics], rows) + [""]
     return lines + _figure_named(out_dir, figures, "scaling_goals.png")
 
 
@@ -383,7 +384,7 @@ def section_direction(direction: dict, out_dir: Path, figures: list[Path]) -> li
                 by_metric = {r["metric"]: r for r in rows if r["value"] == score and r["versus"] == versus
                              and r["size"] == size}
                 table_rows.append([score, versus, size] + [_effect(by_metric[m], m) for m in metrics])
-    lines += table(["score", "minus", "N"] + [_label(m) for m in metrics], table_rows) + [""]
+    lines += table(["score", "minus", "N"] + [label(m) for m in metrics], table_rows) + [""]
     return lines + _figure_named(out_dir, figures, "scaling_direction.png")
 
 

@@ -10,13 +10,9 @@ from pathlib import Path
 import pytest
 
 from legiq_torch import paper_task
-from legiq_torch.report.figures import (
-    least_and_most_legible_paths,
-    make_figures,
-    path_legibility,
-    plot_bench_throughput,
-    shortest_paths,
-)
+from legiq_torch.report.bench_figures import plot_bench_throughput
+from legiq_torch.report.figures import make_figures
+from legiq_torch.report.path_figures import least_and_most_legible_paths, path_legibility, shortest_paths
 from support_results import small_results
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -56,7 +52,7 @@ def test_make_figures_writes_every_figure_as_a_nonempty_file(figures):
 def test_importing_the_plots_sets_no_backend_and_loads_no_pyplot():
     # dict.__getitem__ reads the setting without resolving it (reading rcParams["backend"] would load pyplot)
     code = ("import sys, matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); "
-            "before = raw(); import legiq_torch.report.figures; "
+            "before = raw(); import legiq_torch.report.figures, legiq_torch.report.bench_figures; "
             "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot'; assert raw() is before, 'backend'")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr

@@ -18,7 +18,7 @@ _EXPORTS = {
     "SeedBatchedMLP": "networks",
     "SeedBatchedTrainer": "training",
     "SeedReplayBuffer": "seed_replay",
-    "TabularLearning": "torchrl_trainer",
+    "TableLearningHook": "torchrl_trainer",
     "TargetGoalSelect": "networks",
     "Training": "training",
     "bench_section": "report",

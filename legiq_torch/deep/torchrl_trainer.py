@@ -17,7 +17,7 @@ the collector's policy (``UpdateWeights``) and logs rewards (``LogScalar`` on
 
 What a trainer does not know is the tabular agent's bookkeeping: the feedback
 and optimal-steps tables (legible DQN's map of the world), the known goals and
-the episode counters behind the paper's epsilon schedule. :class:`TabularLearning`
+the episode counters behind the paper's epsilon schedule. :class:`TableLearningHook`
 is that piece as a trainer hook: on every collected batch it applies the
 transitions to the tables (in time order, each step recorded first, as
 :func:`~legiq_torch.deep.training.record_and_learn` does for the library's own loop)
@@ -36,7 +36,7 @@ Examples:
     ...     warnings.simplefilter("ignore")  # TorchRL marks its DQNTrainer experimental
     ...     trainer = make_trainer(agent, dqn, total_frames=32)
     ...     trainer.train()
-    >>> trainer.collected_frames, trainer.tabular_learning.records.batch_size
+    >>> trainer.collected_frames, trainer.table_learning.records.batch_size
     (32, torch.Size([16, 2]))
 """
 
@@ -54,7 +54,7 @@ from legiq_torch.deep.training import DQNAgent, DQNConfig, record_and_learn
 from legiq_torch.core.options import check_integer
 
 
-class TabularLearning(TrainerHookBase):
+class TableLearningHook(TrainerHookBase):
     """A trainer hook (``batch_process``): the agent's tables learn from each
     collected batch ``[envs, T]``, and the batch's step records are kept.
 
@@ -85,14 +85,14 @@ class TabularLearning(TrainerHookBase):
         self.agent.tabular.load_state_dict(state_dict["tabular"])
         self._records = [state_dict["records"]] if state_dict["records"] is not None else []
 
-    def register(self, trainer: Trainer, name: str = "tabular_learning") -> None:
+    def register(self, trainer: Trainer, name: str = "table_learning") -> None:
         trainer.register_op("batch_process", self)
         trainer.register_module(name, self)
 
 
 def make_trainer(agent: DQNAgent, dqn: DQNConfig, total_frames: int, **trainer_options) -> TorchRLDQNTrainer:
-    """TorchRL's ``DQNTrainer`` for ``agent``, with :class:`TabularLearning` registered
-    (as ``trainer.tabular_learning``).
+    """TorchRL's ``DQNTrainer`` for ``agent``, with :class:`TableLearningHook` registered
+    (as ``trainer.table_learning``).
 
     The pieces follow ``dqn``: a ``Collector`` of ``steps_per_batch`` steps of
     every grid per batch, a ``TensorDictReplayBuffer`` over a
@@ -126,6 +126,6 @@ def make_trainer(agent: DQNAgent, dqn: DQNConfig, total_frames: int, **trainer_o
         greedy_module=agent.egreedy,
         **{"progress_bar": False, **trainer_options},
     )
-    trainer.tabular_learning = TabularLearning(agent)
-    trainer.tabular_learning.register(trainer)
+    trainer.table_learning = TableLearningHook(agent)
+    trainer.table_learning.register(trainer)
     return trainer

@@ -20,7 +20,7 @@ from legiq_torch import paper_task
 from legiq_torch.core.config import paper_config
 from legiq_torch.deep.training import DQNConfig, make_agent
 from legiq_torch.results.metrics import run_metrics
-from legiq_torch.deep.torchrl_trainer import TabularLearning, make_trainer
+from legiq_torch.deep.torchrl_trainer import TableLearningHook, make_trainer
 
 TASK = paper_task("classic", 3)
 SMALL = DQNConfig(hidden=(32,), batch_size=32, anneal_frames=200)
@@ -71,14 +71,14 @@ def test_the_weights_the_trainer_pushes_are_the_legible_policys_own():
 def test_make_trainer_trains_legible_dqn_and_its_tables_under_torchrls_trainer():
     built = make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seeds=(0,), envs=4)
     trainer = make_trainer(built, SMALL, total_frames=400)
-    assert isinstance(trainer, Trainer) and isinstance(trainer.tabular_learning, TabularLearning)
+    assert isinstance(trainer, Trainer) and isinstance(trainer.table_learning, TableLearningHook)
     losses = _record_losses(trainer)
     trainer.train()
     assert trainer.collected_frames == 400  # 25 batches of 4 grids x 4 steps
     assert len(losses) == 25 * SMALL.updates_per_batch and all(math.isfinite(v) for v in losses)
     tabular = built.tabular
     assert bool(tabular.known.any(dim=1).all()) and int(tabular.episode.min()) > 0  # goals found; episodes counted
-    records = trainer.tabular_learning.records
+    records = trainer.table_learning.records
     assert records.batch_size == (100, 4)
     metrics = run_metrics(records, built.env.base_env.params, CONFIG.episodes, CONFIG.normalize)
     legibility = torch.as_tensor(metrics["observer/mean_step_legibility"], dtype=torch.float64)
@@ -100,14 +100,14 @@ def test_make_trainer_rejects_a_bad_frame_count():
         make_trainer(built, SMALL, total_frames=0)
 
 
-def test_tabular_learning_state_round_trips():
+def test_table_learning_state_round_trips():
     built = make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seeds=(0,), envs=2)
     trainer = make_trainer(built, SMALL, total_frames=64)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         trainer.train()
-    state = trainer.tabular_learning.state_dict()
-    fresh = TabularLearning(make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seeds=(5,), envs=2))
+    state = trainer.table_learning.state_dict()
+    fresh = TableLearningHook(make_agent(TASK, CONFIG, SMALL, agent="legible_dqn", seeds=(5,), envs=2))
     fresh.load_state_dict(state)
     assert torch.equal(fresh.agent.tabular.distances, built.tabular.distances)
-    assert torch.equal(fresh.records["cell"], trainer.tabular_learning.records["cell"])
+    assert torch.equal(fresh.records["cell"], trainer.table_learning.records["cell"])

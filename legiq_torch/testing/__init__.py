@@ -4,7 +4,9 @@ from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
-    "ReferenceConfig": "oracle",
+    "ReferenceAgent": "oracle_step_rule",
+    "ReferenceConfig": "oracle_config",
+    "ReferenceGrid": "oracle_step_rule",
     "ReferenceRun": "oracle",
     "reference_decisions": "oracle",
     "run_reference": "oracle",

@@ -16,13 +16,18 @@ from __future__ import annotations
 
 import math
 import random
+import subprocess
+import sys
 from collections import deque
+from dataclasses import replace
 from types import SimpleNamespace
 
 import pytest
 
-from legiq_torch.testing import oracle as reference
+from legiq_torch.testing import oracle_step_rule
 from support import bfs_over_known
+from legiq_torch.core import config as core_config
+from legiq_torch.core.options import OPTIONS, option
 from legiq_torch.core.random_streams import draw_words, run_key
 from legiq_torch.testing.oracle import ReferenceConfig, reference_decisions, run_reference, run_reference_batch
 
@@ -337,7 +342,7 @@ def test_incremental_relaxation_matches_sweeping_until_nothing_changes():
             seeds.append(cell)
         expected = list(dist)
         _brute_relax(expected, feedback)
-        reference._relax_from(dist, feedback, preds, seeds)
+        oracle_step_rule._relax_from(dist, feedback, preds, seeds)
         assert dist == expected
 
 
@@ -587,3 +592,44 @@ def test_invalid_config_raises_value_error_naming_field_and_value(field, value):
 def test_missing_required_config_field_is_named():
     with pytest.raises(ValueError, match="max_steps"):
         run_reference(classic(3), SimpleNamespace(algorithm="original", episodes=1), reference_decisions(0, 0, 2))
+
+
+def test_a_new_option_value_reaches_the_config_checks_and_the_rules_refuse_what_they_lack(monkeypatch):
+    # The allowed values come from the registry: a value added there passes ReferenceConfig's checks,
+    # and the step rule, which has no rule for it, says so instead of running another rule.
+    score = option("legibility_score")
+    widened = replace(score, choices=(*score.choices, "new_score"))
+    monkeypatch.setattr(core_config, "OPTIONS", tuple(widened if o is score else o for o in OPTIONS))
+    config = ReferenceConfig("modified", episodes=1, max_steps=1, legibility_score="new_score")
+    with pytest.raises(ValueError, match="legibility_score: the oracle has no rule for 'new_score'"):
+        run_reference(classic(3), config, reference_decisions(0, 0, 2))
+
+
+def test_the_oracle_s_numbers_equal_the_core_s():
+    from legiq_torch.core.grid import GOAL_REWARD
+    from legiq_torch.core.legibility import TIE_TOLERANCE
+    from legiq_torch.core.tasks import NUM_ACTIONS
+
+    assert oracle_step_rule.NUM_ACTIONS == NUM_ACTIONS
+    assert oracle_step_rule.GOAL_REWARD == GOAL_REWARD
+    assert oracle_step_rule.TIE_TOLERANCE == TIE_TOLERANCE
+
+
+def _imports_torch(module: str) -> bool:
+    code = f"import sys, {module}; print('torch' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    return done.stdout.strip() == "True"
+
+
+@pytest.mark.parametrize("module", ["legiq_torch.testing.oracle_config", "legiq_torch.testing.oracle_step_rule"])
+def test_the_oracle_s_config_and_step_rule_import_no_torch(module):
+    assert not _imports_torch(module)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="legiq_torch.core.random_streams imports torch: its plain-Python draw_words and run_key, "
+    "which reference_decisions reads, sit beside the tensor DecisionStream",
+)
+def test_the_oracle_imports_no_torch():
+    assert not _imports_torch("legiq_torch.testing.oracle")

@@ -55,9 +55,26 @@ class ReferenceConfig:
 
     @classmethod
     def read(cls, config: Any) -> "ReferenceConfig":
-        """The settings of ``config``, a :class:`ReferenceConfig` or any object with its attribute names."""
+        """The settings of ``config``, a :class:`ReferenceConfig` or any object with its attribute names.
+
+        A learner's setting that the oracle has no rule for (``legibility_weight``,
+        ``q_temperature``, ``dtype``) must hold the value the oracle runs: its default
+        (float64 arithmetic for ``dtype``), else a one-line ``ValueError``.
+
+        Examples:
+            >>> ReferenceConfig.read(LearnerConfig(legibility_weight=2.0))
+            Traceback (most recent call last):
+            ...
+            ValueError: legibility_weight: the oracle runs only 1.0, got 2.0
+        """
         if isinstance(config, cls):
             return config
+        own = {spec.name for spec in fields(cls)}
+        for spec in fields(LearnerConfig):
+            value = getattr(config, spec.name, None)
+            if spec.name not in own and spec.name != "dtype" and value is not None \
+                    and value != getattr(_LEARNER, spec.name):
+                raise ValueError(f"{spec.name}: the oracle runs only {getattr(_LEARNER, spec.name)!r}, got {value!r}")
         values = {}
         for spec in fields(cls):
             if hasattr(config, spec.name):

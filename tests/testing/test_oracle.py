@@ -27,7 +27,8 @@ import pytest
 from legiq_torch.testing import oracle_step_rule
 from support import bfs_over_known
 from legiq_torch.core import config as core_config
-from legiq_torch.core.options import OPTIONS, option
+from legiq_torch.core.config import paper_config
+from legiq_torch.core.options import OPTIONS, check_options, option
 from legiq_torch.core.random_streams import draw_words, run_key
 from legiq_torch.testing.oracle import ReferenceConfig, reference_decisions, run_reference, run_reference_batch
 
@@ -599,7 +600,8 @@ def test_a_new_option_value_reaches_the_config_checks_and_the_rules_refuse_what_
     # and the step rule, which has no rule for it, says so instead of running another rule.
     score = option("legibility_score")
     widened = replace(score, choices=(*score.choices, "new_score"))
-    monkeypatch.setattr(core_config, "OPTIONS", tuple(widened if o is score else o for o in OPTIONS))
+    registry = tuple(widened if o is score else o for o in OPTIONS)
+    monkeypatch.setattr(core_config, "check_options", lambda config: check_options(config, registry))
     config = ReferenceConfig("modified", episodes=1, max_steps=1, legibility_score="new_score")
     with pytest.raises(ValueError, match="legibility_score: the oracle has no rule for 'new_score'"):
         run_reference(classic(3), config, reference_decisions(0, 0, 2))
@@ -633,3 +635,11 @@ def test_the_oracle_s_config_and_step_rule_import_no_torch(module):
 )
 def test_the_oracle_imports_no_torch():
     assert not _imports_torch("legiq_torch.testing.oracle")
+
+
+@pytest.mark.parametrize("field, value", [("legibility_weight", 2.0), ("q_temperature", 0.5)])
+def test_the_oracle_refuses_a_learner_setting_it_has_no_rule_for(field, value):
+    # Before, ReferenceConfig.read dropped beta and tau, and the oracle ran Algorithm 1 whatever they said.
+    config = paper_config("modified", 3, **{field: value})
+    with pytest.raises(ValueError, match=f"^{field}: the oracle runs only 1.0, got {value}$"):
+        run_reference(classic(3), config, reference_decisions(0, 0, 2))

@@ -326,7 +326,7 @@ if numba is not None:
 
     @njit(cache=True, inline="always")
     def _mix32(x):
-        """:func:`legiq_torch.core.random_streams.mix32_int` on an int64 holding a 32-bit word."""
+        """:func:`legiq_torch.core.stream_words.mix32_int` on an int64 holding a 32-bit word."""
         x ^= x >> 16
         x = (x * 0x21F0AAAD) & 0xFFFFFFFF
         x ^= x >> 15

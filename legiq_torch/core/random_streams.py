@@ -20,7 +20,7 @@ Per step ``k`` a run draws ``1 + A + G`` unsigned 32-bit words:
 The words come from Chris Wellons' ``lowbias32`` integer hash (multipliers
 below ``2**31``). The tensor version works on int32 lanes holding the words'
 bit patterns: products wrap modulo ``2**32`` and shifts are masked to be
-logical, so it gives the same bits as the plain-Python :func:`mix32_int`
+logical, so it gives the same bits as the plain-Python :func:`~legiq_torch.core.stream_words.mix32_int`
 (tested), at 8 lanes per AVX2 instruction where int64 products are emulated.
 
 Examples:
@@ -36,17 +36,14 @@ from typing import NamedTuple
 
 import torch
 
-_MASK32 = 0xFFFFFFFF
-_MULT1 = 0x21F0AAAD
-_MULT2 = 0x735A2D97
-
+from legiq_torch.core.stream_words import MASK32, MULT1, MULT2, run_key
 
 def mix32(x: torch.Tensor) -> torch.Tensor:
     """Hashes int32 bit patterns of unsigned 32-bit words to well-mixed words (int32)."""
     x = x ^ ((x >> 16) & 0xFFFF)
-    x = x * _MULT1
+    x = x * MULT1
     x = x ^ ((x >> 15) & 0x1FFFF)
-    x = x * _MULT2
+    x = x * MULT2
     return x ^ ((x >> 15) & 0x1FFFF)
 
 
@@ -57,54 +54,7 @@ def _as_int32(words: torch.Tensor) -> torch.Tensor:
 
 def _as_unsigned(words: torch.Tensor) -> torch.Tensor:
     """int32 bit patterns back to int64 values in ``[0, 2**32)``."""
-    return words.to(torch.int64) & _MASK32
-
-
-def mix32_int(x: int) -> int:
-    """The same hash as :func:`mix32` on a Python ``int`` (used by the reference)."""
-    x ^= x >> 16
-    x = (x * _MULT1) & _MASK32
-    x ^= x >> 15
-    x = (x * _MULT2) & _MASK32
-    return x ^ (x >> 15)
-
-
-SEED_LIMIT = 1 << 32  # seeds and run ids are 32-bit: 0 <= seed < SEED_LIMIT
-_RUN_SALT = 0x9E3779B9  # the golden-ratio word: run ids hash apart from seeds
-
-
-def run_key(seed: int, run_id: int) -> int:
-    """The 32-bit key of run ``run_id``'s stream under ``seed``.
-
-    ``key = mix(mix(seed) + mix(run_id ^ SALT))`` modulo ``2**32``. Each step
-    is a bijection of 32-bit words, so for a fixed run id distinct seeds give
-    distinct keys (and for a fixed seed distinct run ids do): the map is
-    injective on the whole accepted range. The run id is hashed before it
-    is combined, so two seeds never share their runs in a shifted or
-    permuted pattern (as ``mix(seed) ^ run_id`` would for seeds whose hashes
-    differ in low bits); across seeds two runs share a key only by chance,
-    about once in ``2**32`` pairs.
-
-    Raises:
-        ValueError: ``seed`` or ``run_id`` is not an integer in ``[0, 2**32)``;
-            values are rejected, never wrapped.
-
-    Examples:
-        >>> run_key(0, 5) != run_key(1, 5) and run_key(0, 5) != run_key(0, 6)
-        True
-        >>> run_key(2**32, 5)
-        Traceback (most recent call last):
-        ValueError: seed: expected an integer in [0, 2**32), got 4294967296
-    """
-    for name, value in (("seed", seed), ("run_id", run_id)):
-        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < SEED_LIMIT:
-            raise ValueError(f"{name}: expected an integer in [0, 2**32), got {value!r}")
-    return mix32_int((mix32_int(seed) + mix32_int(run_id ^ _RUN_SALT)) & _MASK32)
-
-
-def draw_words(key: int, k: int, num_slots: int) -> list[int]:
-    """The ``num_slots`` words of step ``k`` for the run with ``key`` (plain Python)."""
-    return [mix32_int(mix32_int((k * num_slots + slot) & _MASK32) ^ key) for slot in range(num_slots)]
+    return words.to(torch.int64) & MASK32
 
 
 class Draws(NamedTuple):
@@ -156,7 +106,7 @@ class DecisionStream:
     def _fill(self, start: int) -> None:
         k = torch.arange(start, start + self.chunk, device=self.device, dtype=torch.int64)
         slots = torch.arange(self.num_slots, device=self.device, dtype=torch.int64)
-        counter = mix32(_as_int32((k[:, None] * self.num_slots + slots) & _MASK32))  # [chunk, slots]
+        counter = mix32(_as_int32((k[:, None] * self.num_slots + slots) & MASK32))  # [chunk, slots]
         self._words = _as_unsigned(mix32(counter[:, None, :] ^ self.keys[None, :, None]))  # [chunk, B, slots]
         self._chunk_start = start
 

@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, field
 from legiq_torch.backends.cpu import select_backend
 from legiq_torch.core.config import ALGORITHMS, LearnerConfig, paper_config
 from legiq_torch.core.options import ablation_alternatives
-from legiq_torch.core.random_streams import run_key
+from legiq_torch.core.stream_words import run_key
 from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, layout_task
 from legiq_torch.experiment.local_engine import ENGINES
 from legiq_torch.experiment.ray_engine import require_ray

@@ -30,7 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
-from legiq_torch.core.random_streams import draw_words, run_key
+from legiq_torch.core.stream_words import draw_words, run_key
 from legiq_torch.testing.oracle_config import ReferenceConfig
 from legiq_torch.testing.oracle_step_rule import GOAL_REWARD, NUM_ACTIONS, ReferenceAgent, ReferenceGrid
 
@@ -72,7 +72,7 @@ class ReferenceRun:
 def reference_decisions(seed: int, run_id: int, num_goals: int) -> Callable[[int], tuple[float, list[int], list[int]]]:
     """The decision draws of run ``run_id`` under ``seed``, as a ``decide(k)`` callable.
 
-    Step ``k`` reads ``1 + 4 + G`` words of :func:`legiq_torch.core.random_streams.draw_words`:
+    Step ``k`` reads ``1 + 4 + G`` words of :func:`legiq_torch.core.stream_words.draw_words`:
     the explore uniform ``words[0] / 2**32``, four action keys and ``G`` goal keys,
     the same draws as :class:`legiq_torch.core.random_streams.DecisionStream`.
 

@@ -6,7 +6,8 @@ import random
 
 import pytest
 
-from legiq_torch.core.random_streams import _RUN_SALT, SEED_LIMIT, mix32_int, run_key
+from legiq_torch.core.stream_words import _RUN_SALT
+from legiq_torch.core.stream_words import SEED_LIMIT, mix32_int, run_key
 
 MASK = 0xFFFFFFFF
 

@@ -29,7 +29,7 @@ from support import bfs_over_known
 from legiq_torch.core import config as core_config
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.options import OPTIONS, check_options, option
-from legiq_torch.core.random_streams import draw_words, run_key
+from legiq_torch.core.stream_words import draw_words, run_key
 from legiq_torch.testing.oracle import ReferenceConfig, reference_decisions, run_reference, run_reference_batch
 
 INF = math.inf
@@ -628,12 +628,8 @@ def test_the_oracle_s_config_and_step_rule_import_no_torch(module):
     assert not _imports_torch(module)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="legiq_torch.core.random_streams imports torch: its plain-Python draw_words and run_key, "
-    "which reference_decisions reads, sit beside the tensor DecisionStream",
-)
 def test_the_oracle_imports_no_torch():
+    # It failed while the plain-Python words sat in core/random_streams.py beside the tensor streams.
     assert not _imports_torch("legiq_torch.testing.oracle")
 
 

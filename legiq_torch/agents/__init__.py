@@ -1,5 +1,6 @@
 """The tabular agents: their learning state as an ``nn.Module``, the TorchRL policy modules, the update,
-the agents' env transforms, and the fast-loop learners."""
+the agents' env transforms, the fast-loop learners, the compiled backends' inputs from a learner and the
+warm-up that fills numba's cache."""
 
 from legiq_torch.core.exports import lazy_exports
 
@@ -25,10 +26,10 @@ _EXPORTS = {
     "TabularUpdate": "update",
     "UniformExplorer": "policy_modules",
     "agent_class": "tabular_agent",
-    "compiled_unsupported": "learners",
+    "kernel_arguments": "kernel_inputs",
     "make_learner": "learners",
     "make_policy": "policy_modules",
-    "warm_up_compiled": "learners",
+    "warm_up_compiled": "compile_cache",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

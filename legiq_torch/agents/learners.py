@@ -32,9 +32,10 @@ from typing import TYPE_CHECKING, Sequence
 import torch
 from torch import nn
 
+from legiq_torch.agents.kernel_inputs import kernel_arguments
 from legiq_torch.agents.tabular_agent import TabularAgent, agent_class
+from legiq_torch.backends.selection import compiled_unsupported, select_backend, thread_count
 from legiq_torch.core.tables import AgentState, mark_visit
-from legiq_torch.backends.cpu import run_compiled, select_backend, thread_count
 from legiq_torch.core.config import LearnerConfig
 from legiq_torch.core.grid import GridParams, episode_end, goal_reward, goal_rewards, grid_step
 from legiq_torch.core.scores import ShapingOptions, legibility_gains
@@ -192,11 +193,13 @@ class TabularLearner(nn.Module):
             backend: ``"torch"`` (this loop), ``"compiled"`` (:mod:`legiq_torch.backends.cpu`,
                 CPU, needs numba), ``"cuda"`` (:mod:`legiq_torch.backends.cuda`, one GPU
                 thread per run, needs numba's CUDA target) or ``"auto"`` (``"compiled"`` on
-                the CPU, ``"cuda"`` on a GPU, where they can run). The compiled backends
+                the CPU, ``"cuda"`` on a GPU, where they can run; the torch loop, with a
+                warning once per process, where they cannot run the shaping options: see
+                :func:`~legiq_torch.backends.selection.select_backend`). The compiled backends
                 show no progress bar and start fresh learners only.
             threads: the ``"compiled"`` backend's CPU threads (the runs are split
                 between them; the results do not depend on the count); by default
-                :func:`legiq_torch.backends.cpu.threads`, every core numba sees.
+                :func:`legiq_torch.backends.selection.threads`, every core numba sees.
 
         Raises:
             RuntimeError: every run has already completed its episodes.
@@ -204,45 +207,66 @@ class TabularLearner(nn.Module):
         """
         if isinstance(sync_every, bool) or not isinstance(sync_every, int) or sync_every < 1:
             raise ValueError(f"sync_every: expected an integer >= 1, got {sync_every!r}")
-        threads = thread_count(threads)
-        agent, grid, cfg = self.agent, self.params, self.config
-        params, tables = agent.step_params(), agent.tables()
-        first = int(agent.decision_step)
+        if threads is not None:
+            thread_count(threads)  # raises naming a bad count, whichever loop runs
+        cfg, tables = self.config, self.agent.tables()
+        first = int(self.agent.decision_step)
         limit = self.max_batched_steps - first
         if max_batched_steps is not None:
             limit = min(limit, max_batched_steps)
         if limit <= 0 or not bool((tables.episode < cfg.episodes).any()):
             raise RuntimeError("run: every run has already completed its episodes; make a new learner")
-        batch = grid.batch_size
-        unsupported = compiled_unsupported(self.agent.options)
-        if backend == "auto" and unsupported:
-            backend = "torch"
-        selected = select_backend(backend, self.device)
-        ints = gains = None
-        if record:
-            # Every field fits 16 bits while cells, episodes and steps stay below 2**15.
-            small = max(grid.num_states, cfg.episodes, cfg.max_steps) < 1 << 15
-            dtype = torch.int16 if small else torch.int32
-            shapes = [(limit, batch, len(RECORD_FIELDS)), (limit, batch, grid.num_goals)]
-            # [K, B] views either way; the CPU kernel writes one run's steps at a time, so each run's
-            # steps lie together in memory there, and each batched step's elsewhere (one row per step)
-            order = (1, 0, 2) if selected == "compiled" else (0, 1, 2)
-            ints, gains = (torch.empty([shape[i] for i in order], dtype=kind, device=self.device).permute(*order)
-                           for shape, kind in zip(shapes, (dtype, torch.float32)))
-        if selected != "torch":
-            if first:
-                raise ValueError(f"backend: the {selected} loop starts fresh learners only; resume with backend='torch'")
-            if unsupported:
-                raise ValueError(f"backend: {unsupported}; use backend='torch'")
-            if selected == "compiled":
-                k, wall = run_compiled(self, ints, gains, limit, sync_every, threads)
-            else:
-                from legiq_torch.backends.cuda import run_cuda  # here: numba.cuda takes 0.1 s to import
+        selected = select_backend(backend, self.device, self.agent.options)
+        ints, gains = self._allocate_records(limit, selected) if record else (None, None)
+        if selected == "torch":
+            k, wall = self._run_torch_loop(ints, gains, first, limit, sync_every, progress, label)
+        else:
+            k, wall = self._run_compiled_loop(selected, ints, gains, first, limit, sync_every, threads)
+        records = StepRecords.from_buffers(ints[:k], gains[:k], RECORD_FIELDS) if record else None
+        return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
 
-                k, wall = run_cuda(self, ints, gains, limit, sync_every)
-            records = StepRecords.from_buffers(ints[:k], gains[:k], RECORD_FIELDS) if record else None
-            return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
-        bar = progress_bar(limit, progress, label or f"{cfg.algorithm} x{batch}")
+    def _allocate_records(self, limit: int, selected: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """The record buffers of :meth:`run` on backend ``selected``: ``ints`` ``[limit, B,
+        len(RECORD_FIELDS)]`` (int16 where every field fits, else int32) and ``gains`` ``[limit, B, G]`` float32."""
+        grid, cfg = self.params, self.config
+        # Every field fits 16 bits while cells, episodes and steps stay below 2**15.
+        small = max(grid.num_states, cfg.episodes, cfg.max_steps) < 1 << 15
+        dtype = torch.int16 if small else torch.int32
+        shapes = [(limit, grid.batch_size, len(RECORD_FIELDS)), (limit, grid.batch_size, grid.num_goals)]
+        # [K, B] views either way; the CPU kernel writes one run's steps at a time, so each run's
+        # steps lie together in memory there, and each batched step's elsewhere (one row per step)
+        order = (1, 0, 2) if selected == "compiled" else (0, 1, 2)
+        ints, gains = (torch.empty([shape[i] for i in order], dtype=kind, device=self.device).permute(*order)
+                       for shape, kind in zip(shapes, (dtype, torch.float32)))
+        return ints, gains
+
+    def _run_compiled_loop(self, selected: str, ints: torch.Tensor | None, gains: torch.Tensor | None, first: int,
+                           limit: int, sync_every: int, threads: int | None) -> tuple[int, float]:
+        """:meth:`run` on the compiled backend ``selected`` (``"compiled"`` or ``"cuda"``): ``(K, wall_seconds)``."""
+        if first:
+            raise ValueError(f"backend: the {selected} loop starts fresh learners only; resume with backend='torch'")
+        unsupported = compiled_unsupported(self.agent.options)
+        if unsupported:
+            raise ValueError(f"backend: {unsupported}; use backend='torch'")
+        arguments = kernel_arguments(self, ints, gains)
+        if selected == "compiled":
+            from legiq_torch.backends.cpu import run_compiled  # deferred: loads numba, which the torch loop never does
+
+            k, wall = run_compiled(arguments, limit, sync_every, threads)
+        else:
+            from legiq_torch.backends.cuda import run_cuda  # deferred: loads numba and numba.cuda (0.1 s more)
+
+            k, wall = run_cuda(arguments, limit, sync_every)
+        self.agent.decision_step.fill_(k)
+        return k, wall
+
+    def _run_torch_loop(self, ints: torch.Tensor | None, gains: torch.Tensor | None, first: int, limit: int,
+                        sync_every: int, progress: bool | None, label: str | None) -> tuple[int, float]:
+        """:meth:`run`'s torch loop from batched step ``first``, at most ``limit`` steps, recording into
+        ``ints`` and ``gains`` unless they are ``None``: ``(K, wall_seconds)``."""
+        agent, grid, cfg = self.agent, self.params, self.config
+        params, tables = agent.step_params(), agent.tables()
+        bar = progress_bar(limit, progress, label or f"{cfg.algorithm} x{grid.batch_size}")
         began = time.perf_counter()
         start = grid.start
         start_cells = params.index.goal_cells + start[:, None]  # [B, G] flat offsets of D[b, g, S'_b]
@@ -257,7 +281,7 @@ class TabularLearner(nn.Module):
             context, decision = choose_action(params, tables, context, cell, step, agent.draws(first + k))
             target, action, active = context.target, decision.action, decision.active
             next_cell, goal_id = grid_step(grid, cell, action)
-            if record:
+            if ints is not None:
                 gains[k] = legibility_gains(tables.distances, start_cells, next_cell, params.index)
                 ints[k] = torch.stack(
                     [active.long(), tables.episode, step, cell, action, decision.explore.long(), target,
@@ -273,8 +297,7 @@ class TabularLearner(nn.Module):
         for name, value in (("target", target), ("cell", cell), ("step", step), ("episode_start", episode_start)):
             getattr(self, name).copy_(value)
         agent.decision_step.fill_(first + k)
-        records = StepRecords.from_buffers(ints[:k], gains[:k], RECORD_FIELDS) if record else None
-        return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
+        return k, wall
 
     def _learn_and_advance(self, params, tables, where, action, next_cell, goal_id, active):
         """One transition of every run, as the fast loop applies it: the episode's
@@ -354,44 +377,3 @@ def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLe
     cls = LegibleQLearner if config.algorithm == "modified" else OriginalQLearner
     return cls(tasks, config, runs, **kwargs)
 
-
-def warm_up_compiled(dtype: str = "float32") -> None:
-    """Compiles (or loads from numba's on-disk cache) what the compiled backend runs on ``dtype``
-    tables: both algorithms' learning loop with records and the metrics' walk over them, with the
-    array types of an experiment's batches (several runs and steps, so that the record columns are
-    strided as there). ``legiq compile`` calls it; the first compile takes about 6 s.
-
-    Examples:
-        >>> warm_up_compiled()  # from the cache after the first time
-    """
-    from legiq_torch.core.config import paper_config
-    from legiq_torch.results.metrics import run_metrics
-    from legiq_torch.core.tasks import paper_task
-
-    for algorithm in ("original", "modified"):
-        learner = make_learner(paper_task("classic", 3), paper_config(algorithm, 3, episodes=1, dtype=dtype), runs=2)
-        result = learner.run(progress=False, backend="compiled", max_batched_steps=2)
-        run_metrics(result.records, learner.params, 1)
-
-
-def compiled_unsupported(options: ShapingOptions) -> str | None:
-    """Why the compiled loop cannot run ``options`` (``None``: it can), for its
-    error message; ``backend="auto"`` runs the torch loop instead.
-
-    The compiled kernel scores Algorithm 1: ``legibility_weight = q_temperature = 1``
-    and the paper's legibility score.
-
-    Examples:
-        >>> compiled_unsupported(ShapingOptions()) is None
-        True
-        >>> compiled_unsupported(ShapingOptions(legibility_score="progress"))
-        "the compiled loop scores the paper's legibility, got legibility_score='progress'"
-    """
-    if options.legibility_weight != 1.0 or options.q_temperature != 1.0:
-        return (f"the compiled loop scores Algorithm 1 (legibility_weight = q_temperature = 1), got "
-                f"legibility_weight={options.legibility_weight:g}, q_temperature={options.q_temperature:g}")
-    if not options.paper_score:
-        score = options.legibility_score
-        named = repr(score) if isinstance(score, str) else f"indices {score.tolist()} per run"
-        return f"the compiled loop scores the paper's legibility, got legibility_score={named}"
-    return None

@@ -1,23 +1,27 @@
-"""The learning loop's backends: which one runs (selection), the compiled step rule (numba) and its CPU
-and CUDA launchers. Takes arrays, never a learner; imports only :mod:`legiq_torch.core`."""
+"""The learning loop's backends: which one runs (:mod:`~legiq_torch.backends.selection`, numba-free), the
+compiled step rule (:mod:`~legiq_torch.backends.cpu_kernel`, numba) and its CPU and CUDA launchers
+(:mod:`~legiq_torch.backends.cpu`, :mod:`~legiq_torch.backends.cuda`). Takes arrays, never a learner;
+imports only :mod:`legiq_torch.core`."""
 
 from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
-    "available": "cpu",
-    "cuda_available": "cpu",
-    "kernel_arguments": "cpu",
+    "as_arrays": "cpu_kernel",
+    "compiled_available": "selection",
+    "compiled_unsupported": "selection",
+    "cuda_available": "selection",
+    "cuda_simulated": "selection",
     "over_threads": "cpu",
-    "rounded_product": "cpu",
+    "rounded_product": "cpu_kernel",
     "run_compiled": "cpu",
     "run_cuda": "cuda",
-    "run_kernel": "cpu",
-    "select_backend": "cpu",
-    "set_threads": "cpu",
-    "simulated": "cuda",
-    "thread_count": "cpu",
-    "threads": "cpu",
+    "run_kernel": "cpu_kernel",
+    "run_one": "cpu_kernel",
+    "select_backend": "selection",
+    "set_threads": "selection",
+    "thread_count": "selection",
+    "threads": "selection",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -28,8 +28,9 @@ from dataclasses import dataclass, fields, replace
 
 import torch
 
-from legiq_torch.agents.learners import make_learner, warm_up_compiled
-from legiq_torch.backends import cpu as compiled
+from legiq_torch.agents.compile_cache import warm_up_compiled
+from legiq_torch.agents.learners import make_learner
+from legiq_torch.backends import selection
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.grid import grid_step
 from legiq_torch.core.step_rule import EpisodeContext, choose_action
@@ -157,10 +158,10 @@ def import_seconds(module: str = "legiq_torch", repeats: int = 3) -> float:
 
 def jit_seconds(dtype: str = "float32") -> dict:
     """The compiled backend's first call in a fresh process (after the import), the learning loop and the
-    metrics' walk (:func:`~legiq_torch.agents.learners.warm_up_compiled`): with an empty numba cache (compiling)
+    metrics' walk (:func:`~legiq_torch.agents.compile_cache.warm_up_compiled`): with an empty numba cache (compiling)
     and again from the cache it wrote."""
-    code = ("import time; from legiq_torch.backends import cpu as compiled; t = time.perf_counter(); "
-            f"from legiq_torch.agents.learners import warm_up_compiled; warm_up_compiled({dtype!r}); "
+    code = ("import time; from legiq_torch.backends import cpu; t = time.perf_counter(); "
+            f"from legiq_torch.agents.compile_cache import warm_up_compiled; warm_up_compiled({dtype!r}); "
             "print(time.perf_counter() - t)")
     with tempfile.TemporaryDirectory() as cache:
         env = {"NUMBA_CACHE_DIR": cache}
@@ -225,7 +226,7 @@ def gpu_rows(spec: BenchSpec, log=print) -> dict:
     and each row; ``{"missing": reason}`` without a CUDA device."""
     if not torch.cuda.is_available():
         return {"missing": "no CUDA device"}
-    if not compiled.cuda_available():
+    if not selection.cuda_available():
         return {"missing": "numba's CUDA target does not find the GPU (pip install 'legiq-torch[gpu]')"}
     began = time.perf_counter()
     fast_loop_throughput("modified", paper_task("classic", 3), 1, 1, "cuda", "cuda")

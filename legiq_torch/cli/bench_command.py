@@ -12,7 +12,7 @@ from pathlib import Path
 
 import torch
 
-from legiq_torch.backends import cpu as compiled
+from legiq_torch.backends import selection
 from legiq_torch.bench.measure import QUICK, BenchSpec, run_bench
 from legiq_torch.bench.report import write_bench_report
 from legiq_torch.cli.arguments import Parser, check_device
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_device(args.device)
         check_target(args.out, {"BENCH.md": False, "figures": True}, swapped=False)
-        selected = compiled.select_backend(args.backend, args.device)
+        selected = selection.select_backend(args.backend, args.device)
     except (OutputError, ValueError) as error:
         parser.error(str(error))
     torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound

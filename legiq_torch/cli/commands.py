@@ -201,15 +201,15 @@ def scaling(argv: list[str]) -> int:
 
 
 def compile_kernels(argv: list[str]) -> int:
-    """``legiq compile``: :func:`legiq_torch.agents.learners.warm_up_compiled`, so that the first run of the
+    """``legiq compile``: :func:`legiq_torch.agents.compile_cache.warm_up_compiled`, so that the first run of the
     compiled backend after an install does not pay numba's compile (the set-up script runs it)."""
     parser = Parser(prog="legiq compile", description="Compiles the compiled backend's numba kernels (the learning "
                     "loop and the metrics' walk) into numba's on-disk cache, once per install (about 6 s).")
     parser.parse_args(argv)
-    from legiq_torch.backends.cpu import available
-    from legiq_torch.agents.learners import warm_up_compiled
+    from legiq_torch.agents.compile_cache import warm_up_compiled  # deferred: the learners and metrics load numba
+    from legiq_torch.backends.selection import compiled_available  # deferred: as the warm-up, for this command only
 
-    if not available():
+    if not compiled_available():
         print("numba is not installed (the 'compiled' extra): nothing to compile; the torch backend needs none")
         return 0
     began = time.perf_counter()

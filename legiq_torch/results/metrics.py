@@ -38,6 +38,7 @@ try:
 except ImportError:  # the optional extra "compiled" is not installed: the vectorised tally sums the same floats
     numba = None
 
+from legiq_torch.backends.selection import threads
 from legiq_torch.core.grid import GOAL_REWARD, GridParams
 from legiq_torch.core.scores import agent_legibility, log_prior_table
 
@@ -193,7 +194,7 @@ def compiled_tally(records: Records, params: GridParams, episodes: int, normaliz
     its bit for bit, except the agent reading's: its ``exp`` and ``log`` come from the C library,
     torch's vectorised ones can differ in the last bit.
     """
-    from legiq_torch.backends.cpu import over_threads, threads  # the compiled loop's threads
+    from legiq_torch.backends.cpu import over_threads  # deferred: the CPU launcher loads the compiled step rule
 
     records = records.cpu()
     runs = records.batch_size[1]

@@ -17,6 +17,7 @@ from support import ANY_GOALS, bfs_over_known, goals_task
 from legiq_torch.core.tables import AgentState
 from legiq_torch.core.config import LearnerConfig, paper_config
 from legiq_torch.agents.learners import RECORD_FIELDS, LegibleQLearner, OriginalQLearner, make_learner
+from legiq_torch.backends import selection
 from legiq_torch.core.scores import ShapingOptions
 
 INF = math.inf
@@ -510,12 +511,14 @@ def test_learner_rejects_a_hand_built_task_without_goals():
 
 
 @pytest.mark.parametrize("score", ["progress", "posterior_ratio"])
-def test_compiled_loop_refuses_a_direction_aware_score_and_auto_runs_the_torch_loop(score):
+def test_compiled_loop_refuses_a_direction_aware_score_and_auto_runs_the_torch_loop(score, monkeypatch):
     cfg = paper_config("modified", 3, episodes=5, dtype="float64", legibility_score=score)
     learner = make_learner(paper_task("classic", 3), cfg, 2, seed=4)
     with pytest.raises(ValueError, match=rf"compiled loop scores the paper's legibility, got legibility_score='{score}'"):
         learner.run(progress=False, backend="compiled")
-    auto = learner.run(progress=False, backend="auto")
+    monkeypatch.setattr(selection, "_warned", set())  # as in a process that has not warned yet
+    with pytest.warns(UserWarning, match=rf"backend='auto' runs the torch loop: .* got legibility_score='{score}'"):
+        auto = learner.run(progress=False, backend="auto")
     torch_loop = make_learner(paper_task("classic", 3), cfg, 2, seed=4)
     assert torch.equal(auto.records["action"], torch_loop.run(progress=False, backend="torch").records["action"])
     assert torch.equal(learner.state.q, torch_loop.state.q)

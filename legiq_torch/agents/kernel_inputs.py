@@ -1,0 +1,91 @@
+"""The compiled backends' inputs from a learner: its tables, grids, streams, schedules and options as tensors.
+
+The backends (:mod:`legiq_torch.backends.cpu`, :mod:`legiq_torch.backends.cuda`) take arrays,
+never a learner: :func:`kernel_arguments` gathers, in the order
+:func:`~legiq_torch.backends.cpu_kernel.run_one` unpacks them, the tensors of a
+:class:`~legiq_torch.agents.learners.TabularLearner` that the compiled step rule reads
+and writes. The tables are the learner's own buffers (the kernel writes them in place);
+everything else is made on the learner's device. This module imports no numba.
+
+Examples:
+    >>> from legiq_torch import paper_task
+    >>> from legiq_torch.core.config import paper_config
+    >>> from legiq_torch.agents.learners import make_learner
+    >>> from legiq_torch.backends.cpu import run_compiled
+    >>> learner = make_learner(paper_task("classic", 3), paper_config("original", 3, episodes=2), 2)
+    >>> run_compiled(kernel_arguments(learner, None, None), limit=500, sync_every=64, threads=2)[0] > 0
+    True
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import torch
+
+from legiq_torch.core.grid import GOAL_REWARD
+from legiq_torch.core.legibility import TIE_TOLERANCE
+from legiq_torch.core.random_streams import _MASK32
+from legiq_torch.core.scores import _UNKNOWN_DISTANCE, _UNKNOWN_FEEDBACK
+
+if TYPE_CHECKING:
+    from legiq_torch.agents.learners import TabularLearner
+
+_SOFTPLUS_THRESHOLD = 20.0  # torch's softplus returns x itself above it
+
+
+def kernel_arguments(learner: TabularLearner, ints: torch.Tensor | None, gains: torch.Tensor | None) -> tuple:
+    """``(tables, statics, flags, outputs)``: the compiled step rule's inputs for the runs of ``learner``.
+
+    ``tables`` are the learner's state (its buffers: the kernel writes them in place),
+    ``statics`` its grids, streams, schedules, options and constants, ``flags``
+    ``(modified, relaxed, episodes, max_steps)``, ``outputs`` ``(record, ints, gains)``;
+    every tensor on the learner's device.
+
+    Args:
+        learner: a fresh :class:`~legiq_torch.agents.learners.TabularLearner`.
+        ints: ``[limit, B, len(RECORD_FIELDS)]`` int16/int32 buffer, or ``None`` (no records).
+        gains: ``[limit, B, G]`` float32 buffer, or ``None``.
+    """
+    state, params, cfg, agent = learner.state, learner.params, learner.config, learner.agent
+    tables = tuple(getattr(state, name) for name in (
+        "q", "feedback", "distances", "known", "target", "cell", "step", "episode", "clock", "episode_start",
+        "visit_clock"))
+    dtype, device, batch = state.q.dtype, state.q.device, state.batch_size
+    options = agent.options
+
+    def per_run(value, dtype_) -> torch.Tensor:  # [B]
+        return torch.as_tensor(value).to(device=device, dtype=dtype_).expand(batch).contiguous()
+
+    options_arrays = (
+        per_run(options.normalize, torch.bool),
+        per_run(options.q_squash if isinstance(options.q_squash, torch.Tensor) else options.q_squash == "paper",
+                torch.bool),
+        per_run(options.unknown_score if isinstance(options.unknown_score, torch.Tensor)
+                else options.unknown_score == "prior_times_q", torch.bool),
+        per_run(options.min_goals, torch.int64),
+    )
+    # Every float constant in the tables' dtype, so float32 tables get float32 arithmetic.
+    constants = torch.tensor([GOAL_REWARD, 0.0, cfg.alpha, cfg.gamma, TIE_TOLERANCE, _UNKNOWN_DISTANCE,
+                              _UNKNOWN_FEEDBACK, _SOFTPLUS_THRESHOLD, 1.0, math.inf], dtype=dtype, device=device)
+    counts = torch.arange(cfg.max_steps + 2, dtype=dtype, device=device)  # whole numbers 0 .. max_steps + 1
+    statics = (
+        params.transitions,
+        params.goal_index,
+        params.start,
+        params.row_offset,
+        agent.decision_stream().keys.to(torch.int64) & _MASK32,
+        agent.epsilon.flatten(),
+        agent.epsilon_rows,
+        agent.log_prior,
+        *options_arrays,
+        constants,
+        counts,
+    )
+    record = ints is not None
+    if not record:  # never written (one element, not none: a GPU array view needs memory behind it)
+        ints = torch.zeros((1, 1, 1), dtype=torch.int16, device=device)
+        gains = torch.zeros((1, 1, 1), dtype=torch.float32, device=device)
+    flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
+    return tables, statics, flags, (record, ints, gains)

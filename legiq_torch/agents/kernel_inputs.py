@@ -20,7 +20,6 @@ Examples:
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import torch
 
@@ -29,13 +28,10 @@ from legiq_torch.core.legibility import TIE_TOLERANCE
 from legiq_torch.core.random_streams import _MASK32
 from legiq_torch.core.scores import _UNKNOWN_DISTANCE, _UNKNOWN_FEEDBACK
 
-if TYPE_CHECKING:
-    from legiq_torch.agents.learners import TabularLearner
-
 _SOFTPLUS_THRESHOLD = 20.0  # torch's softplus returns x itself above it
 
 
-def kernel_arguments(learner: TabularLearner, ints: torch.Tensor | None, gains: torch.Tensor | None) -> tuple:
+def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | None) -> tuple:
     """``(tables, statics, flags, outputs)``: the compiled step rule's inputs for the runs of ``learner``.
 
     ``tables`` are the learner's state (its buffers: the kernel writes them in place),

@@ -22,6 +22,7 @@ import warnings
 import torch
 
 from legiq_torch.core.config import BACKENDS
+from legiq_torch.core.options import compiled_unsupported as unsupported_values
 from legiq_torch.core.scores import ShapingOptions
 
 _threads: int | None = None  # set_threads; None: numba's thread count
@@ -99,8 +100,9 @@ def compiled_unsupported(options: ShapingOptions) -> str | None:
     """Why the compiled loops cannot run ``options`` (``None``: they can), for their
     error message; ``backend="auto"`` runs the torch loop instead.
 
-    The compiled kernel scores Algorithm 1: ``legibility_weight = q_temperature = 1``
-    and the paper's legibility score.
+    The registry's rule (:func:`legiq_torch.core.options.compiled_unsupported`) on the
+    options' values, each run's where the batch mixes them: the compiled kernel scores
+    Algorithm 1 (``legibility_weight = q_temperature = 1``) with the paper's legibility score.
 
     Examples:
         >>> compiled_unsupported(ShapingOptions()) is None
@@ -108,14 +110,7 @@ def compiled_unsupported(options: ShapingOptions) -> str | None:
         >>> compiled_unsupported(ShapingOptions(legibility_score="progress"))
         "the compiled loop scores the paper's legibility, got legibility_score='progress'"
     """
-    if options.legibility_weight != 1.0 or options.q_temperature != 1.0:
-        return (f"the compiled loop scores Algorithm 1 (legibility_weight = q_temperature = 1), got "
-                f"legibility_weight={options.legibility_weight:g}, q_temperature={options.q_temperature:g}")
-    if not options.paper_score:
-        score = options.legibility_score
-        named = repr(score) if isinstance(score, str) else f"indices {score.tolist()} per run"
-        return f"the compiled loop scores the paper's legibility, got legibility_score={named}"
-    return None
+    return unsupported_values(options.run_values())
 
 
 def select_backend(backend: str, device: torch.device | str, options: ShapingOptions | None = None) -> str:

@@ -67,7 +67,7 @@ def test_compiled_loop_refuses_legibility_weights_other_than_algorithm_1_and_aut
     with pytest.raises(ValueError, match="compiled loop scores Algorithm 1"):
         learner.run(progress=False, backend="compiled")
     with pytest.warns(UserWarning, match=r"backend='auto' runs the torch loop: the compiled loop scores Algorithm 1 "
-                                         r"\(legibility_weight = q_temperature = 1\), got legibility_weight=2"):
+                                         r"\(legibility_weight = 1\), got legibility_weight=2"):
         assert learner.run(progress=False, backend="auto").steps > 0  # the torch loop ran instead
 
 

@@ -343,7 +343,7 @@ class TabularLearner(nn.Module):
         # (its import is about 0.4 s of every `legiq reproduce`).
         from torchrl.envs import TransformedEnv
 
-        from legiq_torch.envs.grid_world import GridWorldEnv
+        from legiq_torch.envs.grid_world import GridWorldEnv  # deferred with TorchRL: the env module imports it
 
         base = GridWorldEnv(
             self.params.tasks, self.params.batch_size, self.config.max_steps, task_id=self.params.task_id,

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from legiq_torch.agents.learners import RECORD_FIELDS, make_learner
-from legiq_torch.backends.cpu import select_backend, set_threads
+from legiq_torch.backends.selection import select_backend, set_threads
 from legiq_torch.core.config import ALGORITHMS
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.core.scores import ShapingOptions

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from legiq_torch.backends.cpu import select_backend
+from legiq_torch.backends.selection import select_backend
 from legiq_torch.core.config import ALGORITHMS, LearnerConfig, paper_config
 from legiq_torch.core.options import ablation_alternatives
 from legiq_torch.core.stream_words import run_key

@@ -125,7 +125,8 @@ def test_every_package_exports_each_public_class_and_function_of_its_modules(pac
 def test_a_function_level_import_of_the_package_says_why_it_is_deferred():
     # A deferred import of one of the package's own modules is visible to the contracts (import-linter
     # reads function bodies too), and says on its line why it is not at the top: a heavy optional
-    # dependency behind it (TorchRL, numba, matplotlib), or the time it would add to a light command.
+    # dependency behind it (TorchRL, numba, matplotlib), or the time it would add to a light command;
+    # the comment stands on the import's line or the line above it.
     silent = []
     for path in _sources():
         lines = path.read_text().splitlines()
@@ -133,7 +134,19 @@ def test_a_function_level_import_of_the_package_says_why_it_is_deferred():
             if not isinstance(function, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 continue
             for node in ast.walk(function):
-                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("legiq_torch") \
-                        and "#" not in lines[node.lineno - 1] and "#" not in lines[node.end_lineno - 1]:
+                if not (isinstance(node, ast.ImportFrom) and (node.module or "").startswith("legiq_torch")):
+                    continue
+                said = (lines[node.lineno - 1], lines[node.end_lineno - 1], lines[node.lineno - 2].strip()[:1])
+                if "#" not in "".join(said):
                     silent.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert sorted(set(silent)) == []
+
+
+def test_no_module_imports_another_module_s_private_name():
+    private = []
+    for path in _sources():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("legiq_torch"):
+                private += [f"{path.relative_to(ROOT)}: {node.module}.{a.name}" for a in node.names
+                            if a.name.startswith("_")]
+    assert private == []

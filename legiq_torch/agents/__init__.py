@@ -26,9 +26,11 @@ _EXPORTS = {
     "TabularUpdate": "update",
     "UniformExplorer": "policy_modules",
     "agent_class": "tabular_agent",
+    "flat_runs": "policy_modules",
     "kernel_arguments": "kernel_inputs",
     "make_learner": "learners",
     "make_policy": "policy_modules",
+    "set_runs": "policy_modules",
     "warm_up_compiled": "compile_cache",
 }
 __all__ = sorted(_EXPORTS)

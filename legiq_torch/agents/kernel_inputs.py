@@ -25,8 +25,8 @@ import torch
 
 from legiq_torch.core.grid import GOAL_REWARD
 from legiq_torch.core.legibility import TIE_TOLERANCE
-from legiq_torch.core.random_streams import _MASK32
-from legiq_torch.core.scores import _UNKNOWN_DISTANCE, _UNKNOWN_FEEDBACK
+from legiq_torch.core.stream_words import MASK32
+from legiq_torch.core.scores import UNKNOWN_DISTANCE, UNKNOWN_FEEDBACK
 
 _SOFTPLUS_THRESHOLD = 20.0  # torch's softplus returns x itself above it
 
@@ -63,15 +63,15 @@ def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | N
         per_run(options.min_goals, torch.int64),
     )
     # Every float constant in the tables' dtype, so float32 tables get float32 arithmetic.
-    constants = torch.tensor([GOAL_REWARD, 0.0, cfg.alpha, cfg.gamma, TIE_TOLERANCE, _UNKNOWN_DISTANCE,
-                              _UNKNOWN_FEEDBACK, _SOFTPLUS_THRESHOLD, 1.0, math.inf], dtype=dtype, device=device)
+    constants = torch.tensor([GOAL_REWARD, 0.0, cfg.alpha, cfg.gamma, TIE_TOLERANCE, UNKNOWN_DISTANCE,
+                              UNKNOWN_FEEDBACK, _SOFTPLUS_THRESHOLD, 1.0, math.inf], dtype=dtype, device=device)
     counts = torch.arange(cfg.max_steps + 2, dtype=dtype, device=device)  # whole numbers 0 .. max_steps + 1
     statics = (
         params.transitions,
         params.goal_index,
         params.start,
         params.row_offset,
-        agent.decision_stream().keys.to(torch.int64) & _MASK32,
+        agent.decision_stream().keys.to(torch.int64) & MASK32,
         agent.epsilon.flatten(),
         agent.epsilon_rows,
         agent.log_prior,

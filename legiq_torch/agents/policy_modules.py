@@ -62,7 +62,7 @@ from legiq_torch.core.scores import (
 from legiq_torch.core.step_rule import EpisodeContext, active_runs, begin_step, exploring
 
 
-def _flat(tensordict: TensorDictBase, key: str, runs: int, *feature: int) -> torch.Tensor:
+def flat_runs(tensordict: TensorDictBase, key: str, runs: int, *feature: int) -> torch.Tensor:
     """``tensordict[key]`` as ``[R, *feature]``, with a clear error when it is missing or mis-sized."""
     value = tensordict.get(key, None)
     if value is None:
@@ -75,7 +75,7 @@ def _flat(tensordict: TensorDictBase, key: str, runs: int, *feature: int) -> tor
     return value.reshape(runs, *feature)
 
 
-def _set(tensordict: TensorDictBase, key: str, value: torch.Tensor) -> None:
+def set_runs(tensordict: TensorDictBase, key: str, value: torch.Tensor) -> None:
     """Writes ``value`` ``[R, *feature]`` under ``key`` with the tensordict's batch shape."""
     tensordict.set(key, value.reshape(*tensordict.batch_size, *value.shape[1:]))
 
@@ -112,18 +112,18 @@ class EpisodeContextModule(_ReadsAgent):
         else:
             draws = agent.deterministic_draws()
             explore = torch.zeros(runs, dtype=torch.bool, device=agent.q.device)
-        cell = _flat(tensordict, "observation", runs)
+        cell = flat_runs(tensordict, "observation", runs)
         context = EpisodeContext(
-            _flat(tensordict, "target_goal", runs),
-            _flat(tensordict, "known_goals", runs, goals),
-            _flat(tensordict, "start_cell", runs),
+            flat_runs(tensordict, "target_goal", runs),
+            flat_runs(tensordict, "known_goals", runs, goals),
+            flat_runs(tensordict, "start_cell", runs),
         )
-        step = _flat(tensordict, "step_count", runs)
+        step = flat_runs(tensordict, "step_count", runs)
         context = begin_step(params, tables, context, cell, step, draws.goal_keys, active_runs(params, tables))
-        _set(tensordict, "target_goal", context.target)
-        _set(tensordict, "known_goals", context.known)
-        _set(tensordict, "explore", explore)
-        _set(tensordict, "action_keys", draws.action_keys)
+        set_runs(tensordict, "target_goal", context.target)
+        set_runs(tensordict, "known_goals", context.known)
+        set_runs(tensordict, "explore", explore)
+        set_runs(tensordict, "action_keys", draws.action_keys)
         return tensordict
 
 
@@ -135,8 +135,8 @@ class QTable(_ReadsAgent):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         agent = self.agent
-        cell, target = _flat(tensordict, "observation", agent.runs), _flat(tensordict, "target_goal", agent.runs)
-        _set(tensordict, "action_value", q_values(agent.q, cell, target, agent.step_params().index))
+        cell, target = flat_runs(tensordict, "observation", agent.runs), flat_runs(tensordict, "target_goal", agent.runs)
+        set_runs(tensordict, "action_value", q_values(agent.q, cell, target, agent.step_params().index))
         return tensordict
 
 
@@ -153,22 +153,22 @@ class LegibilityFeatures(_ReadsAgent):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         agent = self.agent
         runs, params = agent.runs, agent.step_params()
-        known = _flat(tensordict, "known_goals", runs, agent.num_goals)
+        known = flat_runs(tensordict, "known_goals", runs, agent.num_goals)
         inputs = legibility_inputs(
             agent.feedback,
             agent.distances,
             known,
-            _flat(tensordict, "target_goal", runs),
-            _flat(tensordict, "observation", runs),
-            _flat(tensordict, "step_count", runs),
-            _flat(tensordict, "start_cell", runs),
+            flat_runs(tensordict, "target_goal", runs),
+            flat_runs(tensordict, "observation", runs),
+            flat_runs(tensordict, "step_count", runs),
+            flat_runs(tensordict, "start_cell", runs),
             params.log_prior.index_select(0, known.sum(dim=-1)),
             params.options.normalize,
             params.index,
             params.options.legibility_score,
         )
         for key, value in zip(self.out_keys, inputs):
-            _set(tensordict, key, value)
+            set_runs(tensordict, key, value)
         return tensordict
 
 
@@ -228,7 +228,7 @@ class LegibilityShaper(TensorDictModuleBase):
         known = tensordict.get("known_goals")
         num_known = known.reshape(-1, known.shape[-1]).sum(dim=-1)
         prior = log_uniform_prior(num_known, action_value.dtype)
-        _set(tensordict, "exploit_score", exploit_scores(action_value, inputs, num_known, prior, self.options))
+        set_runs(tensordict, "exploit_score", exploit_scores(action_value, inputs, num_known, prior, self.options))
         return tensordict
 
 
@@ -250,7 +250,7 @@ class LeastLegibleExplorer(TensorDictModuleBase):
             log_legibility=tensordict.get("log_legibility").reshape(-1, num_actions),
             legibility_known=tensordict.get("legibility_known").reshape(-1, num_actions),
         )
-        _set(tensordict, "explore_score", explore_scores(inputs, tensordict.get("target_goal").reshape(-1) >= 0))
+        set_runs(tensordict, "explore_score", explore_scores(inputs, tensordict.get("target_goal").reshape(-1) >= 0))
         return tensordict
 
 
@@ -298,7 +298,7 @@ class ExploreOrExploit(TensorDictModuleBase):
             score.reshape(-1, num_actions),
             tensordict.get("action_keys").reshape(-1, num_actions),
         )
-        _set(tensordict, "action", action)
+        set_runs(tensordict, "action", action)
         return tensordict
 
 

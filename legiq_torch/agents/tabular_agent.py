@@ -246,7 +246,7 @@ class TabularAgent(nn.Module):
         every step the env takes)."""
         from torchrl.envs import Compose, InitTracker
 
-        from legiq_torch.agents.transforms import EpisodePath, OnlineUpdate
+        from legiq_torch.agents.transforms import EpisodePath, OnlineUpdate  # TorchRL transforms: on use
 
         parts = [EpisodePath(self.num_states), self.make_tensordict_primer(), InitTracker()]
         if online_update:

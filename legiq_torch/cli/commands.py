@@ -153,7 +153,7 @@ def _reproduce_into(folder, checkpoints, spec, args) -> int:
         # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
         # so that ``--no-figures`` runs (and bench, dqn) start without it.
         from legiq_torch.report.figures import make_figures
-        from legiq_torch.report.markdown import write_report
+        from legiq_torch.report.markdown import write_report  # its sections import the figures module too
 
         figures = make_figures(results, folder.path / "figures", workers=min(4, os.cpu_count() or 1))
         write_report(results, folder.path, figures)
@@ -188,14 +188,14 @@ def bench(argv: list[str]) -> int:
 
 def dqn(argv: list[str]) -> int:
     """``legiq dqn``: :func:`legiq_torch.cli.dqn_command.main`."""
-    from legiq_torch.cli.dqn_command import main as dqn_main
+    from legiq_torch.cli.dqn_command import main as dqn_main  # on use: it loads TorchRL's collectors
 
     return dqn_main(argv)
 
 
 def scaling(argv: list[str]) -> int:
     """``legiq scaling``: :func:`legiq_torch.cli.scaling_command.main` (its report draws with matplotlib)."""
-    from legiq_torch.cli.scaling_command import main as scaling_main
+    from legiq_torch.cli.scaling_command import main as scaling_main  # on use: it loads matplotlib
 
     return scaling_main(argv)
 

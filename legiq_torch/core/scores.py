@@ -34,8 +34,8 @@ LEGIBILITY_SCORES = option("legibility_score").choices
 # Explore priorities (docs/algorithms.md section 3): unknown feedback first, then an
 # unknown distance, then the least legible action. Legibility log-scores are
 # bounded by a few thousand, so these levels sit strictly above them.
-_UNKNOWN_FEEDBACK = 2.0e30
-_UNKNOWN_DISTANCE = 1.0e30
+UNKNOWN_FEEDBACK = 2.0e30
+UNKNOWN_DISTANCE = 1.0e30
 # The dtype of a per-run [B] option tensor, by the type of Option.encode's numbers.
 _CODE_DTYPES = {bool: torch.bool, int: torch.int64, float: torch.float64}
 
@@ -359,9 +359,9 @@ def explore_scores(inputs: LegibilityInputs, has_target: torch.Tensor) -> torch.
     Unknown feedback first; with no target, otherwise uniform; else an unknown
     distance; else the **least** legible action (``-log L``).
     """
-    least_legible = torch.where(inputs.legibility_known, -inputs.log_legibility, _UNKNOWN_DISTANCE)
+    least_legible = torch.where(inputs.legibility_known, -inputs.log_legibility, UNKNOWN_DISTANCE)
     ranked = torch.where(has_target[:, None], least_legible, 0.0)
-    return torch.where(inputs.feedback_known, ranked, _UNKNOWN_FEEDBACK)
+    return torch.where(inputs.feedback_known, ranked, UNKNOWN_FEEDBACK)
 
 
 def epsilon_table(episodes: int, epsilon_start: float, decay: float, device: torch.device | str = "cpu") -> torch.Tensor:

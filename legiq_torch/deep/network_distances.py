@@ -53,7 +53,7 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 
 from legiq_torch.core.grid import GOAL_REWARD
 from legiq_torch.core.legibility import log_legibility, log_legibility_normalized
-from legiq_torch.agents.policy_modules import _flat, _set
+from legiq_torch.agents.policy_modules import flat_runs, set_runs
 from legiq_torch.core.options import check_real
 from legiq_torch.core.scores import LegibilityInputs
 from legiq_torch.envs.transforms import CellFeatures
@@ -127,11 +127,11 @@ class NetworkLegibilityFeatures(TensorDictModuleBase):
         runs, goals, index = agent.runs, agent.num_goals, agent.step_params().index
         values = tensordict.get("goal_action_value")
         values = values.reshape(runs, goals, values.shape[-1])  # [R, G, A]
-        cell, start = _flat(tensordict, "observation", runs), _flat(tensordict, "start_cell", runs)
-        target, known = _flat(tensordict, "target_goal", runs), _flat(tensordict, "known_goals", runs, goals)
-        steps = _flat(tensordict, "step_count", runs)
+        cell, start = flat_runs(tensordict, "observation", runs), flat_runs(tensordict, "start_cell", runs)
+        target, known = flat_runs(tensordict, "target_goal", runs), flat_runs(tensordict, "known_goals", runs, goals)
+        steps = flat_runs(tensordict, "step_count", runs)
         next_distance = network_distances(values, self.gamma, self.max_distance)  # [R, G, A] D̂_g(s, a)
-        start_distance = self._start_distances(start, _flat(tensordict, "task_id", runs))  # [R, G] D̂_g(S')
+        start_distance = self._start_distances(start, flat_runs(tensordict, "task_id", runs))  # [R, G] D̂_g(S')
         gain = start_distance[:, :, None] - next_distance  # [R, G, A]
         target_column = target.clamp(min=0)[:, None, None].expand(runs, 1, values.shape[-1])
         gain_target = gain.gather(1, target_column).squeeze(1)  # [R, A]
@@ -147,7 +147,7 @@ class NetworkLegibilityFeatures(TensorDictModuleBase):
             log_leg = torch.where(normalize[:, None], normalized, log_leg) if per_run else normalized
         next_cells = agent.feedback.view(-1, agent.feedback.shape[-1]).index_select(0, index.cell_rows + cell)
         for key, value in zip(self.out_keys, LegibilityInputs(next_cells, next_cells >= 0, log_leg, computable)):
-            _set(tensordict, key, value)
+            set_runs(tensordict, key, value)
         return tensordict
 
 

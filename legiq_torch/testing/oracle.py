@@ -156,9 +156,7 @@ def run_reference(task: Any, config: Any, decide: Callable[[int], tuple[float, S
             rec_steps(step)
             rec_known(num_known)
             episode_return += reward
-            cell = next_cell
-            k += 1
-            step += 1
+            cell, step, k = next_cell, step + 1, k + 1
         run.episode_returns.append(episode_return)
     return run
 

@@ -2,7 +2,7 @@
 
 * the import-linter contracts of ``.importlinter`` hold, and fail on a wrong import;
 * every package's lazy exports resolve, and ``import legiq_torch`` loads neither TorchRL nor numba;
-* no module over 450 lines and no function over 60, but the stated exceptions.
+* no module over 450 lines, and no function over 60 but the compiled step rule, which says why.
 """
 
 from __future__ import annotations
@@ -20,9 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "legiq_torch"
 LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
 PACKAGES = sorted(p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file())
-# The two long pieces the project keeps whole: the compiled step rule (one run's loop in one
-# function, so numba compiles it as one body) and the plain-Python oracle (its rules side by side).
-LONG_MODULES = {"backends/cpu_kernel.py", "testing/oracle.py"}
+# The one long function the project keeps whole: the compiled step rule, one run's loop.
 LONG_FUNCTIONS = {("backends/cpu_kernel.py", "run_one")}
 MODULE_LINES, FUNCTION_LINES = 450, 60
 
@@ -75,10 +73,9 @@ def _sources():
     return sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
 
 
-def test_no_module_is_over_450_lines_but_the_kernel_and_the_oracle():
+def test_no_module_is_over_450_lines():
     long = {p.relative_to(PACKAGE).as_posix(): len(p.read_text().splitlines()) for p in _sources()}
-    long = {name: lines for name, lines in long.items() if lines > MODULE_LINES}
-    assert set(long) <= LONG_MODULES, long
+    assert {name: lines for name, lines in long.items() if lines > MODULE_LINES} == {}
 
 
 def test_no_function_is_over_60_lines_but_the_stated_exceptions():
@@ -93,11 +90,12 @@ def test_no_function_is_over_60_lines_but_the_stated_exceptions():
     assert long == []
 
 
-def test_each_long_exception_says_why_in_its_docstring():
+def test_each_long_exception_is_long_and_says_why_in_its_docstring():
     for module, function in LONG_FUNCTIONS:
         tree = ast.parse((PACKAGE / module).read_text())
         node = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == function)
-        assert "one function" in (ast.get_docstring(node) or ""), (module, function)
+        assert node.end_lineno - node.lineno + 1 > FUNCTION_LINES, (module, function)  # else off the list
+        assert "why it stays one function" in " ".join(ast.get_docstring(node).split()), (module, function)
 
 
 def _public_definitions(package: str) -> dict[str, str]:

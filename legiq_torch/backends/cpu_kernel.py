@@ -276,7 +276,8 @@ def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen)
     ``scores`` ``[4]`` and ``frozen`` ``[2, 4]`` (a finished
     run's exploit and explore scores) are scratch. The run's scalars live in locals for
     the whole loop (written back at its end), so that the compiler need not reload them
-    after every table store."""
+    after every table store. That is why it stays one function of about 70 lines, over the
+    project's 60: split into calls, the loop's state would pass through memory each step."""
     q, feedback, distances, known, target, cell, step, episode, clock, episode_start, visit_clock = tables
     (transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows, log_prior, normalize, paper_squash,
      times_q, min_goals, constants, counts) = statics

@@ -22,6 +22,8 @@ _EXPORTS = {
     "set_threads": "selection",
     "thread_count": "selection",
     "threads": "selection",
+    "walk_over_threads": "metrics_walk",
+    "walk_records": "metrics_walk",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -33,12 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-try:
-    import numba
-except ImportError:  # the optional extra "compiled" is not installed: the vectorised tally sums the same floats
-    numba = None
-
-from legiq_torch.backends.selection import threads
+from legiq_torch.backends.selection import compiled_available
 from legiq_torch.core.grid import GOAL_REWARD, GridParams
 from legiq_torch.core.scores import agent_legibility, log_prior_table
 
@@ -194,7 +189,7 @@ def compiled_tally(records: Records, params: GridParams, episodes: int, normaliz
     its bit for bit, except the agent reading's: its ``exp`` and ``log`` come from the C library,
     torch's vectorised ones can differ in the last bit.
     """
-    from legiq_torch.backends.cpu import over_threads  # deferred: the CPU launcher loads the compiled step rule
+    from legiq_torch.backends.metrics_walk import walk_over_threads  # deferred: the compiled walk loads numba
 
     records = records.cpu()
     runs = records.batch_size[1]
@@ -211,94 +206,8 @@ def compiled_tally(records: Records, params: GridParams, episodes: int, normaliz
                       np.full((runs, episodes), -1, dtype=np.int64), np.zeros((runs, episodes)),
                       np.zeros((2, runs, num_states)), np.zeros((4, runs, num_states)))
     outputs = (tally.sums, tally.counts, tally.goals, tally.episode_steps, tally.grid_sums, tally.grid_counts)
-    over_threads(runs, threads(), lambda first, last: _compiled_walk(first, last, *columns, gains, *statics, *outputs))
+    walk_over_threads(runs, tuple(columns), gains, statics, outputs)
     return tally
-
-
-if numba is not None:
-
-    @numba.njit(cache=True, inline="always")
-    def _add(sums, counts, reading, mask, column, value):
-        sums[reading, mask, column] += value
-        counts[reading, mask, column] += 1.0
-
-    @numba.njit(cache=True)
-    def _agent_score(gains, k, c, goal, steps_next, normalize, log_prior):
-        """:func:`legiq_torch.core.scores.agent_legibility` of one recorded step for ``goal``."""
-        num_goals = gains.shape[2]
-        known = 0
-        for g in range(num_goals):
-            value = np.float64(gains[k, c, g])
-            if not math.isnan(value) and value != math.inf:
-                known += 1
-        own = np.float64(gains[k, c, goal])
-        if math.isnan(own) or own == math.inf:
-            return math.nan  # the goal was unknown to the agent
-        prior = log_prior[known]
-        if own == -math.inf:
-            return math.exp(prior)
-        if not normalize:
-            return math.exp((own - steps_next) + prior)
-        top = -math.inf  # -logsumexp over the usable goals of gain_g - gain_goal, as torch.logsumexp
-        for g in range(num_goals):
-            value = np.float64(gains[k, c, g])
-            if not math.isnan(value) and abs(value) != math.inf:
-                top = max(top, value - own)
-        total = 0.0
-        for g in range(num_goals):
-            value = np.float64(gains[k, c, g])
-            if not math.isnan(value) and abs(value) != math.inf:
-                total += math.exp((value - own) - top)
-        return math.exp(-(math.log(total) + top))
-
-    @numba.njit(cache=True, nogil=True)
-    def _compiled_walk(first, last, active, episode, step, next_cell, explore, known, target, entered, run, gains,
-                       posterior, row_offset, normalize, log_prior, sums, counts, goals, episode_steps,
-                       grid_sums, grid_counts):
-        """:func:`compiled_tally` of columns ``first .. last - 1``, a column at a time: its episodes'
-        goals, then its steps' scores added in step order (the compiled loop writes each run's steps
-        together, :meth:`~legiq_torch.agents.learners.TabularLearner.run`)."""
-        num_steps, num_goals = active.shape[0], posterior.shape[1]
-        chance = 1.0 / num_goals
-        for c in range(first, last):
-            for k in range(num_steps):
-                if active[k, c]:
-                    e = episode[k, c]
-                    if e < 0 or e >= goals.shape[1] or next_cell[k, c] < 0 or next_cell[k, c] >= grid_counts.shape[2]:
-                        raise IndexError("run_metrics: a taken step's episode or cell lies outside the learner's")
-                    episode_steps[c, e] += 1.0
-                    goals[c, e] = max(goals[c, e], entered[k, c])
-            for k in range(num_steps):
-                if not active[k, c]:
-                    continue
-                gstar = goals[c, episode[k, c]]
-                ended = gstar >= 0
-                b = run[k, c]
-                row = row_offset[b] + next_cell[k, c]
-                observer = posterior[row, gstar] if ended else math.nan
-                aim = target[k, c] if target[k, c] >= 0 else gstar
-                on_target = posterior[row, aim] if aim >= 0 else chance
-                agent = _agent_score(gains, k, c, gstar, step[k, c] + 1, normalize[b], log_prior) if ended else math.nan
-                x, n = explore[k, c], known[k, c]
-                for reading in range(3):
-                    value = observer if reading == 0 else (on_target if reading == 1 else agent)
-                    if math.isnan(value):
-                        continue
-                    if x:
-                        _add(sums, counts, reading, 3, c, value)
-                    else:
-                        if n == num_goals:
-                            _add(sums, counts, reading, 0, c, value)
-                        if n == 1:
-                            _add(sums, counts, reading, 1, c, value)
-                        _add(sums, counts, reading, 2, c, value)
-                    _add(sums, counts, reading, 4, c, value)
-                cell = next_cell[k, c]
-                phase = 1 if x else 0
-                grid_counts[2 + phase, c, cell] += 1.0
-                if ended:
-                    grid_sums[phase, c, cell] += observer
-                    grid_counts[phase, c, cell] += 1.0
 
 
 def _means(total: np.ndarray, count: np.ndarray) -> np.ndarray:
@@ -333,7 +242,7 @@ def run_metrics(
         mine = normalize[first : first + runs]
         if bool((mine == mine[0]).all()):
             normalize = bool(mine[0])  # one option for every run here: the agent's score computed once, not both ways
-    if numba is not None:
+    if compiled_available():
         tally = compiled_tally(records, params, episodes, normalize)
     else:
         steps = taken_steps(records)

@@ -123,13 +123,13 @@ def test_the_compiled_backend_leaves_the_torch_loop_as_fast_as_before():
 def test_the_warm_up_compiles_every_kernel_signature_an_experiment_runs():
     # In a fresh process: after warm_up_compiled (what `legiq compile` runs at set-up), an experiment's
     # batches find every kernel they call already typed, so they compile nothing more.
-    code = ("from legiq_torch.backends import cpu; from legiq_torch.results import metrics; "
+    code = ("from legiq_torch.backends import cpu; from legiq_torch.backends import metrics_walk; "
             "from legiq_torch.agents.compile_cache import warm_up_compiled; "
             "from legiq_torch.experiment.run import ExperimentSpec, run_experiment; warm_up_compiled(); "
-            "before = [len(cpu._runs.signatures), len(metrics._compiled_walk.signatures)]; "
+            "before = [len(cpu._runs.signatures), len(metrics_walk.walk_records.signatures)]; "
             "run_experiment(ExperimentSpec(runs=3, sizes=(3, 5), ablation=False, controls=False, workers=1), "
             "progress=False); "
-            "print(before, [len(cpu._runs.signatures), len(metrics._compiled_walk.signatures)])")
+            "print(before, [len(cpu._runs.signatures), len(metrics_walk.walk_records.signatures)])")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split("\n")[-2] == "[1, 1] [1, 1]"

@@ -180,7 +180,7 @@ def test_run_episodes_lists_each_episode_from_its_first_cell():
 @pytest.mark.parametrize("layouts", [("classic_5", "behind_5"), ("ring3goals_5",), ("edge4goals_5",)])
 def test_compiled_walk_and_vectorized_tally_give_the_same_metrics_on_a_learners_records(
         monkeypatch, layouts, backend):
-    assert metrics.numba is not None  # the test extra installs numba: the compiled walk is the default
+    assert metrics.compiled_available()  # the test extra installs numba: the compiled walk is the default
     config = paper_config("modified", 5, episodes=30)
     runs = 6
     shaping = ShapingOptions.per_run([ShapingOptions(**{**config.shaping(), "normalize": b % 2 == 0})
@@ -190,7 +190,7 @@ def test_compiled_walk_and_vectorized_tally_give_the_same_metrics_on_a_learners_
     records = learner.run(progress=False, backend=backend).records
     for columns in (slice(0, runs), slice(1, 4)):
         compiled = run_metrics(records[:, columns], learner.params, config.episodes, shaping.normalize)
-        monkeypatch.setattr(metrics, "numba", None)
+        monkeypatch.setattr(metrics, "compiled_available", lambda: False)
         plain = run_metrics(records[:, columns], learner.params, config.episodes, shaping.normalize)
         monkeypatch.undo()
         assert compiled.keys() == plain.keys()

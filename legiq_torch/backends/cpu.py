@@ -36,7 +36,9 @@ def run_compiled(arguments: tuple, limit: int, sync_every: int, threads: int | N
     Args:
         arguments: ``(tables, statics, flags, outputs)`` of CPU tensors, as
             :func:`~legiq_torch.agents.kernel_inputs.kernel_arguments` gathers them.
-        limit, sync_every: as :func:`~legiq_torch.backends.cpu_kernel.run_kernel`'s.
+        limit: the most batched steps, as :func:`~legiq_torch.backends.cpu_kernel.run_kernel`'s.
+        sync_every: the torch loop's check interval, as
+            :func:`~legiq_torch.backends.cpu_kernel.run_kernel`'s.
         threads: the CPU threads.
 
     Returns:

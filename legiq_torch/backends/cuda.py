@@ -67,7 +67,9 @@ def run_cuda(arguments: tuple, limit: int, sync_every: int) -> tuple[int, float]
         arguments: ``(tables, statics, flags, outputs)`` of tensors on a CUDA device (on the
             CPU under the simulator), as :func:`~legiq_torch.agents.kernel_inputs.kernel_arguments`
             gathers them.
-        limit, sync_every: as :func:`~legiq_torch.backends.cpu_kernel.run_kernel`'s.
+        limit: the most batched steps, as :func:`~legiq_torch.backends.cpu_kernel.run_kernel`'s.
+        sync_every: the torch loop's check interval, as
+            :func:`~legiq_torch.backends.cpu_kernel.run_kernel`'s.
 
     Returns:
         ``(K, wall_seconds)``.

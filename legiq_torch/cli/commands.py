@@ -56,6 +56,8 @@ _seed = _integer(0, 1 << 32, "an integer in [0, 2**32)")
 
 
 def reproduce_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``legiq reproduce``: the experiment's flags and every option's
+    (docs/reproduction.md lists them)."""
     parser = Parser(prog="legiq reproduce", description="Run the paper's experiment and write reports/.")
     parser.add_argument("--runs", type=_positive, default=150, help="learning runs per task, size and algorithm")
     parser.add_argument("--tasks", nargs="+", default=list(PAPER_TASKS), help="task names (layouts legiq_torch/core/layouts/{task}_{size}.txt)")

@@ -33,7 +33,9 @@ if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
 
 PAPER_TASKS = ("classic", "behind", "between")
+"""The paper's three tasks (their layouts ``core/layouts/{task}_{size}.txt``)."""
 PAPER_SIZES = (3, 5, 9)
+"""The paper's grid sizes ``N`` (an ``N x N`` grid)."""
 # Row and column offsets of the actions 0 up, 1 down, 2 left, 3 right.
 ACTION_OFFSETS = ((-1, 0), (1, 0), (0, -1), (0, 1))
 NUM_ACTIONS = len(ACTION_OFFSETS)

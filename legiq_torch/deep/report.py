@@ -79,6 +79,8 @@ def _verdict(kept: int, total: int) -> str:
 
 
 def section_metrics(document: dict) -> list[str]:
+    """The lines of the table of each agent and tabular algorithm per task and size: runs, episodes
+    and each paper metric (observer legibility), means with 95% intervals over runs."""
     lines = ["## Each agent (observer legibility; means with 95% intervals over runs)", ""]
     rows = []
     for task, size in _groups(document):
@@ -189,6 +191,7 @@ def plot_dqn_curves(document: dict, out_dir: Path) -> Path:
 
 
 def render_dqn_report(document: dict, figure: str = FIGURE) -> str:
+    """The text of ``DQN.md`` from the DQN run's ``document``, its learning curves linked as ``figure``."""
     load = document["load_average"]
     sources = "; ".join(f"N={k}: {v}" for k, v in document.get("tabular_source", {}).items()) or "none"
     lines = ["# Legible DQN on the paper's tasks", "",

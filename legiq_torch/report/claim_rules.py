@@ -44,20 +44,26 @@ def _effects(claim: dict, items: list[dict]) -> str:
 
 
 def no_diff(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``no-diff``: agrees when every item is equivalent (Holm-adjusted equivalence test, relative if the
+    claim says so), by :func:`~legiq_torch.report.verdicts.no_difference`."""
     return claim_row(claim, _effects(claim, items),
                      v.no_difference(items, ev.alpha, claim.get("relative", False)), items)
 
 
 def direction(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``direction``: agrees when every item differs significantly with the claim's ``sign`` (+1 higher, -1 lower)."""
     return claim_row(claim, _effects(claim, items), v.direction(items, claim["sign"], ev.alpha), items)
 
 
 def magnitude(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``magnitude``: agrees when the item's difference and its interval's half-width are within the
+    claim's ``margin`` of its ``value`` (:func:`~legiq_torch.report.verdicts.magnitude`)."""
     verdict = v.magnitude(items, claim["value"], claim["margin"], ev.alpha, claim.get("relative", False))
     return claim_row(claim, _effects(claim, items), verdict, items)
 
 
 def largest(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``largest``: the claim's cell has the largest ``|mod - orig|`` of the metric over every cell run."""
     task, size = claim["cells"][0].split()
     everything = by_cell(ev.everywhere(claim))
     verdict, best = v.largest(list(everything.items()), (task, int(size)))
@@ -67,6 +73,7 @@ def largest(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
 
 
 def smaller_than(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``smaller-than``: at each size, the claim's task's difference is below that of the task ``than``."""
     everything = by_cell(ev.everywhere(claim))
     flags, parts = [], []
     for task, size in by_cell(items):
@@ -98,14 +105,17 @@ def _size_pick(ev: Evaluation, claim: dict, items: list[dict], metrics: list[str
 
 
 def smallest_size(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``smallest-size``: the claim's ``size`` has the smallest mean over tasks of the metric's difference."""
     return _size_pick(ev, claim, items, [claim["metric"]], min)
 
 
 def best_size(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``best-size``: the claim's ``size`` has the largest mean over tasks of each legibility objective's difference."""
     return _size_pick(ev, claim, items, [f"{{reading}}/{m}" for m in LEGIBILITY_OBJECTIVES], max)
 
 
 def margins(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``margins``: every cell's 95% interval of the metric has a half-width within the claim's ``margin``."""
     halves = []
     for task, size in claim_cells(claim, ev.results):
         for algorithm, variant in zip(("modified", "original"), ev.pair):
@@ -123,6 +133,8 @@ def margins(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
 
 
 def both_objectives(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``both-objectives``: the cells where both legibility objectives are significantly higher
+    (Holm over the two in every cell) are the claim's cells."""
     cells = every_cell(ev.results)
     # Holm over the two objectives' tests in every cell (a family of their own)
     a, b = (by_cell(ev.items({**claim, "metric": f"{{reading}}/{m}"}, cells)) for m in LEGIBILITY_OBJECTIVES)
@@ -135,12 +147,15 @@ def both_objectives(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
 
 
 def most_direction(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``most-direction``: more than half of the items differ significantly with the claim's ``sign``."""
     hits = [i for i in items if v.significant(i, ev.alpha) and i["difference"] * claim["sign"] > 0]
     return claim_row(claim, f"significantly fewer episodes in {len(hits)} of {len(items)} cells",
                      v.most(len(hits), len(items)), items)
 
 
 def most_equivalent(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``most-equivalent``: in more than half of the cells every slice is equivalent within the
+    claim's ``margin`` (Holm-adjusted equivalence tests)."""
     cells = {}
     for i in items:
         cells.setdefault(i["label"].rsplit(" ", 1)[0], []).append(
@@ -151,6 +166,7 @@ def most_equivalent(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
 
 
 def memory(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``memory``: at each size the modified agent's state per run is at least ``value`` times the original's."""
     ratios, parts = [], []
     for size in tasks_and_sizes(ev.results)[1]:
         mod = next((c for c in ev.results["cells"] if c["size"] == size and c["algorithm"] == "modified"), None)

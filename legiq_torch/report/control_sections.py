@@ -43,6 +43,8 @@ def _share(paper: dict, matched: dict) -> str:
 
 
 def section_controls(results: dict) -> list[str]:
+    """The lines of "Controls" from ``results``: matched decays (the 2x2 design), the decay sweep,
+    ``normalize=True``, the exploit / explore parts and the structural check of claim A."""
     tasks, sizes = tasks_and_sizes(results)
     lines = ["## Controls", ""]
     lines += _controls_matched(results, tasks, sizes)
@@ -239,6 +241,8 @@ ABLATION_METRICS = (("observer/exploit_legibility_both_minus_one", 3), ("observe
 
 
 def section_ablation(results: dict) -> list[str]:
+    """The lines of "Ablation": the modified algorithm with one option switched, each metric's paired
+    difference variant - default (95% interval) and the shares of episodes dropped."""
     lines = ["## Ablation: each specification option switched", ""]
     cells = [c for c in results["cells"] if c["role"] == "variant" and c["algorithm"] == "modified"
              and "decay" not in c["variant"]]

@@ -31,6 +31,8 @@ READING_TITLES = {"observer": "observer score, ending goal (headline)",
 
 
 def section_run(results: dict) -> list[str]:
+    """The lines of "What was run": runs, tasks, sizes, seed, device, wall time, controls and the
+    schedule of each size as run, from the results document ``results``."""
     spec = results.get("spec", {})
     tasks, sizes = tasks_and_sizes(results)
     runs = spec.get("runs", "n/a")
@@ -93,6 +95,8 @@ def _tally_text(row: ClaimRow, claim: dict) -> str:
 
 
 def section_claims(results: dict, rows: list[ClaimRow]) -> list[str]:
+    """The lines of the claim table: each claim of ``claims.json`` with ours and its verdict (``rows``, as
+    :func:`~legiq_torch.report.claims.evaluate_claims` decides them) and the tally of the verdicts."""
     claims = {c["id"]: c for c in load_claims()["claims"]}
     alpha = load_claims()["alpha"]
     lines = ["## The paper's claims and ours", "",
@@ -127,6 +131,8 @@ def section_claims(results: dict, rows: list[ClaimRow]) -> list[str]:
 
 
 def section_stability(results: dict, rows: list[ClaimRow]) -> list[str]:
+    """The lines of "Verdict stability": how often each claim's verdict (``rows``) holds over the
+    replicates of ``results`` (a note where it has none)."""
     replicates = results.get("spec", {}).get("replicates", 0)
     lines = ["## Verdict stability", ""]
     if not replicates:
@@ -152,6 +158,8 @@ def section_stability(results: dict, rows: list[ClaimRow]) -> list[str]:
 
 
 def section_sensitivity(results: dict, rows: list[ClaimRow]) -> list[str]:
+    """The lines of "Sensitivity": the legibility claims (of ``rows``) decided again under the other
+    readings (target goal, agent's score) and cell pairs (``normalize=True``, matched decays); not tallied."""
     lines = ["## Sensitivity of the legibility verdicts", "",
              "The legibility claims decided again under other readings and cell pairs (not tallied): the target-goal "
              "reading, the agent's own score, the modified with `normalize=True`, and both algorithms at matched "
@@ -198,6 +206,8 @@ def section_dqn(out_dir: Path) -> list[str]:
 
 
 def section_figures(out_dir: Path, figures: Sequence[os.PathLike]) -> list[str]:
+    """The lines of "Figures": each of ``figures`` with its caption, linked relative to ``out_dir``
+    (the folder of ``REPORT.md``)."""
     lines = ["## Figures", ""]
     if not figures:
         return lines + ["No figures were made.", ""]
@@ -210,6 +220,9 @@ def section_figures(out_dir: Path, figures: Sequence[os.PathLike]) -> list[str]:
 
 
 def section_numbers(results: dict) -> list[str]:
+    """The lines of "All numbers": for each reading and legibility metric, the episode all goals were
+    found (Kaplan-Meier) and each fifth of the reward over time, every task and size's values and its
+    mod - orig comparison with its p."""
     tasks, sizes = tasks_and_sizes(results)
     keys = [(t, s) for s in sizes for t in tasks if main_comparison(results, t, s)]
     lines = ["## All numbers of the paper's design", "",
@@ -259,6 +272,8 @@ def section_numbers(results: dict) -> list[str]:
 
 
 def section_differences(results: dict, rows: list[ClaimRow]) -> list[str]:
+    """The lines of "Where we do not reproduce the paper": each tallied claim of ``rows`` that does not
+    agree, with the section of the report that bears on it."""
     lines = ["## Where we do not reproduce the paper, in short", ""]
     off = [r for r in rows if r.tally and r.verdict not in (v.AGREES, v.NOT_RUN)]
     if not off:

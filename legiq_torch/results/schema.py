@@ -63,6 +63,9 @@ class Survival(TypedDict):
 
 
 class Cell(TypedDict, total=False):
+    """One cell of the document: a configuration of one task, size and algorithm (a variant's switched
+    options in ``variant``), its per-run ``values`` and additive ``sums`` and the summaries computed from them."""
+
     id: str
     task: str
     size: int
@@ -89,6 +92,9 @@ class Cell(TypedDict, total=False):
 
 
 class ComparisonSet(TypedDict):
+    """Two cells compared metric by metric: ``a - b`` of each metric, by ``test``, and of the episode
+    all goals were found (``survival``)."""
+
     id: str  # "{a} - {b}"
     a: str  # cell id
     b: str
@@ -99,6 +105,9 @@ class ComparisonSet(TypedDict):
 
 
 class Document(TypedDict):
+    """The results document (``results.json``): the run's spec, versions, device and engine, its loops,
+    its cells and comparisons, and the structural check of claim A."""
+
     schema: int
     wall_seconds: float
     versions: dict

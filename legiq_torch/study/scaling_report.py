@@ -58,6 +58,7 @@ def _legend_and_hide(axes, used: int) -> None:
 
 
 def plot_differences(document: dict, out_dir) -> Path:
+    """``scaling_differences.png`` in ``out_dir``: each metric's mod - orig against N, per task and schedule."""
     metrics = document["metrics"]
     fig, axes = figure(11, 7.5, 2, 2, sharex=True)
     sizes = sorted({d["size"] for d in document["differences"]})
@@ -86,6 +87,7 @@ def plot_differences(document: dict, out_dir) -> Path:
 
 
 def plot_cost(document: dict, out_dir) -> Path:
+    """``scaling_cost.png`` in ``out_dir``: seconds and bytes per run against N, per algorithm."""
     fig, axes = figure(11, 4, 1, 2)
     for algorithm in ("original", "modified"):
         rows = [c for c in document["costs"] if c["algorithm"] == algorithm]
@@ -111,6 +113,7 @@ def plot_cost(document: dict, out_dir) -> Path:
 
 
 def plot_readings(document: dict, out_dir) -> Path:
+    """``scaling_readings.png`` in ``out_dir``: every reading's distance, ranked, and the closest one's deviations."""
     readings = document["readings"]
     fig, axes = figure(11, 4, 1, 2)
     ranked, bars = axes[0]
@@ -148,6 +151,7 @@ def _family(task: str) -> str:
 
 
 def plot_goals(document: dict, out_dir) -> Path:
+    """``scaling_goals.png`` in ``out_dir``: each metric of each algorithm against the number of goals G."""
     goals = document["goals"]
     metrics = list(goals["cells"][0]["metrics"])[:-1]  # the section's metrics, not the no-goal share
     count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
@@ -172,6 +176,7 @@ def plot_goals(document: dict, out_dir) -> Path:
 
 
 def plot_direction(document: dict, out_dir) -> Path:
+    """``scaling_direction.png`` in ``out_dir``: each direction-aware score minus the original and the paper's score."""
     direction = document["direction"]
     rows = direction["differences"]
     metrics = list(dict.fromkeys(r["metric"] for r in rows))
@@ -230,6 +235,7 @@ def _shared(timing: dict) -> str:
 
 
 def section_run(document: dict) -> list[str]:
+    """The lines of "The run": sizes, tasks, seed, wall and CPU time, load and the scaling rule of ``document``."""
     timing, args = document["timing"], document["args"]
     rule = document["rule"]
     lines = ["## The run", "",
@@ -254,6 +260,7 @@ def section_run(document: dict) -> list[str]:
 
 
 def section_sizes(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    """The lines of "Larger worlds": each metric's mod - orig per schedule, task and N, the trends and the cost."""
     lines = ["## Larger worlds: mod - orig against N", "",
              "Each cell below is mod - orig with its Welch 95% interval over the runs of each algorithm "
              "(the episode all goals were found: the difference of restricted means, censored at the episode "
@@ -303,6 +310,7 @@ def _reading_text(reading: dict) -> str:
 
 
 def section_readings(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    """The lines of "The reading that reproduces the paper": the space, the closest readings, the unreproduced claims."""
     readings = document["readings"]
     claims = {c["id"]: c for c in load_claims()["claims"]}
     numeric = readings["numeric_claims"]
@@ -349,6 +357,7 @@ def section_readings(document: dict, out_dir: Path, figures: list[Path]) -> list
 
 
 def section_goals(goals: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    """The lines of "More than two goals" from the document's ``goals``: each layout's metrics and mod - orig."""
     count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
     lines = [f"Each layout at N = {goals['size']} with the paper's size-{goals['size']} schedule, "
               f"{goals['runs']} runs per algorithm. *both - one* reads *all goals known - one known*; the "
@@ -371,6 +380,7 @@ def section_goals(goals: dict, out_dir: Path, figures: list[Path]) -> list[str]:
 
 
 def section_direction(direction: dict, out_dir: Path, figures: list[Path]) -> list[str]:
+    """The lines of "Direction-aware legibility" from the document's ``direction``: each score's differences."""
     lines = ["The modified with each direction-aware legibility score (option `legibility_score`, "
               "docs/algorithms.md) on classic at N = " + ", ".join(map(str, direction["sizes"])) + " (runs: "
               + ", ".join(f"{r['runs']} at {r['size']}" for r in direction["runs"]) + "), against the original "

@@ -61,6 +61,7 @@ def test_every_export_resolves_to_its_module(package):
             assert value.__module__ == f"{package}.{module._EXPORTS[name]}", name
 
 
+@pytest.mark.slow
 def test_importing_the_package_loads_neither_torchrl_nor_numba():
     code = ("import sys, legiq_torch; from legiq_torch import LegibleQLearner, paper_config, paper_task; "
             "print(sorted(m for m in ('torchrl', 'tensordict', 'numba') if m in sys.modules))")

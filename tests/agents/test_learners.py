@@ -94,6 +94,7 @@ def test_value_iteration_hand_values_on_classic_3():
     assert q[3].tolist() == [7.225, 10.0, 8.5, 7.225]
 
 
+@pytest.mark.slow
 def test_original_learner_with_full_exploration_converges_to_optimal_q():
     # epsilon = 1 throughout: every (s, a) is tried over and over; constant alpha on a deterministic
     # grid converges to the fixed point Q*, truncation (25 steps) bootstraps as if the episode went on.
@@ -113,6 +114,7 @@ def test_original_learner_with_full_exploration_converges_to_optimal_q():
 # --------------------------------------------------------------------------- optimal-steps tables
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, size", [("classic", 3), ("classic", 5), ("between", 5)])
 def test_relaxed_distances_are_a_fixed_point_no_longer_than_the_known_graphs_paths(name, size):
     # The original learner never acts on D, so both distance options see the same trajectories.
@@ -145,6 +147,7 @@ def test_relaxed_distances_are_a_fixed_point_no_longer_than_the_known_graphs_pat
             assert (d[free] >= true[free]).all() and (paper.distances[b, g, free] >= true[free]).all(), (b, g)
 
 
+@pytest.mark.slow
 def test_relaxed_distances_equal_the_true_distances_once_every_move_is_known():
     # With epsilon 1 for 150 episodes every move from every non-goal cell of classic 3 is observed, so
     # the BFS over F is the true BFS, and relaxation must reach it exactly on every non-goal cell.
@@ -181,6 +184,7 @@ def test_paper_distances_are_upper_bounds_that_relaxation_tightens():
     assert excess["relaxed"] < excess["paper"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("distances", ["paper", "relaxed"])
 def test_masked_updates_for_other_devices_equal_the_cpu_compaction(distances):
     # On the CPU backward propagation and relaxation work on the runs that changed only; on other
@@ -205,6 +209,7 @@ def test_masked_updates_for_other_devices_equal_the_cpu_compaction(distances):
 # --------------------------------------------------------------------------- determinism
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layout", ANY_GOALS)
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_same_seed_gives_bitwise_identical_tables_and_records(algorithm, layout):
@@ -252,18 +257,21 @@ def _assert_batch_equals_singles(tasks, cfg, runs, seed, task_id=None, fields_to
             assert torch.equal(result.records[key][taken, i], single_result.records[key][single_taken, 0]), (i, key)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layout", ANY_GOALS)
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_a_batch_of_runs_equals_batches_of_one_run(algorithm, layout):
     _assert_batch_equals_singles(goals_task(layout), _cfg(algorithm, 5, episodes=15), 4, seed=9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_a_mixed_task_batch_equals_single_task_batches_of_one(algorithm):
     tasks = [paper_task(name, 3) for name in ("classic", "behind", "between")]
     _assert_batch_equals_singles(tasks, _cfg(algorithm, 3, episodes=20), 6, seed=10, task_id=[2, 0, 1, 1, 0, 2])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_finished_runs_state_does_not_depend_on_their_batch(algorithm):
     # After its last episode a run is frozen, whatever its batch-mates still do: its whole saved

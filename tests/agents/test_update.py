@@ -98,6 +98,7 @@ def test_collector_batches_then_update_learn_the_fast_loops_tables(algorithm):
     assert_same_tables(fast.agent, agent)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("score", ["progress", "posterior_ratio"])
 def test_online_rollout_with_a_direction_aware_score_learns_the_fast_loops_tables(score):
     # The TorchRL modules (LegibilityFeatures) and the fast loop share the policy functions.

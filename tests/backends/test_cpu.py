@@ -46,6 +46,7 @@ def test_compiled_records_and_tables_equal_the_torch_loop_on_a_mixed_batch(algor
     assert finished_early.any()  # the rows after a run's end are compared too
 
 
+@pytest.mark.slow
 def test_compiled_equals_the_torch_loop_with_four_goals_and_a_step_limit():
     task = load_task(layouts_dir() / "corners_9.txt")  # four goals
     cfg = paper_config("modified", 9, episodes=25, dtype="float64")
@@ -65,6 +66,7 @@ def test_compiled_tables_and_records_are_the_same_on_one_thread_and_two():
         selection.set_threads(previous)
 
 
+@pytest.mark.slow
 def test_compiled_float32_agrees_with_the_torch_loop_on_most_runs_and_in_distribution():
     """float32 is not bitwise (libm vs torch's vectorised softplus may differ in the last bit and
     flip a near-tie), but nearly every run is identical and the learning curves agree."""
@@ -91,6 +93,7 @@ def test_a_compiled_learner_counts_its_steps_and_starts_fresh_learners_only():
         part.run(progress=False, backend="compiled")
 
 
+@pytest.mark.slow
 def test_experiment_results_are_the_same_with_either_backend_in_float64():
     from legiq_torch.experiment.run import ExperimentSpec, run_experiment
 
@@ -120,6 +123,7 @@ def test_the_compiled_backend_leaves_the_torch_loop_as_fast_as_before():
     assert not parallel._is_initialized  # numba's thread pool was never launched
 
 
+@pytest.mark.slow
 def test_the_warm_up_compiles_every_kernel_signature_an_experiment_runs():
     # In a fresh process: after warm_up_compiled (what `legiq compile` runs at set-up), an experiment's
     # batches find every kernel they call already typed, so they compile nothing more.

@@ -89,6 +89,7 @@ def test_auto_warns_once_per_process_and_reason_when_the_options_force_the_torch
     assert all(w.filename == __file__ for w in caught)  # it points at the learner's caller
 
 
+@pytest.mark.slow
 def test_import_and_the_torch_loop_never_load_numba():
     code = ("import sys; import legiq_torch; from legiq_torch.agents.learners import make_learner; "
             "learner = make_learner(legiq_torch.paper_task('classic', 3), legiq_torch.paper_config('modified', 3), 2); "

@@ -140,6 +140,7 @@ def test_no_controls_and_backend_flags_reach_the_spec():
     assert reproduce_parser().parse_args([]).controls is True
 
 
+@pytest.mark.slow
 def test_reproduce_without_figures_never_imports_torchrl_tensordict_nor_matplotlib(tmp_path):
     probe = ("import sys; from legiq_torch.cli.commands import main; "
              f"status = main(['reproduce', '--runs', '2', '--sizes', '3', '--no-figures', '--quiet', '--out', {str(tmp_path / 'out')!r}]); "

@@ -83,6 +83,7 @@ def test_bad_hyperparameters_are_rejected(field, value):
         DQNConfig(**{field: value})
 
 
+@pytest.mark.slow
 def test_quick_run_writes_every_agents_cells_in_the_results_format(tmp_path):
     assert main(["--quick", "--out", str(tmp_path), "--no-progress", "--hidden", "32", "--tabular-runs", "4"]) == 0
     document = json.loads((tmp_path / "results.json").read_text())
@@ -138,6 +139,7 @@ def test_command_line_rejects_bad_run_arguments(flags, message, capsys):
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("agent", ["dqn", "legible_dqn"])
 def test_resumed_training_continues_as_the_uninterrupted_one(agent, tmp_path):
     def trainer():
@@ -168,6 +170,7 @@ def test_the_policy_acts_with_the_weights_the_loss_trains():
     assert before and all(not torch.equal(v, after[k]) for k, v in before.items())
 
 
+@pytest.mark.slow
 def test_a_legible_dqn_seed_in_a_batch_trains_exactly_as_it_would_alone():
     # Seed 1 is grids 2-3 of the batch of seeds (0, 1, 2); alone it is grids 0-1. Its network init, replay
     # slots and draws, decision streams (run ids 2, 3) and gradients (a sum of per-seed means) are its own.
@@ -202,6 +205,7 @@ def test_a_training_does_not_depend_on_what_drew_from_torch_before_it():
     assert torch.equal(first.losses, second.losses)
 
 
+@pytest.mark.slow
 def test_the_run_gives_the_same_cells_in_worker_processes_as_in_this_one(tmp_path):
     def cells(workers):
         args = DQNRunArgs(quick=True, agents=("dqn", "legible_dqn"), tabular_runs=0, workers=workers, progress=False,

@@ -43,6 +43,7 @@ def test_the_tiny_sweep_is_two_jobs():
     assert len(experiment_jobs(ExperimentSpec(**TINY))) == 2
 
 
+@pytest.mark.slow
 def test_ray_and_local_engines_write_the_same_results_document(ray_instance, tmp_path, capsys):
     local = run_experiment(ExperimentSpec(workers=1, **TINY), progress=False)
     spec = ExperimentSpec(engine="ray", **TINY)

@@ -135,6 +135,7 @@ def test_replicates_run_the_papers_cells_on_disjoint_runs():
         "replicate"
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_results_with_one_or_two_workers(small_results):
     again = run_experiment(ExperimentSpec(workers=2, **SMALL), progress=False)
     assert _without_timings(again) == _without_timings(small_results)
@@ -155,6 +156,7 @@ def _reproduce(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -172,6 +174,7 @@ def test_reproduce_rejects_bad_arguments_with_one_line_and_status_2_writing_noth
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_reproduce_writes_results_figures_and_report_in_a_reduced_run(tmp_path):
     out = tmp_path / "reports"
     done = _reproduce("--runs", "4", "--sizes", "3", "--tasks", "classic", "--out", str(out), "--quiet",
@@ -186,6 +189,7 @@ def test_reproduce_writes_results_figures_and_report_in_a_reduced_run(tmp_path):
     assert figures and all((out / "figures" / name).stat().st_size > 1000 for name in figures)
 
 
+@pytest.mark.slow
 def test_a_batch_mixing_shaping_options_equals_one_batch_per_configuration():
     task = paper_task("between", 5)
     configs = [paper_config("modified", 5, episodes=30), paper_config("modified", 5, episodes=30, normalize=True),

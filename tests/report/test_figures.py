@@ -28,6 +28,7 @@ def figures(results, tmp_path_factory) -> list[Path]:
     return make_figures(results, tmp_path_factory.mktemp("figures"), detail_task=("classic", 5), workers=2)
 
 
+@pytest.mark.slow
 def test_figures_drawn_by_two_workers_are_those_drawn_by_one_byte_for_byte(results, figures, tmp_path):
     serial = make_figures(results, tmp_path, detail_task=("classic", 5), animate=False)
     assert [p.name for p in serial] == [p.name for p in figures if p.suffix == ".png"]
@@ -49,6 +50,7 @@ def test_make_figures_writes_every_figure_as_a_nonempty_file(figures):
         assert data[:4] in (b"\x89PNG", b"GIF8") and len(data) > 5000, path.name
 
 
+@pytest.mark.slow
 def test_importing_the_plots_sets_no_backend_and_loads_no_pyplot():
     # dict.__getitem__ reads the setting without resolving it (reading rcParams["backend"] would load pyplot)
     code = ("import sys, matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); "

@@ -85,6 +85,7 @@ def test_other_readings_decide_only_the_legibility_claims(results):
         evaluate_claims(results, "nope")
 
 
+@pytest.mark.slow
 def test_report_has_the_claim_table_with_p_values_verdicts_and_rules(report):
     text, _ = report
     header = "| id | section | claim | paper | ours | p raw | p Holm | equivalence (TOST) | verdict | rule | tallied |"

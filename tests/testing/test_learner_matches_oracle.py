@@ -93,6 +93,7 @@ DIRECTION_VARIANTS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", DIRECTION_VARIANTS, ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
 @pytest.mark.parametrize("name", PAPER_TASKS)
 def test_modified_learner_matches_reference_for_each_direction_aware_score(variant, name):
@@ -100,6 +101,7 @@ def test_modified_learner_matches_reference_for_each_direction_aware_score(varia
     _compare(paper_task(name, 5), cfg, "torch")
 
 
+@pytest.mark.slow
 def test_direction_aware_comparison_is_not_vacuous():
     """The scores change the runs: the same seeds take other actions than with the paper's score."""
     task = paper_task("classic", 5)

@@ -12,6 +12,8 @@ Examples:
     >>> rollout = env.rollout(10, break_when_any_done=False)
     >>> rollout.batch_size
     torch.Size([4, 10])
+    >>> GridWorldEnv(paper_task("classic", 3), batch_size=()).rollout(3).batch_size  # one grid, no batch
+    torch.Size([3])
 """
 
 from __future__ import annotations
@@ -28,14 +30,16 @@ from legiq_torch.core.tasks import NUM_ACTIONS, Task
 
 
 class GridWorldEnv(EnvBase):
-    """``B`` independent grids, batch-locked with ``batch_size=(B,)``.
+    """Independent grids, batch-locked with any ``batch_size``: ``()`` one grid,
+    ``B`` or ``(B,)``, or ``(B1, B2, ...)``; below, ``[*]`` is that batch shape and
+    ``B`` its number of grids.
 
     Actions are categorical: ``0`` up, ``1`` down, ``2`` left, ``3`` right; a
     move off the grid or into a wall leaves the agent in place. Entering a goal
     gives reward ``+10`` and terminates the element's episode; ``"goal_id"``
-    says which goal (``-1`` for none) and ``"goal_reward"`` ``[B, G]`` is each
+    says which goal (``-1`` for none) and ``"goal_reward"`` ``[*, G]`` is each
     goal's own reward (``+10`` in the column of the goal entered), for agents
-    that learn a value per goal. ``"step_count"`` ``[B, 1]`` counts the
+    that learn a value per goal. ``"step_count"`` ``[*, 1]`` counts the
     episode's steps; with ``max_steps`` an episode that has taken that many
     steps without entering a goal is truncated. ``"task_id"`` is each element's
     task. The dynamics are deterministic; :meth:`set_seed` seeds the env's own
@@ -43,9 +47,10 @@ class GridWorldEnv(EnvBase):
 
     Args:
         tasks: one :class:`Task`, or several of the same size and goal count.
-        batch_size: ``B``, the number of grids.
+        batch_size: the batch shape: ``()``, an int ``B`` or a sequence of ints.
         max_steps: the step limit of an episode (``None``: no limit).
-        task_id: ``[B]`` task index of each grid (default ``b % len(tasks)``).
+        task_id: ``[*]`` (or flat ``[B]``) task index of each grid (default
+            ``b % len(tasks)`` for grid ``b`` in row-major order).
         device: ``"cpu"``, ``"cuda"``, ...
         validate_actions: check each action's dtype, shape and range
             (costs one host-device synchronisation per step).
@@ -60,7 +65,7 @@ class GridWorldEnv(EnvBase):
     def __init__(
         self,
         tasks: Task | Sequence[Task],
-        batch_size: int,
+        batch_size: int | Sequence[int] | torch.Size,
         max_steps: int | None = None,
         task_id: torch.Tensor | Sequence[int] | None = None,
         device: torch.device | str = "cpu",
@@ -68,8 +73,8 @@ class GridWorldEnv(EnvBase):
     ) -> None:
         if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
             raise ValueError(f"max_steps: expected an integer >= 1 or None, got {max_steps!r}")
-        super().__init__(device=device, batch_size=torch.Size([batch_size]))
-        self.params = GridParams.build(tasks, batch_size, task_id, device=self.device)
+        super().__init__(device=device, batch_size=_batch_shape(batch_size))
+        self.params = GridParams.build(tasks, self.batch_size.numel(), task_id, device=self.device)
         self.max_steps = max_steps
         self.validate_actions = validate_actions
         self._generator = torch.Generator()
@@ -102,34 +107,34 @@ class GridWorldEnv(EnvBase):
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         """Start cells and zero step counts; with a partial ``_reset`` mask
-        (``[B]`` or ``[B, 1]``) the other elements keep the ``observation`` and
+        (``[*]`` or ``[*, 1]``) the other elements keep the ``observation`` and
         ``step_count`` of ``tensordict`` when it has them. (TorchRL's own
         partial resets pass the reset keys alone and keep the other elements'
         entries themselves, so those are not required.)"""
-        cell = self.params.start
-        steps = torch.zeros(self.batch_size, dtype=torch.int64, device=self.device)
+        shape = self.batch_size
+        cell = self.params.start.reshape(shape)
+        steps = torch.zeros(shape, dtype=torch.int64, device=self.device)
         reset = tensordict.get("_reset", None) if tensordict is not None else None
         if reset is not None:
-            if reset.numel() != self.batch_size.numel():
+            if reset.numel() != shape.numel():
                 raise ValueError(
-                    f"_reset: expected a mask of shape {tuple(self.batch_size)} or {(*self.batch_size, 1)}, "
-                    f"got {tuple(reset.shape)}"
+                    f"_reset: expected a mask of shape {tuple(shape)} or {(*shape, 1)}, got {tuple(reset.shape)}"
                 )
-            reset = reset.reshape(self.batch_size)
+            reset = reset.reshape(shape)
             if "observation" in tensordict.keys() and "step_count" in tensordict.keys():
                 cell = torch.where(reset, cell, tensordict.get("observation"))
-                steps = torch.where(reset, steps, tensordict.get("step_count").reshape(self.batch_size))
-        false = torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device)
+                steps = torch.where(reset, steps, tensordict.get("step_count").reshape(shape))
+        false = torch.zeros((*shape, 1), dtype=torch.bool, device=self.device)
         return TensorDict(
             observation=cell.clone(),
-            goal_id=torch.full(self.batch_size, -1, dtype=torch.int64, device=self.device),
-            goal_reward=torch.zeros((*self.batch_size, self.params.num_goals), device=self.device),
-            step_count=steps[:, None],
-            task_id=self.params.task_id.clone(),
+            goal_id=torch.full(shape, -1, dtype=torch.int64, device=self.device),
+            goal_reward=torch.zeros((*shape, self.params.num_goals), device=self.device),
+            step_count=steps[..., None],
+            task_id=self.params.task_id.reshape(shape).clone(),
             done=false,
             terminated=false.clone(),
             truncated=false.clone(),
-            batch_size=self.batch_size,
+            batch_size=shape,
             device=self.device,
         )
 
@@ -146,20 +151,22 @@ class GridWorldEnv(EnvBase):
         action = tensordict.get("action")
         if self.validate_actions:
             self._check_action(action)
-        next_cell, goal_id = grid_step(self.params, tensordict.get("observation"), action.long())
-        steps = tensordict.get("step_count").reshape(self.batch_size) + 1
+        shape, grids = self.batch_size, self.batch_size.numel()
+        # The grid's kernels work on flat [B] tensors; the outputs take the batch shape back.
+        next_cell, goal_id = grid_step(self.params, tensordict.get("observation").reshape(grids), action.reshape(grids).long())
+        steps = tensordict.get("step_count").reshape(grids) + 1
         terminated, truncated = episode_end(goal_id, steps, self.max_steps)
         return TensorDict(
-            observation=next_cell,
-            goal_id=goal_id,
-            goal_reward=goal_rewards(goal_id, self.params.num_goals),
-            step_count=steps[:, None],
-            task_id=self.params.task_id.clone(),
-            reward=goal_reward(goal_id),
-            done=(terminated | truncated)[:, None],
-            terminated=terminated[:, None],
-            truncated=truncated[:, None],
-            batch_size=self.batch_size,
+            observation=next_cell.reshape(shape),
+            goal_id=goal_id.reshape(shape),
+            goal_reward=goal_rewards(goal_id, self.params.num_goals).reshape(*shape, -1),
+            step_count=steps.reshape(*shape, 1),
+            task_id=self.params.task_id.reshape(shape).clone(),
+            reward=goal_reward(goal_id).reshape(*shape, 1),
+            done=(terminated | truncated).reshape(*shape, 1),
+            terminated=terminated.reshape(*shape, 1),
+            truncated=truncated.reshape(*shape, 1),
+            batch_size=shape,
             device=self.device,
         )
 
@@ -180,3 +187,14 @@ class GridWorldEnv(EnvBase):
         self.params = self.params.to(self.device)
         return moved
 
+
+def _batch_shape(batch_size: int | Sequence[int] | torch.Size) -> torch.Size:
+    """``batch_size`` as a ``torch.Size``: an int ``B`` is ``(B,)``; ``()`` is one grid."""
+    dims = [batch_size] if isinstance(batch_size, int) else batch_size
+    if isinstance(dims, (str, bytes)) or not isinstance(dims, Sequence) or not all(
+        isinstance(d, int) and not isinstance(d, bool) for d in dims
+    ):
+        raise TypeError(f"batch_size: expected (), an int or a sequence of ints, got {batch_size!r}")
+    if any(d < 1 for d in dims):
+        raise ValueError(f"batch_size: expected dimensions >= 1, got {tuple(dims)}")
+    return torch.Size(dims)

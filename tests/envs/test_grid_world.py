@@ -83,6 +83,50 @@ def test_three_goal_user_task_env_specs_pass(write_layout):
     assert nxt["reward"].flatten().tolist() == [10.0, 10.0, 10.0]
 
 
+# --------------------------------------------------------------------------- batch shapes
+
+
+@pytest.mark.parametrize("batch_size", [(), (1,), (2, 3), torch.Size([4])], ids=str)
+def test_any_batch_shape_passes_check_env_specs(batch_size):
+    env = GridWorldEnv(paper_task("classic", 3), batch_size=batch_size, max_steps=5)
+    assert env.batch_size == torch.Size(batch_size)
+    check_env_specs(env, seed=0)
+    rollout = env.rollout(12, break_when_any_done=False)
+    assert rollout.batch_size == (*batch_size, 12)
+    assert rollout["next", "step_count"].shape == (*batch_size, 12, 1)
+    assert rollout["next", "goal_reward"].shape == (*batch_size, 12, 2)
+
+
+def test_a_batchless_env_steps_as_one_element_of_a_batch():
+    one, batch = GridWorldEnv(paper_task("between", 5), ()), GridWorldEnv(paper_task("between", 5), 1)
+    assert one.reset()["observation"].shape == () and one.reset()["step_count"].shape == (1,)
+    for action in range(4):
+        nxt = step_from(one, 12, action)
+        assert nxt.batch_size == ()
+        assert (nxt.unsqueeze(0) == step_from(batch, [12], [action])).all()
+
+
+def test_a_two_dimensional_batch_steps_each_grid_by_its_task():
+    tasks = [paper_task(name, 5) for name in PAPER_TASKS]
+    env = GridWorldEnv(tasks, (2, 3))
+    assert env.reset()["observation"].tolist() == [[2, 0, 12], [2, 0, 12]]
+    assert env.reset()["task_id"].tolist() == [[0, 1, 2], [0, 1, 2]]
+    nxt = step_from(env, [[12] * 3, [12] * 3], [[0, 1, 2], [3, 0, 1]])
+    assert nxt["observation"].tolist() == [[7, 17, 11], [13, 7, 17]]
+
+
+@pytest.mark.parametrize("bad", [2.0, "4", True, (2, None)])
+def test_a_batch_size_that_is_no_shape_is_a_type_error(bad):
+    with pytest.raises(TypeError, match=r"batch_size: expected \(\), an int or a sequence of ints, got "):
+        GridWorldEnv(paper_task("classic", 3), bad)
+
+
+@pytest.mark.parametrize("bad", [0, (2, 0)])
+def test_an_empty_batch_dimension_is_a_value_error(bad):
+    with pytest.raises(ValueError, match=r"batch_size: expected dimensions >= 1, got "):
+        GridWorldEnv(paper_task("classic", 3), bad)
+
+
 # --------------------------------------------------------------------------- dynamics
 
 

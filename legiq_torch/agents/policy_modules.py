@@ -77,7 +77,7 @@ def flat_runs(tensordict: TensorDictBase, key: str, runs: int, *feature: int) ->
 
 def set_runs(tensordict: TensorDictBase, key: str, value: torch.Tensor) -> None:
     """Writes ``value`` ``[R, *feature]`` under ``key`` with the tensordict's batch shape."""
-    tensordict.set(key, value.reshape(*tensordict.batch_size, *value.shape[1:]))
+    tensordict.set(key, value.reshape(tensordict.batch_size + value.shape[1:]))
 
 
 class _ReadsAgent(TensorDictModuleBase):

@@ -153,7 +153,8 @@ class GridWorldEnv(EnvBase):
             self._check_action(action)
         shape, grids = self.batch_size, self.batch_size.numel()
         # The grid's kernels work on flat [B] tensors; the outputs take the batch shape back.
-        next_cell, goal_id = grid_step(self.params, tensordict.get("observation").reshape(grids), action.reshape(grids).long())
+        cell = tensordict.get("observation").reshape(grids)
+        next_cell, goal_id = grid_step(self.params, cell, action.reshape(grids).long())
         steps = tensordict.get("step_count").reshape(grids) + 1
         terminated, truncated = episode_end(goal_id, steps, self.max_steps)
         return TensorDict(

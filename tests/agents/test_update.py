@@ -6,8 +6,9 @@ from __future__ import annotations
 import pytest
 import torch
 from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, ReplayBuffer
 
-from support_agents import ALGORITHMS, assert_same_tables, config, small_learner
+from support_agents import ALGORITHMS, agent_env, assert_same_tables, config, small_learner
 from legiq_torch import GridWorldEnv, OriginalAgent, TabularAgent, TabularUpdate, paper_task
 from legiq_torch.agents.learners import make_learner
 from legiq_torch.core.step_rule import learn
@@ -127,3 +128,113 @@ def test_update_of_transitions_without_the_agents_transforms_says_what_is_missin
         agent.update(env.rollout(3))
     with pytest.raises(ValueError, match=r"transitions: expected batch shape \(2,\)"):
         TabularUpdate(agent)(env.rollout(3).reshape(-1))
+
+
+# --------------------------------------------------------------------------- batch shapes and replay buffers
+
+
+def batchless_agent_env(algorithm, seed=3):
+    env = GridWorldEnv(paper_task("classic", 3), (), max_steps=25)
+    agent = TabularAgent.from_env(env, config(algorithm, episodes=1000), seed=seed)
+    return env.append_transform(agent.env_transforms()), agent
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_an_agent_on_a_batchless_env_holds_one_run_and_learns_as_on_a_one_element_batch(algorithm):
+    env, agent = batchless_agent_env(algorithm)
+    batch_env, batch_agent = agent_env(algorithm, runs=1, seed=3, episodes=1000)
+    assert agent.runs == 1 and agent.batch_shape == ()
+    rollout = env.rollout(80, agent.policy(), break_when_any_done=False)
+    batch_rollout = batch_env.rollout(80, batch_agent.policy(), break_when_any_done=False)
+    assert rollout.batch_size == (80,) and rollout["action"].shape == (80,)
+    assert torch.equal(rollout["action"], batch_rollout["action"][0])
+    agent.update(rollout)
+    batch_agent.update(batch_rollout)
+    assert_same_tables(agent, batch_agent)
+
+
+def replay_sample(env, steps=300, size=64, run=False):
+    """A ReplayBuffer sample of ``size`` random transitions of ``env`` (flattened), with each
+    transition's run under ``"run"`` when asked."""
+    env.set_seed(0)
+    rollout = env.rollout(steps, break_when_any_done=False)
+    if run:
+        rollout["run"] = torch.arange(env.batch_size.numel()).reshape(*env.batch_size, 1).expand(rollout.batch_size)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(rollout.numel()), batch_size=size)
+    buffer.extend(rollout.reshape(-1))
+    torch.manual_seed(1)
+    return buffer.sample()
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_replay_buffer_sample_updates_q_and_f_as_its_transitions_one_by_one(algorithm):
+    env, agent = batchless_agent_env(algorithm)
+    _, one_by_one = batchless_agent_env(algorithm)
+    sample = replay_sample(env)
+    TabularUpdate(agent).learn_transitions(sample)
+    for transition in sample:  # the full rule, one transition at a time
+        one_by_one.update(transition)
+    assert (agent.feedback >= 0).sum() > 10 and (agent.q != 0).any()
+    for name in ("q", "feedback", "clock"):
+        assert torch.equal(getattr(agent, name), getattr(one_by_one, name)), name
+    assert torch.isinf(agent.distances).all() and not agent.known.any() and agent.episode.item() == 0
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_flattened_sample_of_several_runs_updates_each_run_as_its_own_transitions_in_order(algorithm):
+    env, agent = agent_env(algorithm, runs=3, episodes=1000)
+    sample = replay_sample(env, run=True)
+    TabularUpdate(agent).learn_transitions(sample, run=sample["run"])
+    for r in range(3):
+        _, alone = batchless_agent_env(algorithm)
+        for transition in sample[sample["run"] == r]:
+            alone.update(transition)
+        for name in ("q", "feedback", "clock"):
+            assert torch.equal(getattr(agent, name)[r], getattr(alone, name)[0]), (r, name)
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_learn_transitions_of_a_rollout_equals_the_full_update_on_q_and_f(algorithm):
+    env, agent = agent_env(algorithm, runs=3, episodes=1000)
+    _, full = agent_env(algorithm, runs=3, episodes=1000)
+    rollout = env.rollout(60, break_when_any_done=False)  # [3, 60]: each run by its position
+    TabularUpdate(agent).learn_transitions(rollout)
+    full.update(rollout)
+    for name in ("q", "feedback", "clock"):
+        assert torch.equal(getattr(agent, name), getattr(full, name)), name
+
+
+def test_learn_transitions_leaves_finished_runs_frozen():
+    env, agent = agent_env("original", runs=2, episodes=1)
+    agent.episode.copy_(torch.tensor([1, 0]))
+    TabularUpdate(agent).learn_transitions(env.rollout(20, break_when_any_done=False))
+    assert agent.clock.tolist() == [0, 20] and (agent.feedback[0] < 0).all()
+
+
+def test_the_full_update_of_a_flattened_sample_says_which_rules_need_trajectories():
+    env, agent = agent_env("original", runs=2)
+    with pytest.raises(ValueError, match=r"D and the episode counters need whole episodes in order, "
+                                         r"learn_transitions\(transitions, run\) updates Q and F"):
+        agent.update(replay_sample(env))
+
+
+def test_learn_transitions_of_several_runs_needs_each_transitions_run():
+    env, agent = agent_env("original", runs=2)
+    sample = replay_sample(env, size=5)
+    update = TabularUpdate(agent)
+    with pytest.raises(ValueError, match=r"run: transitions of shape \(5,\) for an agent of 2 runs \(2,\) need"):
+        update.learn_transitions(sample)
+    with pytest.raises(ValueError, match=r"run: expected run indices in \[0, 1\], got \[2\]"):
+        update.learn_transitions(sample, run=torch.full((5,), 2))
+    with pytest.raises(ValueError, match=r"run: expected integer run indices of shape \(5,\), got torch.float32"):
+        update.learn_transitions(sample, run=torch.zeros(5))
+
+
+def test_learn_transitions_names_a_missing_key_and_a_cell_out_of_range():
+    env, agent = batchless_agent_env("original")
+    sample = replay_sample(env, size=4)
+    with pytest.raises(KeyError, match=r"\('next', 'reward'\): a transition needs it; collect with a GridWorldEnv"):
+        TabularUpdate(agent).learn_transitions(sample.exclude(("next", "reward")))
+    sample["observation"][0] = 9
+    with pytest.raises(ValueError, match=r"observation: expected integers in 0\.\.8, got torch.int64 values"):
+        TabularUpdate(agent).learn_transitions(sample)

@@ -11,8 +11,8 @@ collector, applied in time order.
 feedback record ``F[s, a] = s'`` need that transition alone, so
 :meth:`TabularUpdate.learn_transitions` applies them to transitions of any
 batch shape: replay-buffer samples, shuffled or repeated. The optimal-steps
-table ``D`` (forward propagation reads the goals known before the step,
-backward propagation the episode's path so far) and the episode counters
+table ``D`` with the ``known`` goals (forward propagation reads the goals known
+before the step, backward propagation the episode's path so far) and the episode counters
 (``episode``, from which the exploration rate follows) need each episode's
 steps in order, once each: only :meth:`TabularUpdate.__call__`, on one step
 or on trajectories, updates them.
@@ -108,7 +108,7 @@ class TabularUpdate:
         """Q and F (and ``clock``) from ``transitions`` of any batch shape, exactly as
         applying them one by one in row-major order: replay-buffer samples included.
 
-        ``D`` and the episode counters are left as they are (the module's note).
+        ``D``, ``known`` and the episode counters are left as they are (the module's note).
         Runs that have completed their episodes stay frozen. Reads ``"observation"``,
         ``"action"`` and ``("next", ...)`` ``"observation"``, ``"terminated"`` and
         ``"goal_reward"`` (modified) or ``"reward"`` (original).

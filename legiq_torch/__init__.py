@@ -11,11 +11,10 @@ Examples:
     4
 """
 
-from importlib import metadata
-
 from legiq_torch.core.exports import lazy_exports
+from legiq_torch.core.version import package_version
 
-__version__ = metadata.version("legiq-torch")
+__version__ = package_version()
 
 # Each name and the module (under legiq_torch) that defines it.
 _EXPORTS = {

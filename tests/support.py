@@ -15,7 +15,7 @@ ANY_GOALS = ("classic_5", "ring3goals_5", "edge4goals_5", "ring6goals_5")
 
 
 def goals_task(layout: str) -> Task:
-    """The task ``"{name}_{size}"``: its file in envs/, else the generated layout at that size."""
+    """The task ``"{name}_{size}"``: its file in legiq_torch/core/layouts/, else the generated layout at that size."""
     name, _, size = layout.rpartition("_")
     try:
         return layout_task(name, int(size))

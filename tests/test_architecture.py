@@ -149,3 +149,17 @@ def test_no_module_imports_another_module_s_private_name():
                 private += [f"{path.relative_to(ROOT)}: {node.module}.{a.name}" for a in node.names
                             if a.name.startswith("_")]
     assert private == []
+
+
+def test_the_version_of_a_source_tree_never_installed_is_unknown(monkeypatch):
+    from importlib import metadata
+
+    from legiq_torch.core.version import package_version
+
+    assert package_version() == metadata.version("legiq-torch")
+
+    def missing(name):
+        raise metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(metadata, "version", missing)
+    assert package_version() == "unknown"

@@ -25,6 +25,7 @@ import torch
 
 from legiq_torch.core.grid import GOAL_REWARD
 from legiq_torch.core.legibility import TIE_TOLERANCE
+from legiq_torch.core.options import option
 from legiq_torch.core.stream_words import MASK32
 from legiq_torch.core.scores import UNKNOWN_DISTANCE, UNKNOWN_FEEDBACK
 
@@ -51,17 +52,13 @@ def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | N
     dtype, device, batch = state.q.dtype, state.q.device, state.batch_size
     options = agent.options
 
-    def per_run(value, dtype_) -> torch.Tensor:  # [B]
+    def per_run(name, dtype_) -> torch.Tensor:  # [B] the option's registry encoding, one value a run
+        value = getattr(options, name)
+        value = value if isinstance(value, torch.Tensor) else option(name).encode(value)
         return torch.as_tensor(value).to(device=device, dtype=dtype_).expand(batch).contiguous()
 
-    options_arrays = (
-        per_run(options.normalize, torch.bool),
-        per_run(options.q_squash if isinstance(options.q_squash, torch.Tensor) else options.q_squash == "paper",
-                torch.bool),
-        per_run(options.unknown_score if isinstance(options.unknown_score, torch.Tensor)
-                else options.unknown_score == "prior_times_q", torch.bool),
-        per_run(options.min_goals, torch.int64),
-    )
+    options_arrays = (per_run("normalize", torch.bool), per_run("q_squash", torch.bool),
+                      per_run("unknown_score", torch.bool), per_run("min_goals", torch.int64))
     # Every float constant in the tables' dtype, so float32 tables get float32 arithmetic.
     constants = torch.tensor([GOAL_REWARD, 0.0, cfg.alpha, cfg.gamma, TIE_TOLERANCE, UNKNOWN_DISTANCE,
                               UNKNOWN_FEEDBACK, _SOFTPLUS_THRESHOLD, 1.0, math.inf], dtype=dtype, device=device)

@@ -288,7 +288,7 @@ class TabularLearner(nn.Module):
                      decision.num_known, next_cell, goal_id],
                     dim=1,
                 )
-            cell, step, episode_start = self._learn_and_advance(
+            cell, step, episode_start = self.learn_and_advance(
                 params, tables, (cell, step, episode_start), action, next_cell, goal_id, active
             )
             k += 1
@@ -299,7 +299,7 @@ class TabularLearner(nn.Module):
         agent.decision_step.fill_(first + k)
         return k, wall
 
-    def _learn_and_advance(self, params, tables, where, action, next_cell, goal_id, active):
+    def learn_and_advance(self, params, tables, where, action, next_cell, goal_id, active):
         """One transition of every run, as the fast loop applies it: the episode's
         end (:func:`~legiq_torch.core.grid.episode_end`), the path, the agent's
         :func:`~legiq_torch.core.step_rule.learn`, and the grid's side (a new episode
@@ -326,7 +326,7 @@ class TabularLearner(nn.Module):
         agent = self.agent
         active = agent.episode < self.config.episodes
         where = (self.cell, self.step, self.episode_start)
-        after = self._learn_and_advance(agent.step_params(), agent.tables(), where, action, next_cell, goal_id, active)
+        after = self.learn_and_advance(agent.step_params(), agent.tables(), where, action, next_cell, goal_id, active)
         for buffer, value in zip(where, after):
             buffer.copy_(value)
 

@@ -46,7 +46,7 @@ import time
 from numba import njit
 from numba.core.extending import overload
 
-from legiq_torch.core.stream_words import mix32_int
+from legiq_torch.core.stream_words import MASK32, mix32_int
 from legiq_torch.core.tasks import NUM_ACTIONS
 
 
@@ -124,7 +124,7 @@ _mix32 = njit(cache=True, inline="always")(mix32_int)
 @njit(cache=True, inline="always")
 def _word(key, counter):
     """Word ``counter`` (``k * slots + slot``) of the stream with ``key``, as :func:`draw_words`."""
-    return _mix32(_mix32(counter & 0xFFFFFFFF) ^ key)
+    return _mix32(_mix32(counter & MASK32) ^ key)
 
 @njit(cache=True, inline="always")
 def _softplus(x, threshold):

@@ -22,7 +22,7 @@ import warnings
 import torch
 
 from legiq_torch.core.config import BACKENDS
-from legiq_torch.core.options import compiled_unsupported as unsupported_values
+from legiq_torch.core.options import kernel_refusal
 from legiq_torch.core.scores import ShapingOptions
 
 _threads: int | None = None  # set_threads; None: numba's thread count
@@ -110,7 +110,7 @@ def compiled_unsupported(options: ShapingOptions) -> str | None:
         >>> compiled_unsupported(ShapingOptions(legibility_score="progress"))
         "the compiled loop scores the paper's legibility, got legibility_score='progress'"
     """
-    return unsupported_values(options.run_values())
+    return kernel_refusal(options.run_values())
 
 
 def select_backend(backend: str, device: torch.device | str, options: ShapingOptions | None = None) -> str:

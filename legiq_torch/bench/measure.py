@@ -196,7 +196,7 @@ def torch_compile_step(batch: int, steps: int) -> dict:
         context, decision = choose_action(params, tables, EpisodeContext(learner.target, tables.known, grid.start),
                                           learner.cell, learner.step, draws)
         next_cell, goal_id = grid_step(grid, learner.cell, decision.action)
-        after = learner._learn_and_advance(params, tables, where, decision.action, next_cell, goal_id, decision.active)
+        after = learner.learn_and_advance(params, tables, where, decision.action, next_cell, goal_id, decision.active)
         for buffer, value in zip((learner.target, *where), (context.target, *after)):
             buffer.copy_(value)
 

@@ -11,7 +11,7 @@ the ablation (:func:`ablation_alternatives`), the option record of every result
 (:func:`option_names`), the per-run encoding of
 :meth:`~legiq_torch.core.scores.ShapingOptions.per_run` (:attr:`Option.batch`,
 :meth:`Option.encode`) and what the compiled kernel cannot run
-(:func:`compiled_unsupported`). Each derivation takes the registry as an
+(:func:`kernel_refusal`). Each derivation takes the registry as an
 argument (``OPTIONS`` by default). The rules behind each option are in
 ``docs/algorithms.md``, the registry's fields and the recipe for a new option
 in ``docs/options.md``, why each default was chosen in ``docs/readings.md``.
@@ -124,7 +124,7 @@ class Option:
             (read for the "legibility" and "exploit" roles).
         compiled: the values the compiled kernel runs; ``None``: every value.
         compiled_note: what the compiled kernel does instead, completing
-            "the compiled loop ..." in :func:`compiled_unsupported`'s reason.
+            "the compiled loop ..." in :func:`kernel_refusal`'s reason.
     """
 
     name: str
@@ -315,7 +315,7 @@ def ablation_alternatives(options: tuple[Option, ...] = OPTIONS) -> tuple[tuple[
     return tuple((o.name, o.alternative) for o in options if o.alternative is not None)
 
 
-def compiled_unsupported(values: dict[str, Any], options: tuple[Option, ...] = OPTIONS) -> str | None:
+def kernel_refusal(values: dict[str, Any], options: tuple[Option, ...] = OPTIONS) -> str | None:
     """Why the compiled kernel cannot run ``values`` (``None``: it can): the one-line reason
     naming the first option, in registry order, with a value outside its :attr:`Option.compiled`.
 
@@ -324,11 +324,11 @@ def compiled_unsupported(values: dict[str, Any], options: tuple[Option, ...] = O
     names outside the registry are ignored.
 
     Examples:
-        >>> compiled_unsupported({"legibility_score": "paper", "legibility_weight": 1.0}) is None
+        >>> kernel_refusal({"legibility_score": "paper", "legibility_weight": 1.0}) is None
         True
-        >>> compiled_unsupported({"q_temperature": 0.5})
+        >>> kernel_refusal({"q_temperature": 0.5})
         'the compiled loop scores Algorithm 1 (q_temperature = 1), got q_temperature=0.5'
-        >>> compiled_unsupported({"legibility_score": ["paper", "posterior_ratio"]})
+        >>> kernel_refusal({"legibility_score": ["paper", "posterior_ratio"]})
         "the compiled loop scores the paper's legibility, got legibility_score=indices [0, 2] per run"
     """
     for o in options:

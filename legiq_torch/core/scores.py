@@ -107,7 +107,7 @@ class ShapingOptions:
     def run_values(self, registry: tuple[Option, ...] = OPTIONS) -> dict:
         """Each option by name: its value, or for a per-run ``[B]`` tensor the list of
         every run's value (:meth:`~legiq_torch.core.options.Option.decode`), as
-        :func:`~legiq_torch.core.options.compiled_unsupported` reads them."""
+        :func:`~legiq_torch.core.options.kernel_refusal` reads them."""
         values = {}
         for entry in (o for o in registry if o.role in SHAPING_ROLES):
             value = getattr(self, entry.name)

@@ -60,6 +60,8 @@ def layouts_dir() -> Traversable:
     override = os.environ.get("LEGIQ_LAYOUTS")
     if override:
         return Path(override)
+    if os.environ.get("LEGIQ_ENVS"):  # the variable's former name: refused rather than silently ignored
+        raise ValueError("LEGIQ_ENVS: renamed LEGIQ_LAYOUTS (the folder of layout files); set that instead")
     return resources.files(__package__).joinpath("layouts")
 
 

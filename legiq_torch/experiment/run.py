@@ -33,6 +33,7 @@ from legiq_torch.core.config import ALGORITHMS
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.core.scores import ShapingOptions
 from legiq_torch.core.tasks import PAPER_TASKS, layout_task
+from legiq_torch.core.version import package_version
 from legiq_torch.experiment.checkpoints import Checkpoints
 from legiq_torch.experiment.claim_a_check import claim_a_check
 from legiq_torch.experiment.comparisons import compare_all
@@ -113,7 +114,7 @@ def _early_and_late(episodes: list[dict], shown: int = 3) -> list[dict]:
 def versions() -> dict:
     """The versions of the package and the libraries it ran on."""
     return {
-        "legiq_torch": metadata.version("legiq-torch"),
+        "legiq_torch": package_version(),
         "python": platform.python_version(),
         "torch": torch.__version__,
         "torchrl": metadata.version("torchrl"),  # read, not imported: the reproduction does not load TorchRL

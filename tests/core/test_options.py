@@ -23,7 +23,7 @@ from legiq_torch.core.options import (
     check_integer,
     check_options,
     check_real,
-    compiled_unsupported,
+    kernel_refusal,
     option,
     option_names,
     option_record,
@@ -209,12 +209,12 @@ def test_check_real_leaves_out_an_open_upper_end(low_open, high_open, interval):
 
 
 def test_compiled_unsupported_names_the_first_option_the_kernel_lacks():
-    assert compiled_unsupported(LearnerConfig().shaping()) is None
-    assert compiled_unsupported(LearnerConfig(legibility_weight=2.0, q_temperature=0.5).shaping()) == (
+    assert kernel_refusal(LearnerConfig().shaping()) is None
+    assert kernel_refusal(LearnerConfig(legibility_weight=2.0, q_temperature=0.5).shaping()) == (
         "the compiled loop scores Algorithm 1 (legibility_weight = 1), got legibility_weight=2.0")
-    assert compiled_unsupported({"legibility_score": "progress", "q_temperature": 0.5}) == (
+    assert kernel_refusal({"legibility_score": "progress", "q_temperature": 0.5}) == (
         "the compiled loop scores the paper's legibility, got legibility_score='progress'")
-    assert compiled_unsupported({"legibility_score": ["paper", "paper"], "normalize": [True, False]}) is None
+    assert kernel_refusal({"legibility_score": ["paper", "paper"], "normalize": [True, False]}) is None
 
 
 @pytest.mark.parametrize(
@@ -265,9 +265,9 @@ def test_the_recipe_a_toy_option_reaches_every_derivation():
     # The per-run encoding (batch "per_run": a [B] float64 tensor) and the compiled kernel's support.
     batch = ToyShaping.per_run([ToyShaping(toy_bonus=0.0), ToyShaping(toy_bonus=0.5)], registry=registry)
     assert batch.toy_bonus.dtype == torch.float64 and batch.toy_bonus.tolist() == [0.0, 0.5]
-    assert compiled_unsupported(batch.run_values(registry), registry) == (
+    assert kernel_refusal(batch.run_values(registry), registry) == (
         "the compiled loop scores no toy bonus, got toy_bonus=[0.0, 0.5] per run")
-    assert compiled_unsupported(ToyShaping.per_run([ToyShaping()] * 2, registry=registry).run_values(registry),
+    assert kernel_refusal(ToyShaping.per_run([ToyShaping()] * 2, registry=registry).run_values(registry),
                                 registry) is None
 
 

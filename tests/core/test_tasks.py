@@ -339,3 +339,13 @@ def test_observer_posterior_between_5_golden_values():
     # (1, 2): V_0 = 3, V_1 = 5 -> logits (1, -1) -> sigmoid(2) for goal 0.
     expected = 1 / (1 + math.exp(-2))
     torch.testing.assert_close(post[7], torch.tensor([expected, 1 - expected], dtype=torch.float64))
+
+
+def test_the_layouts_variable_s_former_name_is_refused_not_ignored(monkeypatch):
+    # LEGIQ_ENVS was renamed LEGIQ_LAYOUTS with the layouts' move into the package.
+    from legiq_torch.core.tasks import layouts_dir
+
+    monkeypatch.delenv("LEGIQ_LAYOUTS", raising=False)
+    monkeypatch.setenv("LEGIQ_ENVS", "/nowhere")
+    with pytest.raises(ValueError, match="^LEGIQ_ENVS: renamed LEGIQ_LAYOUTS"):
+        layouts_dir()

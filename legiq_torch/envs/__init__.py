@@ -6,6 +6,7 @@ from legiq_torch.core.exports import lazy_exports
 _EXPORTS = {
     "CellFeatures": "transforms",
     "GridWorldEnv": "grid_world",
+    "task_signature": "grid_world",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -16,6 +16,7 @@ Examples:
 
 from __future__ import annotations
 
+import hashlib
 from typing import Sequence
 
 import torch
@@ -38,7 +39,8 @@ class GridWorldEnv(EnvBase):
     that learn a value per goal. ``"step_count"`` ``[B, 1]`` counts the
     episode's steps; with ``max_steps`` an episode that has taken that many
     steps without entering a goal is truncated. ``"task_id"`` is each element's
-    task. The dynamics are deterministic; :meth:`set_seed` seeds the env's own
+    task and ``"task_signature"`` its :func:`task_signature` (the spec holds the
+    values, so an agent built from the env checks that it acts on its own task). The dynamics are deterministic; :meth:`set_seed` seeds the env's own
     generator, from which :meth:`rand_action` draws.
 
     Args:
@@ -70,6 +72,8 @@ class GridWorldEnv(EnvBase):
             raise ValueError(f"max_steps: expected an integer >= 1 or None, got {max_steps!r}")
         super().__init__(device=device, batch_size=torch.Size([batch_size]))
         self.params = GridParams.build(tasks, batch_size, task_id, device=self.device)
+        signatures = torch.tensor([task_signature(task) for task in self.params.tasks], dtype=torch.int64)
+        self._signature = signatures.to(self.device).index_select(0, self.params.task_id)
         self.max_steps = max_steps
         self.validate_actions = validate_actions
         self._generator = torch.Generator()
@@ -84,6 +88,7 @@ class GridWorldEnv(EnvBase):
             goal_reward=Bounded(0.0, GOAL_REWARD, shape=(*shape, num_goals), dtype=torch.float32, device=device),
             step_count=Unbounded(shape=(*shape, 1), dtype=torch.int64, device=device),
             task_id=Categorical(len(self.params.tasks), shape=shape, dtype=torch.int64, device=device),
+            task_signature=Bounded(self._signature, self._signature, shape=shape, dtype=torch.int64, device=device),
             shape=shape,
             device=device,
         )
@@ -126,6 +131,7 @@ class GridWorldEnv(EnvBase):
             goal_reward=torch.zeros((*self.batch_size, self.params.num_goals), device=self.device),
             step_count=steps[:, None],
             task_id=self.params.task_id.clone(),
+            task_signature=self._signature.clone(),
             done=false,
             terminated=false.clone(),
             truncated=false.clone(),
@@ -155,6 +161,7 @@ class GridWorldEnv(EnvBase):
             goal_reward=goal_rewards(goal_id, self.params.num_goals),
             step_count=steps[:, None],
             task_id=self.params.task_id.clone(),
+            task_signature=self._signature.clone(),
             reward=goal_reward(goal_id),
             done=(terminated | truncated)[:, None],
             terminated=terminated[:, None],
@@ -178,5 +185,14 @@ class GridWorldEnv(EnvBase):
     def to(self, device: torch.device | str) -> "GridWorldEnv":
         moved = super().to(device)
         self.params = self.params.to(self.device)
+        self._signature = self._signature.to(self.device)
         return moved
+
+
+def task_signature(task: Task) -> int:
+    """A 63-bit fingerprint of ``task``'s layout (size, start, goals, walls): equal for equal
+    layouts, different (up to hash collisions) for any other, so a mismatch of task, size or
+    goal count between an agent and an env shows."""
+    layout = repr((task.size, task.start, tuple(task.goals), tuple(sorted(task.walls))))
+    return int.from_bytes(hashlib.blake2b(layout.encode(), digest_size=8).digest(), "little") >> 1
 

@@ -505,3 +505,17 @@ def test_env_to_cuda_moves_the_grid_tables_and_steps_there():
     env = GridWorldEnv(paper_task("classic", 3), batch_size=2, max_steps=25).to("cuda")
     assert env.params.transitions.device.type == "cuda"
     assert env.rollout(5)["next", "observation"].device.type == "cuda"
+
+
+def test_the_env_writes_each_elements_task_signature_and_its_spec_holds_the_values():
+    from legiq_torch.envs.grid_world import task_signature
+
+    classic5, between5, classic3 = paper_task("classic", 5), paper_task("between", 5), paper_task("classic", 3)
+    assert len({task_signature(t) for t in (classic5, between5, classic3)}) == 3
+    assert task_signature(classic5) == task_signature(paper_task("classic", 5))  # a layout's, not an object's
+    env = GridWorldEnv([classic5, between5], batch_size=3, max_steps=10)
+    want = [task_signature(t) for t in (classic5, between5, classic5)]
+    assert env.observation_spec["task_signature"].space.low.tolist() == want
+    rollout = env.rollout(4, break_when_any_done=False)
+    assert rollout["task_signature"][:, 0].tolist() == want and rollout["next", "task_signature"][:, -1].tolist() == want
+    check_env_specs(env)

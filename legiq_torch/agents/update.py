@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import torch
 
 from legiq_torch.core.step_rule import learn
+from legiq_torch.agents.checks import cells_in_grid, finite, require, same_task
 
 if TYPE_CHECKING:
     from tensordict import TensorDictBase
@@ -48,6 +49,11 @@ class TabularUpdate:
         """Learns from ``transitions`` ``[*batch]`` or ``[*batch, T]`` (time last)."""
         batch = self.agent.batch_shape
         shape = transitions.batch_size
+        if "next" not in transitions.keys():
+            raise ValueError(
+                f"transitions: expected a 'next' entry (what each step led to, as env.rollout and collectors give), "
+                f"got keys {sorted(map(str, transitions.keys()))}"
+            )
         if shape == batch:
             self.learn_step(transitions, transitions.get("next"))
         elif shape[:-1] == batch:
@@ -69,14 +75,23 @@ class TabularUpdate:
         # Each Q-table's reward: the per-goal tables learn each goal's own, the single table the task's.
         reward = _get(next_tensordict, "goal_reward" if agent.modified else "reward", "next")
         visits = after["episode_visits"].reshape(runs, -1)
+        cell, next_cell = root["observation"].reshape(runs), after["observation"].reshape(runs)
+        reward = reward.reshape(runs, -1)
+        checks = [cells_in_grid("observation", cell, agent.num_states),
+                  cells_in_grid("('next', 'observation')", next_cell, agent.num_states),
+                  finite("('next', 'goal_reward')" if agent.modified else "('next', 'reward')", reward)]
+        if agent.task_signature is not None:
+            signature = _get(tensordict, "task_signature", "").reshape(runs)
+            checks.append(same_task(signature, agent.task_signature, agent.num_states, agent.num_goals))
+        require(checks)
         learn(
             agent.step_params(),
             agent.tables(),
-            root["observation"].reshape(runs),
+            cell,
             root["action"].reshape(runs).long(),
-            after["observation"].reshape(runs),
+            next_cell,
             after["goal_id"].reshape(runs),
-            reward.reshape(runs, -1),
+            reward,
             after["terminated"].reshape(runs),
             after["done"].reshape(runs),
             (visits, root["step_count"].reshape(runs), torch.zeros_like(visits[:, 0])),

@@ -60,6 +60,7 @@ from legiq_torch.core.scores import (
     uniform_explore_scores,
 )
 from legiq_torch.core.step_rule import EpisodeContext, active_runs, begin_step, exploring
+from legiq_torch.agents.checks import cells_in_grid, finite, require, same_task
 
 
 def flat_runs(tensordict: TensorDictBase, key: str, runs: int, *feature: int) -> torch.Tensor:
@@ -92,19 +93,45 @@ class _ReadsAgent(TensorDictModuleBase):
 class EpisodeContextModule(_ReadsAgent):
     """The step's context: at a run's first step (``step_count == 0``) its
     ``target_goal`` and ``known_goals``; the ``explore`` flag and the
-    ``action_keys`` (tie-break keys) of the step's random decisions."""
+    ``action_keys`` (tie-break keys) of the step's random decisions; and
+    ``schedule_done``, the runs that had completed their episode schedule.
 
-    def __init__(self, agent) -> None:
+    A run past its schedule still starts each episode with a target among the
+    known goals, as during learning (the fast loop's frozen runs never act, so
+    this is the TorchRL path's rule alone; see
+    :class:`~legiq_torch.agents.tabular_agent.TabularAgent`). It checks each step's
+    cells against the agent's grid and the env's ``task_signature`` against the
+    agent's (one fused check, :mod:`legiq_torch.agents.checks`).
+
+    Args:
+        agent: the agent.
+        target: every new episode targets this goal where it is known (an evaluation of
+            one goal); ``None``: drawn among the known goals (the lowest-index one when
+            deterministic).
+    """
+
+    def __init__(self, agent, target: int | None = None) -> None:
+        signature = ["task_signature"] if agent.task_signature is not None else []
         super().__init__(
             agent,
-            ["observation", "step_count", "target_goal", "known_goals", "start_cell"],
-            ["target_goal", "known_goals", "explore", "action_keys"],
+            ["observation", "step_count", "target_goal", "known_goals", "start_cell", *signature],
+            ["target_goal", "known_goals", "explore", "action_keys", "schedule_done"],
         )
+        if target is not None and (isinstance(target, bool) or not isinstance(target, int)
+                                   or not 0 <= target < agent.num_goals):
+            raise ValueError(f"target: expected a goal index in 0..{agent.num_goals - 1} or None, got {target!r}")
+        self.target = target
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         agent = self.agent
         runs, goals = agent.runs, agent.num_goals
         params, tables = agent.step_params(), agent.tables()
+        cell = flat_runs(tensordict, "observation", runs)
+        checks = [cells_in_grid("observation", cell, agent.num_states)]
+        if agent.task_signature is not None:
+            signature = flat_runs(tensordict, "task_signature", runs)
+            checks.append(same_task(signature, agent.task_signature, agent.num_states, goals))
+        require(checks)
         if exploration_type() in (ExplorationType.RANDOM, None):
             draws = agent.draws(int(agent.decision_step))
             agent.decision_step += 1
@@ -112,18 +139,23 @@ class EpisodeContextModule(_ReadsAgent):
         else:
             draws = agent.deterministic_draws()
             explore = torch.zeros(runs, dtype=torch.bool, device=agent.q.device)
-        cell = flat_runs(tensordict, "observation", runs)
+        goal_keys = draws.goal_keys
+        if self.target is not None:  # the target's key above every drawn one
+            goal_keys = goal_keys.masked_fill(params.index.goal_range == self.target, torch.iinfo(torch.int64).max)
         context = EpisodeContext(
             flat_runs(tensordict, "target_goal", runs),
             flat_runs(tensordict, "known_goals", runs, goals),
             flat_runs(tensordict, "start_cell", runs),
         )
         step = flat_runs(tensordict, "step_count", runs)
-        context = begin_step(params, tables, context, cell, step, draws.goal_keys, active_runs(params, tables))
+        learning = active_runs(params, tables)
+        # Every run, finished ones included, starts its episodes as during learning.
+        context = begin_step(params, tables, context, cell, step, goal_keys, torch.ones_like(learning))
         set_runs(tensordict, "target_goal", context.target)
         set_runs(tensordict, "known_goals", context.known)
         set_runs(tensordict, "explore", explore)
         set_runs(tensordict, "action_keys", draws.action_keys)
+        set_runs(tensordict, "schedule_done", ~learning)
         return tensordict
 
 
@@ -183,7 +215,8 @@ class LegibilityShaper(TensorDictModuleBase):
     Reads ``action_value`` ``[*, A]`` from any source (a Q-table, a network)
     and writes ``exploit_score`` ``[*, A]``: ``log(L * squash(Q))``, or the
     prior where legibility is unknown; plain ``Q`` below ``min_goals`` known
-    goals, and zeros (a uniform choice) while none is known.
+    goals, and zeros (a uniform choice) while none is known. A NaN or infinite
+    ``action_value``, or ``log_legibility`` where ``legibility_known``, raises.
 
     Args:
         options: the :class:`~legiq_torch.core.scores.ShapingOptions` (per-run ``[R]``
@@ -225,6 +258,8 @@ class LegibilityShaper(TensorDictModuleBase):
             log_legibility=tensordict.get("log_legibility").reshape(-1, num_actions).to(action_value.dtype),
             legibility_known=tensordict.get("legibility_known").reshape(-1, num_actions),
         )
+        require([finite("action_value", action_value),
+                  finite("log_legibility", inputs.log_legibility, where=inputs.legibility_known)])
         known = tensordict.get("known_goals")
         num_known = known.reshape(-1, known.shape[-1]).sum(dim=-1)
         prior = log_uniform_prior(num_known, action_value.dtype)
@@ -255,7 +290,8 @@ class LeastLegibleExplorer(TensorDictModuleBase):
 
 
 class GreedyExploit(TensorDictModuleBase):
-    """The original algorithm's exploit scores: ``action_value`` itself (greedy, random ties)."""
+    """The original algorithm's exploit scores: ``action_value`` itself (greedy, random ties;
+    a NaN or infinite value raises)."""
 
     def __init__(self) -> None:
         super().__init__()
@@ -263,7 +299,9 @@ class GreedyExploit(TensorDictModuleBase):
         self.out_keys = ["exploit_score"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        tensordict.set("exploit_score", tensordict.get("action_value"))
+        action_value = tensordict.get("action_value")
+        require([finite("action_value", action_value)])
+        tensordict.set("exploit_score", action_value)
         return tensordict
 
 
@@ -306,9 +344,10 @@ class AgentPolicy(TensorDictSequential):
     """A ``TensorDictSequential`` of policy modules with the agent registered
     once as ``agent`` (its tables are the policy's buffers).
 
-    Its :attr:`spec` describes every output, so a TorchRL collector learns the
-    output keys from it instead of calling the policy once on a dummy input
-    (which would advance the decision streams).
+    Its :attr:`spec` describes every output, those of a replaced ``q_module``
+    or ``network`` included, so a TorchRL collector learns the output keys from
+    it instead of calling the policy once on a dummy input (which would advance
+    the decision streams).
     """
 
     def __init__(self, agent, *modules: TensorDictModuleBase) -> None:
@@ -317,20 +356,29 @@ class AgentPolicy(TensorDictSequential):
 
     @property
     def spec(self) -> Composite | None:
-        """The specs of the policy's outputs (``None`` where a replaced Q-module
-        needs inputs the agent does not know)."""
+        """The specs of the policy's outputs, found by running it once, drawing
+        nothing, on zeros shaped as the env's: the env the agent's transforms
+        are in (:meth:`~legiq_torch.agents.tabular_agent.TabularAgent.attached_env`),
+        so a module reading any of its keys (``cell_features``, ...) runs; else
+        the keys the agent knows. ``None`` where a module needs a key neither has."""
         agent = self.agent
         shape, device = agent.batch_shape, agent.q.device
         long = dict(dtype=torch.int64, device=device)
-        probe = TensorDict(
-            observation=torch.zeros(shape, **long),
-            step_count=torch.zeros(*shape, 1, **long),
-            target_goal=torch.full(shape, -1, **long),
-            known_goals=torch.zeros(*shape, agent.num_goals, dtype=torch.bool, device=device),
-            start_cell=torch.zeros(shape, **long),
-            batch_size=shape,
-            device=device,
-        )
+        env = agent.attached_env()
+        if env is not None and env.batch_size == shape:
+            probe = env.fake_tensordict().exclude("next").to(device)
+        else:
+            probe = TensorDict(
+                observation=torch.zeros(shape, **long),
+                step_count=torch.zeros(*shape, 1, **long),
+                target_goal=torch.full(shape, -1, **long),
+                known_goals=torch.zeros(*shape, agent.num_goals, dtype=torch.bool, device=device),
+                start_cell=torch.zeros(shape, **long),
+                batch_size=shape,
+                device=device,
+            )
+        if agent.task_signature is not None:
+            probe.set("task_signature", agent.task_signature.reshape(shape))
         try:
             with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():  # draws nothing
                 out = self(probe)
@@ -349,6 +397,7 @@ def make_policy(
     q_module: TensorDictModuleBase | None = None,
     features: TensorDictModuleBase | None = None,
     network: TensorDictModuleBase | None = None,
+    target: int | None = None,
 ) -> AgentPolicy:
     """The policy of ``agent`` (an ``OriginalAgent`` or ``LegibleAgent``).
 
@@ -363,6 +412,8 @@ def make_policy(
             ``q_module`` reads. Its parameters are then the policy's
             ``module.0``, where TorchRL's weight sync looks for a value
             network laid out as ``TensorDictSequential(network)``.
+        target: every new episode targets this goal where it is known (see
+            :class:`EpisodeContextModule`), e.g. to evaluate the path to each goal.
     """
     q_module = q_module if q_module is not None else QTable(agent)
     if agent.modified:
@@ -371,4 +422,4 @@ def make_policy(
     else:
         scoring = [GreedyExploit(), UniformExplorer()]
     first = [network] if network is not None else []
-    return AgentPolicy(agent, *first, EpisodeContextModule(agent), q_module, *scoring, ExploreOrExploit())
+    return AgentPolicy(agent, *first, EpisodeContextModule(agent, target), q_module, *scoring, ExploreOrExploit())

@@ -69,7 +69,20 @@ class TabularAgent(nn.Module):
         shaping: per-run shaping options (:meth:`~legiq_torch.core.scores.ShapingOptions.per_run`)
             replacing ``config``'s.
         decays: ``[R]`` per-run epsilon decay rates replacing ``config.decay``.
+        task_signature: ``[R]`` each run's task fingerprint
+            (:func:`~legiq_torch.envs.grid_world.task_signature`; :meth:`from_env` reads it from the
+            env's spec): the policy and the update then check every step's ``task_signature``
+            against it (``None``: no check, the cells are still checked against ``num_states``).
         device: where the tables live.
+
+    **After the schedule.** A run that has completed its ``config.episodes`` episodes has
+    finished learning (:attr:`finished`): the update leaves its tables alone, and the policy
+    goes on acting on what it learned by the rule of its last episodes: each new episode draws
+    a target among the known goals, the choice is the shaped (or greedy) exploit of its tables,
+    and epsilon stays at ``epsilon_E = epsilon_start * exp(-decay * E)``, entry ``E`` of the
+    schedule (the rate it decays to after its ``E`` episodes, the entry the step rule reads
+    for finished runs, so the fast loop's records are unchanged). Under ``DETERMINISTIC`` it
+    never explores, so an evaluation after training follows the learned paths.
     """
 
     algorithm: str = ""
@@ -84,6 +97,7 @@ class TabularAgent(nn.Module):
         run_ids: torch.Tensor | Sequence[int] | None = None,
         shaping: ShapingOptions | None = None,
         decays: torch.Tensor | Sequence[float] | None = None,
+        task_signature: torch.Tensor | Sequence[int] | None = None,
         device: torch.device | str = "cpu",
     ) -> None:
         super().__init__()
@@ -115,6 +129,9 @@ class TabularAgent(nn.Module):
         if run_ids.shape != (runs,):
             raise ValueError(f"run_ids: expected {runs} entries, got shape {tuple(run_ids.shape)}")
         self.register_buffer("run_ids", run_ids.to(device))
+        # Configuration, not learned: not in the state dict.
+        self.register_buffer("task_signature", _per_run_signatures(task_signature, runs, device), persistent=False)
+        self._transforms = None  # the agent's last env transforms (where the policy's spec finds the env)
         epsilon, epsilon_rows = _epsilon_schedules(config, runs, decays, device)
         self.register_buffer("epsilon", epsilon, persistent=False)
         self.register_buffer("epsilon_rows", epsilon_rows, persistent=False)
@@ -137,9 +154,10 @@ class TabularAgent(nn.Module):
     def from_env(cls, env: EnvBase, config: LearnerConfig, seed: int = 0, **kwargs) -> "TabularAgent":
         """An agent for every element of ``env``'s batch (``[B]`` or ``[workers, B]``).
 
-        Reads the cell count from the ``observation`` spec and the goal count
-        from the ``goal_reward`` spec of a :class:`~legiq_torch.envs.grid_world.GridWorldEnv`
-        (or a batched or transformed env around it).
+        Reads the cell count from the ``observation`` spec, the goal count
+        from the ``goal_reward`` spec and each element's ``task_signature`` of a
+        :class:`~legiq_torch.envs.grid_world.GridWorldEnv` (or a batched or transformed env
+        around it).
         """
         spec = env.observation_spec
         if "observation" not in spec.keys() or "goal_reward" not in spec.keys():
@@ -149,6 +167,8 @@ class TabularAgent(nn.Module):
             )
         num_states = int(spec["observation"].space.n)
         num_goals = int(spec["goal_reward"].shape[-1])
+        if "task_signature" in spec.keys():
+            kwargs.setdefault("task_signature", spec["task_signature"].space.low)
         cls = cls if cls.algorithm else agent_class(config.algorithm)
         return cls(config, env.batch_size, num_states, num_goals, seed=seed, device=env.device or "cpu", **kwargs)
 
@@ -157,6 +177,15 @@ class TabularAgent(nn.Module):
     @property
     def runs(self) -> int:
         return self.q.shape[0]
+
+    @property
+    def finished(self) -> torch.Tensor:
+        """``[R]`` bool: the runs that have completed their episode schedule (they act, and learn no more)."""
+        return self.episode >= self.config.episodes
+
+    def attached_env(self) -> EnvBase | None:
+        """The env that :meth:`env_transforms` were last appended to (``None`` before, or once it is gone)."""
+        return None if self._transforms is None else self._transforms.container
 
     def tables(self) -> Tables:
         """The learned tables and counters (the buffers themselves, written in place)."""
@@ -214,16 +243,16 @@ class TabularAgent(nn.Module):
 
     # -- TorchRL -----------------------------------------------------------------
 
-    def policy(self, q_module=None, features=None, network=None) -> AgentPolicy:
+    def policy(self, q_module=None, features=None, network=None, target: int | None = None) -> AgentPolicy:
         """The agent's policy, a ``TensorDictSequential`` of TorchRL modules
         (see :mod:`legiq_torch.agents.policy_modules`); ``q_module`` replaces the Q-table,
-        ``features`` the legibility features, ``network`` runs first
-        (:func:`~legiq_torch.agents.policy_modules.make_policy`)."""
+        ``features`` the legibility features, ``network`` runs first, ``target`` fixes each
+        episode's target goal where known (:func:`~legiq_torch.agents.policy_modules.make_policy`)."""
         # TorchRL is imported where it is used: the fast loop and the reproduction never load it
         # (its import is about 0.4 s of every `legiq reproduce`).
         from legiq_torch.agents.policy_modules import make_policy
 
-        return make_policy(self, q_module, features, network)
+        return make_policy(self, q_module, features, network, target)
 
     def make_tensordict_primer(self) -> TensorDictPrimer:
         """The primer of the policy's episode context: ``target_goal`` (``-1``)
@@ -251,7 +280,9 @@ class TabularAgent(nn.Module):
         parts = [EpisodePath(self.num_states), self.make_tensordict_primer(), InitTracker()]
         if online_update:
             parts.append(OnlineUpdate(self))
-        return Compose(*parts)
+        transforms = Compose(*parts)
+        object.__setattr__(self, "_transforms", transforms)  # held, not registered (the env owns it)
+        return transforms
 
     def update(self, transitions) -> None:
         """Learns from ``transitions`` (see :class:`~legiq_torch.agents.update.TabularUpdate`)."""
@@ -278,6 +309,16 @@ class LegibleAgent(TabularAgent):
 def agent_class(algorithm: str) -> type[TabularAgent]:
     """The agent class of ``algorithm`` (``"original"`` or ``"modified"``)."""
     return LegibleAgent if algorithm == "modified" else OriginalAgent
+
+
+def _per_run_signatures(task_signature, runs: int, device: torch.device) -> torch.Tensor | None:
+    """``[R]`` int64 each run's task signature (``None`` stays ``None``: no check)."""
+    if task_signature is None:
+        return None
+    task_signature = torch.as_tensor(task_signature, dtype=torch.int64).flatten().to(device)
+    if task_signature.shape != (runs,):
+        raise ValueError(f"task_signature: expected {runs} entries, got shape {tuple(task_signature.shape)}")
+    return task_signature
 
 
 def _epsilon_schedules(

@@ -252,3 +252,25 @@ def test_q_module_is_any_tensordict_module_base():
     # Greedy on the constant values is always "right" (3); exploring steps are uniform.
     assert (rollout["action"][~rollout["explore"]] == 3).all()
     assert (~rollout["explore"]).sum() > 0
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_collector_does_not_dry_run_a_policy_whose_q_module_reads_a_key_of_the_env_alone(algorithm):
+    # A network reading cell_features (a transform appended after the agent's): the policy's spec
+    # comes from the env the agent's transforms are in, so it covers every output.
+    from legiq_torch.envs.transforms import CellFeatures
+
+    env, agent = agent_env(algorithm)
+    env.append_transform(CellFeatures(3, 1))
+    net = torch.nn.Linear(12, 4).double()
+    policy = agent.policy(q_module=TensorDictModule(lambda x: net(x.double()), in_keys=["cell_features"],
+                                                    out_keys=["action_value"]))
+    spec = policy.spec
+    assert spec is not None and set(policy.out_keys) <= set(spec.keys())
+    assert spec["action_value"].shape == (4, 4) and spec["action_value"].dtype == torch.float64
+    before = int(agent.decision_step)
+    collector = Collector(env, policy, frames_per_batch=8, total_frames=16)
+    assert int(agent.decision_step) == before  # no dry run of the policy at the collector's start
+    batches = list(collector)
+    collector.shutdown()
+    assert int(agent.decision_step) == before + 4 and batches[0]["action_value"].shape == (4, 2, 4)

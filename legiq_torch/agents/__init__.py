@@ -1,6 +1,6 @@
 """The tabular agents: their learning state as an ``nn.Module``, the TorchRL policy modules, the update,
-the agents' env transforms, the fast-loop learners, the compiled backends' inputs from a learner and the
-warm-up that fills numba's cache."""
+the agents' env transforms, the checkpoints of TorchRL runs, the fast-loop learners, the compiled
+backends' inputs from a learner and the warm-up that fills numba's cache."""
 
 from legiq_torch.core.exports import lazy_exports
 
@@ -21,15 +21,22 @@ _EXPORTS = {
     "OriginalAgent": "tabular_agent",
     "OriginalQLearner": "learners",
     "QTable": "policy_modules",
+    "ResumableCollector": "checkpoints",
     "TabularAgent": "tabular_agent",
     "TabularLearner": "learners",
     "TabularUpdate": "update",
     "UniformExplorer": "policy_modules",
     "agent_class": "tabular_agent",
+    "carry_tensordict": "checkpoints",
+    "collector_state": "checkpoints",
     "flat_runs": "policy_modules",
     "kernel_arguments": "kernel_inputs",
+    "load_collector_state": "checkpoints",
     "make_learner": "learners",
     "make_policy": "policy_modules",
+    "plain_state": "checkpoints",
+    "resume_run": "checkpoints",
+    "save_run": "checkpoints",
     "set_runs": "policy_modules",
     "warm_up_compiled": "compile_cache",
 }

@@ -1,5 +1,5 @@
 """Legible deep RL: goal-conditioned Q-networks behind the same shaper, their losses, training with
-TorchRL's stack, the DQN run and its report."""
+TorchRL's stack (checkpoints that resume TorchRL's trainer), the DQN run and its report."""
 
 from legiq_torch.core.exports import lazy_exports
 
@@ -11,6 +11,7 @@ _EXPORTS = {
     "DQNConfig": "training",
     "DQNRunArgs": "run",
     "GoalHeadsMLP": "networks",
+    "GreedyAnnealingFrames": "checkpoints",
     "LegibilityPotentialShaping": "potential_shaping",
     "MemberDQNLoss": "losses",
     "NetworkLegibilityFeatures": "network_distances",
@@ -20,6 +21,7 @@ _EXPORTS = {
     "SeedReplayBuffer": "seed_replay",
     "TableLearningHook": "torchrl_trainer",
     "TargetGoalSelect": "networks",
+    "TrainerRandomStream": "checkpoints",
     "Training": "training",
     "bench_section": "report",
     "build_dqn": "training",
@@ -35,6 +37,7 @@ _EXPORTS = {
     "observer_potential": "potential_shaping",
     "plot_dqn_curves": "report",
     "record_and_learn": "training",
+    "register_checkpoint_hooks": "checkpoints",
     "render_dqn_report": "report",
     "section_metrics": "report",
     "section_verdict": "report",

@@ -84,11 +84,13 @@ class SeedReplayBuffer:
         return self.data[(first + slots).reshape(-1)]
 
     def state_dict(self) -> dict:
-        return {"data": self.data, "cursor": self.cursor.clone(), "counts": self.counts.clone(),
+        """The slots ``[S * capacity]`` (a plain dict, for ``torch.load(weights_only=True)``), positions and generators."""
+        return {"data": None if self.data is None else self.data.to_dict(), "cursor": self.cursor.clone(), "counts": self.counts.clone(),
                 "generators": [g.get_state() for g in self.generators]}
 
     def load_state_dict(self, state: dict) -> None:
-        self.data = None if state["data"] is None else state["data"].clone()
+        slots = [len(self.seeds) * self.capacity]
+        self.data = None if state["data"] is None else TensorDict(state["data"], batch_size=slots).clone()
         self.cursor, self.counts = state["cursor"].clone(), state["counts"].clone()
         for g, s in zip(self.generators, state["generators"]):
             g.set_state(s)

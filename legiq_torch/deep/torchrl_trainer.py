@@ -44,13 +44,14 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import SoftUpdate
 from torchrl.trainers import Trainer, TrainerHookBase
 from torchrl.trainers.algorithms import DQNTrainer as TorchRLDQNTrainer
 
-from legiq_torch.deep.training import DQNAgent, DQNConfig, record_and_learn
+from legiq_torch.agents.checkpoints import ResumableCollector, plain_state
+from legiq_torch.deep.checkpoints import TrainerRandomStream, register_checkpoint_hooks
+from legiq_torch.deep.training import EXPLORATION_STREAM, DQNAgent, DQNConfig, record_and_learn
 from legiq_torch.core.options import check_integer
 
 
@@ -79,11 +80,13 @@ class TableLearningHook(TrainerHookBase):
         return batch
 
     def state_dict(self) -> dict:
-        return {"tabular": self.agent.tabular.state_dict(), "records": self.records}
+        """The tables and counters, and the records ``[K, envs]`` as a plain dict (``None`` before the first batch)."""
+        return {"tabular": self.agent.tabular.state_dict(), "records": plain_state(self.records)}
 
     def load_state_dict(self, state_dict: dict) -> None:
         self.agent.tabular.load_state_dict(state_dict["tabular"])
-        self._records = [state_dict["records"]] if state_dict["records"] is not None else []
+        records = state_dict["records"]
+        self._records = [] if records is None else [TensorDict(records).auto_batch_size_(batch_dims=2).clone()]
 
     def register(self, trainer: Trainer, name: str = "table_learning") -> None:
         trainer.register_op("batch_process", self)
@@ -103,6 +106,15 @@ def make_trainer(agent: DQNAgent, dqn: DQNConfig, total_frames: int, **trainer_o
     Gradient steps start with the first batch (TorchRL's trainer has no
     ``learning_starts``; its ``init_random_frames`` would act at random).
 
+    The trainer's ``state_dict()`` (and so TorchRL's trainer file, ``save_trainer_file=``)
+    resumes the run bitwise, and ``load_from_file`` reads it with ``weights_only=True``:
+    the collector is a :class:`~legiq_torch.agents.checkpoints.ResumableCollector` (the
+    episodes in progress), and :func:`~legiq_torch.deep.checkpoints.register_checkpoint_hooks`
+    adds the replay buffer, the trainer's own random stream (seeded by the first member's
+    seed plus :data:`~legiq_torch.deep.training.EXPLORATION_STREAM`, as
+    :class:`~legiq_torch.deep.training.SeedBatchedTrainer`'s) and the greedy module's
+    annealing position.
+
     Args:
         agent: from :func:`~legiq_torch.deep.training.make_agent`.
         dqn: its hyperparameters.
@@ -111,8 +123,10 @@ def make_trainer(agent: DQNAgent, dqn: DQNConfig, total_frames: int, **trainer_o
             ``progress_bar`` (default ``False``), ...).
     """
     check_integer("total_frames", total_frames, minimum=1)
-    collector = Collector(agent.env, agent.policy, frames_per_batch=agent.tabular.runs * dqn.steps_per_batch,
-                          total_frames=total_frames)
+    stream = TrainerRandomStream(EXPLORATION_STREAM + agent.members[0])
+    with stream.owned():  # the collector's first reset draws from it too
+        collector = ResumableCollector(agent.env, agent.policy, total_frames=total_frames,
+                                       frames_per_batch=agent.tabular.runs * dqn.steps_per_batch)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(dqn.buffer_size), batch_size=dqn.batch_size)
     trainer = TorchRLDQNTrainer(
         collector=collector,
@@ -128,4 +142,5 @@ def make_trainer(agent: DQNAgent, dqn: DQNConfig, total_frames: int, **trainer_o
     )
     trainer.table_learning = TableLearningHook(agent)
     trainer.table_learning.register(trainer)
+    register_checkpoint_hooks(trainer, stream)
     return trainer

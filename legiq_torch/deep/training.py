@@ -74,6 +74,7 @@ from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import SoftUpdate
 
+from legiq_torch.agents.checkpoints import carry_tensordict, plain_state
 from legiq_torch.agents.tabular_agent import TabularAgent
 from legiq_torch.core.config import LearnerConfig
 from legiq_torch.deep.losses import LOSS_FUNCTIONS, AllGoalsDQNLoss, MemberDQNLoss
@@ -319,8 +320,9 @@ class SeedBatchedTrainer:
     the tabular agent's tables and counters, the baseline's epsilon, the
     trainer's torch random stream (epsilon-greedy draws), the episode in
     progress of every grid (the collector's current tensordict) and the
-    records so far. A trainer built the same way and given it with
-    :meth:`load_state_dict` continues as the original would have.
+    records so far, every TensorDict as a plain dict, so ``torch.load`` reads
+    it with ``weights_only=True``. A trainer built the same way and given it
+    with :meth:`load_state_dict` continues as the original would have.
 
     ``EGreedyModule`` (and the collector's first reset) draw from torch's
     global generator. The trainer owns that stream: it swaps its own state in
@@ -408,8 +410,8 @@ class SeedBatchedTrainer:
             "optimizer": self.optimizer.state_dict(),
             "buffer": self.buffer.state_dict(),
             "torch_rng": self.torch_rng.clone(),
-            "carry": self.collector._carrier.clone(),  # the episode in progress of every grid
-            "records": torch.cat(self.records) if self.records else None,
+            "carry": plain_state(self.collector._carrier),  # the episode in progress of every grid
+            "records": plain_state(torch.cat(self.records)) if self.records else None,
             "losses": [v.clone() for v in self.losses],
             "frames": self.frames,
         }
@@ -422,8 +424,9 @@ class SeedBatchedTrainer:
         self.optimizer.load_state_dict(state["optimizer"])
         self.buffer.load_state_dict(state["buffer"])
         self.torch_rng = state["torch_rng"].clone()
-        self.collector._carrier = state["carry"].clone()
-        self.records = [state["records"]] if state["records"] is not None else []
+        self.collector._carrier = carry_tensordict(state["carry"], like=self.collector._carrier)
+        records = state["records"]
+        self.records = [] if records is None else [TensorDict(records).auto_batch_size_(batch_dims=2).clone()]
         self.losses, self.frames = [v.clone() for v in state["losses"]], state["frames"]
 
     def shutdown(self) -> None:

@@ -148,7 +148,7 @@ def test_resumed_training_continues_as_the_uninterrupted_one(agent, tmp_path):
     torch.save(whole.state_dict(), tmp_path / "half.pt")
     expected = whole.run(batches=30)
     resumed = trainer()
-    resumed.load_state_dict(torch.load(tmp_path / "half.pt", weights_only=False))
+    resumed.load_state_dict(torch.load(tmp_path / "half.pt", weights_only=True))  # plain tensors, dicts, lists
     got = resumed.run(batches=30)
     assert got.frames == expected.frames == 60 * 2 * SMALL.steps_per_batch  # 60 batches of 2 grids per seed
     assert torch.equal(got.losses, expected.losses)

@@ -4,8 +4,12 @@ value network is where the policy's weights are, and the tables learn through a 
 
 from __future__ import annotations
 
+import ast
+import inspect
 import math
+import re
 import warnings
+from pathlib import Path
 
 import pytest
 import torch
@@ -111,3 +115,19 @@ def test_table_learning_state_round_trips():
     fresh.load_state_dict(state)
     assert torch.equal(fresh.agent.tabular.distances, built.tabular.distances)
     assert torch.equal(fresh.records["cell"], trainer.table_learning.records["cell"])
+
+
+def test_every_run_metrics_the_docs_show_is_a_call_that_binds_to_its_signature():
+    # docs/dqn.md named run_metrics beside the trainer's records only: run_metrics(records), as a reader
+    # would write it, raises TypeError (it needs the grids and the episode count too).
+    root = Path(__file__).resolve().parents[2]
+    blocks = [(doc.name, block) for doc in [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+              for block in re.findall(r"```python\n(.*?)```", doc.read_text(encoding="utf-8"), re.S)
+              if "run_metrics" in block]
+    assert blocks
+    for name, block in blocks:
+        calls = [node for node in ast.walk(ast.parse(block)) if isinstance(node, ast.Call)
+                 and getattr(node.func, "id", getattr(node.func, "attr", None)) == "run_metrics"]
+        assert calls, f"{name}: an example names run_metrics without calling it"
+        for call in calls:
+            inspect.signature(run_metrics).bind(*call.args, **{k.arg: k.value for k in call.keywords})

@@ -109,7 +109,7 @@ import os, signal, sys, warnings
 import torch
 sys.path[:0] = [{root!r}, {tests!r}]
 warnings.simplefilter("ignore")
-from test_checkpoints import STOP, _outcome, _trainer
+from test_trainer_checkpoints import STOP, _outcome, _trainer
 agent, path, out = sys.argv[1], sys.argv[2], sys.argv[3]
 if out == "kill":  # write the trainer file every 3 batches, and die without warning after the first
     trainer = _trainer(agent, save_trainer_file=path, save_trainer_interval=STOP - 1)

@@ -34,7 +34,8 @@ class TrainerRandomStream(TrainerHookBase):
     ``train()`` runs (swapped in at the trainer's ``setup``, out at its ``shutdown``) and inside
     :meth:`owned`, and the caller's state again after. So a training's draws (replay samples,
     epsilon-greedy) do not depend on what ran before it in the process, and its ``state_dict()``
-    (``{"torch": [5056] uint8}``) is the stream's position, read live inside ``train()``."""
+    (``{"torch": [5056] uint8}``) is the stream's position, read live inside ``train()``. A ``train()``
+    that raises skips the trainer's shutdown ops, and leaves torch's generator on the trainer's stream."""
 
     def __init__(self, seed: int) -> None:
         self.state = torch.Generator().manual_seed(seed).get_state()

@@ -121,6 +121,7 @@ def _probes(agent):
                 known_goals=torch.ones(agent.runs, agent.num_goals, dtype=torch.bool),
                 start_cell=torch.full((agent.runs,), 1),  # classic 3 starts at cell 1
                 cell_features=features.encode(observation, torch.zeros_like(observation)),
+                task_signature=agent.task_signature.clone(),  # what the env writes: the policy checks it
                 batch_size=[agent.runs],
             )
 

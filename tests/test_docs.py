@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 import torch
+from torchrl.collectors import BaseCollector
+from torchrl.envs import EnvBase
 
 ROOT = Path(__file__).resolve().parent.parent
 # [text](target) with a relative target (no scheme, no pure #anchor).
@@ -62,9 +64,16 @@ def test_every_example_of_a_document_runs_in_order(name, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     torch.manual_seed(0)
     namespace: dict = {"__name__": "__docs__"}
-    for number, block in enumerate(_examples(ROOT / name)[0]):
-        with contextlib.redirect_stdout(io.StringIO()):
-            exec(compile(block, f"{name} example {number + 1}", "exec"), namespace)
+    try:
+        for number, block in enumerate(_examples(ROOT / name)[0]):
+            with contextlib.redirect_stdout(io.StringIO()):
+                exec(compile(block, f"{name} example {number + 1}", "exec"), namespace)
+    finally:  # a failing block must not leave a ParallelEnv's workers holding the test run open
+        for value in namespace.values():
+            if isinstance(value, BaseCollector):
+                value.shutdown()
+            elif isinstance(value, EnvBase) and not value.is_closed:
+                value.close()
 
 
 def test_every_example_shown_but_not_run_says_why():

@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import pytest
 import torch
-from tensordict.nn import TensorDictModule, TensorDictModuleBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tensordict.nn import TensorDictModuleBase
 
-from support_agents import ALGORITHMS, agent_env, config
+from support_agents import ALGORITHMS, agent_env
 from legiq_torch import GridWorldEnv, LegibleAgent, TabularAgent, paper_task
 from legiq_torch.core.config import paper_config
 from legiq_torch.agents.checks import cells_in_grid, finite, require

@@ -57,6 +57,8 @@ class BenchSpec:
     backends: tuple[str, ...] = ("torch", "compiled")  # learning loops measured side by side
     gpu_batches: tuple[int, ...] = (1024, 16384, 65536, 262144)  # B of the cuda backend on classic 9, if a GPU
     torch_compile: bool = True  # also measure the rejected candidate: torch.compile of the batched step
+    process_timing: bool = True  # also time the in-process reproductions as `legiq reproduce` processes
+    jit_timing: bool = True  # also time the compiled backend's first compile in a fresh process (empty cache)
 
 
 QUICK = BenchSpec(
@@ -70,6 +72,8 @@ QUICK = BenchSpec(
     reproduction_runs=2,
     torch_compile=False,
     gpu_batches=(64,),
+    process_timing=False,
+    jit_timing=False,
 )
 
 
@@ -246,9 +250,10 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
     out: dict = {"spec": spec.__dict__, "throughput": [], "scaling": [], "rollout": [], "reference": [],
                  "reproduction": [], "threads": {"torch": torch.get_num_threads()}, "load_average": [os.getloadavg()[0]]}
     if "compiled" in spec.backends:
-        out["jit_seconds"] = jit_seconds()
-        log(f"compiled backend JIT, fresh process: {out['jit_seconds']['cold']:.2f} s with an empty cache, "
-            f"{out['jit_seconds']['cached']:.2f} s from the cache")
+        if spec.jit_timing:
+            out["jit_seconds"] = jit_seconds()
+            log(f"compiled backend JIT, fresh process: {out['jit_seconds']['cold']:.2f} s with an empty cache, "
+                f"{out['jit_seconds']['cached']:.2f} s from the cache")
         warm_up_compiled()  # this process's throughput rows are warm
     out["import_seconds"] = import_seconds()
     log(f"import legiq_torch, fresh process: {out['import_seconds']:.2f} s")
@@ -312,7 +317,8 @@ def reproduction_rows(spec: BenchSpec, log=print) -> list[dict]:
             row = {"backend": backend, "workers": results["workers"], "seconds": time.perf_counter() - began,
                    "loop_seconds": sum(loop["wall_seconds"] for loop in results["loops"]),
                    "agent_steps": sum(c["agent_steps"] for c in results["cells"]),
-                   "process_seconds": reproduce_process_seconds(spec.reproduction_runs, backend) if workers == 0 else None}
+                   "process_seconds": reproduce_process_seconds(spec.reproduction_runs, backend)
+                   if workers == 0 and spec.process_timing else None}
             rows.append(row)
             log(f"reproduction {backend} (18 cells x {spec.reproduction_runs} runs, metrics included, "
                 f"{row['workers']} worker(s)): {row['seconds']:.2f} s"

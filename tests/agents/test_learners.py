@@ -167,6 +167,7 @@ def test_relaxed_distances_equal_the_true_distances_once_every_move_is_known():
             assert torch.equal(learner.state.distances[b, g, free], task.distances[g, free]), (b, g)
 
 
+@pytest.mark.slow
 def test_paper_distances_are_upper_bounds_that_relaxation_tightens():
     # Early in learning the propagated estimates overshoot the truth somewhere; relaxed ones over the
     # same trajectories (original learner) are strictly closer to it in total.

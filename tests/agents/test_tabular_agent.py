@@ -87,6 +87,7 @@ def test_random_exploration_type_follows_the_epsilon_schedule():
     assert 0.65 < rollout["explore"].float().mean().item() < 0.75
 
 
+@pytest.mark.slow
 def test_serial_env_of_grid_envs_gives_an_agent_of_workers_times_batch_runs():
     env = SerialEnv(2, make_base_env)
     agent = TabularAgent.from_env(env, config("modified", episodes=40), seed=1)

@@ -27,6 +27,7 @@ from legiq_torch.core.tasks import layouts_dir
 from support_backends import assert_identical, on_backends
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["original", "modified"])
 @pytest.mark.parametrize("distances", ["paper", "relaxed"])
 def test_compiled_records_and_tables_equal_the_torch_loop_on_a_mixed_batch(algorithm, distances):

@@ -129,6 +129,7 @@ def test_learner_matches_reference_for_any_goal_count(algorithm, layout, backend
         assert learner.state.known.sum(dim=1).max() > 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", [{"normalize": True}, *DIRECTION_VARIANTS[:2]],
                          ids=lambda v: "-".join(f"{k}={v}" for k, v in v.items()))
 @pytest.mark.parametrize("layout", GOAL_LAYOUTS)

@@ -1,6 +1,7 @@
-"""The tabular agents: their learning state as an ``nn.Module``, the TorchRL policy modules, the update,
-the agents' env transforms, the checkpoints of TorchRL runs, the fast-loop learners, the compiled
-backends' inputs from a learner and the warm-up that fills numba's cache."""
+"""The tabular agents: their learning state as an ``nn.Module``, the TorchRL policy modules, the
+Q-observer's modules, the update, the agents' env transforms, the checkpoints of TorchRL runs, the
+fast-loop learners, the compiled backends' inputs from a learner and the warm-up that fills numba's
+cache."""
 
 from legiq_torch.core.exports import lazy_exports
 
@@ -10,6 +11,7 @@ _EXPORTS = {
     "EpisodeContextModule": "policy_modules",
     "EpisodePath": "transforms",
     "ExploreOrExploit": "policy_modules",
+    "GoalQTable": "observer_modules",
     "GreedyExploit": "policy_modules",
     "LearningResult": "learners",
     "LeastLegibleExplorer": "policy_modules",
@@ -20,6 +22,7 @@ _EXPORTS = {
     "OnlineUpdate": "transforms",
     "OriginalAgent": "tabular_agent",
     "OriginalQLearner": "learners",
+    "QObserver": "observer_modules",
     "QTable": "policy_modules",
     "ResumableCollector": "checkpoints",
     "TabularAgent": "tabular_agent",

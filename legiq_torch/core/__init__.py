@@ -1,6 +1,7 @@
 """The algorithm itself, in plain torch: grid tasks and their layouts, the grid dynamics, the legibility
-arithmetic, the agents' tables and their update rules, the action scores, the step rule, the random
-streams, and the configuration with its one options registry. Imports torch alone (no TorchRL)."""
+arithmetic, the Q-observer's posterior, the agents' tables and their update rules, the action scores,
+the step rule, the random streams, and the configuration with its one options registry. Imports torch
+alone (no TorchRL)."""
 
 from legiq_torch.core.exports import lazy_exports
 

@@ -68,34 +68,34 @@ def _check_goals(name: str, mask: torch.Tensor, num_goals: int, dtype: torch.dty
 
 
 def step_log_posterior(
-    goal_log_policy: torch.Tensor, known: torch.Tensor, log_prior: torch.Tensor | None = None
+    log_policy: torch.Tensor, known: torch.Tensor, log_prior: torch.Tensor | None = None
 ) -> torch.Tensor:
     """``[..., G, A]`` ``log P(g | s, a)``: ``log P(g) + log pi_g(a | s)`` normalised over the known goals.
 
     Args:
-        goal_log_policy: ``[..., G, A]`` ``log pi_g(a | s)`` (:func:`goal_log_policy`).
+        log_policy: ``[..., G, A]`` ``log pi_g(a | s)`` (:func:`goal_log_policy`).
         known: ``[..., G]`` bool, the goals the observer considers; the others get ``-inf``.
         log_prior: ``[..., G]`` ``log P(g)`` (normalised over the known goals here, so any
             scale will do); ``None``: uniform over the known goals.
     """
-    if goal_log_policy.dim() < 2:
-        raise ValueError(f"goal_log_policy: expected [..., G, A], got shape {tuple(goal_log_policy.shape)}")
-    num_goals = goal_log_policy.shape[-2]
+    if log_policy.dim() < 2:
+        raise ValueError(f"log_policy: expected [..., G, A], got shape {tuple(log_policy.shape)}")
+    num_goals = log_policy.shape[-2]
     _check_goals("known", known, num_goals, torch.bool)
-    log_joint = goal_log_policy
+    log_joint = log_policy
     if log_prior is not None:
         _check_goals("log_prior", log_prior, num_goals)
         log_joint = log_joint + log_prior[..., None]
     return _normalize_known(log_joint, known[..., None], dim=-2)
 
 
-def taken_log_policy(goal_log_policy: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+def taken_log_policy(log_policy: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
     """``[..., G]`` ``log pi_g(a | s)`` of the taken ``action`` ``[...]`` from ``[..., G, A]``."""
-    if action.shape != goal_log_policy.shape[:-2]:
-        raise ValueError(f"action: expected shape {tuple(goal_log_policy.shape[:-2])} (the batch of the "
-                         f"policies {tuple(goal_log_policy.shape)}), got {tuple(action.shape)}")
-    index = action.long()[..., None, None].expand(*action.shape, goal_log_policy.shape[-2], 1)
-    return goal_log_policy.gather(-1, index).squeeze(-1)
+    if action.shape != log_policy.shape[:-2]:
+        raise ValueError(f"action: expected shape {tuple(log_policy.shape[:-2])} (the batch of the "
+                         f"policies {tuple(log_policy.shape)}), got {tuple(action.shape)}")
+    index = action.long()[..., None, None].expand(*action.shape, log_policy.shape[-2], 1)
+    return log_policy.gather(-1, index).squeeze(-1)
 
 
 def path_log_posterior(
@@ -119,8 +119,9 @@ def path_log_posterior(
     if taken.dim() < 2:
         raise ValueError(f"taken: expected log-probabilities [T, ..., G], got shape {tuple(taken.shape)}")
     _check_goals("known", known, taken.shape[-1], torch.bool)
-    if first is not None and first.shape != taken.shape[:-1]:
-        raise ValueError(f"first: expected shape {tuple(taken.shape[:-1])} (one flag a step), got {tuple(first.shape)}")
+    if first is not None and (first.shape != taken.shape[:-1] or first.dtype != torch.bool):
+        raise ValueError(f"first: expected a bool tensor {tuple(taken.shape[:-1])} (one flag a step), "
+                         f"got {first.dtype} of shape {tuple(first.shape)}")
     total = torch.zeros_like(taken[0])  # [..., G]
     sums = []
     for t in range(taken.shape[0]):

@@ -8,12 +8,14 @@ import math
 import pytest
 import torch
 from tensordict import TensorDict
-from tensordict.nn import TensorDictModule
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from support_agents import agent_env
 from legiq_torch import CellFeatures, LegibleAgent
+from legiq_torch.agents.observer_modules import QObserver
+from legiq_torch.core.q_observer import goal_log_policy, step_log_posterior
 from legiq_torch.deep.losses import AllGoalsDQNLoss
 from legiq_torch.deep.networks import GoalHeadsMLP, TargetGoalSelect, goal_q_module
 from legiq_torch.core.scores import LegibilityInputs, ShapingOptions, exploit_scores
@@ -42,6 +44,25 @@ def test_network_in_the_policy_writes_both_value_keys():
     rollout = env.rollout(6, agent.policy(q_module=q), break_when_any_done=False)
     assert rollout["goal_action_value"].shape == (4, 6, 2, 4)
     assert rollout["action_value"].shape == (4, 6, 4)
+
+
+def test_the_q_observer_reads_the_networks_goal_heads_beside_the_policy():
+    env, agent = agent_env("modified", runs=4, size=3)
+    env = env.append_transform(CellFeatures(3, 1))
+    q = goal_q_module(CellFeatures(3, 1).num_features, agent.num_goals, hidden=(8,))
+    watched = TensorDictSequential(agent.policy(q_module=q), QObserver(tau_obs=0.25))
+    rollout = env.rollout(6, watched, break_when_any_done=False)  # [B, T]
+    goal_q, known = rollout["goal_action_value"], rollout["known_goals"]  # [B, T, G, A] float32, [B, T, G]
+    assert goal_q.dtype == torch.float32 and rollout["observer_log_posterior"].shape == (4, 6, 2, 4)
+    want = step_log_posterior(goal_log_policy(goal_q, 0.25), known)
+    assert torch.equal(rollout["observer_log_posterior"], want)
+    target = rollout["target_goal"]
+    rows = want.gather(-2, target.clamp(min=0)[..., None, None].expand(4, 6, 1, 4)).squeeze(-2)
+    assert torch.equal(rollout["observer_target_log_posterior"], torch.where(target[..., None] >= 0, rows, -math.inf))
+    with torch.no_grad():  # the same heads, called on the rollout's features, give the same posterior
+        heads = q[0](TensorDict(cell_features=rollout["cell_features"], batch_size=[4, 6]))
+    again = QObserver(tau_obs=0.25, target_goal_key=None)(heads.set("known_goals", known))
+    assert torch.equal(again["observer_log_posterior"], want)
 
 
 class _Fixed(nn.Module):

@@ -150,21 +150,31 @@ def _reproduce_into(folder, checkpoints, spec, args) -> int:
     results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
                              resume=args.resume, notice=lambda line: print(line, file=sys.stderr))
     write_json_atomic(results, folder.path / "results.json")
-    figures = []
-    if args.figures:
-        # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
-        # so that ``--no-figures`` runs (and bench, dqn) start without it.
-        from legiq_torch.report.figures import make_figures
-        from legiq_torch.report.markdown import write_report  # its sections import the figures module too
-
-        figures = make_figures(results, folder.path / "figures", workers=min(4, os.cpu_count() or 1))
-        write_report(results, folder.path, figures)
-    folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
+    figures, failed = _report_and_figures(results, folder.path) if args.figures else ([], {})
+    folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"], "figures_failed": failed})
     checkpoints.remove()
-    print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures, "
-          f"{folder.target.name}/MANIFEST.json; experiment {results['wall_seconds']:.1f} s, "
-          f"total {time.perf_counter() - began:.1f} s")
+    print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures"
+          f"{f' ({len(failed)} failed)' if failed else ''}, {folder.target.name}/MANIFEST.json; "
+          f"experiment {results['wall_seconds']:.1f} s, total {time.perf_counter() - began:.1f} s")
     return 0
+
+
+def _report_and_figures(results: dict, folder: Path) -> tuple[list[Path], dict[str, str]]:
+    """REPORT.md with its tables first, then every figure (a drawing that fails is named in one line on
+    stderr and left out), then REPORT.md again with the figures; the figures drawn and those that failed."""
+    # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
+    # so that ``--no-figures`` runs (and bench, dqn) start without it.
+    from legiq_torch.report.figures import make_figures
+    from legiq_torch.report.markdown import write_report  # its sections import the figures module too
+
+    write_report(results, folder)  # the tables stand before any figure is drawn
+    failed: dict[str, str] = {}
+    figures = make_figures(results, folder / "figures", workers=min(4, os.cpu_count() or 1), failures=failed)
+    for name, error in failed.items():
+        sys.stderr.write(f"legiq reproduce: figure {name} failed ({error}); the results, REPORT.md and the "
+                         f"other figures are written, and MANIFEST.json names it under figures_failed\n")
+    write_report(results, folder, figures, failed)
+    return figures, failed
 
 
 def _stopped(error: BaseException, folder, checkpoints) -> int:

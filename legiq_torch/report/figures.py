@@ -85,18 +85,31 @@ _COSTLIEST_FIRST = ("animate_episodes", "plot_trajectories", "plot_learning_curv
 _drawings: list[partial] = []  # the drawings a forked worker draws (inherited, not pickled)
 
 
-def _draw(index: int) -> list[Path]:
-    return _drawings[index]()
+def _draw(drawing: partial, catch: bool) -> tuple[list[Path], str | None]:
+    """The paths ``drawing`` wrote, and ``None``; with ``catch``, an error it raised as one line instead."""
+    try:
+        return drawing(), None
+    except Exception as error:  # noqa: BLE001 - with catch, any failure of one drawing is reported, not raised
+        if not catch:
+            raise
+        return [], f"{type(error).__name__}: {(str(error).splitlines() or [''])[0]}"
+
+
+def _draw_forked(index: int, catch: bool) -> tuple[list[Path], str | None]:
+    return _draw(_drawings[index], catch)
 
 
 def make_figures(results: dict, out_dir, *, detail_task: tuple[str, int] = ("classic", 9),
-                 animate: bool = True, workers: int = 1) -> list[Path]:
+                 animate: bool = True, workers: int = 1, failures: dict[str, str] | None = None) -> list[Path]:
     """Draws every figure of ``results`` into ``out_dir``; returns the written paths.
 
     ``detail_task`` is the cell of the per-cell figures (policy, heat maps,
     trajectories, the GIF); they are skipped when it was not run. With
     ``workers > 1`` (and the ``fork`` start method) the figures are drawn in
-    that many forked processes, the same files in the same order.
+    that many forked processes, the same files in the same order. A drawing
+    that raises stops the call, unless ``failures`` is given: the error is then
+    recorded there (the drawing's name: its error in one line) and the other
+    figures are still drawn.
     """
     global _drawings
     out_dir = Path(out_dir)
@@ -108,19 +121,25 @@ def make_figures(results: dict, out_dir, *, detail_task: tuple[str, int] = ("cla
         plot_learning_curves, plot_violins, plot_agent_scores)]
     drawings += [partial(plot, results, out_dir, task, size) for plot in (
         (plot_policy, plot_heatmaps, plot_trajectories) + ((animate_episodes,) if animate else ()))]
+    catch = failures is not None
     if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-        return [path for draw in drawings for path in draw()]
-    order = sorted(range(len(drawings)), key=lambda i: _cost_rank(drawings[i].func.__name__))
-    _drawings = drawings
-    pool = multiprocessing.get_context("fork").Pool(min(workers, len(drawings)), initializer=_default_signals)
-    try:
-        drawn = dict(zip(order, pool.map(_draw, order, chunksize=1)))
-        pool.close()
-        pool.join()
-    finally:
-        pool.terminate()
-        _drawings = []
-    return [path for i in range(len(drawings)) for path in drawn[i]]
+        drawn = [_draw(drawing, catch) for drawing in drawings]
+    else:
+        order = sorted(range(len(drawings)), key=lambda i: _cost_rank(drawings[i].func.__name__))
+        _drawings = drawings
+        pool = multiprocessing.get_context("fork").Pool(min(workers, len(drawings)), initializer=_default_signals)
+        try:
+            by_index = dict(zip(order, pool.map(partial(_draw_forked, catch=catch), order, chunksize=1)))
+            pool.close()
+            pool.join()
+        finally:
+            pool.terminate()
+            _drawings = []
+        drawn = [by_index[i] for i in range(len(drawings))]
+    for drawing, (_, error) in zip(drawings, drawn):
+        if error is not None:
+            failures[drawing.func.__name__] = error
+    return [path for paths, _ in drawn for path in paths]
 
 
 def _default_signals() -> None:

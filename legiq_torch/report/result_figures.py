@@ -298,17 +298,9 @@ def plot_violins(results: dict, out_dir) -> list[Path]:
     x = np.arange(len(groups))
     for ax, metric in zip(axes[:, 0], metrics):
         for j, algorithm in enumerate(ALGORITHMS):
-            data, pos = [], []
-            for i, (t, s) in enumerate(groups):
-                values = np.asarray(find_cell(results, t, s, algorithm)["values"][f"observer/{metric}"], float)
-                values = values[np.isfinite(values)]
-                if values.size > 1:
-                    data.append(values)
-                    pos.append(i + (j - 0.5) * 0.4)
-            parts = ax.violinplot(data, positions=pos, widths=0.38, showmedians=True)
-            for body in parts["bodies"]:
-                body.set_facecolor(COLORS[algorithm])
-                body.set_alpha(0.6)
+            values = [np.asarray(find_cell(results, t, s, algorithm)["values"][f"observer/{metric}"], float)
+                      for t, s in groups]
+            _violins(ax, [v[np.isfinite(v)] for v in values], x + (j - 0.5) * 0.4, COLORS[algorithm])
             ax.plot([], [], color=COLORS[algorithm], lw=6, label=algorithm)
         ax.axhline(0.0, color="black", lw=0.8)
         ax.set_ylabel("per run")
@@ -319,3 +311,16 @@ def plot_violins(results: dict, out_dir) -> list[Path]:
     axes[-1][0].set_xticklabels([f"{t} {s}" for t, s in groups], rotation=30, ha="right")
     return [save(fig, out_dir, "violins_legibility.png")]
 
+
+
+def _violins(ax, samples: list[np.ndarray], positions: np.ndarray, color: str) -> None:
+    """A violin of each sample of two or more values at its position, a dot for a sample of one, nothing
+    for an empty one (a cell of one run, or whose runs have no value: no exploitation step, say)."""
+    wide = [i for i, v in enumerate(samples) if v.size > 1]
+    if wide:
+        parts = ax.violinplot([samples[i] for i in wide], positions=positions[wide], widths=0.38, showmedians=True)
+        for body in parts["bodies"]:
+            body.set_facecolor(color)
+            body.set_alpha(0.6)
+    single = [i for i, v in enumerate(samples) if v.size == 1]
+    ax.plot(positions[single], [samples[i][0] for i in single], "o", color=color, ms=5)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 from legiq_torch.report import verdicts as v
 from legiq_torch.report.claim_items import ClaimRow
@@ -205,10 +205,13 @@ def section_dqn(out_dir: Path) -> list[str]:
     return DQN_SECTION if (Path(out_dir) / "dqn" / "DQN.md").exists() else []
 
 
-def section_figures(out_dir: Path, figures: Sequence[os.PathLike]) -> list[str]:
+def section_figures(out_dir: Path, figures: Sequence[os.PathLike],
+                    failed: Mapping[str, str] | None = None) -> list[str]:
     """The lines of "Figures": each of ``figures`` with its caption, linked relative to ``out_dir``
-    (the folder of ``REPORT.md``)."""
+    (the folder of ``REPORT.md``), then the drawings that ``failed`` (name: error)."""
     lines = ["## Figures", ""]
+    for name, error in (failed or {}).items():
+        lines += [f"Not drawn: `{name}` failed ({error}).", ""]
     if not figures:
         return lines + ["No figures were made.", ""]
     for path in figures:

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from legiq_torch.cli.commands import main
+from legiq_torch.experiment.output_folders import verify_output
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["--runs", "2", "--sizes", "3", "--no-ablation", "--quiet"]
@@ -149,3 +150,25 @@ def test_reproduce_without_figures_never_imports_torchrl_tensordict_nor_matplotl
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split("\n")[-2] == "0 []"  # the command's status, then the modules it loaded
+
+
+@pytest.mark.slow
+def test_a_figure_that_fails_is_named_in_one_line_and_the_run_keeps_its_results(legiq, tmp_path, monkeypatch):
+    from legiq_torch.report import figures
+
+    def plot_violins(results, out_dir):  # named as the drawing it replaces
+        raise ValueError("no room for violins\nsecond line")
+
+    monkeypatch.setattr(figures, "plot_violins", plot_violins)
+    out = tmp_path / "out"
+    done = legiq("reproduce", "--runs", "1", "--sizes", "3", "--tasks", "classic", "--no-ablation", "--no-controls",
+                 "--quiet", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "legiq reproduce: figure plot_violins failed (ValueError: no room for violins); the results, REPORT.md and "
+        "the other figures are written, and MANIFEST.json names it under figures_failed"]
+    manifest = verify_output(out)
+    assert manifest["figures_failed"] == {"plot_violins": "ValueError: no room for violins"}
+    assert "results.json" in manifest["files"] and "figures/fig06_exploit_legibility_both_minus_one.png" in manifest["files"]
+    assert "figures/violins_legibility.png" not in manifest["files"]
+    assert "Not drawn: `plot_violins` failed (ValueError: no room for violins)." in (out / "REPORT.md").read_text()

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import ast
+import copy
+import json
+import math
+import random
 import subprocess
 import sys
 from pathlib import Path
@@ -10,10 +14,12 @@ from pathlib import Path
 import pytest
 
 from legiq_torch import paper_task
+from legiq_torch.experiment.spec import ExperimentSpec
 from legiq_torch.report.bench_figures import plot_bench_throughput
 from legiq_torch.report.figures import make_figures
 from legiq_torch.report.path_figures import least_and_most_legible_paths, path_legibility, shortest_paths
-from support_results import small_results
+from legiq_torch.report.result_figures import plot_violins
+from support_results import run_single_threaded, small_results
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -100,3 +106,49 @@ def test_bench_figure_has_a_tick_label_at_every_batch_run(tmp_path):
            "reference": [{"algorithm": "original", "steps_per_second": 2e4}], "spec": {"scaling_batch": 256}}
     path = plot_bench_throughput(out, tmp_path / "bench.png")
     assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+def _with_observer_values(results: dict, values) -> dict:
+    """``results`` with every cell's per-run observer values replaced by ``values(cell)``."""
+    results = copy.deepcopy(results)
+    for cell in results["cells"]:
+        for key in cell["values"]:
+            if key.startswith("observer/"):
+                cell["values"][key] = values(cell)
+    return results
+
+
+@pytest.mark.parametrize("values", [lambda c: [0.25], lambda c: [math.nan] * c["runs"], lambda c: [],
+                                    lambda c: [0.5] * c["runs"], lambda c: [math.nan, 0.1] + [math.nan] * 4],
+                         ids=["one run", "no finite value", "no run", "constant", "one finite value"])
+def test_the_violins_of_cells_with_one_or_no_finite_value_are_drawn(results, tmp_path, values):
+    # --runs 1, seed 7 of --runs 3 (no exploitation step: NaN) and epsilon_start=0 (no exploration) all
+    # gave "List of violinplot statistics and `positions` values must have the same length".
+    [path] = plot_violins(_with_observer_values(results, values), tmp_path)
+    assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+# The specs the property test draws from: each figure must draw for any of them (a handful, seeded).
+RANDOM_SPECS = random.Random(22)
+
+
+def _random_spec() -> ExperimentSpec:
+    pick = RANDOM_SPECS
+    tasks = tuple(pick.sample(["classic", "behind", "between"], pick.randint(1, 2)))
+    options = pick.choice([{}, {"epsilon_start": 0.0}, {"epsilon_start": 1.0}, {"episodes": 3}, {"max_steps": 2}])
+    return ExperimentSpec(runs=pick.randint(1, 3), tasks=tasks, sizes=(3,), seed=pick.randrange(2**32),
+                          options=options, ablation=pick.random() < 0.3, controls=pick.random() < 0.3,
+                          sweep_runs=1, workers=1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", [ExperimentSpec(runs=1, tasks=("classic",), sizes=(3,), workers=1),
+                                  ExperimentSpec(runs=3, tasks=("classic",), sizes=(3,), seed=7, workers=1),
+                                  ExperimentSpec(runs=2, tasks=("classic",), sizes=(3,), workers=1,
+                                                 options={"epsilon_start": 0.0}, controls=False)]
+                         + [_random_spec() for _ in range(3)],
+                         ids=lambda s: f"runs={s.runs},tasks={'+'.join(s.tasks)},seed={s.seed},{s.options}")
+def test_every_figure_draws_for_small_and_degenerate_specs(spec, tmp_path):
+    results = json.loads(json.dumps(run_single_threaded(spec)))  # as read back from results.json
+    paths = make_figures(results, tmp_path, detail_task=("classic", 3), animate=spec.runs == 1)
+    assert paths and all(p.stat().st_size > 0 for p in paths)

@@ -5,6 +5,7 @@ from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
+    "CheckpointError": "checkpoints",
     "Checkpoints": "checkpoints",
     "Configuration": "spec",
     "ExperimentSpec": "spec",
@@ -19,6 +20,7 @@ _EXPORTS = {
     "checkpoint_spec": "spec",
     "code_digest": "checkpoints",
     "compare_all": "comparisons",
+    "content_digest": "checkpoints",
     "experiment_jobs": "spec",
     "file_mode": "output_folders",
     "fit_workers": "local_engine",
@@ -26,8 +28,10 @@ _EXPORTS = {
     "init_worker": "run",
     "json_text": "output_folders",
     "loop_engine": "run",
+    "loop_identity": "run",
     "loop_label": "run",
     "loop_peak_bytes": "run",
+    "loop_run_ids": "run",
     "raise_on_sigterm": "local_engine",
     "remove_stale_temps": "output_folders",
     "require_ray": "ray_engine",

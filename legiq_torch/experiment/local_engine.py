@@ -7,9 +7,10 @@ output in order. Loops run in spawned, single-threaded worker processes
 
 * **Checkpoints.** With a :class:`~legiq_torch.experiment.checkpoints.Checkpoints`
   folder every finished loop's output is written there at once
-  (``loop-{index}.json``), so a crash, an interrupt or a killed worker loses
-  only the loops still running; ``resume`` reads the folder's loops back
-  instead of running them again.
+  (``loop-{index}.json``, a record naming the spec, the code and the loop),
+  so a crash, an interrupt or a killed worker loses only the loops still
+  running; ``resume`` reads back the loops whose records verify instead of
+  running them again, and runs the others (one line each says why).
 * **No orphans.** A worker exits when its parent dies (``PR_SET_PDEATHSIG``
   on Linux, and a thread polling ``os.getppid()`` everywhere); it ignores
   SIGINT, which the parent handles. When the parent stops early (an error,
@@ -30,7 +31,6 @@ Examples:
 from __future__ import annotations
 
 import ctypes
-import json
 import multiprocessing
 import os
 import signal
@@ -173,6 +173,8 @@ def run_loops(
     labels: Sequence[str] = (),
     on_done: Callable[[int], None] | None = None,
     engine=None,
+    loops: Sequence[dict] = (),
+    notice: Callable[[str], None] | None = None,
 ) -> tuple[list, int]:
     """``[function(job) for job in jobs]`` in ``workers`` processes; returns it and the workers used.
 
@@ -181,25 +183,29 @@ def run_loops(
     unused and the count it returns is reported); checkpoints, resume and
     ``on_done`` are this function's, the same for every engine.
 
-    With ``checkpoints`` each output is saved as it arrives and returned as
-    read back from its JSON (so resumed and fresh outputs are equal);
-    ``resume`` takes the checkpointed ones without running them.
-    ``on_done(index)`` is called as each loop finishes.
+    With ``checkpoints`` each output is saved as it arrives, under the job's
+    identity ``loops[i]`` (by default ``{"index": i}``), and returned as read
+    back and verified from its record (so resumed and fresh outputs are equal);
+    ``resume`` takes the checkpointed ones whose records verify without running
+    them, and ``notice`` gets one line for each record it rejects (naming the
+    loop and why) and one on what it reuses. ``on_done(index)`` is called as
+    each loop finishes.
 
     Raises:
         WorkerDied: a worker process ended during a loop (or the engine lost one).
         RuntimeError: a loop raised in a worker (its traceback in the message).
     """
     outputs: list = [None] * len(jobs)
-    done = checkpoints.finished(len(jobs)) if checkpoints is not None and resume else {}
+    identities = list(loops) or [{"index": i} for i in range(len(jobs))]
+    done = _resumed(checkpoints, identities, labels, notice) if checkpoints is not None and resume else {}
     for index, output in done.items():
         outputs[index] = output
     pending = [i for i in range(len(jobs)) if i not in done]
 
     def finish(index: int, output) -> None:
         if checkpoints is not None:
-            checkpoints.save(index, output)
-            output = json.loads(checkpoints.path(index).read_text())
+            checkpoints.save(index, output, identities[index])
+            output = checkpoints.load(index, identities[index])
         outputs[index] = output
         if on_done is not None:
             on_done(index)
@@ -215,6 +221,23 @@ def run_loops(
         return outputs, workers
     _pool(function, jobs, pending, workers, initializer, finish, labels)
     return outputs, workers
+
+
+def _resumed(checkpoints: Checkpoints, loops: list[dict], labels: Sequence[str],
+             notice: Callable[[str], None] | None) -> dict[int, object]:
+    """The outputs of the loops whose checkpoints verify, by index; a line to ``notice`` for each record
+    rejected and one on what is reused."""
+    say = notice or (lambda line: None)
+
+    def rejected(index: int, reason: str) -> None:
+        say(f"resuming: recomputing {labels[index] if labels else f'loop {index}'}: its checkpoint {reason}")
+
+    done = checkpoints.finished(loops, rejected)
+    if done:
+        say(f"resuming: {len(done)} of {len(loops)} loops finished earlier, read from {checkpoints.folder}")
+    else:
+        say(f"resuming: no loop of this spec finished earlier ({checkpoints.folder}); running all {len(loops)}")
+    return done
 
 
 def _pool(function, jobs, pending, workers, initializer, finish, labels) -> None:

@@ -57,11 +57,8 @@ def run_size(spec: ExperimentSpec, size: int, configurations: list[Configuration
     tasks = [layout_task(name, size) for name in spec.tasks]
     config = configurations[0].config
     blocks = [(c, i) for c in configurations for i in range(len(tasks))]
-    # The paper's tasks keep their streams in any spec; other layouts take the indices after them.
-    task_index = [PAPER_TASKS.index(name) if name in PAPER_TASKS else len(PAPER_TASKS) + i
-                  for i, name in enumerate(spec.tasks)]
     task_id = torch.tensor([i for c, i in blocks for _ in range(c.runs)])
-    run_ids = [run_id(task_index[i], size, c.first_run + r) for c, i in blocks for r in range(c.runs)]
+    run_ids = loop_run_ids(spec, size, configurations)
     per_run = [c for c, _ in blocks for _ in range(c.runs)]
     shaping = ShapingOptions.per_run([ShapingOptions(**c.config.shaping()) for c in per_run], spec.device)
     learner = make_learner(tasks, config, len(per_run), seed=spec.seed, run_ids=run_ids, task_id=task_id,
@@ -78,6 +75,36 @@ def run_size(spec: ExperimentSpec, size: int, configurations: list[Configuration
         cells += _cells_of(spec, size, c, metrics, first, learner, result.records, state_bytes)
         first += width
     return cells, result.wall_seconds
+
+
+def loop_run_ids(spec: ExperimentSpec, size: int, configurations: list[Configuration]) -> list[int]:
+    """The stream id of each run of the batched loop of ``configurations`` at ``size``, in batch order
+    (each configuration's runs of each task in turn).
+
+    Examples:
+        >>> spec = ExperimentSpec(runs=2, tasks=("behind",), sizes=(3,), controls=False, ablation=False)
+        >>> [hex(i) for i in loop_run_ids(spec, 3, experiment_jobs(spec)[0][1])]
+        ['0x3100000', '0x3100001']
+    """
+    # The paper's tasks keep their streams in any spec; other layouts take the indices after them.
+    task_index = [PAPER_TASKS.index(name) if name in PAPER_TASKS else len(PAPER_TASKS) + i
+                  for i, name in enumerate(spec.tasks)]
+    return [run_id(task_index[i], size, c.first_run + r) for c in configurations for i in range(len(spec.tasks))
+            for r in range(c.runs)]
+
+
+def loop_identity(spec: ExperimentSpec, index: int, job: Job) -> dict:
+    """What the checkpoint of loop ``index`` (``job``) of ``spec`` must hold: its place, seed, size and
+    algorithm, each configuration's variant, role and runs, the ids of the cells it summarises (in order)
+    and the stream ids of its runs."""
+    size, configurations = job
+    return {"index": index, "seed": spec.seed, "size": size, "algorithm": configurations[0].config.algorithm,
+            "tasks": list(spec.tasks),
+            "configurations": [{"variant": [list(v) for v in c.variant], "role": c.role, "first_run": c.first_run,
+                                "runs": c.runs} for c in configurations],
+            "cells": [cell_id(name, size, c.config.algorithm, dict(c.variant)) for c in configurations
+                      for name in spec.tasks],
+            "run_ids": loop_run_ids(spec, size, configurations)}
 
 
 def _cells_of(spec: ExperimentSpec, size: int, c: Configuration, metrics: dict, first: int, learner,
@@ -215,8 +242,10 @@ def run_experiment(
         progress: progress bars; by default only on a terminal.
         checkpoints: where finished loops are saved, made with
             ``Checkpoints(folder, checkpoint_spec(spec))``; none by default.
-        resume: reuse the loops already in ``checkpoints``.
-        notice: called with one line for the terminal (what was resumed).
+        resume: reuse the loops already in ``checkpoints`` whose records verify
+            (:meth:`~legiq_torch.experiment.checkpoints.Checkpoints.load`); the others run again.
+        notice: called with one line for the terminal at a time (each checkpoint rejected, naming
+            its loop and why; what was resumed).
 
     Raises:
         NotEnoughMemory: one loop alone would exceed the available memory.
@@ -226,13 +255,15 @@ def run_experiment(
     jobs = experiment_jobs(spec)
     labels = [loop_label(job) for job in jobs]
     engine, workers, initializer = loop_engine(spec, [loop_peak_bytes(spec, job) for job in jobs], labels)
-    if checkpoints is not None and notice is not None:
-        _notice_checkpoints(checkpoints, len(jobs), resume, notice)
+    loops = [loop_identity(spec, index, job) for index, job in enumerate(jobs)]
+    if checkpoints is not None and notice is not None and not resume:
+        _notice_checkpoints(checkpoints, loops, notice)
     show = sys.stderr.isatty() if progress is None else progress
     bar = progress_bar(len(jobs), show and workers != 1, "batched loops", unit="loop", leave=True)
     outputs, workers = run_loops(partial(_run_job, spec, progress=progress if workers == 1 else False), jobs,
                                  workers, initializer=initializer, checkpoints=checkpoints, resume=resume,
-                                 labels=labels, on_done=lambda index: bar.update(1), engine=engine)
+                                 labels=labels, on_done=lambda index: bar.update(1), engine=engine, loops=loops,
+                                 notice=notice)
     bar.close()
     cells, loops = _cells_and_loops(spec, jobs, outputs)
     return {
@@ -251,16 +282,12 @@ def run_experiment(
     }
 
 
-def _notice_checkpoints(checkpoints: Checkpoints, count: int, resume: bool, notice: Callable[[str], None]) -> None:
-    """One line to ``notice`` on what ``checkpoints`` hold of the experiment's ``count`` loops, and whether
-    this run reuses them."""
-    found = len(checkpoints.finished(count))
-    if found and resume:
-        notice(f"resuming: {found} of {count} loops finished earlier, read from {checkpoints.folder}")
-    elif resume:
-        notice(f"resuming: no loop of this spec finished earlier ({checkpoints.folder}); running all {count}")
-    elif found:
-        notice(f"{found} of {count} loops of this spec finished earlier ({checkpoints.folder}); "
+def _notice_checkpoints(checkpoints: Checkpoints, loops: list[dict], notice: Callable[[str], None]) -> None:
+    """One line to ``notice`` when ``checkpoints`` hold verified loops of this experiment (``loops``) that
+    this run, not resuming, does not reuse (resuming says so itself, loop by loop)."""
+    found = len(checkpoints.finished(loops))
+    if found:
+        notice(f"{found} of {len(loops)} loops of this spec finished earlier ({checkpoints.folder}); "
                "--resume reuses them")
 
 

@@ -6,6 +6,7 @@ Every case fails before the experiment, so the commands run in this process
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -16,7 +17,11 @@ from pathlib import Path
 import pytest
 
 from legiq_torch.cli.commands import main
-from legiq_torch.experiment.output_folders import verify_output
+from legiq_torch.experiment.checkpoints import Checkpoints
+from legiq_torch.experiment.output_folders import verify_output, work_dir
+from legiq_torch.experiment.run import run_experiment, what_ran
+from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec
+from support_results import edit_one_value
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["--runs", "2", "--sizes", "3", "--no-ablation", "--quiet"]
@@ -172,3 +177,22 @@ def test_a_figure_that_fails_is_named_in_one_line_and_the_run_keeps_its_results(
     assert "results.json" in manifest["files"] and "figures/fig06_exploit_legibility_both_minus_one.png" in manifest["files"]
     assert "figures/violins_legibility.png" not in manifest["files"]
     assert "Not drawn: `plot_violins` failed (ValueError: no room for violins)." in (out / "REPORT.md").read_text()
+
+
+@pytest.mark.slow
+def test_resume_after_one_edited_value_publishes_the_fresh_numbers_and_names_the_loop(legiq, tmp_path):
+    out = tmp_path / "out"
+    spec = ExperimentSpec(runs=2, tasks=("classic",), sizes=(3,), ablation=False, controls=False, workers=1)
+    checkpoints = Checkpoints(work_dir(out.resolve()), checkpoint_spec(spec))  # as a stopped run left them
+    fresh = run_experiment(spec, progress=False, checkpoints=checkpoints)
+    edit_one_value(checkpoints.path(0))  # +0.123 on one metric of the modified loop
+    done = legiq("reproduce", "--runs", "2", "--sizes", "3", "--tasks", "classic", "--no-ablation", "--no-controls",
+                 "--no-figures", "--quiet", "--resume", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines() == [
+        "resuming: recomputing the modified loop at N=3 (x1 configurations): its checkpoint loop-000.json does not "
+        "match its sha256 (edited or corrupted)",
+        f"resuming: 1 of 2 loops finished earlier, read from {checkpoints.folder}"]
+    published = json.loads((out / "results.json").read_text())
+    assert json.dumps(what_ran(published), sort_keys=True) == json.dumps(what_ran(fresh), sort_keys=True)
+    assert verify_output(out)["seed"] == 0 and not checkpoints.folder.exists()

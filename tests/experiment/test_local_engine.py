@@ -38,7 +38,7 @@ def test_finished_loops_are_checkpointed_and_resumed_without_running_again(tmp_p
     outputs, _ = run_loops(str.upper, ["a", "b"], workers=1, checkpoints=checkpoints, resume=True,
                            on_done=ran.append)
     assert outputs == ["A", "B"] and ran == [1]
-    assert json.loads(checkpoints.path(0).read_text()) == "A"
+    assert checkpoints.load(0) == "A" and json.loads(checkpoints.path(0).read_text())["output"] == "A"
     assert Checkpoints(work, {"spec": 2}).folder != checkpoints.folder  # another spec: other checkpoints
     (checkpoints.folder / ".loop-001.json.x1y2.tmp").write_text('"B')  # a writer killed mid-write left this
     checkpoints.remove()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -15,12 +16,13 @@ from legiq_torch import paper_task
 from legiq_torch.agents.learners import make_learner
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.scores import ShapingOptions
-from legiq_torch.experiment.run import run_experiment, run_size, what_ran
-from legiq_torch.experiment.spec import DECAY_SWEEP, Configuration, ExperimentSpec
+from legiq_torch.experiment.checkpoints import Checkpoints
+from legiq_torch.experiment.run import loop_identity, run_experiment, run_size, what_ran
+from legiq_torch.experiment.spec import DECAY_SWEEP, Configuration, ExperimentSpec, checkpoint_spec, experiment_jobs
 from legiq_torch.results.result_cells import merge_cells
 from legiq_torch.results.schema import SCHEMA, cell_id, find_cell, find_comparison
 from legiq_torch.results.statistics import paired, welch
-from support_results import run_single_threaded
+from support_results import edit_one_value, run_single_threaded
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = dict(runs=8, tasks=("classic", "between"), sizes=(3,), ablation=True, sweep_runs=4)
@@ -146,6 +148,68 @@ def test_a_different_seed_changes_the_results(small_results):
     other = run_experiment(spec, progress=False)
     key = "observer/mean_step_legibility"
     assert other["cells"][0]["values"][key] != small_results["cells"][0]["values"][key]
+
+
+# -- resuming from checkpoints -------------------------------------------------------------------
+
+TINY = dict(runs=2, tasks=("classic",), sizes=(3,), ablation=False, controls=False, workers=1)
+
+
+@pytest.fixture(scope="module")
+def checkpointed(tmp_path_factory) -> tuple[Path, dict]:
+    """A work folder holding the checkpoints of the TINY spec at seeds 0 and 1; the seed-0 results."""
+    work = tmp_path_factory.mktemp("work")
+    for seed in (1, 0):
+        spec = ExperimentSpec(**{**TINY, "seed": seed})
+        results = run_experiment(spec, progress=False, checkpoints=Checkpoints(work, checkpoint_spec(spec)))
+    return work, results
+
+
+def _edit_one_value(path: Path, work: Path) -> None:
+    edit_one_value(path)
+
+
+def _seed_1_copied_in(path: Path, work: Path) -> None:
+    seed_1 = ExperimentSpec(**{**TINY, "seed": 1})
+    shutil.copyfile(Checkpoints(work, checkpoint_spec(seed_1)).path(0), path)
+
+
+def _text(text: str):
+    return lambda path, work: path.write_text(text)
+
+
+@pytest.mark.parametrize("tamper, reason", [
+    (_edit_one_value, "does not match its sha256 (edited or corrupted)"),
+    (_seed_1_copied_in, "was written for another spec (its spec key differs)"),
+    (_text("[[], 0.5]"), "is not a checkpoint record"), (_text("null"), "is not a checkpoint record"),
+    (_text("[]"), "is not a checkpoint record"), (_text('{"a": 1}'), "is not a checkpoint record"),
+], ids=["one value +0.123", "seed-1 checkpoint", "[[], 0.5]", "null", "[]", '{"a": 1}'])
+def test_resume_recomputes_a_tampered_or_foreign_checkpoint_and_names_the_loop(checkpointed, tmp_path, tamper,
+                                                                                reason):
+    work = tmp_path / "work"
+    shutil.copytree(checkpointed[0], work)
+    spec = ExperimentSpec(**TINY)
+    checkpoints = Checkpoints(work, checkpoint_spec(spec))
+    tamper(checkpoints.path(0), work)
+    lines = []
+    resumed = run_experiment(spec, progress=False, checkpoints=checkpoints, resume=True, notice=lines.append)
+    assert _without_timings(resumed) == _without_timings(checkpointed[1])  # the fresh run's numbers
+    assert len(lines) == 2 and lines[1] == f"resuming: 1 of 2 loops finished earlier, read from {checkpoints.folder}"
+    assert lines[0].startswith("resuming: recomputing the modified loop at N=3 (x1 configurations): its checkpoint "
+                               f"loop-000.json {reason}")
+    assert checkpoints.load(0, loop_identity(spec, 0, experiment_jobs(spec)[0]))[0] == \
+        [c for c in checkpointed[1]["cells"] if c["algorithm"] == "modified"]  # rewritten, verified
+
+
+def test_a_loops_identity_names_its_cells_and_run_streams():
+    spec = ExperimentSpec(runs=2, tasks=("classic", "between"), sizes=(3,), controls=False, ablation=False)
+    identity = loop_identity(spec, 1, experiment_jobs(spec)[1])
+    assert {k: identity[k] for k in ("index", "seed", "size", "algorithm", "tasks", "cells")} == {
+        "index": 1, "seed": 0, "size": 3, "algorithm": "original", "tasks": ["classic", "between"],
+        "cells": ["classic 3 original", "between 3 original"]}
+    assert identity["configurations"] == [{"variant": [], "role": "main", "first_run": 0, "runs": 2}]
+    # run_id: size 3 << 24, task index (classic 0, between 2) << 20, run
+    assert identity["run_ids"] == [0x3000000, 0x3000001, 0x3200000, 0x3200001]
 
 
 # -- the command line ---------------------------------------------------------------------------

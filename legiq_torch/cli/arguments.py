@@ -90,6 +90,16 @@ def add_dataclass_flags(parser: argparse.ArgumentParser, cls) -> None:
         parser.add_argument(flag, dest=f.name, type=kind, default=None, help=text)
 
 
+def add_overwrite_argument(parser: argparse.ArgumentParser, writes: str) -> None:
+    """``--overwrite``: write into an existing ``--out`` folder that legiq did not write (no valid
+    ``MANIFEST.json``), or whose run's files changed since; the files of the names the command ``writes``
+    replace those there, and nothing else in the folder is touched. Without it such a folder is refused."""
+    parser.add_argument("--overwrite", action="store_true",
+                        help=f"write into an existing --out folder that is not legiq's (no valid MANIFEST.json) or "
+                             f"whose files changed since: {writes} replace the files of the same names, nothing "
+                             f"else is touched (without it such a folder is refused)")
+
+
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     """``--engine`` and ``--ray-address``: where a sweep's batched loops run
     (``ExperimentSpec(engine=args.engine, ray_address=args.ray_address)``)."""

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from legiq_torch.cli.arguments import Parser, add_engine_arguments, check_device
+from legiq_torch.cli.arguments import Parser, add_engine_arguments, add_overwrite_argument, check_device
 from legiq_torch.core.config import BACKENDS
 from legiq_torch.experiment.checkpoints import Checkpoints
 from legiq_torch.experiment.local_engine import Interrupted, NotEnoughMemory, WorkerDied, raise_on_sigterm
@@ -64,7 +64,9 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sizes", nargs="+", type=_positive, default=list(PAPER_SIZES), help="grid sizes")
     parser.add_argument("--seed", type=_seed, default=0, help="experiment seed, 0 <= seed < 2**32")
     parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
-    parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("reports"),
+                        help="output folder: new, empty, or an earlier run's (its MANIFEST.json verifies)")
+    add_overwrite_argument(parser, "results.json, REPORT.md, figures/ and MANIFEST.json")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("--workers", type=_count, default=0, help="worker processes (0: one per core, at most 4)")
     parser.add_argument("--resume", action="store_true", help="reuse the loops an interrupted run of the same spec finished")
@@ -120,7 +122,7 @@ def reproduce(argv: list[str] | None = None) -> int:
         check_device(args.device)
         if args.figures:
             _check_figure_layouts()
-        folder = OutputFolder(args.out)
+        folder = OutputFolder(args.out, overwrite=args.overwrite)
     except (LayoutError, OutputError, ValueError) as error:
         parser.error(str(error))
     except OSError as error:
@@ -133,7 +135,7 @@ def reproduce(argv: list[str] | None = None) -> int:
             return _reproduce_into(folder, checkpoints, spec, args)
         except NotEnoughMemory as error:
             parser.error(str(error))
-        except (KeyboardInterrupt, WorkerDied) as error:
+        except (KeyboardInterrupt, WorkerDied, OutputError) as error:
             return _stopped(error, folder, checkpoints)
 
 
@@ -178,7 +180,8 @@ def _report_and_figures(results: dict, folder: Path) -> tuple[list[Path], dict[s
 
 
 def _stopped(error: BaseException, folder, checkpoints) -> int:
-    """One line for an interrupted run or a dead worker; the exit status."""
+    """One line for an interrupted run, a dead worker or a target that changed under the run (nothing
+    moved in); the exit status."""
     kept = len(list(checkpoints.folder.glob("loop-*.json")))
     what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
     state = "holds the new run" if folder.committed else "left as it was"

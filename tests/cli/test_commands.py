@@ -21,6 +21,7 @@ from legiq_torch.experiment.checkpoints import Checkpoints
 from legiq_torch.experiment.output_folders import verify_output, work_dir
 from legiq_torch.experiment.run import run_experiment, what_ran
 from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec
+from support_folders import FOREIGN, snapshot
 from support_results import edit_one_value
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -85,6 +86,19 @@ def _figures_file(tmp_path: Path) -> Path:
     return tmp_path / "out"
 
 
+def _foreign(tmp_path: Path) -> Path:
+    (tmp_path / "out" / ".git" / "refs" / "tags").mkdir(parents=True)  # a repository's folder, say
+    (tmp_path / "out" / "notes.txt").write_text("mine")
+    return tmp_path / "out"
+
+
+def _broken_manifest(tmp_path: Path) -> Path:
+    _foreign(tmp_path)
+    (tmp_path / "out" / "MANIFEST.json").write_text("{")
+    (tmp_path / "out" / "REPORT.md").write_text("an earlier run's report, say")
+    return tmp_path / "out"
+
+
 @pytest.mark.parametrize(
     "target, message",
     [
@@ -92,6 +106,8 @@ def _figures_file(tmp_path: Path) -> Path:
         (lambda p: _file(p) / "out", "file is a file; expected a folder above"),
         (_figures_file, "figures is a file; the run writes a folder there"),
         (lambda p: Path("/proc/legiq-out"), "--out: cannot write beside /proc/legiq-out"),
+        (_foreign, "out is not an earlier legiq run (" ),
+        (_broken_manifest, "MANIFEST.json: not JSON); pass --overwrite to write the run into it anyway"),
     ],
 )
 def test_reproduce_checks_the_output_folder_before_any_work(legiq, tmp_path, target, message):
@@ -196,3 +212,19 @@ def test_resume_after_one_edited_value_publishes_the_fresh_numbers_and_names_the
     published = json.loads((out / "results.json").read_text())
     assert json.dumps(what_ran(published), sort_keys=True) == json.dumps(what_ran(fresh), sort_keys=True)
     assert verify_output(out)["seed"] == 0 and not checkpoints.folder.exists()
+
+
+@pytest.mark.slow
+def test_overwrite_writes_the_run_into_a_foreign_folder_and_touches_nothing_else(legiq, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    for make in FOREIGN.values():
+        make(out)
+    (out / "figures").mkdir(mode=0o700)
+    (out / "figures" / "mine.png").write_text("mine")
+    before = snapshot(out)
+    done = legiq("reproduce", *SMALL, "--tasks", "classic", "--no-controls", "--out", str(out), "--overwrite")
+    assert done.returncode == 0, done.stderr
+    written = set(verify_output(out)["files"])
+    assert "results.json" in written and "figures/learning_curves.png" in written and "figures/mine.png" not in written
+    assert snapshot(out, written | {"MANIFEST.json"}) == before

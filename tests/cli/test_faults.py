@@ -1,8 +1,9 @@
-"""Fault injection on small runs: killed parents and workers, interrupts, two writers.
+"""Fault injection on small runs: killed parents and workers, interrupts, two writers, a file-size limit.
 
 Each test checks that the output folder then holds exactly one consistent run
-(its manifest's hashes match) or the untouched earlier one, and that no process
-of the run survives. The runs are real ``legiq reproduce`` processes
+(its manifest's hashes match) or the untouched earlier one, that what the folder
+held beside the run (a git repository, empty folders, a FIFO, private modes,
+links) is exactly as it was, and that no process of the run survives. The runs are real ``legiq reproduce`` processes
 (``--runs 2 --sizes 3 --no-ablation``), so the file is marked slow.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import shutil
 import signal
 import subprocess
@@ -20,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from legiq_torch.experiment.output_folders import verify_output, work_dir
+from support_folders import FOREIGN, snapshot
 
 pytestmark = pytest.mark.slow
 SMALL = ["--runs", "2", "--sizes", "3", "--no-ablation", "--quiet", "--workers", "2"]
@@ -106,15 +109,24 @@ def earlier(tmp_path_factory) -> Path:
 
 @pytest.fixture
 def out(tmp_path, earlier) -> Path:
-    """A copy of the earlier run, the target of the run under test."""
+    """A copy of the earlier run with a user's entries beside it (:data:`support_folders.FOREIGN`), the
+    target of the run under test."""
     target = tmp_path / "out"
     shutil.copytree(earlier, target)
+    for make in FOREIGN.values():
+        make(target)
     return target
 
 
-def assert_untouched(out: Path, earlier: Path) -> None:
+def assert_untouched(out: Path, earlier: Path, before: dict) -> None:
+    """``out`` holds the earlier run, and everything else it held (``before``: its snapshot), as it was."""
     assert verify_output(out) == verify_output(earlier)
-    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in earlier.iterdir())
+    assert snapshot(out) == before
+
+
+def beside_the_run(out: Path) -> dict:
+    """The snapshot of what ``out`` holds that is not its run's (the run's files and its figures folder)."""
+    return snapshot(out, set(verify_output(out)["files"]) | {"MANIFEST.json", "figures"})
 
 
 POINTS = {
@@ -126,16 +138,18 @@ POINTS = {
 
 @pytest.mark.parametrize("point", list(POINTS))
 def test_a_killed_parent_leaves_no_process_and_the_earlier_folder_or_a_new_whole_one(out, earlier, point):
+    before = snapshot(out)
     process = start(out, "--seed", "5")
     family = wait_for(lambda: descendants(process.pid) if POINTS[point](process, out) else None, point, process)
     family |= descendants(process.pid)
     process.kill()
     process.wait()
     assert_none_survive(family)
-    assert_untouched(out, earlier)
+    assert_untouched(out, earlier, before)
 
 
 def test_finished_loops_of_a_killed_run_are_resumed_and_give_the_same_results(out, earlier):
+    foreign = beside_the_run(out)
     process = start(out)
     wait_for(lambda: checkpoints(out), "a loop checkpointed", process)
     family = descendants(process.pid)
@@ -146,7 +160,7 @@ def test_finished_loops_of_a_killed_run_are_resumed_and_give_the_same_results(ou
                            "--no-figures"], capture_output=True, text=True, timeout=TIMEOUT)
     assert done.returncode == 0, done.stderr
     assert "resuming: " in done.stderr and " of 2 loops finished earlier" in done.stderr
-    assert verify_output(out)["seed"] == 0 and _cells(out) == _cells(earlier)
+    assert verify_output(out)["seed"] == 0 and _cells(out) == _cells(earlier) and beside_the_run(out) == foreign
     assert not work_dir(out.resolve()).exists()  # the checkpoints go once the run is in place
     assert sorted(p.name for p in out.parent.iterdir()) == ["out"]  # no temporary folder either
 
@@ -154,6 +168,7 @@ def test_finished_loops_of_a_killed_run_are_resumed_and_give_the_same_results(ou
 @pytest.mark.parametrize("signum, status, point", [(signal.SIGTERM, 143, "workers started"),
                                                    (signal.SIGINT, 130, "figure stage")])
 def test_sigterm_or_sigint_ends_the_run_promptly_with_one_line(out, earlier, signum, status, point):
+    before = snapshot(out)
     process = start(out, "--seed", "5")
     wait_for(lambda: POINTS[point](process, out), point, process)
     family = descendants(process.pid)
@@ -165,12 +180,13 @@ def test_sigterm_or_sigint_ends_the_run_promptly_with_one_line(out, earlier, sig
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and "interrupted; " in lines[0] and "left as it was" in lines[0]
     assert_none_survive(family, within=5)
-    assert_untouched(out, earlier)
+    assert_untouched(out, earlier, before)
     kept = [work_dir(out).name] if checkpoints(out) else []  # the finished loops, for --resume
     assert sorted(p.name for p in out.parent.iterdir()) == sorted(["out", *kept])
 
 
 def test_a_worker_killed_by_sigkill_ends_the_run_with_one_line_and_a_memory_hint(out, earlier):
+    before = snapshot(out)
     process = start(out, "--seed", "5")
     workers = wait_for(lambda: workers_of(process.pid) if len(workers_of(process.pid)) == 2 else None,
                        "workers started", process)
@@ -183,12 +199,13 @@ def test_a_worker_killed_by_sigkill_ends_the_run_with_one_line_and_a_memory_hint
     assert "a worker died of SIGKILL while running the " in lines[0] and "out-of-memory killer" in lines[0]
     assert "finished loops kept in" in lines[0] and "--resume" in lines[0]
     assert_none_survive(family, within=5)
-    assert_untouched(out, earlier)
+    assert_untouched(out, earlier, before)
 
 
 def test_two_writers_on_one_folder_leave_one_whole_run(out):
     # One writes figures and REPORT.md, the other results.json only: whichever swaps in last,
     # the folder holds exactly its files (no REPORT.md of the other next to its results.json).
+    foreign = beside_the_run(out)
     first, second = start(out, "--seed", "1"), start(out, "--seed", "2", "--no-figures")
     for process in (first, second):
         _, stderr = process.communicate(timeout=TIMEOUT)
@@ -196,6 +213,20 @@ def test_two_writers_on_one_folder_leave_one_whole_run(out):
     manifest = verify_output(out)
     assert manifest["seed"] in (1, 2)
     assert json.loads((out / "results.json").read_text())["seed"] == manifest["seed"]
-    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
-    assert files == sorted([*manifest["files"], "MANIFEST.json"])
+    run_files = [out / "results.json", out / "REPORT.md", *out.glob("figures/*")]
+    assert sorted(p.relative_to(out).as_posix() for p in run_files if p.exists()) == sorted(manifest["files"])
+    assert beside_the_run(out) == foreign
     assert sorted(p.name for p in out.parent.iterdir()) == ["out"]
+
+
+@pytest.mark.parametrize("limit", [2000, 600_000], ids=["at the first checkpoint", "at results.json"])
+def test_a_file_size_limit_mid_write_leaves_the_earlier_folder_as_it_was_and_no_temporary_folder(out, earlier,
+                                                                                                 limit):
+    # The small spec's loops are checkpointed in about 310 and 345 kB, its results.json takes about 785 kB.
+    before = snapshot(out)
+    done = subprocess.run([sys.executable, "-c", CODE, "reproduce", *SMALL, "--out", str(out), "--seed", "5"],
+                          capture_output=True, text=True, timeout=TIMEOUT,
+                          preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit)))
+    assert done.returncode != 0 and "File too large" in done.stderr, done.stderr  # EFBIG, Python ignores SIGXFSZ
+    assert_untouched(out, earlier, before)
+    assert sorted(p.name for p in out.parent.iterdir()) in (["out"], sorted(["out", work_dir(out).name]))

@@ -109,18 +109,21 @@ def test_bench_figure_has_a_tick_label_at_every_batch_run(tmp_path):
 
 
 def _with_observer_values(results: dict, values) -> dict:
-    """``results`` with every cell's per-run observer values replaced by ``values(cell)``."""
+    """``results`` with the per-run observer values of the ``i``-th cell replaced by ``values(i, cell)``."""
     results = copy.deepcopy(results)
-    for cell in results["cells"]:
+    for i, cell in enumerate(results["cells"]):
         for key in cell["values"]:
             if key.startswith("observer/"):
-                cell["values"][key] = values(cell)
+                cell["values"][key] = values(i, cell)
     return results
 
 
-@pytest.mark.parametrize("values", [lambda c: [0.25], lambda c: [math.nan] * c["runs"], lambda c: [],
-                                    lambda c: [0.5] * c["runs"], lambda c: [math.nan, 0.1] + [math.nan] * 4],
-                         ids=["one run", "no finite value", "no run", "constant", "one finite value"])
+# Cells of no run, of runs without a finite value, of one finite value, of equal values and of ordinary ones.
+DEGENERATE = ([], [math.nan] * 6, [math.nan, 0.1] + [math.nan] * 4, [0.5] * 6, [0.1, 0.4, -0.2, 0.3, 0.0, 0.2])
+
+
+@pytest.mark.parametrize("values", [lambda i, c: [0.25], lambda i, c: DEGENERATE[i % len(DEGENERATE)]],
+                         ids=["one run each", "degenerate cells"])
 def test_the_violins_of_cells_with_one_or_no_finite_value_are_drawn(results, tmp_path, values):
     # --runs 1, seed 7 of --runs 3 (no exploitation step: NaN) and epsilon_start=0 (no exploration) all
     # gave "List of violinplot statistics and `positions` values must have the same length".

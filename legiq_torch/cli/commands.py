@@ -163,7 +163,8 @@ def _reproduce_into(folder, checkpoints, spec, args) -> int:
 
 def _report_and_figures(results: dict, folder: Path) -> tuple[list[Path], dict[str, str]]:
     """REPORT.md with its tables first, then every figure (a drawing that fails is named in one line on
-    stderr and left out), then REPORT.md again with the figures; the figures drawn and those that failed."""
+    stderr and left out, with any file it wrote), then REPORT.md again with the figures; the figures drawn
+    and those that failed."""
     # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
     # so that ``--no-figures`` runs (and bench, dqn) start without it.
     from legiq_torch.report.figures import make_figures
@@ -175,6 +176,10 @@ def _report_and_figures(results: dict, folder: Path) -> tuple[list[Path], dict[s
     for name, error in failed.items():
         sys.stderr.write(f"legiq reproduce: figure {name} failed ({error}); the results, REPORT.md and the "
                          f"other figures are written, and MANIFEST.json names it under figures_failed\n")
+    drawn = {Path(path).name for path in figures}
+    for path in (folder / "figures").glob("*") if failed else ():
+        if path.name not in drawn:
+            path.unlink()  # what a failed drawing left (a file written before it failed, or a torn one)
     write_report(results, folder, figures, failed)
     return figures, failed
 

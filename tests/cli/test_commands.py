@@ -178,6 +178,8 @@ def test_a_figure_that_fails_is_named_in_one_line_and_the_run_keeps_its_results(
     from legiq_torch.report import figures
 
     def plot_violins(results, out_dir):  # named as the drawing it replaces
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "violins_legibility.png").write_bytes(b"\x89PNG torn")  # a file it began
         raise ValueError("no room for violins\nsecond line")
 
     monkeypatch.setattr(figures, "plot_violins", plot_violins)
@@ -192,6 +194,7 @@ def test_a_figure_that_fails_is_named_in_one_line_and_the_run_keeps_its_results(
     assert manifest["figures_failed"] == {"plot_violins": "ValueError: no room for violins"}
     assert "results.json" in manifest["files"] and "figures/fig06_exploit_legibility_both_minus_one.png" in manifest["files"]
     assert "figures/violins_legibility.png" not in manifest["files"]
+    assert not (out / "figures" / "violins_legibility.png").exists()
     assert "Not drawn: `plot_violins` failed (ValueError: no room for violins)." in (out / "REPORT.md").read_text()
 
 

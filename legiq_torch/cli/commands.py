@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from legiq_torch.cli.arguments import Parser, add_engine_arguments, check_device
+from legiq_torch.cli.arguments import Parser, add_engine_arguments, add_overwrite_argument, check_device
 from legiq_torch.core.config import BACKENDS
 from legiq_torch.experiment.checkpoints import Checkpoints
 from legiq_torch.experiment.local_engine import Interrupted, NotEnoughMemory, WorkerDied, raise_on_sigterm
@@ -64,7 +64,9 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sizes", nargs="+", type=_positive, default=list(PAPER_SIZES), help="grid sizes")
     parser.add_argument("--seed", type=_seed, default=0, help="experiment seed, 0 <= seed < 2**32")
     parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
-    parser.add_argument("--out", type=Path, default=Path("reports"), help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("reports"),
+                        help="output folder: new, empty, or an earlier run's (its MANIFEST.json verifies)")
+    add_overwrite_argument(parser, "results.json, REPORT.md, figures/ and MANIFEST.json")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("--workers", type=_count, default=0, help="worker processes (0: one per core, at most 4)")
     parser.add_argument("--resume", action="store_true", help="reuse the loops an interrupted run of the same spec finished")
@@ -120,7 +122,7 @@ def reproduce(argv: list[str] | None = None) -> int:
         check_device(args.device)
         if args.figures:
             _check_figure_layouts()
-        folder = OutputFolder(args.out)
+        folder = OutputFolder(args.out, overwrite=args.overwrite)
     except (LayoutError, OutputError, ValueError) as error:
         parser.error(str(error))
     except OSError as error:
@@ -133,7 +135,7 @@ def reproduce(argv: list[str] | None = None) -> int:
             return _reproduce_into(folder, checkpoints, spec, args)
         except NotEnoughMemory as error:
             parser.error(str(error))
-        except (KeyboardInterrupt, WorkerDied) as error:
+        except (KeyboardInterrupt, WorkerDied, OutputError) as error:
             return _stopped(error, folder, checkpoints)
 
 
@@ -150,25 +152,41 @@ def _reproduce_into(folder, checkpoints, spec, args) -> int:
     results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
                              resume=args.resume, notice=lambda line: print(line, file=sys.stderr))
     write_json_atomic(results, folder.path / "results.json")
-    figures = []
-    if args.figures:
-        # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
-        # so that ``--no-figures`` runs (and bench, dqn) start without it.
-        from legiq_torch.report.figures import make_figures
-        from legiq_torch.report.markdown import write_report  # its sections import the figures module too
-
-        figures = make_figures(results, folder.path / "figures", workers=min(4, os.cpu_count() or 1))
-        write_report(results, folder.path, figures)
-    folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
+    figures, failed = _report_and_figures(results, folder.path) if args.figures else ([], {})
+    folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"], "figures_failed": failed})
     checkpoints.remove()
-    print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures, "
-          f"{folder.target.name}/MANIFEST.json; experiment {results['wall_seconds']:.1f} s, "
-          f"total {time.perf_counter() - began:.1f} s")
+    print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures"
+          f"{f' ({len(failed)} failed)' if failed else ''}, {folder.target.name}/MANIFEST.json; "
+          f"experiment {results['wall_seconds']:.1f} s, total {time.perf_counter() - began:.1f} s")
     return 0
 
 
+def _report_and_figures(results: dict, folder: Path) -> tuple[list[Path], dict[str, str]]:
+    """REPORT.md with its tables first, then every figure (a drawing that fails is named in one line on
+    stderr and left out, with any file it wrote), then REPORT.md again with the figures; the figures drawn
+    and those that failed."""
+    # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
+    # so that ``--no-figures`` runs (and bench, dqn) start without it.
+    from legiq_torch.report.figures import make_figures
+    from legiq_torch.report.markdown import write_report  # its sections import the figures module too
+
+    write_report(results, folder)  # the tables stand before any figure is drawn
+    failed: dict[str, str] = {}
+    figures = make_figures(results, folder / "figures", workers=min(4, os.cpu_count() or 1), failures=failed)
+    for name, error in failed.items():
+        sys.stderr.write(f"legiq reproduce: figure {name} failed ({error}); the results, REPORT.md and the "
+                         f"other figures are written, and MANIFEST.json names it under figures_failed\n")
+    drawn = {Path(path).name for path in figures}
+    for path in (folder / "figures").glob("*") if failed else ():
+        if path.name not in drawn:
+            path.unlink()  # what a failed drawing left (a file written before it failed, or a torn one)
+    write_report(results, folder, figures, failed)
+    return figures, failed
+
+
 def _stopped(error: BaseException, folder, checkpoints) -> int:
-    """One line for an interrupted run or a dead worker; the exit status."""
+    """One line for an interrupted run, a dead worker or a target that changed under the run (nothing
+    moved in); the exit status."""
     kept = len(list(checkpoints.folder.glob("loop-*.json")))
     what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
     state = "holds the new run" if folder.committed else "left as it was"

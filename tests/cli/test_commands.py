@@ -6,6 +6,7 @@ Every case fails before the experiment, so the commands run in this process
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -16,6 +17,12 @@ from pathlib import Path
 import pytest
 
 from legiq_torch.cli.commands import main
+from legiq_torch.experiment.checkpoints import Checkpoints
+from legiq_torch.experiment.output_folders import verify_output, work_dir
+from legiq_torch.experiment.run import run_experiment, what_ran
+from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec
+from support_folders import FOREIGN, snapshot
+from support_results import edit_one_value
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["--runs", "2", "--sizes", "3", "--no-ablation", "--quiet"]
@@ -79,6 +86,19 @@ def _figures_file(tmp_path: Path) -> Path:
     return tmp_path / "out"
 
 
+def _foreign(tmp_path: Path) -> Path:
+    (tmp_path / "out" / ".git" / "refs" / "tags").mkdir(parents=True)  # a repository's folder, say
+    (tmp_path / "out" / "notes.txt").write_text("mine")
+    return tmp_path / "out"
+
+
+def _broken_manifest(tmp_path: Path) -> Path:
+    _foreign(tmp_path)
+    (tmp_path / "out" / "MANIFEST.json").write_text("{")
+    (tmp_path / "out" / "REPORT.md").write_text("an earlier run's report, say")
+    return tmp_path / "out"
+
+
 @pytest.mark.parametrize(
     "target, message",
     [
@@ -86,6 +106,8 @@ def _figures_file(tmp_path: Path) -> Path:
         (lambda p: _file(p) / "out", "file is a file; expected a folder above"),
         (_figures_file, "figures is a file; the run writes a folder there"),
         (lambda p: Path("/proc/legiq-out"), "--out: cannot write beside /proc/legiq-out"),
+        (_foreign, "out is not an earlier legiq run (" ),
+        (_broken_manifest, "MANIFEST.json: not JSON); pass --overwrite to write the run into it anyway"),
     ],
 )
 def test_reproduce_checks_the_output_folder_before_any_work(legiq, tmp_path, target, message):
@@ -149,3 +171,63 @@ def test_reproduce_without_figures_never_imports_torchrl_tensordict_nor_matplotl
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split("\n")[-2] == "0 []"  # the command's status, then the modules it loaded
+
+
+@pytest.mark.slow
+def test_a_figure_that_fails_is_named_in_one_line_and_the_run_keeps_its_results(legiq, tmp_path, monkeypatch):
+    from legiq_torch.report import figures
+
+    def plot_violins(results, out_dir):  # named as the drawing it replaces
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "violins_legibility.png").write_bytes(b"\x89PNG torn")  # a file it began
+        raise ValueError("no room for violins\nsecond line")
+
+    monkeypatch.setattr(figures, "plot_violins", plot_violins)
+    out = tmp_path / "out"
+    done = legiq("reproduce", "--runs", "1", "--sizes", "3", "--tasks", "classic", "--no-ablation", "--no-controls",
+                 "--quiet", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "legiq reproduce: figure plot_violins failed (ValueError: no room for violins); the results, REPORT.md and "
+        "the other figures are written, and MANIFEST.json names it under figures_failed"]
+    manifest = verify_output(out)
+    assert manifest["figures_failed"] == {"plot_violins": "ValueError: no room for violins"}
+    assert "results.json" in manifest["files"] and "figures/fig06_exploit_legibility_both_minus_one.png" in manifest["files"]
+    assert "figures/violins_legibility.png" not in manifest["files"]
+    assert not (out / "figures" / "violins_legibility.png").exists()
+    assert "Not drawn: `plot_violins` failed (ValueError: no room for violins)." in (out / "REPORT.md").read_text()
+
+
+@pytest.mark.slow
+def test_resume_after_one_edited_value_publishes_the_fresh_numbers_and_names_the_loop(legiq, tmp_path):
+    out = tmp_path / "out"
+    spec = ExperimentSpec(runs=2, tasks=("classic",), sizes=(3,), ablation=False, controls=False, workers=1)
+    checkpoints = Checkpoints(work_dir(out.resolve()), checkpoint_spec(spec))  # as a stopped run left them
+    fresh = run_experiment(spec, progress=False, checkpoints=checkpoints)
+    edit_one_value(checkpoints.path(0))  # +0.123 on one metric of the modified loop
+    done = legiq("reproduce", "--runs", "2", "--sizes", "3", "--tasks", "classic", "--no-ablation", "--no-controls",
+                 "--no-figures", "--quiet", "--resume", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines() == [
+        "resuming: recomputing the modified loop at N=3 (x1 configurations): its checkpoint loop-000.json does not "
+        "match its sha256 (edited or corrupted)",
+        f"resuming: 1 of 2 loops finished earlier, read from {checkpoints.folder}"]
+    published = json.loads((out / "results.json").read_text())
+    assert json.dumps(what_ran(published), sort_keys=True) == json.dumps(what_ran(fresh), sort_keys=True)
+    assert verify_output(out)["seed"] == 0 and not checkpoints.folder.exists()
+
+
+@pytest.mark.slow
+def test_overwrite_writes_the_run_into_a_foreign_folder_and_touches_nothing_else(legiq, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    for make in FOREIGN.values():
+        make(out)
+    (out / "figures").mkdir(mode=0o700)
+    (out / "figures" / "mine.png").write_text("mine")
+    before = snapshot(out)
+    done = legiq("reproduce", *SMALL, "--tasks", "classic", "--no-controls", "--out", str(out), "--overwrite")
+    assert done.returncode == 0, done.stderr
+    written = set(verify_output(out)["files"])
+    assert "results.json" in written and "figures/learning_curves.png" in written and "figures/mine.png" not in written
+    assert snapshot(out, written | {"MANIFEST.json"}) == before

@@ -73,6 +73,7 @@ _EXPORTS = {
     "mix32": "random_streams",
     "mix32_int": "stream_words",
     "move_log_legibility": "scores",
+    "needed_state_bytes": "tables",
     "option": "options",
     "option_names": "options",
     "option_record": "options",

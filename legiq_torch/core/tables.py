@@ -98,6 +98,39 @@ class AgentState:
         return self.q.shape[0]
 
 
+# The AgentState fields each algorithm needs per run. Plain Q-learning (the original) keeps its
+# Q-table, the cell it is in, the episode's step (its step limit) and the episode (its epsilon);
+# the modified adds the per-goal Q-tables, F, D, the known goals, the target and the clocks that
+# date the episode's visits for backward propagation. The rest of a batch's state is the
+# harness's, shared by both (the original carries F, D and the clocks for the metrics only).
+NEEDED_FIELDS = {
+    "original": ("q", "cell", "step", "episode"),
+    "modified": ("q", "feedback", "distances", "known", "target", "cell", "step", "episode", "clock",
+                 "episode_start", "visit_clock"),
+}
+
+
+def needed_state_bytes(algorithm: str, num_states: int, num_goals: int,
+                       dtype: torch.dtype | str = torch.float32) -> int:
+    """The bytes per run of the tables and counters ``algorithm`` needs (:data:`NEEDED_FIELDS`),
+    with the shapes and dtypes of :meth:`AgentState.initial` (tables in ``dtype``, or its name
+    as a results document records it, ``"float32"``): the memory
+    the paper's "much more memory intensive than a regular Q-learning algorithm" compares.
+
+    Examples:
+        >>> needed_state_bytes("original", 9, 2)  # Q 9 x 4 float32 and 3 int64 counters
+        168
+        >>> needed_state_bytes("modified", 9, 2)  # + Q 2 x 9 x 4, F 9 x 4 int64, D 2 x 9, ...
+        770
+    """
+    if algorithm not in NEEDED_FIELDS:
+        raise ValueError(f"algorithm: expected one of {', '.join(NEEDED_FIELDS)}, got {algorithm!r}")
+    tables = num_goals if algorithm == "modified" else 1
+    dtype = getattr(torch, dtype) if isinstance(dtype, str) else dtype
+    state = AgentState.initial(1, tables, num_states, num_goals, torch.zeros(1, dtype=torch.int64), dtype)
+    return sum(getattr(state, name).nbytes for name in NEEDED_FIELDS[algorithm])
+
+
 @dataclass(frozen=True)
 class BatchIndex:
     """Precomputed offsets into the flattened tables of a batch.

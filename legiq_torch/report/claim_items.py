@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass, field
 
 from legiq_torch.report.formatting import fmt, fmt_p
+from legiq_torch.report.rule_sets import DECLARED, RuleSet, claim_margin
 from legiq_torch.report.verdicts import finite
 from legiq_torch.results.result_cells import FOUND
 from legiq_torch.results.schema import cell_id, find_cell, find_comparison, tasks_and_sizes
@@ -66,10 +67,12 @@ def claim_cells(claim: dict, results: dict) -> list[tuple[str, int]]:
 
 class Evaluation:
     """One evaluation of the claims: the results, the reading, the cell pair (``pair``: the variants of the
-    two cells compared) and the significance level; gives each claim's items under them."""
+    two cells compared), the significance level and the rule set (its margins); gives each claim's items
+    under them."""
 
-    def __init__(self, results: dict, reading: str, pair: tuple[dict, dict], alpha: float) -> None:
-        self.results, self.reading, self.pair, self.alpha = results, reading, pair, alpha
+    def __init__(self, results: dict, reading: str, pair: tuple[dict, dict], alpha: float,
+                 rules: RuleSet = DECLARED) -> None:
+        self.results, self.reading, self.pair, self.alpha, self.rules = results, reading, pair, alpha, rules
 
     def ids(self, task: str, size: int) -> tuple[str, str]:
         return (cell_id(task, size, "modified", self.pair[0]), cell_id(task, size, "original", self.pair[1]))
@@ -98,7 +101,7 @@ class Evaluation:
     def items(self, claim: dict, cells: list[tuple[str, int]]) -> list[dict]:
         """The claim's items in ``cells`` (its metric under this reading, each slice it names)."""
         metric = claim["metric"].replace("{reading}", self.reading)
-        margin = claim.get("margin") if claim["rule"] in TOST_RULES else None
+        margin = claim_margin(claim, self.rules) if claim["rule"] in TOST_RULES else None
         out = []
         for task, size in cells:
             for s in claim.get("slices", [None]):

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from typing import Callable
 
+from legiq_torch.core.tables import needed_state_bytes
+from legiq_torch.core.tasks import layout_task
 from legiq_torch.report import verdicts as v
 from legiq_torch.report.claim_items import (
     LEGIBILITY_OBJECTIVES,
@@ -28,8 +30,9 @@ from legiq_torch.report.claim_items import (
     holm_in_place,
 )
 from legiq_torch.report.formatting import fmt, fmt_effect
+from legiq_torch.report.rule_sets import claim_margin
 from legiq_torch.results.result_cells import FOUND
-from legiq_torch.results.schema import find_cell, tasks_and_sizes
+from legiq_torch.results.schema import cell_id, find_cell, tasks_and_sizes
 
 # The rules decided from the results' cells, not from the claim's items (a claim without items still has a row).
 RULES_WITHOUT_ITEMS = ("margins", "memory")
@@ -63,11 +66,14 @@ def magnitude(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
 
 
 def largest(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
-    """Rule ``largest``: the claim's cell has the largest ``|mod - orig|`` of the metric over every cell run."""
+    """Rule ``largest``: the claim's cell has the largest ``sign * (mod - orig)`` (``|mod - orig|`` without a
+    ``sign``) of the metric over every cell run."""
     task, size = claim["cells"][0].split()
     everything = by_cell(ev.everywhere(claim))
-    verdict, best = v.largest(list(everything.items()), (task, int(size)))
-    ours = (f"largest |mod - orig|: {best[0]} {best[1]} {fmt_effect(everything.get(best, {}))}; "
+    sign = claim.get("sign", 0)
+    verdict, best = v.largest(list(everything.items()), (task, int(size)), sign)
+    ours = (f"largest {'mod - orig' if sign > 0 else 'orig - mod' if sign else '|mod - orig|'}: {best[0]} {best[1]} "
+            f"{fmt_effect(everything.get(best, {}))}; "
             f"claimed: {_effects(claim, items)}")
     return claim_row(claim, ours, verdict, items)
 
@@ -119,11 +125,12 @@ def margins(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
     halves = []
     for task, size in claim_cells(claim, ev.results):
         for algorithm, variant in zip(("modified", "original"), ev.pair):
-            c = find_cell(ev.results, task, size, algorithm, variant)
-            if c:
-                lo, hi = c["metrics"][claim["metric"].replace("{reading}", ev.reading)]["ci95"]
+            summary = (find_cell(ev.results, task, size, algorithm, variant) or {}).get("metrics", {}).get(
+                claim["metric"].replace("{reading}", ev.reading))
+            if summary:
+                lo, hi = summary["ci95"]
                 if v.finite(lo) and v.finite(hi):
-                    halves.append(((hi - lo) / 2, c["id"]))
+                    halves.append(((hi - lo) / 2, cell_id(task, size, algorithm, variant)))
     if not halves:
         return claim_row(claim, "n/a", v.NO_DATA, [])
     worst = max(halves)
@@ -161,20 +168,28 @@ def most_equivalent(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
         cells.setdefault(i["label"].rsplit(" ", 1)[0], []).append(
             v.finite(i.get("equivalence_p_holm")) and i["equivalence_p_holm"] < ev.alpha)
     same = sum(all(flags) for flags in cells.values())
-    return claim_row(claim, f"every slice equivalent within {claim['margin']} in {same} of {len(cells)} cells",
+    margin = fmt(claim_margin(claim, ev.rules), 3)
+    return claim_row(claim, f"every slice equivalent within {margin} in {same} of {len(cells)} cells",
                      v.most(same, len(cells)), [])
 
 
 def memory(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
-    """Rule ``memory``: at each size the modified agent's state per run is at least ``value`` times the original's."""
+    """Rule ``memory``: at each size the bytes per run the modified algorithm needs are at least ``value``
+    times those of plain Q-learning, each counted from the shapes and dtypes of the tables it needs
+    (:func:`~legiq_torch.core.tables.needed_state_bytes`); the harness's state per run (both carry
+    every table) is shown beside."""
     ratios, parts = [], []
     for size in tasks_and_sizes(ev.results)[1]:
-        mod = next((c for c in ev.results["cells"] if c["size"] == size and c["algorithm"] == "modified"), None)
-        orig = next((c for c in ev.results["cells"] if c["size"] == size and c["algorithm"] == "original"), None)
-        if mod and orig and "state_bytes_per_run" in mod:
-            ratios.append(mod["state_bytes_per_run"] / orig["state_bytes_per_run"])
-            parts.append(f"{size}: {fmt(mod['state_bytes_per_run'], 0)} vs {fmt(orig['state_bytes_per_run'], 0)} "
-                         f"bytes ({fmt(ratios[-1], 2)}x)")
+        mod, orig = (next((c for c in ev.results["cells"] if c["size"] == size and c["algorithm"] == a
+                           and c["role"] == "main"), None) for a in ("modified", "original"))
+        if not (mod and orig):
+            continue
+        goals = layout_task(mod["task"], size).num_goals
+        need_mod, need_orig = (needed_state_bytes(c["algorithm"], size * size, goals, c["config"]["dtype"])
+                               for c in (mod, orig))
+        ratios.append(need_mod / need_orig)
+        parts.append(f"{size}: {need_mod} vs {need_orig} bytes ({fmt(ratios[-1], 2)}x); harness "
+                     f"{fmt(mod.get('state_bytes_per_run'), 0)} vs {fmt(orig.get('state_bytes_per_run'), 0)}")
     return claim_row(claim, "; ".join(parts) or "n/a", v.ratio_at_least(ratios, claim["value"]), [])
 
 

@@ -9,7 +9,7 @@ numbers come from the results document.
 
 from __future__ import annotations
 
-import math
+import numpy as np
 
 from legiq_torch.report import verdicts as v
 from legiq_torch.report.formatting import fmt, fmt_effect
@@ -23,23 +23,53 @@ from legiq_torch.report.markdown_parts import (
 )
 from legiq_torch.results.result_cells import FOUND
 from legiq_torch.results.schema import cell_id, find_cell, find_comparison, main_comparison, tasks_and_sizes
-from legiq_torch.results.statistics import Z95
+from legiq_torch.results.statistics import ratio_of_estimates
 
 # -- controls --------------------------------------------------------------------------
 
 
-def _share(paper: dict, matched: dict) -> str:
-    """``matched / paper`` difference with a delta-method interval (independent
-    estimates); only where the paper-design difference is significant (raw p < 0.05)."""
-    d0, d1 = paper.get("difference", math.nan), matched.get("difference", math.nan)
-    if not (v.finite(d0) and v.finite(d1)) or d0 == 0:
+def _mean_covariance(x: dict, y: dict, metric: str) -> float:
+    """The covariance of the means of ``metric`` in cells ``x`` and ``y``: the variance of the mean for one
+    cell, ``n_xy s_xy / (n_x n_y)`` over the runs both have a value for cells of one algorithm (their runs
+    share seeds, run for run), 0 for the two algorithms (independent, as their Welch tests take them)."""
+    a, b = (np.asarray(c["values"][metric], dtype=np.float64) for c in (x, y))
+    n_x, n_y = int(np.isfinite(a).sum()), int(np.isfinite(b).sum())
+    if x["id"] == y["id"]:
+        return float(np.nanvar(a, ddof=1)) / n_x
+    if x["algorithm"] != y["algorithm"] or (x["first_run"], x["runs"]) != (y["first_run"], y["runs"]):
+        return 0.0
+    both = np.isfinite(a) & np.isfinite(b)
+    if both.sum() < 2:
+        return 0.0
+    return float(np.cov(a[both], b[both], ddof=1)[0, 1]) * int(both.sum()) / (n_x * n_y)
+
+
+def share_remaining(results: dict, paper: tuple[str, str], matched: tuple[str, str], metric: str) -> tuple[float, list]:
+    """``(matched a - matched b) / (paper a - paper b)`` of ``metric``, cell ids ``a - b``, with its
+    delta-method 95% interval (:func:`~legiq_torch.results.statistics.ratio_of_estimates`); the two
+    differences share a cell, so their covariance enters (:func:`_mean_covariance` of every pair of cells)."""
+    cells = [next(c for c in results["cells"] if c["id"] == i) for i in (*paper, *matched)]
+
+    def cov(i: int, j: int) -> float:
+        return _mean_covariance(cells[i], cells[j], metric)
+
+    means = [float(np.nanmean(c["values"][metric])) for c in cells]
+    d0, d1 = means[0] - means[1], means[2] - means[3]
+    var0, var1 = cov(0, 0) + cov(1, 1) - 2 * cov(0, 1), cov(2, 2) + cov(3, 3) - 2 * cov(2, 3)
+    return ratio_of_estimates(d1, d0, var1, var0, cov(0, 2) - cov(0, 3) - cov(1, 2) + cov(1, 3))
+
+
+def _share(results: dict, paper: tuple[str, str], matched: tuple[str, str], metric: str) -> str:
+    """:func:`share_remaining` as text; only where the paper-design difference is significant (raw p < 0.05)."""
+    item = find_comparison(results, *paper)["metrics"].get(metric, {})
+    if not v.finite(item.get("difference")) or item["difference"] == 0:
         return "n/a"
-    if not paper.get("p", 1.0) < 0.05:
+    if not item.get("p", 1.0) < 0.05:
         return "- (no paper-design difference)"
-    se0, se1 = ((c["ci95"][1] - c["ci95"][0]) / (2 * Z95) for c in (paper, matched))
-    ratio = d1 / d0
-    half = Z95 * math.sqrt(se1**2 + ratio**2 * se0**2) / abs(d0)
-    return f"{fmt(100 * ratio, 0)}% [{fmt(100 * (ratio - half), 0)}%, {fmt(100 * (ratio + half), 0)}%]"
+    ratio, (lo, hi) = share_remaining(results, paper, matched, metric)
+    if not v.finite(ratio):
+        return "n/a"
+    return f"{fmt(100 * ratio, 0)}% [{fmt(100 * lo, 0)}%, {fmt(100 * hi, 0)}%]"
 
 
 def section_controls(results: dict) -> list[str]:
@@ -61,7 +91,8 @@ def _controls_matched(results: dict, tasks: list[str], sizes: list[int]) -> list
              "mod - orig differences mix the legibility shaping with the exploration schedule. Each algorithm also "
              "ran at the other's decay with the same seeds. Below: mod - orig in the paper's design, at matched "
              "decays (both at the original's, both at the modified's), and the share of the paper-design difference "
-             "that remains at matched epsilon (matched / paper design, delta-method 95% interval).", ""]
+             "that remains at matched epsilon (matched / paper design, delta-method 95% interval with the covariance of "
+             "the cell the two differences share, and of the paired runs of one algorithm at two decays).", ""]
     rows = []
     for size in sizes:
         decays = different_decays(results, tasks[0], size)
@@ -78,8 +109,10 @@ def _controls_matched(results: dict, tasks: list[str], sizes: list[int]) -> list
                 continue
             for metric, digits in CONTROL_METRICS:
                 p, a, m = (c["metrics"].get(metric, {}) for c in (paper, at_orig, at_mod))
-                rows.append([f"{task} {size}", label(metric), fmt_effect(p, digits),
-                             fmt_effect(a, digits), _share(p, a), fmt_effect(m, digits), _share(p, m)])
+                ids = [(c["a"], c["b"]) for c in (paper, at_orig, at_mod)]
+                rows.append([f"{task} {size}", label(metric), fmt_effect(p, digits), fmt_effect(a, digits),
+                             _share(results, ids[0], ids[1], metric), fmt_effect(m, digits),
+                             _share(results, ids[0], ids[2], metric)])
     if not rows:
         return lines + ["No matched-decay cells in these results (controls off, or equal decays).", ""]
     lines += _matched_summary(results, tasks, max(sizes))
@@ -122,57 +155,73 @@ def _matched_summary(results: dict, tasks: list[str], size: int) -> list[str]:
                                       cell_id(task, size, "original"))
             if paper and at_mod and at_orig:
                 p, m, o = (c["metrics"][metric] for c in (paper, at_mod, at_orig))
+                share = _share(results, (paper["a"], paper["b"]), (at_mod["a"], at_mod["b"]), metric)
                 parts.append(f"{task} {fmt_effect(p, digits)} -> {fmt_effect(m, digits)} at decay {fmt(d_mod, 3)} "
-                             f"(share {_share(p, m)}), {fmt_effect(o, digits)} at decay {fmt(d_orig, 3)}")
+                             f"(share {share}), {fmt_effect(o, digits)} at decay {fmt(d_orig, 3)}")
         lines.append(f"* {label(metric)}, mod - orig in the paper's design -> at matched decays: " + "; ".join(parts)
                      + ".")
     return lines + [""]
 
 
+# The task the paper tuned its decays on (V.D: "in accordance with the best performance for the classic task").
+TUNING_TASK = "classic"
+
+
+def _sweep_scores(results: dict, tasks: list[str], size: int, algorithm: str, rates: list[float]) -> list[tuple]:
+    """Per decay rate run for every task: ``(rate, found, reward, found over the tasks, reward over the
+    tasks, runs)``, ``found`` and ``reward`` on the tuning task (the tasks' mean where it was not run)."""
+    own = find_cell(results, tasks[0], size, algorithm)
+    ranked_on = [TUNING_TASK] if TUNING_TASK in tasks else tasks
+    scored = []
+    for d in rates:
+        variant = {} if d == own["decay"] else {"decay": d}
+        cells = {t: find_cell(results, t, size, algorithm, variant) for t in tasks}
+        if not all(cells.values()):
+            continue
+        found = [cells[t]["survival"]["restricted_mean"] for t in tasks]
+        reward = [cells[t]["metrics"]["reward_mean"]["mean"] for t in tasks]
+        mine = [tasks.index(t) for t in ranked_on]
+        scored.append((d, sum(found[i] for i in mine) / len(mine), sum(reward[i] for i in mine) / len(mine),
+                       sum(found) / len(found), sum(reward) / len(reward), cells[tasks[0]]["runs"]))
+    return scored
+
+
 def _controls_sweep(results: dict, tasks: list[str], sizes: list[int]) -> list[str]:
     rates = sorted({c["decay"] for c in results["cells"] if c["role"] in ("main", "sweep")
                     or set(c["variant"]) == {"decay"}})
+    on = TUNING_TASK if TUNING_TASK in tasks else "the mean over the tasks"
     lines = ["### The decay sweep", "",
              "Each algorithm at every size over the decay rates " + ", ".join(fmt(d, 3) for d in rates)
              + " (the paper's rates and the 2x2 cells use their full runs, the other rates "
-             f"{results.get('spec', {}).get('sweep_runs', 0)} runs per task), scored by the paper's own criterion "
-             "(section V.D): the fewest episodes to find both goals (restricted mean over the tasks) and the highest "
-             "reward (mean over all episodes and tasks). `*` marks the paper's rate, **bold** the best.", ""]
+             f"{results.get('spec', {}).get('sweep_runs', 0)} runs per task), ranked by the paper's own criterion "
+             f"on the task it tuned on (section V.D: {on}): the fewest episodes to find both goals (restricted "
+             "mean) and the highest reward (mean over all episodes); the means over every task are shown beside. "
+             "`*` marks the paper's rate, **bold** the best on the tuning task.", ""]
     rows, summary = [], []
     for size in sizes:
         for algorithm in ("original", "modified"):
             own = find_cell(results, tasks[0], size, algorithm)
-            if not own:
-                continue
-            scored = []
-            for d in rates:
-                cells = [find_cell(results, t, size, algorithm, {} if d == own["decay"] else {"decay": d})
-                         for t in tasks]
-                if not all(cells):
-                    continue
-                found = sum(c["survival"]["restricted_mean"] for c in cells) / len(cells)
-                reward = sum(c["metrics"]["reward_mean"]["mean"] for c in cells) / len(cells)
-                scored.append((d, found, reward, cells[0]["runs"]))
+            scored = _sweep_scores(results, tasks, size, algorithm, rates) if own else []
             if not scored:
                 continue
-            best_found = min(s[1] for s in scored)
-            best_reward = max(s[2] for s in scored)
-            rank_found = 1 + sum(s[1] < next(x[1] for x in scored if x[0] == own["decay"]) for s in scored)
-            rank_reward = 1 + sum(s[2] > next(x[2] for x in scored if x[0] == own["decay"]) for s in scored)
+            mine = next(s for s in scored if s[0] == own["decay"])
+            best_found, best_reward = min(scored, key=lambda s: s[1]), max(scored, key=lambda s: s[2])
+            rank_found = 1 + sum(s[1] < mine[1] for s in scored)
+            rank_reward = 1 + sum(s[2] > mine[2] for s in scored)
             summary.append(f"* size {size}, {algorithm}: the paper's rate {fmt(own['decay'], 3)} ranks {rank_found} "
-                           f"of {len(scored)} by episodes to find all goals (best "
-                           f"{fmt(min(scored, key=lambda s: s[1])[0], 3)}) and {rank_reward} of {len(scored)} by "
-                           f"reward (best {fmt(max(scored, key=lambda s: s[2])[0], 3)}).")
-            for d, found, reward, n in scored:
-                mark = "*" if d == own["decay"] else ""
-                rows.append([str(size), algorithm, fmt(d, 3) + mark, str(n),
-                             f"**{fmt(found, 2)}**" if found == best_found else fmt(found, 2),
-                             f"**{fmt(reward, 2)}**" if reward == best_reward else fmt(reward, 2)])
+                           f"of {len(scored)} by episodes to find all goals (best {fmt(best_found[0], 3)}) and "
+                           f"{rank_reward} of {len(scored)} by reward (best {fmt(best_reward[0], 3)}), on {on}.")
+            for d, found, reward, found_all, reward_all, n in scored:
+                rows.append([str(size), algorithm, fmt(d, 3) + ("*" if d == own["decay"] else ""), str(n),
+                             f"**{fmt(found, 2)}**" if found == best_found[1] else fmt(found, 2),
+                             f"**{fmt(reward, 2)}**" if reward == best_reward[2] else fmt(reward, 2),
+                             fmt(found_all, 2), fmt(reward_all, 2)])
     if not rows:
         return lines + ["No sweep in these results.", ""]
     return lines + summary + [""] + table(["size", "algorithm", "decay", "runs per task",
-                                           "episode all goals found (restricted mean)", "reward per episode"],
-                                          rows) + [""]
+                                           f"episode all goals found, {on} (restricted mean)",
+                                           f"reward per episode, {on}", "episode all goals found, every task",
+                                           "reward per episode, every task"], rows) + [""]
 
 
 def _controls_normalize(results: dict, tasks: list[str], sizes: list[int]) -> list[str]:

@@ -15,9 +15,10 @@ from typing import Sequence
 
 from legiq_torch.report import verdicts as v
 from legiq_torch.report.claim_items import ClaimRow
-from legiq_torch.report.claims import evaluate_claims, holm_families, load_claims
+from legiq_torch.report.claims import evaluate_claims, holm_families, load_claims, tally, verdicts_by_rule_set
 from legiq_torch.report.figures import FIGURE_CAPTIONS
 from legiq_torch.report.formatting import fmt, fmt_effect, fmt_p
+from legiq_torch.report.rule_sets import DECLARED, RULE_SETS, RuleSet
 from legiq_torch.report.markdown_parts import LEGIBILITY, different_decays, dropped_shares, fmt_summary, table
 from legiq_torch.results.result_cells import FOUND
 from legiq_torch.results.schema import find_cell, main_comparison, tasks_and_sizes
@@ -95,39 +96,68 @@ def _tally_text(row: ClaimRow, claim: dict) -> str:
 
 
 def section_claims(results: dict, rows: list[ClaimRow]) -> list[str]:
-    """The lines of the claim table: each claim of ``claims.json`` with ours and its verdict (``rows``, as
-    :func:`~legiq_torch.report.claims.evaluate_claims` decides them) and the tally of the verdicts."""
+    """The lines of the claim table: each claim of ``claims.json`` with ours and its verdict under the
+    declared rule set (``rows``, as :func:`~legiq_torch.report.claims.evaluate_claims` decides them) and
+    under the two alternative rule sets beside it, the changes marked, and the tally under each."""
     claims = {c["id"]: c for c in load_claims()["claims"]}
     alpha = load_claims()["alpha"]
+    others = [(rules, {r.id: r for r in rows_of}) for rules, rows_of in
+              zip(RULE_SETS[1:], verdicts_by_rule_set(results, RULE_SETS[1:]).values())]
     lines = ["## The paper's claims and ours", "",
              f"Each row: our mod - orig difference (95% interval; relative claims and the episode all goals found in "
-             f"% of the original's restricted mean), the raw and Holm-adjusted p of each comparison named (Holm over "
-             f"every comparison the claims name; episode all goals found by log-rank), for \"no difference\" claims "
-             f"the TOST equivalence test (Holm over those tests) with its margin, and the verdict by the rule named "
-             f"(alpha = {alpha}). The paper's claims with their numbers are the data file `legiq_torch/claims.json`.",
-             ""]
-    lines += table(["id", "section", "claim", "paper", "ours", "p raw", "p Holm", "equivalence (TOST)", "verdict",
-                    "rule", "tallied"],
-                   [[r.id, r.section, r.claim, r.paper, r.ours, r.p_raw or "-", r.p_holm or "-", r.equivalence or "-",
-                     f"**{r.verdict}**", r.rule, _tally_text(r, claims[r.id])] for r in rows])
-    families = holm_families(results)
-    lines += ["", f"Holm families: {families['difference tallied']} difference tests decide the tallied claims "
-              f"(each test once), {families['difference other']} more only the other rows; "
-              f"{families['equivalence tallied']} and {families['equivalence other']} equivalence tests."]
-    tallied = [r for r in rows if r.tally]
-    counts = {name: sum(r.verdict == name for r in tallied) for name in v.VERDICTS}
-    lines += ["", f"Tally of the {len(tallied)} independent claims (rows that restate others or read a claim another "
-              "way are not counted): " + ", ".join(f"{name}: {n}" for name, n in counts.items() if n) + ".", "",
-              "Rules (`legiq_torch.report.verdicts`):", ""]
+             f"% of the original's restricted mean), the raw and Holm-adjusted p of each comparison named (episode "
+             f"all goals found by log-rank), for \"no difference\" claims the TOST equivalence test with its margin, "
+             f"and the verdict by the rule named (alpha = {alpha}) under the declared rule set, then under the two "
+             f"alternative rule sets (below the table); **changes** marks a claim whose verdict differs between "
+             f"them. The paper's claims with their numbers are the data file `legiq_torch/report/claims.json`.", ""]
+    out = []
+    for r in rows:
+        verdicts = [r.verdict] + [by_id[r.id].verdict for _, by_id in others]
+        out.append([r.id, r.section, r.claim, r.paper, r.ours, r.p_raw or "-", r.p_holm or "-", r.equivalence or "-",
+                    f"**{r.verdict}**"] + verdicts[1:] + ["**changes**" if len(set(verdicts)) > 1 else "same",
+                                                          r.rule, _tally_text(r, claims[r.id])])
+    lines += table(["id", "section", "claim", "paper", "ours", "p raw", "p Holm", "equivalence (TOST)",
+                    f"verdict ({DECLARED.name})"] + [rules.name for rules, _ in others]
+                   + ["rule sets", "rule", "tallied"], out)
+    lines += [""] + _families_text(results) + [""] + _tallies(rows, others) + ["", "Rules (`legiq_torch.report.verdicts`):", ""]
     used = [k for k in v.RULES if any(r.rule == k for r in rows)]
     lines += [f"* {v.RULES[k]}" for k in used]
-    lines += ["", "A claim whose cells were not run is *not run*; one without a usable comparison is *no data*. The "
-              "margins of \"no difference\" claims are not the paper's (it states none); each row's source is in "
-              "`claims.json`.", "",
+    lines += ["", "A claim whose cells were not run is *not run*; one without a usable comparison is *no data*.", "",
+              f"*Margins.* {load_claims()['margins']}", "",
               "*Section VI.C.1 as printed* names classic 5 both as \"about 30% less time ... margin of error of 10%\" "
               "and as \"no significant difference\"; its first sentence names classic 3 and classic 9, so row `C1c` "
               "reads the 10% sentence as classic 9 and row `C1c-lit` takes it as printed.", ""]
     return lines
+
+
+def _families_text(results: dict) -> list[str]:
+    """One line per rule set: what it is and the sizes of its Holm families."""
+    lines = ["Rule sets (`legiq_torch.report.rule_sets`):", ""]
+    for rules in RULE_SETS:
+        f = holm_families(results, rules=rules)
+        equivalence = (f"{f['equivalence tallied']} and {f['equivalence other']} equivalence tests"
+                       if rules.equivalence_holm else "the equivalence tests each at alpha")
+        lines.append(f"* **{rules.name}**: {rules.title}. Holm: {f['difference tallied']} difference tests in the "
+                     f"tallied claims' families, {f['difference other']} in the others', {equivalence} "
+                     f"({f['families']} families); {f['difference degenerate']} exact difference and "
+                     f"{f['equivalence degenerate']} exact equivalence tests (no spread on either side) left out "
+                     f"of the families.")
+    return lines
+
+
+def _tallies(rows: list[ClaimRow], others: list[tuple[RuleSet, dict[str, ClaimRow]]]) -> list[str]:
+    """The tally of the tallied claims under each rule set, and under the declared one with the
+    tally readings of ``claims.json`` (rows read another way)."""
+    counted = [r for r in rows if r.tally]
+    shown = [name for name in v.VERDICTS if name not in (v.NOT_RUN, v.NO_DATA)
+             or any(r.verdict == name for r in counted)]
+    sets = [(f"{DECLARED.name} (headline)", tally(rows))]
+    sets += [(rules.name, tally([by_id[r.id] for r in rows])) for rules, by_id in others]
+    sets += [(f"{DECLARED.name}, {reading['name']}", tally(rows, reading)) for reading in load_claims()["tally_readings"]]
+    lines = [f"Tally of the {len(counted)} independent claims (rows that restate others or read a claim another way "
+             "are not counted), under each rule set and, for the declared one, with the sensitivity readings in "
+             "place of the rows they read:", ""]
+    return lines + table(["rule set"] + shown, [[name] + [str(counts[k]) for k in shown] for name, counts in sets])
 
 
 def section_stability(results: dict, rows: list[ClaimRow]) -> list[str]:

@@ -47,8 +47,9 @@ RULES = {
     "*partly* if significant (Holm) with the paper's sign but farther than m from v; *opposite* if significant with "
     "the other sign; *does not agree* otherwise. Relative claims read the ratio of restricted means minus 1 "
     "(delta-method interval).",
-    "largest": "**largest**: the item with the largest |mean mod - orig| over the cells run; *agrees* if it is the "
-    "claimed cell, *partly* if its task or its size matches, *does not agree* otherwise.",
+    "largest": "**largest**: the item with the largest mean mod - orig in the claimed direction (|mod - orig| where "
+    "the claim names none) over the cells run; *agrees* if it is the claimed cell, *partly* if its task or its size "
+    "matches, *does not agree* otherwise or if no cell differs in the claimed direction.",
     "smallest-size": "**smallest-size**: the size whose mod - orig, averaged over the tasks, is lowest; *agrees* if "
     "it is the claimed size, *does not agree* otherwise.",
     "best-size": "**best-size**: for each legibility objective (both - one, exploit - explore) the size with the "
@@ -64,8 +65,11 @@ RULES = {
     "claimed sign, *partly* if at least one, *does not agree* if none.",
     "most-equivalent": "**most-equivalent**: a cell is *not much different* if every reward slice is equivalent "
     "within the margin (TOST, Holm); *agrees* in more than half the cells, *partly* in at least one.",
-    "memory": "**memory**: the ratio of state bytes per run, modified / original, at each size; *agrees* if at "
-    "least v at every size, *partly* if above 1 but below v somewhere, *does not agree* if at most 1 somewhere.",
+    "memory": "**memory**: the ratio of the bytes per run each algorithm needs, modified / plain Q-learning, at each "
+    "size, counted from the shapes and dtypes of the tables each needs (plain Q-learning: its Q-table and the cell, "
+    "step and episode counters; the modified: its per-goal Q-tables, F, D, the known goals, the target and the "
+    "visit clocks); *agrees* if at least v at every size, *partly* if above 1 but below v somewhere, *does not "
+    "agree* if at most 1 somewhere.",
 }
 
 
@@ -161,12 +165,25 @@ def magnitude(items: Sequence[dict], value: float, margin: float, alpha: float =
     return DISAGREES
 
 
-def largest(items: Sequence[tuple[tuple[str, int], dict]], claimed: tuple[str, int]) -> tuple[str, tuple[str, int]]:
-    """Rule ``largest`` over ``((task, size), item)`` pairs; returns the verdict and the largest cell."""
-    scored = [(abs(i["difference"]), cell) for cell, i in items if i and finite(i.get("difference"))]
+def largest(items: Sequence[tuple[tuple[str, int], dict]], claimed: tuple[str, int],
+            sign: int = 0) -> tuple[str, tuple[str, int]]:
+    """Rule ``largest`` over ``((task, size), item)`` pairs; returns the verdict and the largest cell.
+
+    ``sign`` 0 ranks ``|difference|``; +1 (-1) the difference in the claimed direction, ``sign *
+    difference``, and a largest one that is not in that direction (every cell against it) does not agree.
+
+    Examples:
+        >>> pairs = [(("classic", 9), {"difference": -0.3}), (("behind", 3), {"difference": 0.1})]
+        >>> largest(pairs, ("classic", 9)), largest(pairs, ("classic", 9), sign=1)
+        (('agrees', ('classic', 9)), ('does not agree', ('behind', 3)))
+    """
+    scored = [(sign * i["difference"] if sign else abs(i["difference"]), cell) for cell, i in items
+              if i and finite(i.get("difference"))]
     if not scored:
         return NO_DATA, ("", 0)
-    best = max(scored)[1]
+    top, best = max(scored)
+    if sign and top <= 0:
+        return DISAGREES, best
     if best == claimed:
         return AGREES, best
     return (PARTLY if best[0] == claimed[0] or best[1] == claimed[1] else DISAGREES), best

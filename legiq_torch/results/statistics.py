@@ -9,6 +9,8 @@ statsmodels):
 * :func:`welch` (independent groups) and :func:`paired` (runs that share their
   seeds): the difference with its interval and p-value, and the relative
   difference ``mean(a) / mean(b) - 1`` with a delta-method interval;
+* :func:`one_sample`: a mean against 0 (a per-run trend, say), and
+  :func:`ratio_of_estimates`: the ratio of two (correlated) estimates, delta method;
 * :func:`equivalence`: two one-sided tests (TOST) of ``|difference| < margin``;
 * :func:`holm`: Holm's step-down adjustment of a family of p-values;
 * :func:`survival` and :func:`compare_survival`: Kaplan-Meier curves of a
@@ -165,6 +167,51 @@ def paired(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, con
     cov = float(np.cov(a, b, ddof=1)[0, 1]) / a.size
     relative = _relative(float(a.mean()), float(b.mean()), a.var(ddof=1) / a.size, b.var(ddof=1) / b.size, cov)
     return _comparison(diff, half, p, relative, n, "paired")
+
+
+def one_sample(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -> dict:
+    """``mean(values)`` against 0 (runs without a value left out): Student-t interval and
+    p-value (scipy ``ttest_1samp``); values without spread give an exact mean (zero-width
+    interval; p 0 if it is not 0, 1 if it is).
+
+    Returns:
+        ``{"difference", "ci95", "p", "n"}`` (``difference``: the mean), nan with fewer than two values.
+
+    Examples:
+        >>> t = one_sample([1.0, 2.0, 3.0])  # mean 2, s = 1, t = 2 / (1 / sqrt 3) = 3.46 on 2 df
+        >>> t["difference"], round(t["p"], 4), [round(x, 3) for x in t["ci95"]]
+        (2.0, 0.0742, [-0.484, 4.484])
+    """
+    finite = _finite(values)
+    n = int(finite.size)
+    if n < 2:
+        return {"difference": NAN, "ci95": [NAN, NAN], "p": NAN, "n": n}
+    mean, sd = float(finite.mean()), float(finite.std(ddof=1))
+    if sd == 0.0:
+        half, p = 0.0, float(mean == 0.0 and 1.0 or 0.0)
+    else:
+        half, p = _t_half(sd, n, confidence), float(stats.ttest_1samp(finite, 0.0).pvalue)
+    return {"difference": mean, "ci95": [mean - half, mean + half], "p": p, "n": n}
+
+
+def ratio_of_estimates(numerator: float, denominator: float, var_numerator: float, var_denominator: float,
+                       covariance: float = 0.0) -> tuple[float, list[float]]:
+    """``numerator / denominator`` of two estimates and its delta-method 95% interval
+    ``r +- z * sqrt(var_n - 2 r cov + r^2 var_d) / |d|``, with ``covariance`` the two
+    estimates' covariance (of estimates that share data, e.g. two differences that share
+    a cell); nan where the denominator is 0 or either is not finite.
+
+    Examples:
+        >>> r, (lo, hi) = ratio_of_estimates(2.0, 4.0, 0.04, 0.16, covariance=0.08)  # perfectly correlated
+        >>> r, round(lo, 6), round(hi, 6)
+        (0.5, 0.5, 0.5)
+    """
+    if not (math.isfinite(numerator) and math.isfinite(denominator) and denominator != 0.0):
+        return NAN, [NAN, NAN]
+    ratio = numerator / denominator
+    spread = var_numerator - 2.0 * ratio * covariance + ratio * ratio * var_denominator
+    half = Z95 * math.sqrt(max(spread, 0.0)) / abs(denominator)
+    return ratio, [ratio - half, ratio + half]
 
 
 def equivalence(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray, margin: float,

@@ -12,6 +12,7 @@ from legiq_torch.report import verdicts as v
 from legiq_torch.report.claims import evaluate_claims, holm_families, load_claims
 from legiq_torch.report.figures import make_figures
 from legiq_torch.report.markdown import render_report, write_report
+from legiq_torch.report.rule_sets import PER_TABLE
 from legiq_torch.results.schema import main_comparison
 from support_results import small_results
 
@@ -37,7 +38,7 @@ def test_every_claim_names_its_rule_section_paper_text_and_numbers():
         if c["rule"] == "magnitude":
             assert isinstance(c["value"], float) and c["margin"] > 0
         if c["rule"] in ("no-diff", "most-equivalent"):
-            assert c["margin"] > 0
+            assert c["margin"]["fraction"] * c["margin"]["effect"] > 0 and c["margin"]["fixed"] > 0
         if not c["tally"]:
             assert c.get("restates") or c.get("sensitivity"), c["id"]
 
@@ -61,7 +62,7 @@ def test_holm_p_is_at_least_the_raw_p_and_the_family_counts_each_test_once(resul
     assert items and all(i["p_holm"] >= i["p"] - 1e-12 for i in items)
     decided = {i["key"] for r in rows if r.tally and r.rule in ("no-diff", "direction", "magnitude")
                for i in r.items if math.isfinite(i["p"])}
-    assert holm_families(results)["difference tallied"] == len(decided)
+    assert holm_families(results, rules=PER_TABLE)["difference tallied"] == len(decided)
 
 
 def test_no_difference_rows_show_their_equivalence_tests(results):
@@ -88,12 +89,13 @@ def test_other_readings_decide_only_the_legibility_claims(results):
 @pytest.mark.slow
 def test_report_has_the_claim_table_with_p_values_verdicts_and_rules(report):
     text, _ = report
-    header = "| id | section | claim | paper | ours | p raw | p Holm | equivalence (TOST) | verdict | rule | tallied |"
+    header = ("| id | section | claim | paper | ours | p raw | p Holm | equivalence (TOST) | verdict (declared) | "
+              "per-table | paper-error | rule sets | rule | tallied |")
     assert header in text
     ids = [c["id"] for c in load_claims()["claims"]]
     for claim_id in ids:
         assert re.search(rf"^\| {re.escape(claim_id)} \|", text, re.M), claim_id
-    assert "Tally of the" in text and "Holm families:" in text
+    assert "Tally of the" in text and "Rule sets (`legiq_torch.report.rule_sets`):" in text
 
 
 def test_the_tally_counts_only_the_independent_claims(results, report):

@@ -120,3 +120,13 @@ def test_stability_counts_the_most_frequent_verdict():
 def test_nan_items_give_no_data():
     blank = item(math.nan, math.nan, math.nan, math.nan)
     assert v.no_difference([blank]) == v.direction([blank], 1) == v.magnitude([blank], 0.4, 0.1) == v.NO_DATA
+
+
+def test_largest_with_a_sign_ranks_the_difference_in_the_claimed_direction():
+    # A3: classic 9's -0.065 has the largest |mod - orig|, but the paper claims the modified higher there;
+    # behind 3's +0.014 is the largest difference in that direction, another task and size.
+    pairs = [(("classic", 9), {"difference": -0.065}), (("behind", 3), {"difference": 0.014}),
+             (("classic", 3), {"difference": -0.004})]
+    assert v.largest(pairs, ("classic", 9)) == (v.AGREES, ("classic", 9))
+    assert v.largest(pairs, ("classic", 9), sign=1) == (v.DISAGREES, ("behind", 3))
+    assert v.largest(pairs[:1], ("classic", 9), sign=1) == (v.DISAGREES, ("classic", 9))  # none higher

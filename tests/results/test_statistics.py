@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +144,16 @@ def test_welch_relative_interval_of_huge_means_is_not_an_overflow_error():
     # large for exp: an infinite upper bound, no OverflowError
     out = welch([1.0, 2.0], [-1.0, 1.0 + 1e-9])
     assert out["relative_ci95"][1] == math.inf
+
+
+def test_the_relative_interval_is_the_delta_method_docs_metrics_md_states():
+    # a = 1, 2, 3 and b = 2, 3, 4: means 2 and 3, variances of the means 1/3 and 1/3, ratio 2/3. Both
+    # positive, so on the log of the ratio: h = z sqrt((1/3) / 4 + (1/3) / 9) = 1.95996 * 0.346944 = 0.680,
+    # interval [2/3 e^-h - 1, 2/3 e^h - 1] = [-0.662, +0.316]: the denominator's uncertainty counts.
+    out = welch([1.0, 2.0, 3.0], [2.0, 3.0, 4.0])
+    h = stats.norm.ppf(0.975) * math.sqrt(1 / 12 + 1 / 27)
+    assert out["relative"] == pytest.approx(-1 / 3)
+    assert out["relative_ci95"] == pytest.approx([2 / 3 * math.exp(-h) - 1, 2 / 3 * math.exp(h) - 1])
+    assert out["relative_ci95"] == pytest.approx([-0.6623, 0.3159], abs=1e-4)
+    docs = (Path(__file__).parents[2] / "docs" / "metrics.md").read_text()
+    assert "ignoring the uncertainty" not in docs and "v_a / mean(a)² + v_b / mean(b)²" in docs

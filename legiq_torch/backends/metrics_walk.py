@@ -60,7 +60,7 @@ def _agent_score(gains, k, c, goal, steps_next, normalize, log_prior):
 @njit(cache=True, nogil=True)
 def walk_records(first, last, active, episode, step, next_cell, explore, known, target, entered, run, gains,
                    posterior, row_offset, normalize, log_prior, sums, counts, goals, episode_steps,
-                   grid_sums, grid_counts):
+                   grid_sums, grid_counts, episode_sums, episode_counts):
     """The tally of columns ``first .. last - 1`` (:func:`~legiq_torch.results.metrics.compiled_tally`), a column at a time: its episodes'
     goals, then its steps' scores added in step order (the compiled loop writes each run's steps
     together, :meth:`~legiq_torch.agents.learners.TabularLearner.run`)."""
@@ -105,3 +105,6 @@ def walk_records(first, last, active, episode, step, next_cell, explore, known, 
             if ended:
                 grid_sums[phase, c, cell] += observer
                 grid_counts[phase, c, cell] += 1.0
+                if not x:
+                    episode_sums[c, episode[k, c]] += observer
+                    episode_counts[c, episode[k, c]] += 1.0

@@ -86,6 +86,7 @@ _EXPORTS = {
     "stability": "verdicts",
     "table": "markdown_parts",
     "tally": "claims",
+    "trend": "claim_rules",
     "verdicts_by_rule_set": "claims",
     "write_report": "markdown",
 }

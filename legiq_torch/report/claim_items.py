@@ -31,6 +31,8 @@ LEGIBILITY_OBJECTIVES = ("exploit_legibility_both_minus_one", "exploit_minus_exp
 # The rules that read the difference tests' p, and those that read the equivalence tests'.
 P_RULES = ("no-diff", "direction", "magnitude", "most-direction")
 TOST_RULES = ("no-diff", "most-equivalent")
+# The rules whose rows show their items' p: those above and ``trend`` (its own one-sample tests).
+P_SHOWN = P_RULES + ("trend",)
 
 
 @dataclass
@@ -140,7 +142,7 @@ def claim_row(claim: dict, ours: str, verdict: str, items: list[dict]) -> ClaimR
     """The row; p-values are shown where the rule reads them."""
     eq = [f"{i['label']}: p {fmt_p(i.get('equivalence_p'))} (Holm {fmt_p(i.get('equivalence_p_holm'))}), "
           f"margin {fmt(i['margin'], 3)}" for i in items if "equivalence_p" in i]
-    shown = items if claim["rule"] in P_RULES else []
+    shown = items if claim["rule"] in P_SHOWN else []
     return ClaimRow(claim["id"], claim["section"], claim["group"], claim["claim"], claim["paper"], ours, verdict,
                     claim["rule"], "; ".join(fmt_p(i.get("p")) for i in shown),
                     "; ".join(fmt_p(i.get("p_holm")) for i in shown), "; ".join(eq), claim["tally"],

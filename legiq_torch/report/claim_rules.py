@@ -33,9 +33,10 @@ from legiq_torch.report.formatting import fmt, fmt_effect
 from legiq_torch.report.rule_sets import claim_margin
 from legiq_torch.results.result_cells import FOUND
 from legiq_torch.results.schema import cell_id, find_cell, tasks_and_sizes
+from legiq_torch.results.statistics import one_sample
 
 # The rules decided from the results' cells, not from the claim's items (a claim without items still has a row).
-RULES_WITHOUT_ITEMS = ("margins", "memory")
+RULES_WITHOUT_ITEMS = ("margins", "memory", "trend")
 
 
 def _effects(claim: dict, items: list[dict]) -> str:
@@ -193,6 +194,24 @@ def memory(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
     return claim_row(claim, "; ".join(parts) or "n/a", v.ratio_at_least(ratios, claim["value"]), [])
 
 
+def trend(ev: Evaluation, claim: dict, items: list[dict]) -> ClaimRow:
+    """Rule ``trend``: in every cell the modified's per-run trend of the metric (one value per run, e.g.
+    ``exploit_legibility_trend``) has the claim's ``sign``: a one-sample t-test of the runs' trends
+    against 0 (:func:`~legiq_torch.results.statistics.one_sample`), Holm over the claim's cells, decided
+    as the rule ``direction`` decides."""
+    found = []
+    for task, size in claim_cells(claim, ev.results):
+        cell = find_cell(ev.results, task, size, "modified", ev.pair[0])
+        values = (cell or {}).get("values", {}).get(claim["metric"])
+        if values is not None:
+            found.append({**one_sample(values), "label": f"{task} {size}",
+                          "key": (cell["id"], "against 0", claim["metric"])})
+    if not found:
+        return claim_row(claim, "n/a (no per-run trend in these results)", v.NO_DATA, [])
+    holm_in_place(found, "p", "p_holm", "key", {})
+    return claim_row(claim, _effects(claim, found), v.direction(found, claim["sign"], ev.alpha), found)
+
+
 # Each rule name of claims.json and the function that decides a claim by it.
 RULE_DECIDERS: dict[str, Callable[[Evaluation, dict, list[dict]], ClaimRow]] = {
     "no-diff": no_diff,
@@ -207,6 +226,7 @@ RULE_DECIDERS: dict[str, Callable[[Evaluation, dict, list[dict]], ClaimRow]] = {
     "most-direction": most_direction,
     "most-equivalent": most_equivalent,
     "memory": memory,
+    "trend": trend,
 }
 
 

@@ -65,6 +65,9 @@ RULES = {
     "claimed sign, *partly* if at least one, *does not agree* if none.",
     "most-equivalent": "**most-equivalent**: a cell is *not much different* if every reward slice is equivalent "
     "within the margin (TOST, Holm); *agrees* in more than half the cells, *partly* in at least one.",
+    "trend": "**trend**: in every cell the modified's runs' trend over the learning phase (the least-squares slope "
+    "of the per-episode mean on the episode's place in the phase, 0 to 1: the fitted change from the first episode "
+    "to the last) is tested against 0 (one-sample t, Holm over the claim's cells) and decided as *direction*.",
     "memory": "**memory**: the ratio of the bytes per run each algorithm needs, modified / plain Q-learning, at each "
     "size, counted from the shapes and dtypes of the tables each needs (plain Q-learning: its Q-table and the cell, "
     "step and episode counters; the modified: its per-goal Q-tables, F, D, the known goals, the target and the "

@@ -24,6 +24,7 @@ _EXPORTS = {
     "find_cell": "schema",
     "find_comparison": "schema",
     "holm": "statistics",
+    "legibility_trend": "metrics",
     "main_comparison": "schema",
     "masked_group_sums": "metrics",
     "merge_cells": "result_cells",

@@ -142,6 +142,9 @@ class StepTally:
             and explore steps of episodes that ended in a goal.
         grid_counts: ``[4, B, S]`` float64, the steps counted by ``grid_sums``, then every exploit
             and every explore step entering each cell.
+        episode_sums: ``[B, E]`` float64, the observer legibility of each episode's exploit steps summed
+            (episodes that ended in a goal), for the trend over the learning phase.
+        episode_counts: ``[B, E]`` float64, the steps counted by ``episode_sums``.
     """
 
     sums: np.ndarray
@@ -150,6 +153,8 @@ class StepTally:
     episode_steps: np.ndarray
     grid_sums: np.ndarray
     grid_counts: np.ndarray
+    episode_sums: np.ndarray
+    episode_counts: np.ndarray
 
 
 # The step masks of each reading's sums: exploit with every goal known, exploit with one goal known,
@@ -177,8 +182,11 @@ def vectorized_tally(steps: dict[str, torch.Tensor], params: GridParams, runs: i
     observer, scored = legibility["observer"].numpy(), legibility["ended"].numpy()
     grid_sums, grid_counts = masked_group_sums(cell, runs * num_states, observer,
                                                np.stack([exploit & scored, explore & scored, exploit, explore]))
+    (trend_sums,), (trend_counts,) = masked_group_sums(run * episodes + episode, runs * episodes, observer,
+                                                        (exploit & scored)[None])
     return StepTally(np.stack(sums), np.stack(counts), goals.numpy(), per_episode.reshape(runs, episodes),
-                     grid_sums[:2].reshape(2, runs, num_states), grid_counts.reshape(4, runs, num_states))
+                     grid_sums[:2].reshape(2, runs, num_states), grid_counts.reshape(4, runs, num_states),
+                     trend_sums.reshape(runs, episodes), trend_counts.reshape(runs, episodes))
 
 
 def compiled_tally(records: Records, params: GridParams, episodes: int, normalize: bool | torch.Tensor) -> StepTally:
@@ -204,14 +212,39 @@ def compiled_tally(records: Records, params: GridParams, episodes: int, normaliz
                per_run.to(torch.bool).contiguous().numpy(), log_prior_table(num_goals, torch.float64).numpy())
     tally = StepTally(np.zeros((len(READINGS), len(MASKS), runs)), np.zeros((len(READINGS), len(MASKS), runs)),
                       np.full((runs, episodes), -1, dtype=np.int64), np.zeros((runs, episodes)),
-                      np.zeros((2, runs, num_states)), np.zeros((4, runs, num_states)))
-    outputs = (tally.sums, tally.counts, tally.goals, tally.episode_steps, tally.grid_sums, tally.grid_counts)
+                      np.zeros((2, runs, num_states)), np.zeros((4, runs, num_states)), np.zeros((runs, episodes)),
+                      np.zeros((runs, episodes)))
+    outputs = (tally.sums, tally.counts, tally.goals, tally.episode_steps, tally.grid_sums, tally.grid_counts,
+               tally.episode_sums, tally.episode_counts)
     walk_over_threads(runs, tuple(columns), gains, statics, outputs)
     return tally
 
 
 def _means(total: np.ndarray, count: np.ndarray) -> np.ndarray:
     return np.where(count > 0, total / np.maximum(count, 1.0), math.nan)
+
+
+def legibility_trend(sums: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """``[B]`` each run's trend over the learning phase: the least-squares slope of its per-episode mean
+    legibility (``sums / counts``, ``[B, E]``; episodes without a step left out) on the episode's place in
+    the phase, ``x = e / (E - 1)`` from 0 to 1, so the slope is the fitted change from the first episode
+    to the last; nan for a run with fewer than two episodes with a value.
+
+    Examples:
+        >>> legibility_trend(np.array([[0.5, 1.2, 0.7, 0.0]]), np.array([[1.0, 2.0, 1.0, 0.0]]))  # 0.5, 0.6, 0.7
+        array([0.3])
+    """
+    episodes = sums.shape[1]
+    y = _means(sums, counts)  # [B, E]
+    has = np.isfinite(y)
+    x = np.where(has, np.arange(episodes) / max(episodes - 1, 1), 0.0)
+    n = has.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x_mean, y_mean = x.sum(axis=1) / n, np.where(has, y, 0.0).sum(axis=1) / n
+        dx = np.where(has, x - x_mean[:, None], 0.0)
+        sxx = (dx * dx).sum(axis=1)
+        slope = (dx * np.where(has, y - y_mean[:, None], 0.0)).sum(axis=1) / sxx
+    return np.where((n >= 2) & (sxx > 0), slope, math.nan)
 
 
 def run_metrics(
@@ -230,8 +263,10 @@ def run_metrics(
         metric of :data:`LEGIBILITY_METRICS`, and ``episode_all_goals_found``
         (the episode, from 1, by whose end every goal was visited; the episode
         count where never), ``censored`` (bool: never), ``reward_slice_{1..5}``
-        (mean return per 20% slice), ``reward_mean`` (over all episodes) and
-        ``no_goal_episode_fraction``; ``[B, E]`` ``episode_return`` and
+        (mean return per 20% slice), ``reward_mean`` (over all episodes),
+        ``no_goal_episode_fraction`` and ``exploit_legibility_trend`` (the fitted change of the
+        per-episode observer legibility of exploit steps over the phase, :func:`legibility_trend`);
+        ``[B, E]`` ``episode_return`` and
         ``episode_steps``; ``[B, S]`` ``visits_exploit``, ``visits_explore``
         (steps entering each cell) and ``legibility_exploit``,
         ``legibility_explore`` (their summed observer legibility).
@@ -278,6 +313,7 @@ def metrics_of_tally(tally: StepTally, params: GridParams, episodes: int) -> dic
         "censored": censored.numpy(),
         "reward_mean": returns.mean(dim=1).numpy(),
         "no_goal_episode_fraction": (goals < 0).to(torch.float64).mean(dim=1).numpy(),
+        "exploit_legibility_trend": legibility_trend(tally.episode_sums, tally.episode_counts),
         "episode_return": returns.numpy(),
         "episode_steps": tally.episode_steps,
         "visits_exploit": tally.grid_counts[2],

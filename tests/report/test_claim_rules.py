@@ -17,7 +17,7 @@ def test_every_rule_has_its_text_and_its_function():
 
 def test_an_unknown_rule_is_named_in_a_one_line_error():
     claim = {**load_claims()["claims"][0], "rule": "nope"}
-    with pytest.raises(ValueError, match=r"^rule of claim A1: expected one of no-diff, .*, memory, got 'nope'$"):
+    with pytest.raises(ValueError, match=r"^rule of claim A1: expected one of no-diff, .*, memory, trend, got 'nope'$"):
         decide(Evaluation({"cells": []}, "observer", ({}, {}), 0.05), claim, [])
 
 
@@ -42,3 +42,20 @@ def test_the_claims_read_as_the_paper_says():
     r1 = claims["R1"]
     assert (r1["slices"], r1["tally"], r1["restates"]) == ([2, 3, 4, 5], False, "C2e, C2f, C2g")
     assert r1["cells"] == [claims[i]["cells"][0] for i in ("C2e", "C2f", "C2g")]
+
+
+def test_the_trend_claim_tests_the_modifieds_per_run_slopes_against_zero_in_every_cell():
+    # VII, "the robot became more legible over time" (D5). Classic 3: slopes 0.1, 0.2, 0.3, mean 0.2, s 0.1,
+    # t = 0.2 / (0.1 / sqrt 3) = 3.46 on 2 df, p 0.074; behind 3: 0.2, 0.3 three times each, t = 11.2 on
+    # 5 df, p 1e-4. Holm over the two: 2 x 1e-4 and 0.074: only behind rises significantly: partly.
+    def cell(task, values):
+        return {"id": f"{task} 3 modified", "task": task, "size": 3, "algorithm": "modified", "variant": {},
+                "role": "main", "values": {"exploit_legibility_trend": values}}
+
+    results = {"spec": {"tasks": ["classic", "behind"], "sizes": [3]},
+               "cells": [cell("classic", [0.1, 0.2, 0.3]), cell("behind", [0.2, 0.3] * 3)]}
+    claim = next(c for c in load_claims()["claims"] if c["id"] == "D5")
+    row = decide(Evaluation(results, "observer", ({}, {}), 0.05), claim, [])
+    assert row.ours == "classic 3: +0.200 [-0.048, +0.448]; behind 3: +0.250 [+0.193, +0.307]"
+    assert row.p_raw == "0.0742; <1e-4" and row.verdict == v.PARTLY and claim["tally"]
+    assert decide(Evaluation({"spec": {}, "cells": []}, "observer", ({}, {}), 0.05), claim, []).verdict == v.NO_DATA

@@ -207,3 +207,22 @@ def test_a_step_outside_the_learners_episodes_is_an_index_error_not_a_stray_writ
     task = paper_task("classic", 3)
     with pytest.raises(IndexError, match="outside the learner's"):
         run_metrics(records(classic_3_rows(), 1), GridParams.build(task, 1), episodes=2)
+
+
+def test_the_legibility_trend_is_the_slope_of_the_per_episode_exploit_legibility():
+    # Three exploit episodes of classic 3, each ending in a goal: 1 -> 0 -> 3 -> 6 (goal 0), 1 -> 2 -> 5 -> 8
+    # (goal 1), 1 -> 4 -> 7 -> 6 (goal 0), at x = 0, 1/2, 1 of the phase. With three equally spaced points the
+    # least-squares slope is (y2 - y0) / (1 - 0): the last episode's mean minus the first's.
+    task = paper_task("classic", 3)
+    post = task.observer_posterior()
+    rows, k = [], 0
+    for episode, (cells, goal) in enumerate([([1, 0, 3, 6], 0), ([1, 2, 5, 8], 1), ([1, 4, 7, 6], 0)]):
+        for t, (s, x) in enumerate(zip(cells, cells[1:])):
+            rows.append(dict(k=k, b=0, episode=episode, step=t, cell=s, next_cell=x, explore=False, known_goals=2,
+                             goal_entered=goal if t == len(cells) - 2 else -1, target_goal=goal))
+            k += 1
+    out = run_metrics(records(rows, 1), GridParams.build(task, 1), episodes=3)
+    first, last = float(post[[0, 3, 6], 0].mean()), float(post[[4, 7, 6], 0].mean())
+    assert out["exploit_legibility_trend"][0] == pytest.approx(last - first)
+    assert math.isnan(run_metrics(records(classic_3_rows(), 1), GridParams.build(task, 1), 5)
+                      ["exploit_legibility_trend"][0])  # one exploit episode ended in a goal: no trend

@@ -1,4 +1,5 @@
-"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq compile`` (the compiled
+"""Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq report`` (its figures and
+``REPORT.md`` again from its ``results.json``), ``legiq compile`` (the compiled
 backend's kernels into numba's on-disk cache) and the ``legiq`` dispatcher, which also runs
 ``legiq bench``, ``legiq dqn`` and ``legiq scaling`` (:mod:`legiq_torch.cli.bench_command`,
 :mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`).
@@ -17,6 +18,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -150,20 +152,49 @@ def _reproduce_into(folder, checkpoints, spec, args) -> int:
     results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
                              resume=args.resume, notice=lambda line: print(line, file=sys.stderr))
     write_json_atomic(results, folder.path / "results.json")
-    figures = []
-    if args.figures:
-        # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
-        # so that ``--no-figures`` runs (and bench, dqn) start without it.
-        from legiq_torch.report.figures import make_figures
-        from legiq_torch.report.markdown import write_report  # its sections import the figures module too
-
-        figures = make_figures(results, folder.path / "figures", workers=min(4, os.cpu_count() or 1))
-        write_report(results, folder.path, figures)
+    figures = _figures_and_report(results, folder.path) if args.figures else []
     folder.commit({"schema": 1, "seed": spec.seed, "spec": results["spec"]})
     checkpoints.remove()
     print(f"wrote {args.out}: results.json{', REPORT.md' if args.figures else ''}, {len(figures)} figures, "
           f"{folder.target.name}/MANIFEST.json; experiment {results['wall_seconds']:.1f} s, "
           f"total {time.perf_counter() - began:.1f} s")
+    return 0
+
+
+def _figures_and_report(results: dict, path: Path) -> list[Path]:
+    """Draws every figure of ``results`` into ``path/figures`` and writes ``path/REPORT.md``; the figures."""
+    # The figures' modules load matplotlib (0.4 s): imported only where figures are drawn,
+    # so that ``--no-figures`` runs (and bench, dqn) start without it.
+    from legiq_torch.report.figures import make_figures
+    from legiq_torch.report.markdown import write_report  # its sections import the figures module too
+
+    figures = make_figures(results, path / "figures", workers=min(4, os.cpu_count() or 1))
+    write_report(results, path, figures)
+    return figures
+
+
+def report(argv: list[str] | None = None) -> int:
+    """``legiq report``: the figures and ``REPORT.md`` again from a folder's ``results.json``, with the
+    report code as it is now and no learning run; the folder is swapped in whole as ``reproduce`` does,
+    ``results.json`` kept byte for byte."""
+    parser = Parser(prog="legiq report", description="Redraw the figures and rewrite REPORT.md from a folder's "
+                    "results.json (written by legiq reproduce), without running the experiment again.")
+    parser.add_argument("--out", type=Path, default=Path("reports"), help="the folder that holds results.json")
+    args = parser.parse_args(argv)
+    source = args.out / "results.json"
+    try:
+        text = source.read_text()
+        results = json.loads(text)
+        folder = OutputFolder(args.out)
+    except (OSError, ValueError) as error:
+        parser.error(f"--out: no readable results document {source} ({error})")
+    began = time.perf_counter()
+    with folder:
+        (folder.path / "results.json").write_text(text)
+        figures = _figures_and_report(results, folder.path)
+        folder.commit({"schema": 1, "seed": results.get("seed"), "spec": results.get("spec", {})})
+    print(f"wrote {args.out}: REPORT.md, {len(figures)} figures, MANIFEST.json from its results.json "
+          f"in {time.perf_counter() - began:.1f} s")
     return 0
 
 
@@ -221,11 +252,12 @@ def compile_kernels(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``legiq {reproduce,bench,dqn,scaling,compile} ...``."""
+    """``legiq {reproduce,report,bench,dqn,scaling,compile} ...``."""
     argv = sys.argv[1:] if argv is None else argv
-    commands = {"reproduce": reproduce, "bench": bench, "dqn": dqn, "scaling": scaling, "compile": compile_kernels}
-    usage = ("usage: legiq {reproduce,bench,dqn,scaling,compile} [options]; see legiq reproduce --help, "
-             "legiq bench --help, legiq dqn --help, legiq scaling --help, legiq compile --help\n")
+    commands = {"reproduce": reproduce, "report": report, "bench": bench, "dqn": dqn, "scaling": scaling,
+                "compile": compile_kernels}
+    usage = ("usage: legiq {reproduce,report,bench,dqn,scaling,compile} [options]; see legiq reproduce --help, "
+             "legiq report --help, legiq bench --help, legiq dqn --help, legiq scaling --help, legiq compile --help\n")
     if argv[:1] in (["-h"], ["--help"]):
         sys.stdout.write(usage)
         return 0

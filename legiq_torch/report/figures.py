@@ -19,6 +19,7 @@ import signal
 from functools import partial
 from pathlib import Path
 
+from legiq_torch.report.aggregates import aggregate_available, plot_aggregates, summaries
 from legiq_torch.report.path_figures import (
     animate_episodes,
     plot_heatmaps,
@@ -72,6 +73,9 @@ FIGURE_CAPTIONS = {
     "exploration moves).",
     "episode_classic_9.gif": "One learned episode early and late for each algorithm, classic 9 (animated).",
     "bench_throughput.png": "Fast-loop throughput against the batch size and the grid size.",
+    "aggregates_rliable.png": "Across the cells (rliable): each score's interquartile mean per algorithm and the "
+    "probability that the modified beats the original (95% stratified bootstrap), and each score's performance "
+    "profile (share of runs above each threshold, 95% bands).",
 }
 
 
@@ -105,7 +109,9 @@ def make_figures(results: dict, out_dir, *, detail_task: tuple[str, int] = ("cla
     drawings = [partial(plot_layouts, out_dir, sizes, tasks), partial(plot_optimal_paths, out_dir)]
     drawings += [partial(plot, results, out_dir) for plot in (
         plot_fig6, plot_fig7, plot_reward_over_time, plot_forest_claims, plot_forest_ablation, plot_kaplan_meier,
-        plot_learning_curves, plot_violins, plot_agent_scores)]
+        plot_learning_curves, plot_violins, plot_agent_scores, plot_aggregates)]
+    if aggregate_available():
+        summaries(results)  # the bootstrap once, here: forked workers and the report's section reuse it
     drawings += [partial(plot, results, out_dir, task, size) for plot in (
         (plot_policy, plot_heatmaps, plot_trajectories) + ((animate_episodes,) if animate else ()))]
     if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():

@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 from typing import Sequence
 
+from legiq_torch.report.aggregates import section_aggregates
 from legiq_torch.report.claims import evaluate_claims
 from legiq_torch.report.control_sections import section_ablation, section_controls
 from legiq_torch.report.run_sections import (
@@ -36,6 +37,7 @@ def render_report(results: dict, out_dir, figures: Sequence[os.PathLike] = ()) -
              "Every number below comes from that document.", ""]
     lines += section_run(results)
     lines += section_claims(results, rows)
+    lines += section_aggregates(results)
     lines += section_controls(results)
     lines += section_sensitivity(results, rows)
     lines += section_stability(results, rows)

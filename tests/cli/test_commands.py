@@ -43,7 +43,8 @@ def legiq(capsys):
 
 def test_help_exits_0_and_a_missing_command_exits_2(legiq):
     done = legiq("--help")
-    assert done.returncode == 0 and "legiq {reproduce,bench,dqn,scaling,compile}" in done.stdout and not done.stderr
+    assert done.returncode == 0 and "legiq {reproduce,report,bench,dqn,scaling,compile}" in done.stdout \
+        and not done.stderr
     assert legiq().returncode == 2 and legiq("nope").returncode == 2
 
 
@@ -149,3 +150,25 @@ def test_reproduce_without_figures_never_imports_torchrl_tensordict_nor_matplotl
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split("\n")[-2] == "0 []"  # the command's status, then the modules it loaded
+
+
+def test_report_without_a_results_document_is_refused_in_one_line(legiq, tmp_path):
+    done = legiq("report", "--out", str(tmp_path / "none"))
+    assert done.returncode == 2 and f"--out: no readable results document {tmp_path / 'none' / 'results.json'}" \
+        in done.stderr
+
+
+@pytest.mark.slow
+def test_report_rewrites_the_report_from_the_results_document_alone(legiq, tmp_path):
+    from legiq_torch.experiment.output_folders import verify_output
+
+    out = tmp_path / "run"
+    assert legiq("reproduce", *SMALL, "--no-controls", "--no-figures", "--out", str(out)).returncode == 0
+    before = (out / "results.json").read_bytes()
+    (out / "NOTES.md").write_text("mine")  # not the run's: carried over
+    done = legiq("report", "--out", str(out))
+    assert done.returncode == 0 and "REPORT.md" in done.stdout
+    assert (out / "results.json").read_bytes() == before and (out / "NOTES.md").read_text() == "mine"
+    text = (out / "REPORT.md").read_text()
+    assert "| verdict (declared) | per-table | paper-error |" in text and "](figures/" in text
+    assert "REPORT.md" in verify_output(out)["files"]

@@ -36,6 +36,12 @@ LEGIBILITY_SCORES = option("legibility_score").choices
 # bounded by a few thousand, so these levels sit strictly above them.
 UNKNOWN_FEEDBACK = 2.0e30
 UNKNOWN_DISTANCE = 1.0e30
+# The log-score of a move that earns no legibility credit under ``legibility_score="progress"``
+# (no progress towards any known goal: a wall bump), log L = log 0 held finite: below every
+# computable log-score (those of progress are >= -log(1 + (G - 1) e^2) with the progress clipped to
+# [-1, 1]; with log squash(Q) added they stay above -100) and, negated, far below the explore
+# priorities above; exp(NO_CREDIT_LOG) times any squash(Q) stays a positive float64 for the oracle.
+NO_CREDIT_LOG = -300.0
 # The dtype of a per-run [B] option tensor, by the type of Option.encode's numbers.
 _CODE_DTYPES = {bool: torch.bool, int: torch.int64, float: torch.float64}
 
@@ -229,8 +235,12 @@ def move_log_legibility(
     section 3, option ``legibility_score``), over the known goals ``g`` with
     ``D[g, s]`` and ``D[g, x]`` known.
 
-    * ``progress`` (index 1): ``softmax_g(D[g, s] - D[g, x])[E]``, the
-      posterior of ``E`` for an observer who sees only the move;
+    * ``progress`` (index 1): ``softmax_g(clip(D[g, s] - D[g, x], -1, 1))[E]``,
+      the posterior of ``E`` for an observer who sees only the move, each goal's
+      progress clipped to one step (the agent's ``D`` can drop by more than one
+      between neighbours, and an unclipped drop towards another goal would outweigh
+      a true step towards ``E``); a move with no progress towards any goal (a wall
+      bump) earns no credit, :data:`NO_CREDIT_LOG`;
     * ``posterior_ratio`` (index 2): ``P(E | S' -> x) / P(E | S' -> s)``, how
       much the move changes the posterior of ``E`` given the whole path
       (``P(g | S' -> y) = softmax_g(D[g, S'] - D[g, y])``).
@@ -250,9 +260,12 @@ def move_log_legibility(
     usable = known[:, :, None] & torch.isfinite(all_next) & torch.isfinite(all_here)  # [B, G, A]
     per_run = isinstance(score, torch.Tensor)
     if per_run or score == 1:
-        progress = all_here - all_next  # [B, G, A]
-        progress_target = distances.take(target_base + cell[:, None]) - distances.take(target_base + next_cells)
-        log_progress = log_legibility_normalized(progress, progress_target, usable)
+        progress = (all_here - all_next).clamp(-1.0, 1.0)  # [B, G, A] each goal's progress, one step at most
+        progress_target = (distances.take(target_base + cell[:, None])
+                           - distances.take(target_base + next_cells)).clamp(-1.0, 1.0)  # [B, A]
+        standing = ((progress == 0) | ~usable).all(dim=1)  # [B, A] no progress towards any known goal
+        log_progress = torch.where(standing, NO_CREDIT_LOG,
+                                   log_legibility_normalized(progress, progress_target, usable))
         if not per_run:
             return log_progress
     all_start = distances.gather(2, start[:, None, None].expand(-1, num_goals, 1))  # [B, G, 1] D[g, S']

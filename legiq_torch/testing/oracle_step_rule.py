@@ -12,9 +12,9 @@ avoids copies: tables are nested lists updated in place, and the ``relaxed``
 distance option relaxes incrementally from the cells whose distance changed
 (:func:`_relax_from`).
 
-The three numbers below are stated here, as the oracle states its rules,
+The four numbers below are stated here, as the oracle states its rules,
 rather than imported: their core homes (:mod:`legiq_torch.core.tasks`,
-:mod:`legiq_torch.core.grid`, :mod:`legiq_torch.core.legibility`) import torch,
+:mod:`legiq_torch.core.grid`, :mod:`legiq_torch.core.legibility`, :mod:`legiq_torch.core.scores`) import torch,
 which the oracle must not; tests/testing/test_oracle.py pins each to the core's.
 
 Examples:
@@ -42,6 +42,8 @@ GOAL_REWARD = 10.0  # the reward of entering a goal (core.grid.GOAL_REWARD)
 # Legibility scores are compared as logarithms, so this is a relative 1e-9 on L * squash(Q);
 # float noise between implementations (~1e-15) never decides a choice.
 TIE_TOLERANCE = 1e-9
+# The log-score of a move without progress towards any goal (core.scores.NO_CREDIT_LOG).
+NO_CREDIT_LOG = -300.0
 _INF = math.inf
 _ALL_ACTIONS = (0, 1, 2, 3)
 
@@ -122,9 +124,18 @@ def _share(gains: Iterable[float], gain_target: float) -> float:
     return 1.0 / total
 
 
+def _step(progress: float) -> float:
+    """A goal's progress clipped to one step, ``[-1, 1]``."""
+    return max(-1.0, min(1.0, progress))
+
+
 def _progress(distances: list[list[float]], goals: list[int], target: int, start: int, cell: int, x: int) -> float:
-    """``softmax_g(D[g, s] - D[g, x])[E]`` over ``goals`` (option ``legibility_score="progress"``)."""
-    return _share([distances[g][cell] - distances[g][x] for g in goals], distances[target][cell] - distances[target][x])
+    """``softmax_g(clip(D[g, s] - D[g, x], -1, 1))[E]`` over ``goals`` (option ``legibility_score="progress"``);
+    no credit, ``exp(NO_CREDIT_LOG)``, for a move with no progress towards any of them (a wall bump)."""
+    steps = [_step(distances[g][cell] - distances[g][x]) for g in goals]
+    if all(step == 0.0 for step in steps):
+        return math.exp(NO_CREDIT_LOG)
+    return _share(steps, _step(distances[target][cell] - distances[target][x]))
 
 
 def _posterior_ratio(distances: list[list[float]], goals: list[int], target: int, start: int, cell: int, x: int) -> float:

@@ -24,6 +24,7 @@ from legiq_torch.core.tables import BatchIndex
 from legiq_torch.core.goal_layouts import generated_task
 from legiq_torch.core.legibility import TIE_TOLERANCE, log_legibility, log_legibility_normalized, tie_break_argmax
 from legiq_torch.core.scores import (
+    NO_CREDIT_LOG,
     LegibilityInputs,
     ShapingOptions,
     agent_legibility,
@@ -258,13 +259,14 @@ def test_direction_aware_scores_see_a_move_towards_the_other_goal_deep_in_the_ta
     #   posterior_ratio: before, gains (5, 1) -> 1/(1 + e^-4) = 0.982014; ratio 0.880797 / 0.982014 = 0.896929 (< 1).
     # up -> 10 = (2,0), D (2, 6): progress (-1, -1) -> 1/2; posterior (4, 0) -> 0.982014, ratio 1.
     # down -> 20, goal 0 itself: D[goal 1, 20] = inf, so goal 1 leaves the sum and both scores are 1.
-    # left -> 15 (the wall of the grid, stays): progress (0, 0) -> 1/2; ratio 1.
+    # left -> 15 (the wall of the grid, stays): progress (0, 0), no progress towards any goal: no credit,
+    # exp(NO_CREDIT_LOG); ratio 1.
     state = dict(target=0, steps=5, cell=15)
     normalized = _inputs_at_start(classic5, normalize=True, **state).log_legibility.exp()[0]
     progress = _inputs_at_start(classic5, score="progress", **state).log_legibility.exp()[0]
     ratio = _inputs_at_start(classic5, score="posterior_ratio", **state).log_legibility.exp()[0]
     assert normalized[3].item() == pytest.approx(0.880797, abs=1e-6)
-    assert progress.tolist() == pytest.approx([0.5, 1.0, 0.5, 1 / (1 + E**2)], abs=1e-12)
+    assert progress.tolist() == pytest.approx([0.5, 1.0, math.exp(NO_CREDIT_LOG), 1 / (1 + E**2)], abs=1e-12)
     assert ratio.tolist() == pytest.approx([1.0, 1.0, 1.0, (1 + E**-4) / (1 + E**-2)], abs=1e-12)
     assert ratio[3].item() == pytest.approx(0.896929, abs=1e-6)
 
@@ -631,3 +633,29 @@ def test_epsilon_schedule_hand_values():
     assert torch.allclose(got[[0, 10, 49]], want, rtol=1e-15, atol=0)
     assert got[10].item() == pytest.approx(0.424571, abs=1e-6)
     assert torch.equal(epsilon_table(100, 0.7, 0.0), torch.full((101,), 0.7, dtype=F64))
+
+
+def test_progress_at_the_traced_cell_of_classic_9_heads_for_the_goal_not_into_the_wall():
+    # Issue 23's trace: classic 9, s = (2, 8) = 26 on the right wall, target E = goal 1 (cell 80, 6 rows below).
+    # Moves: up -> 17, down -> 35 (the right move), left -> 25, right -> 26 (the wall: a bump).
+    # The agent's propagated D[goal 0] drops from 35 at s to 20 below it; D[goal 1] is the true 6 -> 5.
+    # Before: progress down (15, 1) -> sigmoid(1 - 15) = 8e-7, the bump (0, 0) -> 1/2: with Q = 0, 0.5, 0, 2
+    # (the bump's Q feeds on itself) the bump won the exploit choice, log 0.5 + log sigmoid(2) = -0.82 against
+    # down's -14.5. Now each goal's progress is clipped to one step, down (1, 1) -> 1/2, up (-1, -1) -> 1/2,
+    # left (1, -1) -> 1/(1 + e^2), and the bump, no progress towards any goal, earns no credit:
+    # down wins, log 0.5 + log sigmoid(0.5) = -1.167 against up's log 0.5 + log sigmoid(0) = -1.386.
+    task = paper_task("classic", 9)
+    distances = torch.full((1, 2, 81), INF)
+    for goal, values in ((0, {26: 35.0, 35: 20.0, 17: 36.0, 25: 34.0}), (1, {26: 6.0, 35: 5.0, 17: 7.0, 25: 7.0})):
+        for cell, d in values.items():
+            distances[0, goal, cell] = d
+    inputs = legibility_inputs(task.transitions()[None].clone(), distances, torch.tensor([[True, True]]),
+                               torch.tensor([1]), torch.tensor([26]), torch.tensor([20]), torch.tensor([task.start]),
+                               torch.tensor([-math.log(2)], dtype=F64), False, _index(1, 81, 2), "progress")
+    assert inputs.next_cells.tolist() == [[17, 35, 25, 26]] and inputs.legibility_known.tolist() == [[True] * 4]
+    assert inputs.log_legibility[0].tolist() == pytest.approx([-math.log(2), -math.log(2), -math.log(1 + E**2),
+                                                               NO_CREDIT_LOG], abs=1e-6)
+    q = torch.tensor([[0.0, 0.5, 0.0, 2.0]], dtype=F64)
+    shaped = exploit_scores(q, inputs, torch.tensor([2]), torch.tensor([-math.log(2)], dtype=F64), ShapingOptions())
+    assert tie_break_argmax(shaped, torch.tensor([[0, 1, 2, 3]])).item() == 1  # down, towards goal 1
+    assert shaped[0, 1].item() == pytest.approx(-math.log(2) - math.log(1 + math.exp(-0.5)), abs=1e-6)

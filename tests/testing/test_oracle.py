@@ -610,11 +610,13 @@ def test_a_new_option_value_reaches_the_config_checks_and_the_rules_refuse_what_
 def test_the_oracle_s_numbers_equal_the_core_s():
     from legiq_torch.core.grid import GOAL_REWARD
     from legiq_torch.core.legibility import TIE_TOLERANCE
+    from legiq_torch.core.scores import NO_CREDIT_LOG
     from legiq_torch.core.tasks import NUM_ACTIONS
 
     assert oracle_step_rule.NUM_ACTIONS == NUM_ACTIONS
     assert oracle_step_rule.GOAL_REWARD == GOAL_REWARD
     assert oracle_step_rule.TIE_TOLERANCE == TIE_TOLERANCE
+    assert oracle_step_rule.NO_CREDIT_LOG == NO_CREDIT_LOG
 
 
 def _imports_torch(module: str) -> bool:

@@ -305,7 +305,10 @@ def section_differences(results: dict, rows: list[ClaimRow]) -> list[str]:
     """The lines of "Where we do not reproduce the paper": each tallied claim of ``rows`` that does not
     agree, with the section of the report that bears on it."""
     lines = ["## Where we do not reproduce the paper, in short", ""]
-    off = [r for r in rows if r.tally and r.verdict not in (v.AGREES, v.NOT_RUN)]
+    off = [r for r in rows if r.tally and r.verdict not in (v.AGREES, v.NOT_RUN, v.NO_DATA)]
+    undecided = [r.id for r in rows if r.tally and r.verdict == v.NO_DATA]
+    if undecided:
+        lines += [f"Not decided on these results (their metric is not in the document): {', '.join(undecided)}.", ""]
     if not off:
         return lines + ["Every tallied claim that was run agrees.", ""]
     lines += ["The tallied claims that do not agree, and where the controls above bear on them:", ""]

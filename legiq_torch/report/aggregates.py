@@ -8,7 +8,7 @@ A *task* here is a cell of the paper's design (task x size); each algorithm's sc
 ``[runs, cells]`` matrix (:func:`score_matrices`). The stratified bootstrap resamples runs within
 each cell. The intervals are rliable's percentile intervals from :data:`REPS` replications
 (:data:`IMPROVEMENT_REPS` for the probability of improvement, whose Mann-Whitney statistic per
-cell is the costly part), seeded, so the same results give the same numbers. rliable is an
+cell is the costly part), seeded (:func:`_seeded`), so the same results give the same numbers. rliable is an
 optional dependency (the ``aggregate`` extra): :func:`aggregate_available` says whether it imports.
 
 :func:`summaries` computes everything once per score matrices (later calls with equal matrices
@@ -18,8 +18,8 @@ reuse it, so that the figure and the report's section pay once);
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -70,15 +70,26 @@ def _rliable():
     return library, metrics
 
 
+@contextlib.contextmanager
+def _seeded(seed: int):
+    """numpy's global generator seeded with ``seed``, and put back after: rliable's stratified bootstraps
+    draw their resamples from it (their ``update_indices`` call ``np.random.choice`` whatever
+    ``random_state`` says), so this, not ``random_state``, makes the intervals reproducible."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
 def interquartile_mean(scores: dict[str, np.ndarray], reps: int = REPS, seed: int = SEED) -> dict[str, tuple]:
     """Per algorithm, rliable's IQM of every run and cell (``metrics.aggregate_iqm``: the mean of the
     middle 50% of the pooled scores) with its stratified bootstrap 95% interval: ``(iqm, [lo, hi])``."""
     library, metrics = _rliable()
-    with warnings.catch_warnings():  # arch's RandomState argument is deprecated; rliable still passes it
-        warnings.simplefilter("ignore", FutureWarning)
+    with _seeded(seed):
         points, intervals = library.get_interval_estimates(
-            scores, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
-            random_state=np.random.RandomState(seed))
+            scores, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps)
     return {k: (float(points[k][0]), [float(intervals[k][0, 0]), float(intervals[k][1, 0])]) for k in scores}
 
 
@@ -88,11 +99,10 @@ def improvement_probability(better: np.ndarray, worse: np.ndarray, reps: int = I
     each; the Mann-Whitney probability per cell, averaged over the cells) with its stratified bootstrap
     95% interval (runs resampled within each cell, the two algorithms independently)."""
     library, metrics = _rliable()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
+    with _seeded(seed):
         points, intervals = library.get_interval_estimates(
             {"x,y": (better, worse)}, lambda x, y: np.array([metrics.probability_of_improvement(x, y)]),
-            reps=reps, random_state=np.random.RandomState(seed))
+            reps=reps)
     return float(points["x,y"][0]), [float(intervals["x,y"][0, 0]), float(intervals["x,y"][1, 0])]
 
 
@@ -101,11 +111,9 @@ def performance_profile(scores: dict[str, np.ndarray], thresholds: np.ndarray, r
     """Per algorithm, rliable's score distribution (``library.score_distributions``: the share of runs
     of every cell above each threshold) with its stratified bootstrap 95% band: ``(profile, [2, T])``."""
     library, _ = _rliable()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
+    with _seeded(seed):
         points, intervals = library.get_interval_estimates(
-            scores, lambda x: library.score_distributions(x, thresholds), reps=reps,
-            random_state=np.random.RandomState(seed))
+            scores, lambda x: library.score_distributions(x, thresholds), reps=reps)
     return {k: (np.asarray(points[k]), np.asarray(intervals[k])) for k in scores}
 
 

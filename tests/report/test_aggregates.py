@@ -62,3 +62,14 @@ def test_score_matrices_are_runs_by_cells_and_refuse_a_run_without_a_value():
 def test_the_section_says_so_without_rliable(monkeypatch):
     monkeypatch.setattr(aggregates, "aggregate_available", lambda: False)
     assert "rliable is not installed" in "\n".join(section_aggregates({"cells": []}))
+
+
+def test_the_same_scores_give_the_same_intervals_and_leave_numpys_generator_as_it_was():
+    # rliable resamples with numpy's global generator whatever random_state says: the seed must hold there.
+    rng = np.random.default_rng(3)
+    scores = {"a": rng.random((12, 3))}
+    np.random.seed(11)
+    before = np.random.get_state()[1].copy()
+    first, second = interquartile_mean(scores, reps=100), interquartile_mean(scores, reps=100)
+    assert first == second
+    assert (np.random.get_state()[1] == before).all()

@@ -2,7 +2,8 @@
 # One-stop set-up and entry point: creates (or reuses) .venv, installs torch
 # first, then this package in editable mode with its test extra (which holds
 # the optional extras the tests exercise: numba for the compiled loop, ray for
-# the ray engine; ray adds about 90 MB of downloads, 300 MB installed).
+# the ray engine, rliable for the report's across-task summaries; ray adds about 90 MB of downloads,
+# 300 MB installed).
 #
 # torch is installed on its own, pinned to 2.13.0, so that the pin and the
 # index pip uses decide which build arrives. From PyPI a plain `torch`

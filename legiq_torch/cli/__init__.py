@@ -13,6 +13,7 @@ _EXPORTS = {
     "dqn": "commands",
     "field_docs": "arguments",
     "main": "bench_command",
+    "report": "commands",
     "reproduce": "commands",
     "reproduce_parser": "commands",
     "scaling": "commands",

@@ -15,6 +15,7 @@ _EXPORTS = {
     "field_docs": "arguments",
     "holds_a_study": "scaling_command",
     "main": "bench_command",
+    "report": "commands",
     "reproduce": "commands",
     "reproduce_parser": "commands",
     "scaling": "commands",

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass, field
 
 from legiq_torch.report.formatting import fmt, fmt_p
+from legiq_torch.report.rule_sets import DECLARED, RuleSet, claim_margin
 from legiq_torch.report.verdicts import finite
 from legiq_torch.results.result_cells import FOUND
 from legiq_torch.results.schema import cell_id, find_cell, find_comparison, tasks_and_sizes
@@ -30,6 +31,8 @@ LEGIBILITY_OBJECTIVES = ("exploit_legibility_both_minus_one", "exploit_minus_exp
 # The rules that read the difference tests' p, and those that read the equivalence tests'.
 P_RULES = ("no-diff", "direction", "magnitude", "most-direction")
 TOST_RULES = ("no-diff", "most-equivalent")
+# The rules whose rows show their items' p: those above and ``trend`` (its own one-sample tests).
+P_SHOWN = P_RULES + ("trend",)
 
 
 @dataclass
@@ -66,10 +69,12 @@ def claim_cells(claim: dict, results: dict) -> list[tuple[str, int]]:
 
 class Evaluation:
     """One evaluation of the claims: the results, the reading, the cell pair (``pair``: the variants of the
-    two cells compared) and the significance level; gives each claim's items under them."""
+    two cells compared), the significance level and the rule set (its margins); gives each claim's items
+    under them."""
 
-    def __init__(self, results: dict, reading: str, pair: tuple[dict, dict], alpha: float) -> None:
-        self.results, self.reading, self.pair, self.alpha = results, reading, pair, alpha
+    def __init__(self, results: dict, reading: str, pair: tuple[dict, dict], alpha: float,
+                 rules: RuleSet = DECLARED) -> None:
+        self.results, self.reading, self.pair, self.alpha, self.rules = results, reading, pair, alpha, rules
 
     def ids(self, task: str, size: int) -> tuple[str, str]:
         return (cell_id(task, size, "modified", self.pair[0]), cell_id(task, size, "original", self.pair[1]))
@@ -98,7 +103,7 @@ class Evaluation:
     def items(self, claim: dict, cells: list[tuple[str, int]]) -> list[dict]:
         """The claim's items in ``cells`` (its metric under this reading, each slice it names)."""
         metric = claim["metric"].replace("{reading}", self.reading)
-        margin = claim.get("margin") if claim["rule"] in TOST_RULES else None
+        margin = claim_margin(claim, self.rules) if claim["rule"] in TOST_RULES else None
         out = []
         for task, size in cells:
             for s in claim.get("slices", [None]):
@@ -137,7 +142,7 @@ def claim_row(claim: dict, ours: str, verdict: str, items: list[dict]) -> ClaimR
     """The row; p-values are shown where the rule reads them."""
     eq = [f"{i['label']}: p {fmt_p(i.get('equivalence_p'))} (Holm {fmt_p(i.get('equivalence_p_holm'))}), "
           f"margin {fmt(i['margin'], 3)}" for i in items if "equivalence_p" in i]
-    shown = items if claim["rule"] in P_RULES else []
+    shown = items if claim["rule"] in P_SHOWN else []
     return ClaimRow(claim["id"], claim["section"], claim["group"], claim["claim"], claim["paper"], ours, verdict,
                     claim["rule"], "; ".join(fmt_p(i.get("p")) for i in shown),
                     "; ".join(fmt_p(i.get("p_holm")) for i in shown), "; ".join(eq), claim["tally"],

@@ -88,7 +88,7 @@ from legiq_torch.deep.potential_dqn import with_potential_shaping
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.deep.seed_replay import SeedReplayBuffer
 from legiq_torch.core.tasks import NUM_ACTIONS, Task
-from legiq_torch.envs.transforms import CellFeatures
+from legiq_torch.envs.transforms import FEATURE_ENCODINGS, CellFeatures
 from legiq_torch.agents.update import TabularUpdate
 
 # What a transition in the replay buffer keeps (both losses' inputs).
@@ -119,6 +119,7 @@ class DQNConfig:
     eps_end: float = 0.05  # the baseline's epsilon after annealing
     anneal_frames: int = 3000  # frames over which the baseline's epsilon anneals linearly
     distances: str = "tables"  # legible DQN's legibility distances: the agent's tables, or the network's own
+    features: str = FEATURE_ENCODINGS[0]  # what the networks read (CellFeatures' encoding): with the one-hot cell or not
 
     def __post_init__(self) -> None:
         if not self.hidden or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in self.hidden):
@@ -134,6 +135,8 @@ class DQNConfig:
         check_real("eps_end", self.eps_end, 0.0, 1.0)
         if self.distances not in DISTANCE_SOURCES:
             raise ValueError(f"distances: expected one of {', '.join(DISTANCE_SOURCES)}, got {self.distances!r}")
+        if self.features not in FEATURE_ENCODINGS:
+            raise ValueError(f"features: expected one of {', '.join(FEATURE_ENCODINGS)}, got {self.features!r}")
         if self.loss_function not in LOSS_FUNCTIONS:
             raise ValueError(f"loss_function: expected one of {', '.join(LOSS_FUNCTIONS)}, got {self.loss_function!r}")
 
@@ -244,7 +247,7 @@ def make_agent(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConf
     tasks = (tasks,) if isinstance(tasks, Task) else tuple(tasks)
     task_id = torch.arange(len(tasks)).repeat_interleave(len(seeds) * envs)  # task-major grids
     base = GridWorldEnv(tasks, len(tasks) * len(seeds) * envs, max_steps=config.max_steps, task_id=task_id)
-    features = CellFeatures(tasks[0].size, len(tasks))
+    features = CellFeatures(tasks[0].size, len(tasks), encoding=dqn.features)
     return AGENT_BUILDERS[agent](AgentParts(tasks, config, dqn, seeds, envs, base, features))
 
 

@@ -8,40 +8,53 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
+# What CellFeatures writes: the one-hot cell beside its coordinates (a table in disguise, one
+# input per cell), or the coordinates alone (a network that can generalise across cells).
+FEATURE_ENCODINGS = ("one_hot_and_coordinates", "coordinates")
+
 
 class CellFeatures(Transform):
-    """``cell_features`` ``[*, S + 2 + T]`` float: the one-hot cell, its
-    ``(row, column) / (N - 1)`` coordinates in ``[0, 1]``, and the one-hot
-    ``task_id``, for a network that reads the observation.
+    """``cell_features`` ``[*, F]`` float for a network that reads the observation: by default
+    (``"one_hot_and_coordinates"``, ``F = S + 2 + T``) the one-hot cell, its ``(row, column) / (N - 1)``
+    coordinates in ``[0, 1]`` and the one-hot ``task_id``; with ``"coordinates"`` (``F = 2 + T``) the
+    coordinates and the task only, so that the network's input no longer names each cell.
 
     Args:
         size: ``N``, the grid side (``S = N * N``).
         num_tasks: ``T``, the tasks of the env's batch (``GridWorldEnv.params.tasks``).
         out_key: where to write.
+        encoding: one of :data:`FEATURE_ENCODINGS`.
 
     Examples:
         >>> from legiq_torch import GridWorldEnv, paper_task
         >>> env = GridWorldEnv(paper_task("classic", 3), batch_size=1).append_transform(CellFeatures(3, 1))
         >>> env.reset()["cell_features"].tolist()  # cell 1 = (0, 1) of a 3x3 grid, task 0
         [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 1.0]]
+        >>> CellFeatures(3, 1, encoding="coordinates").encode(torch.tensor([1]), torch.tensor([0])).tolist()
+        [[0.0, 0.5, 1.0]]
     """
 
-    def __init__(self, size: int, num_tasks: int = 1, out_key: str = "cell_features") -> None:
+    def __init__(self, size: int, num_tasks: int = 1, out_key: str = "cell_features",
+                 encoding: str = FEATURE_ENCODINGS[0]) -> None:
         super().__init__(in_keys=["observation", "task_id"], out_keys=[out_key])
         if size < 2 or num_tasks < 1:
             raise ValueError(f"size, num_tasks: expected a side >= 2 and >= 1 task, got {size}, {num_tasks}")
-        self.size, self.num_tasks = size, num_tasks
+        if encoding not in FEATURE_ENCODINGS:
+            raise ValueError(f"encoding: expected one of {', '.join(FEATURE_ENCODINGS)}, got {encoding!r}")
+        self.size, self.num_tasks, self.encoding = size, num_tasks, encoding
 
     @property
     def num_features(self) -> int:
-        return self.size * self.size + 2 + self.num_tasks
+        cells = self.size * self.size if self.encoding == "one_hot_and_coordinates" else 0
+        return cells + 2 + self.num_tasks
 
     def encode(self, cell: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
-        """``[*, S + 2 + T]`` the features of ``cell`` ``[*]`` in task ``task`` ``[*]``."""
-        num_states = self.size * self.size
+        """``[*, F]`` the features of ``cell`` ``[*]`` in task ``task`` ``[*]``."""
         coords = torch.stack([cell // self.size, cell % self.size], dim=-1).to(torch.float32) / (self.size - 1)
-        one_hot = torch.nn.functional.one_hot(cell, num_states).to(torch.float32)
         task_hot = torch.nn.functional.one_hot(task, self.num_tasks).to(torch.float32)
+        if self.encoding == "coordinates":
+            return torch.cat([coords, task_hot], dim=-1)
+        one_hot = torch.nn.functional.one_hot(cell, self.size * self.size).to(torch.float32)
         return torch.cat([one_hot, coords, task_hot], dim=-1)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:

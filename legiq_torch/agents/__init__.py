@@ -1,4 +1,5 @@
-"""The tabular agents: their learning state as an ``nn.Module``, the TorchRL policy modules, the update,
+"""The tabular agents: their learning state as an ``nn.Module``, the TorchRL policy modules (those reading the
+agent's tables, and the pure scoring modules), the update,
 the agents' env transforms, the checkpoints of TorchRL runs, the fast-loop learners, the compiled
 backends' inputs from a learner and the warm-up that fills numba's cache."""
 
@@ -9,12 +10,12 @@ _EXPORTS = {
     "AgentPolicy": "policy_modules",
     "EpisodeContextModule": "policy_modules",
     "EpisodePath": "transforms",
-    "ExploreOrExploit": "policy_modules",
-    "GreedyExploit": "policy_modules",
+    "ExploreOrExploit": "score_modules",
+    "GreedyExploit": "score_modules",
     "LearningResult": "learners",
-    "LeastLegibleExplorer": "policy_modules",
+    "LeastLegibleExplorer": "score_modules",
     "LegibilityFeatures": "policy_modules",
-    "LegibilityShaper": "policy_modules",
+    "LegibilityShaper": "score_modules",
     "LegibleAgent": "tabular_agent",
     "LegibleQLearner": "learners",
     "OnlineUpdate": "transforms",
@@ -25,13 +26,13 @@ _EXPORTS = {
     "TabularAgent": "tabular_agent",
     "TabularLearner": "learners",
     "TabularUpdate": "update",
-    "UniformExplorer": "policy_modules",
+    "UniformExplorer": "score_modules",
     "agent_class": "tabular_agent",
     "carry_tensordict": "checkpoints",
     "cells_in_grid": "checks",
     "collector_state": "checkpoints",
     "finite": "checks",
-    "flat_runs": "policy_modules",
+    "flat_runs": "run_keys",
     "kernel_arguments": "kernel_inputs",
     "load_collector_state": "checkpoints",
     "make_learner": "learners",
@@ -41,7 +42,7 @@ _EXPORTS = {
     "resume_run": "checkpoints",
     "same_task": "checks",
     "save_run": "checkpoints",
-    "set_runs": "policy_modules",
+    "set_runs": "run_keys",
     "warm_up_compiled": "compile_cache",
 }
 __all__ = sorted(_EXPORTS)

@@ -8,14 +8,19 @@ function of the step rule:
   its first step, the explore draw and the tie-break keys;
 * :class:`QTable`: ``action_value`` ``Q[target_goal, observation, :]``;
 * :class:`LegibilityFeatures`: each action's known next cell and its legibility;
-* :class:`LegibilityShaper` and :class:`LeastLegibleExplorer` (modified), or
-  :class:`GreedyExploit` and :class:`UniformExplorer` (original): the exploit
+* :class:`~legiq_torch.agents.score_modules.LegibilityShaper` and
+  :class:`~legiq_torch.agents.score_modules.LeastLegibleExplorer` (modified), or
+  :class:`~legiq_torch.agents.score_modules.GreedyExploit` and
+  :class:`~legiq_torch.agents.score_modules.UniformExplorer` (original): the exploit
   and explore scores;
-* :class:`ExploreOrExploit`: the ``action``.
+* :class:`~legiq_torch.agents.score_modules.ExploreOrExploit`: the ``action``.
 
-The shaper and the explorers are pure: they know nothing of where
-``action_value`` came from, so any module writing ``action_value`` ``[*, A]``
-(a Q-network) can replace :class:`QTable`. The modules that read the agent's
+The first three (this module's) read the agent's tables; the scoring modules
+(:mod:`legiq_torch.agents.score_modules`, importable from here too) are pure: they
+know nothing of where ``action_value`` came from, so any module writing
+``action_value`` ``[*, A]`` (a Q-network) can replace :class:`QTable`. The
+shaper acts greedily, or by sampling where it is built with ``sample=True``
+(passed to :func:`make_policy` as ``shaper``). The modules that read the agent's
 tables hold it without registering it; the policy registers it once as
 ``policy.agent``, so ``policy.state_dict()`` and ``policy.to(device)`` cover
 the tables. No module changes a table.
@@ -27,7 +32,8 @@ explores and draws nothing: ties go to the lowest action index and a new
 episode targets the lowest-index known goal.
 
 Inputs with any batch shape whose number of elements is the agent's number of
-runs are accepted (``[B]``, or ``[workers, B]`` from a batched env).
+runs are accepted (``[B]``, or ``[workers, B]`` from a batched env;
+:mod:`legiq_torch.agents.run_keys`).
 
 Examples:
     >>> from legiq_torch import LegibleAgent, GridWorldEnv, paper_config, paper_task
@@ -47,38 +53,17 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 
-from legiq_torch.core.options import option_names
-from legiq_torch.core.scores import (
-    LegibilityInputs,
-    ShapingOptions,
-    exploit_scores,
-    explore_or_exploit,
-    explore_scores,
-    legibility_inputs,
-    log_uniform_prior,
-    q_values,
-    uniform_explore_scores,
-)
+from legiq_torch.core.scores import LegibilityInputs, legibility_inputs, q_values
 from legiq_torch.core.step_rule import EpisodeContext, active_runs, begin_step, exploring
-from legiq_torch.agents.checks import cells_in_grid, finite, require, same_task
-
-
-def flat_runs(tensordict: TensorDictBase, key: str, runs: int, *feature: int) -> torch.Tensor:
-    """``tensordict[key]`` as ``[R, *feature]``, with a clear error when it is missing or mis-sized."""
-    value = tensordict.get(key, None)
-    if value is None:
-        raise KeyError(
-            f"{key!r}: the policy needs it in the tensordict; build the env with the agent's transforms "
-            "(env.append_transform(agent.env_transforms()))"
-        )
-    if value.numel() != runs * max(1, torch.Size(feature).numel()):
-        raise ValueError(f"{key!r}: expected {runs} runs, got shape {tuple(value.shape)}")
-    return value.reshape(runs, *feature)
-
-
-def set_runs(tensordict: TensorDictBase, key: str, value: torch.Tensor) -> None:
-    """Writes ``value`` ``[R, *feature]`` under ``key`` with the tensordict's batch shape."""
-    tensordict.set(key, value.reshape(tensordict.batch_size + value.shape[1:]))
+from legiq_torch.agents.checks import cells_in_grid, require, same_task
+from legiq_torch.agents.run_keys import flat_runs, set_runs
+from legiq_torch.agents.score_modules import (
+    ExploreOrExploit,
+    GreedyExploit,
+    LeastLegibleExplorer,
+    LegibilityShaper,
+    UniformExplorer,
+)
 
 
 class _ReadsAgent(TensorDictModuleBase):
@@ -204,142 +189,6 @@ class LegibilityFeatures(_ReadsAgent):
         return tensordict
 
 
-# The shaping options the exploit score reads: the registry's "exploit" role (the "legibility"
-# ones, normalize and legibility_score, act in LegibilityFeatures).
-_SHAPER_OPTIONS = option_names("exploit")
-
-
-class LegibilityShaper(TensorDictModuleBase):
-    """Legibility policy shaping of the exploit choice (docs/algorithms.md section 3, Algorithm 1).
-
-    Reads ``action_value`` ``[*, A]`` from any source (a Q-table, a network)
-    and writes ``exploit_score`` ``[*, A]``: ``log(L * squash(Q))``, or the
-    prior where legibility is unknown; plain ``Q`` below ``min_goals`` known
-    goals, and zeros (a uniform choice) while none is known. A NaN or infinite
-    ``action_value``, or ``log_legibility`` where ``legibility_known``, raises.
-
-    Args:
-        options: the :class:`~legiq_torch.core.scores.ShapingOptions` (per-run ``[R]``
-            tensors are held as buffers, so they move with the module).
-
-    Examples:
-        >>> from tensordict import TensorDict
-        >>> shaper = LegibilityShaper(ShapingOptions())
-        >>> td = TensorDict(action_value=torch.zeros(1, 4), log_legibility=torch.tensor([[-1.0, -2.0, -3.0, -4.0]]),
-        ...     legibility_known=torch.ones(1, 4, dtype=torch.bool), known_goals=torch.ones(1, 2, dtype=torch.bool),
-        ...     batch_size=[1])
-        >>> shaper(td)["exploit_score"]
-        tensor([[-1.6931, -2.6931, -3.6931, -4.6931]])
-    """
-
-    def __init__(self, options: ShapingOptions) -> None:
-        super().__init__()
-        self._scalars = {}
-        for name in _SHAPER_OPTIONS:
-            value = getattr(options, name)
-            if isinstance(value, torch.Tensor):
-                self.register_buffer(name, value, persistent=False)
-            else:
-                self._scalars[name] = value
-        self.in_keys = ["action_value", "log_legibility", "legibility_known", "known_goals"]
-        self.out_keys = ["exploit_score"]
-
-    @property
-    def options(self) -> ShapingOptions:
-        return ShapingOptions(**{n: self._scalars[n] if n in self._scalars else getattr(self, n) for n in _SHAPER_OPTIONS})
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action_value = tensordict.get("action_value")
-        num_actions = action_value.shape[-1]
-        action_value = action_value.reshape(-1, num_actions)
-        inputs = LegibilityInputs(
-            next_cells=None,
-            feedback_known=None,
-            log_legibility=tensordict.get("log_legibility").reshape(-1, num_actions).to(action_value.dtype),
-            legibility_known=tensordict.get("legibility_known").reshape(-1, num_actions),
-        )
-        require([finite("action_value", action_value),
-                  finite("log_legibility", inputs.log_legibility, where=inputs.legibility_known)])
-        known = tensordict.get("known_goals")
-        num_known = known.reshape(-1, known.shape[-1]).sum(dim=-1)
-        prior = log_uniform_prior(num_known, action_value.dtype)
-        set_runs(tensordict, "exploit_score", exploit_scores(action_value, inputs, num_known, prior, self.options))
-        return tensordict
-
-
-class LeastLegibleExplorer(TensorDictModuleBase):
-    """The modified algorithm's exploration scores: untried actions first, then
-    unknown distances, then the least legible action (ties at random)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.in_keys = ["feedback_known", "log_legibility", "legibility_known", "target_goal"]
-        self.out_keys = ["explore_score"]
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        feedback_known = tensordict.get("feedback_known")
-        num_actions = feedback_known.shape[-1]
-        inputs = LegibilityInputs(
-            next_cells=None,
-            feedback_known=feedback_known.reshape(-1, num_actions),
-            log_legibility=tensordict.get("log_legibility").reshape(-1, num_actions),
-            legibility_known=tensordict.get("legibility_known").reshape(-1, num_actions),
-        )
-        set_runs(tensordict, "explore_score", explore_scores(inputs, tensordict.get("target_goal").reshape(-1) >= 0))
-        return tensordict
-
-
-class GreedyExploit(TensorDictModuleBase):
-    """The original algorithm's exploit scores: ``action_value`` itself (greedy, random ties;
-    a NaN or infinite value raises)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.in_keys = ["action_value"]
-        self.out_keys = ["exploit_score"]
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action_value = tensordict.get("action_value")
-        require([finite("action_value", action_value)])
-        tensordict.set("exploit_score", action_value)
-        return tensordict
-
-
-class UniformExplorer(TensorDictModuleBase):
-    """The original algorithm's explore scores: all equal (a uniformly random action)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.in_keys = ["action_value"]
-        self.out_keys = ["explore_score"]
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        tensordict.set("explore_score", uniform_explore_scores(tensordict.get("action_value")))
-        return tensordict
-
-
-class ExploreOrExploit(TensorDictModuleBase):
-    """``action``: the best ``explore_score`` where ``explore``, else the best
-    ``exploit_score``, ties to the largest of ``action_keys``."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.in_keys = ["explore", "explore_score", "exploit_score", "action_keys"]
-        self.out_keys = ["action"]
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        score = tensordict.get("exploit_score")
-        num_actions = score.shape[-1]
-        action = explore_or_exploit(
-            tensordict.get("explore").reshape(-1),
-            tensordict.get("explore_score").reshape(-1, num_actions),
-            score.reshape(-1, num_actions),
-            tensordict.get("action_keys").reshape(-1, num_actions),
-        )
-        set_runs(tensordict, "action", action)
-        return tensordict
-
-
 class AgentPolicy(TensorDictSequential):
     """A ``TensorDictSequential`` of policy modules with the agent registered
     once as ``agent`` (its tables are the policy's buffers).
@@ -398,6 +247,7 @@ def make_policy(
     features: TensorDictModuleBase | None = None,
     network: TensorDictModuleBase | None = None,
     target: int | None = None,
+    shaper: TensorDictModuleBase | None = None,
 ) -> AgentPolicy:
     """The policy of ``agent`` (an ``OriginalAgent`` or ``LegibleAgent``).
 
@@ -414,11 +264,15 @@ def make_policy(
             network laid out as ``TensorDictSequential(network)``.
         target: every new episode targets this goal where it is known (see
             :class:`EpisodeContextModule`), e.g. to evaluate the path to each goal.
+        shaper: a module writing ``exploit_score`` to use instead of the agent's
+            :class:`LegibilityShaper` (modified agent), e.g. one that acts by sampling
+            (``LegibilityShaper(agent.options, sample=True)``).
     """
     q_module = q_module if q_module is not None else QTable(agent)
     if agent.modified:
         features = features if features is not None else LegibilityFeatures(agent)
-        scoring = [features, LegibilityShaper(agent.options), LeastLegibleExplorer()]
+        shaper = shaper if shaper is not None else LegibilityShaper(agent.options)
+        scoring = [features, shaper, LeastLegibleExplorer(agent.options)]
     else:
         scoring = [GreedyExploit(), UniformExplorer()]
     first = [network] if network is not None else []

@@ -243,16 +243,18 @@ class TabularAgent(nn.Module):
 
     # -- TorchRL -----------------------------------------------------------------
 
-    def policy(self, q_module=None, features=None, network=None, target: int | None = None) -> AgentPolicy:
+    def policy(self, q_module=None, features=None, network=None, target: int | None = None,
+               shaper=None) -> AgentPolicy:
         """The agent's policy, a ``TensorDictSequential`` of TorchRL modules
         (see :mod:`legiq_torch.agents.policy_modules`); ``q_module`` replaces the Q-table,
         ``features`` the legibility features, ``network`` runs first, ``target`` fixes each
-        episode's target goal where known (:func:`~legiq_torch.agents.policy_modules.make_policy`)."""
+        episode's target goal where known, ``shaper`` replaces the legibility shaper (e.g. one
+        that acts by sampling) (:func:`~legiq_torch.agents.policy_modules.make_policy`)."""
         # TorchRL is imported where it is used: the fast loop and the reproduction never load it
         # (its import is about 0.4 s of every `legiq reproduce`).
         from legiq_torch.agents.policy_modules import make_policy
 
-        return make_policy(self, q_module, features, network, target)
+        return make_policy(self, q_module, features, network, target, shaper)
 
     def make_tensordict_primer(self) -> TensorDictPrimer:
         """The primer of the policy's episode context: ``target_goal`` (``-1``)

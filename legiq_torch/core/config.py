@@ -66,10 +66,13 @@ class LearnerConfig:
     min_goals: int = option("min_goals").default
     legibility_score: str = option("legibility_score").default
     dtype: str = option("dtype").default
-    # beta and tau of the shaped score beta * log L + log squash(Q / tau)
-    # (legiq_torch.core.scores.exploit_scores); beta = tau = 1 is Algorithm 1.
+    # beta and tau of the exploit score (legiq_torch.core.scores.exploit_scores); beta = tau = 1 is Algorithm 1.
     legibility_weight: float = option("legibility_weight").default
     q_temperature: float = option("q_temperature").default
+    # The exploit score ("paper" beta * log L + log squash(Q / tau), "policy" log softmax(Q / tau) + beta * log L)
+    # and the modified algorithm's explore step ("least_legible", or "uniform" as the original's).
+    exploit_score: str = option("exploit_score").default
+    explore_rule: str = option("explore_rule").default
 
     def __post_init__(self) -> None:
         check_options(self)
@@ -91,7 +94,8 @@ class LearnerConfig:
         Examples:
             >>> LearnerConfig(min_goals=1).shaping()
             {'normalize': False, 'q_squash': 'logistic', 'unknown_score': 'prior', 'min_goals': 1, \
-'legibility_score': 'paper', 'legibility_weight': 1.0, 'q_temperature': 1.0}
+'legibility_score': 'paper', 'legibility_weight': 1.0, 'q_temperature': 1.0, 'exploit_score': 'paper', \
+'explore_rule': 'least_legible'}
         """
         return {name: getattr(self, name) for name in SHAPING_OPTIONS}
 

@@ -48,13 +48,15 @@ from typing import Any
 # configuration choice); "update" changes how the agent's tables learn;
 # "legibility" how the legibility of a move is scored (LegibilityFeatures, read
 # by the exploit and the explore choice); "exploit" how the exploit score
-# combines legibility and Q (LegibilityShaper). All but "learner" are
-# specification options: recorded in every result and passed to both algorithms.
-OPTION_ROLES = ("learner", "update", "legibility", "exploit")
+# combines legibility and Q (LegibilityShaper); "explore" how the modified
+# algorithm's explore step picks an action (LeastLegibleExplorer). All but
+# "learner" are specification options: recorded in every result and passed to
+# both algorithms.
+OPTION_ROLES = ("learner", "update", "legibility", "exploit", "explore")
 # The roles of the specification options, and of the options of the action choice.
-SPEC_ROLES = ("update", "legibility", "exploit")
-SHAPING_ROLES = ("legibility", "exploit")
-# How ShapingOptions.per_run holds a "legibility" or "exploit" option over a batch:
+SPEC_ROLES = ("update", "legibility", "exploit", "explore")
+SHAPING_ROLES = ("legibility", "exploit", "explore")
+# How ShapingOptions.per_run holds an option of the action choice (SHAPING_ROLES) over a batch:
 # "per_run" a [B] tensor of every run's value; "per_run_if_mixed" the one value
 # where every run has it (so the batch computes only that value's rule), else a
 # [B] tensor; "shared" one value for the whole batch (a batch mixing values is refused).
@@ -121,7 +123,7 @@ class Option:
         alternative: the value the ablation runs instead of the default,
             ``None`` where the option is not ablated.
         batch: how a batch of runs holds the option, one of :data:`BATCH_MODES`
-            (read for the "legibility" and "exploit" roles).
+            (read for the roles of :data:`SHAPING_ROLES`).
         compiled: the values the compiled kernel runs; ``None``: every value.
         compiled_note: what the compiled kernel does instead, completing
             "the compiled loop ..." in :func:`kernel_refusal`'s reason.
@@ -251,19 +253,35 @@ OPTIONS: tuple[Option, ...] = (
         "dtype", "float32", "float type of the Q and optimal-steps tables", "learner",
         choices=("float32", "float64"), flag="--dtype",
     ),
-    # beta and tau of the shaped score beta * log L + log squash(Q / tau); beta = tau = 1 is Algorithm 1.
-    # Not ablated: the compiled kernel and the oracle run only 1 (docs/options.md).
+    # beta and tau of either exploit score (exploit_score); beta = tau = 1 is Algorithm 1. Not ablated
+    # (docs/options.md); a batch may mix them (a [B] float64 tensor per run), e.g. a beta sweep.
     Option(
         "legibility_weight", 1.0,
-        "weight beta of log L (and of log P(E) where L is unknown) in the exploit score "
-        "beta * log L + log squash(Q / tau); 1 is Algorithm 1",
-        "exploit", bounds=(0.0, math.inf), flag="--legibility-weight", batch="shared",
+        "weight beta of the legibility term of the exploit score: beta * log L (beta * log P(E) where L is "
+        "unknown); 1 is Algorithm 1",
+        "exploit", bounds=(0.0, math.inf), flag="--legibility-weight", batch="per_run_if_mixed",
         compiled=(1.0,), compiled_note="scores Algorithm 1 (legibility_weight = 1)",
     ),
     Option(
-        "q_temperature", 1.0, "temperature tau of Q in the exploit score's squash(Q / tau); 1 is Algorithm 1",
-        "exploit", bounds=(0.0, math.inf), open_ends=(True, False), flag="--q-temperature", batch="shared",
+        "q_temperature", 1.0,
+        "temperature tau of Q in the exploit score: squash(Q / tau), or softmax(Q / tau) of the policy score; "
+        "1 is Algorithm 1",
+        "exploit", bounds=(0.0, math.inf), open_ends=(True, False), flag="--q-temperature", batch="per_run_if_mixed",
         compiled=(1.0,), compiled_note="scores Algorithm 1 (q_temperature = 1)",
+    ),
+    Option(
+        "exploit_score", "paper",
+        "exploit score where legibility shapes: the paper's beta * log L + log squash(Q / tau), or the shaped "
+        "policy log softmax(Q / tau) + beta * log L, whose two terms are on one scale",
+        "exploit", choices=("paper", "policy"), flag="--exploit-score", batch="per_run_if_mixed",
+        compiled=("paper",), compiled_note="scores the paper's exploit score",
+    ),
+    Option(
+        "explore_rule", "least_legible",
+        "explore step of the modified algorithm: untried moves, unknown distances, then the least legible move; "
+        "or a uniformly random move (the original algorithm's)",
+        "explore", choices=("least_legible", "uniform"), flag="--explore-rule", batch="per_run_if_mixed",
+        compiled=("least_legible",), compiled_note="explores the least legible move",
     ),
 )
 _BY_NAME = {o.name: o for o in OPTIONS}
@@ -274,7 +292,7 @@ def option_names(*roles: str, options: tuple[Option, ...] = OPTIONS) -> tuple[st
 
     Examples:
         >>> option_names("exploit")
-        ('q_squash', 'unknown_score', 'min_goals', 'legibility_weight', 'q_temperature')
+        ('q_squash', 'unknown_score', 'min_goals', 'legibility_weight', 'q_temperature', 'exploit_score')
     """
     return tuple(o.name for o in options if o.role in roles)
 

@@ -60,27 +60,35 @@ class ShapingOptions:
             Per run: ``[B]`` bool, True for ``"prior_times_q"``.
         min_goals: known goals from which legibility shapes the exploit choice.
             Per run: ``[B]`` int64.
-        legibility_weight: ``beta``, the weight of ``log L`` (and of the prior
-            standing in for it) in the shaped score
-            ``beta * log L + log squash(Q / tau)``; ``1`` is Algorithm 1, ``0``
-            leaves ``log squash(Q / tau)`` alone where legibility is known.
-            One value for the whole batch.
-        q_temperature: ``tau > 0``, the temperature of Q in the squash; ``1`` is
-            Algorithm 1. One value for the whole batch.
+        legibility_weight: ``beta >= 0``, the weight of the legibility term of the
+            exploit score (``beta * log L``, ``beta * log P(E)`` where ``L`` is unknown);
+            ``1`` is Algorithm 1. Per run: ``[B]`` float64 (:meth:`per_run` keeps one
+            float where every run has the same, so that ``1`` adds no operation).
+        q_temperature: ``tau > 0``, the temperature of Q in the exploit score; ``1``
+            is Algorithm 1. Per run: as ``legibility_weight``.
         legibility_score: the score of a move ``s -> x`` (:data:`LEGIBILITY_SCORES`):
             ``"paper"`` the section 3 score of the cell ``x``; ``"progress"``
             and ``"posterior_ratio"`` the direction-aware scores of the move.
             Per run: ``[B]`` int64, the index in :data:`LEGIBILITY_SCORES`
             (:meth:`per_run` keeps one string where every run has the same).
+        exploit_score: ``"paper"`` ``beta * log L + log squash(Q / tau)`` (Algorithm 1 at
+            ``beta = tau = 1``) or ``"policy"`` ``log_softmax(Q / tau) + beta * log L``
+            (:func:`exploit_scores`). Per run: ``[B]`` bool, True for ``"policy"`` (one
+            string where every run has the same).
+        explore_rule: ``"least_legible"`` (:func:`explore_scores`) or ``"uniform"``, the
+            original algorithm's explore step. Per run: ``[B]`` bool, True for
+            ``"uniform"`` (one string where every run has the same).
     """
 
     normalize: bool | torch.Tensor = option("normalize").default
     q_squash: str | torch.Tensor = option("q_squash").default
     unknown_score: str | torch.Tensor = option("unknown_score").default
     min_goals: int | torch.Tensor = option("min_goals").default
-    legibility_weight: float = option("legibility_weight").default
-    q_temperature: float = option("q_temperature").default
+    legibility_weight: float | torch.Tensor = option("legibility_weight").default
+    q_temperature: float | torch.Tensor = option("q_temperature").default
     legibility_score: str | torch.Tensor = option("legibility_score").default
+    exploit_score: str | torch.Tensor = option("exploit_score").default
+    explore_rule: str | torch.Tensor = option("explore_rule").default
 
     @classmethod
     def per_run(cls, options: list["ShapingOptions"], device: torch.device | str = "cpu",
@@ -322,46 +330,90 @@ def exploit_scores(
     log_prior: torch.Tensor,
     options: ShapingOptions,
 ) -> torch.Tensor:
-    """``[B, A]`` exploit scores of the modified algorithm (higher is better).
+    """``[B, A]`` exploit scores of the modified algorithm (higher is better;
+    docs/algorithms.md section 3).
 
-    With ``num_known >= min_goals``: ``log(L(x, E) * squash(Q))`` where the
-    legibility is known, else ``log P(E)`` (or ``log(P(E) * squash(Q))``):
-    Algorithm 1, in log space. With fewer known goals: ``Q`` itself (plain
-    greedy), and all zeros while no goal is known (a uniform random action).
+    With ``num_known >= min_goals`` the shaped score of option ``exploit_score``,
+    with ``l_a = log L(F[s, a], E)`` where the legibility is known and
+    ``beta = legibility_weight``, ``tau = q_temperature``:
 
-    With a ``legibility_weight`` ``beta`` and a ``q_temperature`` ``tau`` the
-    shaped score is ``beta * log L + log squash(Q / tau)`` (``beta * log P(E)``
-    where ``L`` is unknown); at ``beta = tau = 1`` (the default) no operation
-    is added, so the scores are Algorithm 1's bit for bit.
+    * ``"paper"``: ``beta * l_a + log squash(Q_a / tau)``, and where ``L`` is unknown
+      ``beta * log P(E)`` (or ``beta * log P(E) + log squash(Q_a / tau)``): Algorithm 1
+      in log space at ``beta = tau = 1``, where no operation is added, so its scores
+      are kept bit for bit;
+    * ``"policy"``: ``log_softmax(Q / tau)_a + beta * l_a``, with ``l_a = log P(E)`` where
+      ``L`` is unknown (``q_squash`` and ``unknown_score`` are not read): ``log pi_leg``,
+      whose argmax at ``beta = 0`` is greedy on Q.
+
+    With fewer known goals: ``Q`` itself (plain greedy), and all zeros while no goal
+    is known (a uniform random action).
+
+    Examples:
+        >>> inputs = LegibilityInputs(None, None, torch.tensor([[-1.0, -3.0, 0.0, 0.0]]),
+        ...                           torch.tensor([[True, True, False, False]]))
+        >>> q, known = torch.tensor([[1.0, 1.0, 0.0, 0.0]]), torch.tensor([2])
+        >>> exploit_scores(q, inputs, known, torch.tensor([-0.5]), ShapingOptions(exploit_score="policy"))
+        tensor([[-2.0064, -4.0064, -2.5064, -2.5064]])
     """
     beta, tau = options.legibility_weight, options.q_temperature
-    scaled_q = action_value if tau == 1.0 else action_value / tau
+    scaled_q = _per_run_op(torch.div, action_value, tau)  # [B, A] Q / tau
+    score = options.exploit_score
+    per_run = isinstance(score, torch.Tensor)
+    if per_run or score == "paper":
+        shaped = _paper_scores(scaled_q, inputs, log_prior[:, None], options)
+    if per_run or score == "policy":
+        legibility = torch.where(inputs.legibility_known, inputs.log_legibility, log_prior[:, None])  # [B, A] l_a
+        policy = torch.log_softmax(scaled_q, dim=1) + _per_run_op(torch.mul, legibility, beta)
+        shaped = torch.where(score[:, None], policy, shaped) if per_run else policy
+    greedy = torch.where((num_known > 0)[:, None], action_value, 0.0)
+    return torch.where((num_known >= options.min_goals)[:, None], shaped, greedy)
+
+
+def _paper_scores(scaled_q: torch.Tensor, inputs: LegibilityInputs, log_prior: torch.Tensor,
+                  options: ShapingOptions) -> torch.Tensor:
+    """``[B, A]`` the ``"paper"`` exploit score of :func:`exploit_scores` from ``scaled_q``
+    ``[B, A]`` ``Q / tau`` and ``log_prior`` ``[B, 1]``."""
     if isinstance(options.q_squash, torch.Tensor):
         log_squashed = log_squash_per_run(scaled_q, options.q_squash)
     else:
         log_squashed = log_squash(scaled_q, options.q_squash)
-    log_prior = log_prior[:, None] if beta == 1.0 else beta * log_prior[:, None]
-    log_leg = inputs.log_legibility if beta == 1.0 else beta * inputs.log_legibility
+    beta = options.legibility_weight
+    log_prior = _per_run_op(torch.mul, log_prior, beta)
+    log_leg = _per_run_op(torch.mul, inputs.log_legibility, beta)
     if isinstance(options.unknown_score, torch.Tensor):
         default = log_prior + torch.where(options.unknown_score[:, None], log_squashed, 0.0)
     elif options.unknown_score == "prior_times_q":
         default = log_prior + log_squashed
     else:
-        default = log_prior.expand_as(action_value)
-    shaped = torch.where(inputs.legibility_known, log_leg + log_squashed, default)
-    greedy = torch.where((num_known > 0)[:, None], action_value, 0.0)
-    return torch.where((num_known >= options.min_goals)[:, None], shaped, greedy)
+        default = log_prior.expand_as(scaled_q)
+    return torch.where(inputs.legibility_known, log_leg + log_squashed, default)
 
 
-def explore_scores(inputs: LegibilityInputs, has_target: torch.Tensor) -> torch.Tensor:
+def _per_run_op(op, values: torch.Tensor, number: torch.Tensor | float) -> torch.Tensor:
+    """``op(values, number)`` (``torch.mul`` or ``torch.div``) for ``values`` ``[B, K]`` and a
+    float or a per-run ``[B]`` number (in ``values``' dtype); ``values`` itself for the float 1,
+    so that Algorithm 1's ``beta = tau = 1`` adds no operation."""
+    if isinstance(number, torch.Tensor):
+        return op(values, number.to(values.dtype)[:, None])
+    return values if number == 1.0 else op(values, number)
+
+
+def explore_scores(inputs: LegibilityInputs, has_target: torch.Tensor,
+                   rule: str | torch.Tensor = option("explore_rule").default) -> torch.Tensor:
     """``[B, A]`` explore scores of the modified algorithm (highest wins, ties at random).
 
-    Unknown feedback first; with no target, otherwise uniform; else an unknown
-    distance; else the **least** legible action (``-log L``).
+    ``rule`` (option ``explore_rule``, or ``[B]`` bool per run, True for ``"uniform"``):
+    ``"least_legible"`` ranks unknown feedback first; with no target, otherwise uniform;
+    else an unknown distance; else the **least** legible action (``-log L``).
+    ``"uniform"`` gives every action the same score, so the random keys pick
+    uniformly (the original algorithm's explore step).
     """
+    if isinstance(rule, str) and rule == "uniform":
+        return torch.zeros_like(inputs.log_legibility)
     least_legible = torch.where(inputs.legibility_known, -inputs.log_legibility, UNKNOWN_DISTANCE)
     ranked = torch.where(has_target[:, None], least_legible, 0.0)
-    return torch.where(inputs.feedback_known, ranked, UNKNOWN_FEEDBACK)
+    scores = torch.where(inputs.feedback_known, ranked, UNKNOWN_FEEDBACK)
+    return torch.where(rule[:, None], 0.0, scores) if isinstance(rule, torch.Tensor) else scores
 
 
 def epsilon_table(episodes: int, epsilon_start: float, decay: float, device: torch.device | str = "cpu") -> torch.Tensor:

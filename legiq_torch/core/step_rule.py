@@ -144,8 +144,8 @@ def choose_action(
 
     The composition of the policy modules, in their order: the episode context
     and the explore draw, ``Q[E, cell]``, the legibility features, the shaped
-    exploit and least-legible explore scores (modified) or greedy and uniform
-    scores (original), and the epsilon choice between them.
+    exploit and the explore scores of option ``explore_rule`` (modified) or greedy
+    and uniform scores (original), and the epsilon choice between them.
     """
     active = active_runs(params, tables)
     context = begin_step(params, tables, context, cell, step, draws.goal_keys, active)
@@ -159,7 +159,7 @@ def choose_action(
             log_prior, params.options.normalize, params.index, params.options.legibility_score,
         )
         exploit = exploit_scores(action_value, inputs, num_known, log_prior, params.options)
-        explore_score = explore_scores(inputs, context.target >= 0)
+        explore_score = explore_scores(inputs, context.target >= 0, params.options.explore_rule)
     else:
         exploit, explore_score = action_value, uniform_explore_scores(action_value)
     action = explore_or_exploit(explore, explore_score, exploit, draws.action_keys)

@@ -13,8 +13,8 @@ from torchrl.collectors import Collector
 
 from support_agents import ALGORITHMS, agent_env, config, small_learner
 from legiq_torch import GridWorldEnv, LegibleAgent, OnlineUpdate, paper_task
+from legiq_torch.agents.score_modules import _SHAPER_OPTIONS
 from legiq_torch.agents.policy_modules import (
-    _SHAPER_OPTIONS,
     EpisodeContextModule,
     ExploreOrExploit,
     GreedyExploit,

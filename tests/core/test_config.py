@@ -178,6 +178,8 @@ def test_config_defaults_are_the_design_defaults():
         "legibility_score": "paper",
         "legibility_weight": 1.0,
         "q_temperature": 1.0,
+        "exploit_score": "paper",
+        "explore_rule": "least_legible",
     }
     assert cfg.dtype == "float32"
 

@@ -52,13 +52,14 @@ def test_every_option_is_a_config_field_with_the_registry_default():
     assert {o.name: o.default for o in OPTIONS} == {o.name: defaults[o.name] for o in OPTIONS}
 
 
-def test_spec_options_are_the_eight_recorded_options_and_shaping_the_seven_of_the_action_choice():
+def test_spec_options_are_the_ten_recorded_options_and_shaping_the_nine_of_the_action_choice():
     assert SPEC_OPTIONS == ("distances", "normalize", "q_squash", "unknown_score", "min_goals", "legibility_score",
-                            "legibility_weight", "q_temperature")
+                            "legibility_weight", "q_temperature", "exploit_score", "explore_rule")
     assert SHAPING_OPTIONS == ("normalize", "q_squash", "unknown_score", "min_goals", "legibility_score",
-                               "legibility_weight", "q_temperature")
+                               "legibility_weight", "q_temperature", "exploit_score", "explore_rule")
     assert option_names("exploit") == ("q_squash", "unknown_score", "min_goals", "legibility_weight",
-                                       "q_temperature")
+                                       "q_temperature", "exploit_score")
+    assert option_names("explore") == ("explore_rule",)
     assert tuple(LearnerConfig().options()) == SPEC_OPTIONS
     assert tuple(LearnerConfig().shaping()) == SHAPING_OPTIONS
 
@@ -72,7 +73,8 @@ def test_cell_record_holds_the_legibility_weight_and_the_q_temperature():
     record = option_record(LearnerConfig(legibility_weight=0.5, q_temperature=2.0))
     assert record == LearnerConfig(legibility_weight=0.5, q_temperature=2.0).options()
     assert (record["legibility_weight"], record["q_temperature"]) == (0.5, 2.0)
-    assert list(record)[-2:] == ["legibility_weight", "q_temperature"]  # after the six recorded before them
+    # After the six recorded before them, before the exploit score and the explore rule added after them.
+    assert list(record)[6:8] == ["legibility_weight", "q_temperature"]
 
 
 def test_config_shaping_builds_the_policys_shaping_options():
@@ -100,8 +102,10 @@ def test_ablation_runs_each_spec_option_once_at_a_valid_alternative():
     )
     for name, value in ablation_alternatives():
         assert getattr(LearnerConfig(**{name: value}), name) == value
-    # Not ablated: the compiled kernel and the oracle run only Algorithm 1's beta = tau = 1 (docs/options.md).
-    assert option("legibility_weight").alternative is None and option("q_temperature").alternative is None
+    # Not ablated: beta and tau are swept, and the exploit score and the explore rule are the factors of
+    # a 2 x 2 of their own, not readings of the paper (docs/options.md).
+    for name in ("legibility_weight", "q_temperature", "exploit_score", "explore_rule"):
+        assert option(name).alternative is None, name
 
 
 def test_config_choices_are_the_registry_choices():
@@ -112,6 +116,8 @@ def test_config_choices_are_the_registry_choices():
         "unknown_score": ("prior", "prior_times_q"),
         "legibility_score": ("paper", "progress", "posterior_ratio"),
         "dtype": ("float32", "float64"),
+        "exploit_score": ("paper", "policy"),
+        "explore_rule": ("least_legible", "uniform"),
     }
 
 
@@ -220,7 +226,7 @@ def test_compiled_unsupported_names_the_first_option_the_kernel_lacks():
 @pytest.mark.parametrize(
     "changes, message",
     [
-        (dict(role="shaping"), "role: expected one of learner, update, legibility, exploit, got 'shaping' for 'toy'"),
+        (dict(role="shaping"), "role: expected one of learner, update, legibility, exploit, explore, got 'shaping' for 'toy'"),
         (dict(batch="mixed"), "batch: expected one of per_run, per_run_if_mixed, shared, got 'mixed' for 'toy'"),
         (dict(minimum=1), "toy: expected exactly one of choices, minimum and bounds"),
         (dict(bounds=None), "toy: expected exactly one of choices, minimum and bounds"),

@@ -330,18 +330,21 @@ def test_legibility_scores_are_per_run_in_a_batch(classic5):
 
 def test_per_run_holds_each_option_as_the_registry_says():
     # "per_run": always a [B] tensor (a two-valued choice as bool, True for its second value);
-    # "per_run_if_mixed": one value where every run has it; "shared": one value, and a mix is refused.
+    # "per_run_if_mixed": one value where every run has it, else a [B] tensor.
     batch = ShapingOptions.per_run([ShapingOptions()] * 2)
     assert batch.normalize.tolist() == [False, False] and batch.q_squash.dtype == torch.bool
     assert batch.min_goals.dtype == torch.int64 and batch.legibility_score == "paper"
     assert (batch.legibility_weight, batch.q_temperature) == (1.0, 1.0)  # floats: the beta = tau = 1 fast path
+    assert (batch.exploit_score, batch.explore_rule) == ("paper", "least_legible")
     mixed = ShapingOptions.per_run([ShapingOptions(q_temperature=2.0),
                                     ShapingOptions(q_squash="paper", unknown_score="prior_times_q", min_goals=1,
                                                    q_temperature=2.0)])
     assert mixed.q_squash.tolist() == [False, True] and mixed.unknown_score.tolist() == [False, True]
     assert mixed.min_goals.tolist() == [2, 1] and mixed.q_temperature == 2.0
-    with pytest.raises(ValueError, match=r"^q_temperature: expected one value for the whole batch, got \[0.5, 1.0\]$"):
-        ShapingOptions.per_run([ShapingOptions(), ShapingOptions(q_temperature=0.5)])
+    sweep = ShapingOptions.per_run([ShapingOptions(legibility_weight=beta, exploit_score=score, explore_rule=rule)
+                                    for beta, score, rule in ((0.0, "policy", "uniform"), (3.0, "paper", "uniform"))])
+    assert sweep.legibility_weight.dtype == torch.float64 and sweep.legibility_weight.tolist() == [0.0, 3.0]
+    assert sweep.exploit_score.tolist() == [True, False] and sweep.explore_rule == "uniform"
     with pytest.raises(ValueError, match=r"^options: expected the options of at least one run, got none$"):
         ShapingOptions.per_run([])
     assert ShapingOptions.per_run([ShapingOptions(min_goals=np.int64(1))]).min_goals.dtype == torch.int64

@@ -191,6 +191,7 @@ def test_legibility_weight_and_temperature_scale_the_shaped_score():
     assert got[0].tolist() == pytest.approx([-0.5 - math.log1p(math.exp(-0.5)), -0.5 * math.log(2)])
 
 
-def test_legibility_weight_must_be_shared_by_a_batch():
-    with pytest.raises(ValueError, match="legibility_weight"):
-        ShapingOptions.per_run([ShapingOptions(), ShapingOptions(legibility_weight=2.0)])
+def test_a_batch_may_mix_legibility_weights_one_per_run():
+    # Before, a batch refused a mix (batch="shared"); a beta sweep now fits in one batch.
+    batch = ShapingOptions.per_run([ShapingOptions(), ShapingOptions(legibility_weight=2.0)])
+    assert batch.legibility_weight.tolist() == [1.0, 2.0]

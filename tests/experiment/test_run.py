@@ -50,7 +50,8 @@ def test_main_cells_carry_per_run_values_and_their_summaries(small_results):
         assert (cell["runs"], cell["episodes"], cell["max_steps"]) == (8, 50, 25)
         assert cell["decay"] == (0.025 if cell["algorithm"] == "original" else 0.05)
         assert set(cell["options"]) == {"distances", "normalize", "q_squash", "unknown_score", "min_goals",
-                                        "legibility_score", "legibility_weight", "q_temperature"}
+                                        "legibility_score", "legibility_weight", "q_temperature", "exploit_score",
+                                        "explore_rule"}
         for reading in ("observer", "target", "agent"):
             for metric in LEGIBILITY:
                 assert len(cell["values"][f"{reading}/{metric}"]) == 8

@@ -21,13 +21,30 @@ action under ``ExplorationType.DETERMINISTIC`` with ``torch.no_grad()``: the exp
 the lowest action index (fixed keys, :meth:`~legiq_torch.agents.tabular_agent.TabularAgent.deterministic_draws`),
 the policy built with ``target`` the probe's (:func:`probe_decisions`).
 
-**Disagreement** of arm ``n`` with the trained network over the probes ``P``:
+**Measures** over the probes ``P``, ``a_n(p)`` arm ``n``'s action and ``B(p)`` the best set of the
+zero network's exploit scores (the actions that the legibility term alone ranks first, as ``Q = 0``
+adds the same to every action):
 
-    ``d(n) = (1 / |P|) * sum_{p in P} 1[a_n(p) != a_trained(p)]``
+* ``disagreement``: ``d(n) = (1 / |P|) * sum_{p in P} 1[a_n(p) != a_trained(p)]`` for the random and
+  the zero arm;
+* ``legibility_ties``: ``(1 / |P|) * sum_p 1[|B(p)| > 1]``, the probes where the legibility term
+  leaves the choice to the network;
+* ``overrides``: ``(1 / |P|) * sum_p 1[a_trained(p) not in B(p)]``, the probes where the trained
+  network overrode the legibility term. ``d(zero)`` counts these and the ties the network breaks
+  otherwise than the keys: ``d(zero) <= legibility_ties + overrides``.
 
 **Greedy evaluation** of each arm: one deterministic episode per run and known goal from the
 task's start, scored by the observer
 (:func:`~legiq_torch.deep.greedy_evaluation.greedy_evaluation`): reward and observer legibility.
+
+**What it found** (classic 5 and 9, 3 to 10 seeds, the paper's episodes, ``beta = tau = 1``): with
+the default, un-normalised legibility the network never overrides the legibility term, under either
+``exploit_score`` (0 of 73 to 860 probes): ``log L(x, E) = D[E, S'] - D[E, x] - (t + 1) + log P(E)``
+orders the moves as ``-D[E, x]``, the order the target head's Q learns, so the network only breaks
+ties (0.44 to 0.67 of the probes; ``d(zero)`` 0.22 to 0.38). With ``normalize`` (the Dragan
+posterior over the known goals) it does override (classic 5, 10 seeds: 0.23 of the probes under
+``"policy"``, 0.13 under ``"paper"``), and the random and zero networks then mostly fail to reach
+the target greedily (reward 0 to 2.5 against 8.5 to 10).
 
 Examples:
     >>> from legiq_torch import paper_task
@@ -50,7 +67,7 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from legiq_torch.agents.policy_modules import LegibilityShaper
+from legiq_torch.agents.score_modules import LegibilityShaper
 from legiq_torch.deep.greedy_evaluation import evaluation_summary, greedy_evaluation
 from legiq_torch.deep.network_distances import NetworkLegibilityFeatures
 from legiq_torch.deep.networks import GoalHeadsMLP, SeedBatchedLinear, goal_heads, target_goal_value
@@ -88,14 +105,17 @@ def ablation_networks(network: GoalHeadsMLP, seeds, random_seed: int = RANDOM_NE
 
 
 def shaped_policy(agent, network: nn.Module, target: int | None = None):
-    """The agent's policy (its tabular agent's modules and tables) over ``network`` instead of its own;
-    legibility distances from ``network`` where the agent's came from its network."""
+    """The agent's policy (its tabular agent's modules and tables, its own shaper) over ``network``
+    instead of its own network; legibility distances from ``network`` where the agent's came from its
+    network; each new episode's target ``target`` where known."""
     trained_network(agent)  # checks that the agent is shaped, its network first
     tabular, heads = agent.tabular, goal_heads(network, agent.policy.module[0].in_keys[0])
     own = next((m for m in agent.policy.module if isinstance(m, NetworkLegibilityFeatures)), None)
     features = None if own is None else NetworkLegibilityFeatures(tabular, heads, own.features, own.gamma,
                                                                   own.max_distance)
-    return tabular.policy(q_module=target_goal_value(), network=heads, features=features, target=target)
+    shaper = next(m for m in agent.policy.module if isinstance(m, LegibilityShaper))  # the agent's own
+    return tabular.policy(q_module=target_goal_value(), network=heads, features=features, target=target,
+                          shaper=shaper)
 
 
 def probe_states(records: TensorDict, episodes: int, num_goals: int) -> dict[str, torch.Tensor]:
@@ -152,17 +172,17 @@ def _probe_tensordict(tabular, params, features: CellFeatures, probes, chosen: t
 
 
 def disagreements(decisions: dict[str, tuple[torch.Tensor, torch.Tensor]], where: torch.Tensor | None = None) -> dict:
-    """Each arm's ``disagreement`` and ``decisive_disagreement`` with the trained network over the probes
-    (``where`` ``[P]`` bool: a subset), from :func:`probe_decisions` of every arm (module docstring)."""
+    """Over the probes (``where`` ``[P]`` bool: a subset), from :func:`probe_decisions` of every arm:
+    each arm's ``disagreement`` with the trained network, ``legibility_ties`` (the zero network's best
+    set holds several actions: the network only breaks a tie) and ``overrides`` (the trained network's
+    choice lies outside that set: it overrode the legibility term) (module docstring)."""
     trained, _ = decisions["trained"]
     where = torch.ones_like(trained, dtype=torch.bool) if where is None else where
-    out = {"disagreement": {}, "decisive_disagreement": {}}
-    for arm in ARMS[1:]:
-        action, score = decisions[arm]
-        outranked = score.gather(1, trained[:, None]).squeeze(1) < score.amax(dim=1)
-        out["disagreement"][arm] = _share((action != trained)[where])
-        out["decisive_disagreement"][arm] = _share(outranked[where])
-    return out
+    _, zero_score = decisions["zero"]
+    best = zero_score == zero_score.amax(dim=1, keepdim=True)  # [P, A] the zero network's best set
+    return {"disagreement": {arm: _share((decisions[arm][0] != trained)[where]) for arm in ARMS[1:]},
+            "legibility_ties": _share((best.sum(dim=1) > 1)[where]),
+            "overrides": _share(~best.gather(1, trained[:, None]).squeeze(1)[where])}
 
 
 def network_ablation(training, random_seed: int = RANDOM_NETWORK_SEED) -> dict:

@@ -24,14 +24,14 @@ Per episode, with ``x_1 .. x_T`` the cells it entered and ``G*`` the goal it end
 :func:`~legiq_torch.results.statistics.summarize`).
 
 Examples:
-    >>> from legiq_torch import LegibleQLearner, paper_config, paper_task
-    >>> learner = LegibleQLearner(paper_task("classic", 3), paper_config("modified", 3), runs=2, seed=0)
-    >>> _ = learner.run(backend="torch", progress=False)
-    >>> env = learner.make_env(online_update=False)
-    >>> policies = [(learner.agent.policy(target=g), learner.agent.known[:, g]) for g in range(2)]
-    >>> evaluation = greedy_evaluation(env, policies)
+    >>> from tensordict.nn import TensorDictModule
+    >>> from legiq_torch import GridWorldEnv, paper_task
+    >>> env = GridWorldEnv(paper_task("classic", 3), batch_size=1, max_steps=5)
+    >>> left_then_down = torch.tensor([1, 2, 0, 1, 0, 0, 0, 0, 0])  # cell -> action: 1, 0, 3, then goal 0 at 6
+    >>> policy = TensorDictModule(lambda cell: left_then_down[cell], in_keys=["observation"], out_keys=["action"])
+    >>> evaluation = greedy_evaluation(env, [(policy, None)])
     >>> evaluation["reward"].tolist(), evaluation["episodes"].tolist()
-    ([10.0, 10.0], [2, 2])
+    ([10.0], [1])
 """
 
 from __future__ import annotations

@@ -24,15 +24,33 @@ the same runs, seeds and budget), and reports per agent and size, over its runs:
 * ``frames`` (per run), ``episodes`` (completed, mean per run) and ``wall_seconds`` (the training
   and its evaluation, all runs together).
 
+The rows are independent jobs (:func:`section_row`), run in ``workers`` processes; a caller that is
+itself a worker process (which may not start processes) runs them with ``workers=1``, or hands the
+jobs to its own pool.
+
+**Cost and what it found** on this project's 2-core machine, shared with other sessions: a training's
+cost grows with its frames and hardly with its runs (about 20 to 40 ms a frame for legible DQN and
+15 to 30 for DQN at load 4 to 9, every run of the batch together), the tabular fast loop's is
+seconds. The defaults (5 seeds, 3,000 frames, 2 workers) took 314 s at load average 8.7; 4,000
+frames took 235 s in one process at load 4.3 (and the same numbers in 2 workers, 384 s at load 10).
+With 3,000 frames (10 to 14 episodes at N = 25, 5 to 6 at N = 51) no agent found both goals at
+N = 51; at N = 25, 3 of 15 DQN runs, 2 of 15 legible DQN and 2 of 15 tabular runs did. Greedy from
+the start, legible DQN and the tabular agent reached the target in a third of the episodes of the 3
+runs that knew a goal (mean reward 3.3), DQN in none of its 15.
+
 Examples:
-    >>> section = large_grids(LargeGridSettings(sizes=(5,), tasks=("classic",), seeds=1, frames=60,
-    ...                                         dqn=DQNConfig(hidden=(8,), features="coordinates")))
-    >>> [(row["agent"], row["size"], row["frames"]) for row in section["rows"]]
-    [('dqn', 5, 60), ('legible_dqn', 5, 60), ('modified', 5, 60)]
+    >>> settings = LargeGridSettings(sizes=(25,), frames=500)  # large_grids(settings): one size, a shorter budget
+    >>> settings.dqn.features, settings.agents
+    ('coordinates', ('dqn', 'legible_dqn'))
+    >>> LargeGridSettings(frames=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: frames: expected an integer >= 1, got 0
 """
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -40,6 +58,7 @@ import numpy as np
 import torch
 
 from legiq_torch.agents.learners import make_learner
+from legiq_torch.agents.score_modules import LegibilityShaper
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.grid import GOAL_REWARD, GridParams
 from legiq_torch.core.options import check_integer
@@ -47,6 +66,8 @@ from legiq_torch.core.tasks import PAPER_TASKS, paper_task
 from legiq_torch.deep.greedy_evaluation import evaluation_summary, greedy_evaluation
 from legiq_torch.deep.network_ablation import shaped_policy, trained_network
 from legiq_torch.deep.training import AGENTS, DQNConfig, train
+from legiq_torch.experiment.local_engine import run_loops
+from legiq_torch.experiment.run import init_one_core_worker
 from legiq_torch.results.statistics import summarize
 
 LATE_WINDOW = 0.2  # the share of a run's frames whose completed episodes are its late ones
@@ -59,14 +80,16 @@ class LargeGridSettings:
 
     sizes: tuple[int, ...] = (25, 51)
     tasks: tuple[str, ...] = PAPER_TASKS
-    seeds: int = 3  # runs per task of every agent (seeds 0 .. seeds - 1)
-    frames: int = 20_000  # env steps of each run (every agent's budget)
+    seeds: int = 5  # runs per task of every agent (seeds 0 .. seeds - 1); a training batches them at little cost
+    frames: int = 3_000  # env steps of each run (every agent's budget): what fits about 3 minutes on 2 cores
     agents: tuple[str, ...] = ("dqn", "legible_dqn")  # the DQN agents; the tabular modified algorithm is added
     dqn: DQNConfig = field(default_factory=lambda: DQNConfig(features="coordinates"))
+    workers: int = 0  # rows at once, each in a single-threaded worker process; 0: one per core (at most 4); 1: here
 
     def __post_init__(self) -> None:
         check_integer("seeds", self.seeds, minimum=1)
         check_integer("frames", self.frames, minimum=1)
+        check_integer("workers", self.workers, minimum=0)
         unknown = sorted(set(self.agents) - set(AGENTS))
         if unknown:
             raise ValueError(f"agents: expected some of {', '.join(AGENTS)}, got {', '.join(self.agents)}")
@@ -120,6 +143,15 @@ def _stats(values: np.ndarray) -> dict:
     return {k: v for k, v in summarize(values).items() if k != "values"}
 
 
+def evaluation_policies(agent) -> list:
+    """The ``(policy, include)`` pairs of a DQN agent's greedy evaluation: a shaped agent's policy once per
+    goal, with that target, on the runs that know it; another agent's own policy once, on every run."""
+    if not any(isinstance(m, LegibilityShaper) for m in agent.policy.module):
+        return [(agent.policy, None)]
+    network = trained_network(agent)
+    return [(shaped_policy(agent, network, target=g), agent.tabular.known[:, g]) for g in range(agent.tabular.num_goals)]
+
+
 def dqn_row(settings: LargeGridSettings, size: int, agent: str) -> dict:
     """One DQN agent at ``size``: every task and seed in one training on the frame budget, then evaluated."""
     start = time.perf_counter()
@@ -128,13 +160,7 @@ def dqn_row(settings: LargeGridSettings, size: int, agent: str) -> dict:
     training = train(tasks, config, settings.dqn, agent, seeds=range(settings.seeds), envs=1,
                      max_frames=settings.frames)
     built, params = training.agent, training.agent.env.base_env.params
-    if agent == "dqn":
-        policies = [(built.policy, None)]
-    else:
-        network = trained_network(built)
-        policies = [(shaped_policy(built, network, target=g), built.tabular.known[:, g])
-                    for g in range(built.tabular.num_goals)]
-    greedy = greedy_evaluation(built.env, policies)
+    greedy = greedy_evaluation(built.env, evaluation_policies(built))
     late = late_window(training.records, params, config.max_steps)
     found = built.tabular.known.all(dim=1).numpy()
     return _row(agent, size, found, late, greedy, training.frames, time.perf_counter() - start,
@@ -159,13 +185,21 @@ def tabular_row(settings: LargeGridSettings, size: int) -> dict:
                 time.perf_counter() - start, task_id.numpy(), settings.tasks)
 
 
+def section_row(job: tuple[LargeGridSettings, int, str]) -> dict:
+    """The row of ``(settings, size, agent)``: a DQN agent's, or the tabular algorithm's (the job of a worker)."""
+    settings, size, agent = job
+    return tabular_row(settings, size) if agent == TABULAR else dqn_row(settings, size, agent)
+
+
 def large_grids(settings: LargeGridSettings = LargeGridSettings()) -> dict:
-    """The section (module docstring): the settings, one row per agent and size (the DQN agents, then the
-    tabular algorithm), and the section's wall seconds."""
+    """The section (module docstring): the settings, one row per size and agent (the DQN agents, then the
+    tabular algorithm), the workers and the section's wall seconds. The rows run in ``settings.workers``
+    processes, the largest size first; each training owns its random streams, so they do not depend on it."""
     start = time.perf_counter()
-    rows = []
-    for size in settings.sizes:
-        rows += [dqn_row(settings, size, agent) for agent in settings.agents]
-        rows.append(tabular_row(settings, size))
-    return {"settings": asdict(settings), "tabular": TABULAR,
-            "late_window": LATE_WINDOW, "rows": rows, "wall_seconds": time.perf_counter() - start}
+    order = [(size, agent) for size in sorted(settings.sizes, reverse=True) for agent in (*settings.agents, TABULAR)]
+    workers = min(settings.workers or min(4, os.cpu_count() or 1), len(order))
+    rows, workers = run_loops(section_row, [(settings, size, agent) for size, agent in order], workers,
+                              initializer=init_one_core_worker if workers > 1 else None)
+    rows.sort(key=lambda row: (settings.sizes.index(row["size"]), [*settings.agents, TABULAR].index(row["agent"])))
+    return {"settings": asdict(settings), "tabular": TABULAR, "late_window": LATE_WINDOW, "rows": rows,
+            "workers": workers, "wall_seconds": time.perf_counter() - start}

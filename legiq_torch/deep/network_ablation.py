@@ -47,14 +47,11 @@ posterior over the known goals) it does override (classic 5, 10 seeds: 0.23 of t
 the target greedily (reward 0 to 2.5 against 8.5 to 10).
 
 Examples:
-    >>> from legiq_torch import paper_task
-    >>> from legiq_torch.core.config import paper_config
-    >>> from legiq_torch.deep.training import DQNConfig, train
-    >>> training = train(paper_task("classic", 3), paper_config("modified", 3, episodes=10), DQNConfig(hidden=(8,),
-    ...                  learning_starts=16), "legible_dqn", seeds=(0,), envs=1)
-    >>> section = network_ablation(training)
-    >>> sorted(section["disagreement"]), section["probes"] > 0
-    (['random', 'zero'], True)
+    >>> zero_scores = torch.tensor([[-1.0, -1.0, -2.0, -2.0], [-1.0, -2.0, -2.0, -2.0]])  # probe 0: a tie
+    >>> decisions = {"trained": (torch.tensor([1, 3]), None), "random": (torch.tensor([1, 0]), None),
+    ...              "zero": (zero_scores.argmax(dim=1), zero_scores)}  # argmax: ties to the lowest index
+    >>> disagreements(decisions)
+    {'disagreement': {'random': 0.5, 'zero': 1.0}, 'legibility_ties': 0.5, 'overrides': 0.5}
 """
 
 from __future__ import annotations

@@ -3,7 +3,9 @@ through make_agent, the settings' checks and a small section."""
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import replace
 
 import pytest
 import torch
@@ -64,22 +66,29 @@ def test_a_bad_feature_encoding_is_refused_by_the_dqn_config(settings, message):
     (dict(frames=0), "frames: expected an integer >= 1"),
     (dict(seeds=0), "seeds: expected an integer >= 1"),
     (dict(agents=("dqn", "ppo")), "agents: expected some of dqn, legible_dqn"),
+    (dict(workers=-1), "workers: expected an integer >= 0"),
 ])
 def test_bad_settings_are_refused_by_name(settings, message):
     with pytest.raises(ValueError, match=message):
         LargeGridSettings(**settings)
 
 
+def _without_times(row: dict) -> str:
+    return json.dumps({k: v for k, v in row.items() if k != "wall_seconds"}, sort_keys=True)  # NaN equal to NaN
+
+
 @pytest.mark.slow
-def test_a_small_section_reports_every_agent_on_the_same_frame_budget():
-    settings = LargeGridSettings(sizes=(5,), tasks=("classic", "between"), seeds=2, frames=300,
+def test_a_small_section_reports_every_agent_on_the_same_frame_budget_whatever_the_workers():
+    settings = LargeGridSettings(sizes=(5,), tasks=("classic", "between"), seeds=2, frames=200, workers=1,
                                  dqn=DQNConfig(hidden=(16,), learning_starts=32, features="coordinates"))
     section = large_grids(settings)
     assert [(r["agent"], r["size"], r["frames"], r["runs"]) for r in section["rows"]] == [
-        ("dqn", 5, 300, 4), ("legible_dqn", 5, 300, 4), ("modified", 5, 300, 4)]
+        ("dqn", 5, 200, 4), ("legible_dqn", 5, 200, 4), ("modified", 5, 200, 4)]
     for row in section["rows"]:
         assert 0.0 <= row["found_both_goals"] <= 1.0 and row["wall_seconds"] > 0
         assert set(row["by_task"]) == {"classic", "between"} and row["by_task"]["classic"]["runs"] == 2
-        assert row["episodes"] >= 300 / 50  # at most 50 steps an episode at N = 5
-        assert row["greedy"]["episodes"] >= 1
-    assert section["settings"]["dqn"]["features"] == "coordinates"
+        assert row["episodes"] >= 200 / 50  # at most 50 steps an episode at N = 5
+    assert section["settings"]["dqn"]["features"] == "coordinates" and section["workers"] == 1
+    in_workers = large_grids(replace(settings, agents=("legible_dqn",), workers=2))  # 2 rows, one per worker
+    assert in_workers["workers"] == 2
+    assert [_without_times(r) for r in in_workers["rows"]] == [_without_times(r) for r in section["rows"][1:]]

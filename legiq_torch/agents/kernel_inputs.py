@@ -57,8 +57,12 @@ def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | N
         value = value if isinstance(value, torch.Tensor) else option(name).encode(value)
         return torch.as_tensor(value).to(device=device, dtype=dtype_).expand(batch).contiguous()
 
-    options_arrays = (per_run("normalize", torch.bool), per_run("q_squash", torch.bool),
-                      per_run("unknown_score", torch.bool), per_run("min_goals", torch.int64))
+    # The per-run options in run_one's order: Algorithm 1's, and the exploit score's and explore rule's, with
+    # beta and tau in the tables' dtype (the torch loop's arithmetic).
+    paper_options = (per_run("normalize", torch.bool), per_run("q_squash", torch.bool),
+                     per_run("unknown_score", torch.bool), per_run("min_goals", torch.int64))
+    policy_options = (per_run("exploit_score", torch.bool), per_run("explore_rule", torch.bool),
+                      per_run("legibility_weight", dtype), per_run("q_temperature", dtype))
     # Every float constant in the tables' dtype, so float32 tables get float32 arithmetic.
     constants = torch.tensor([GOAL_REWARD, 0.0, cfg.alpha, cfg.gamma, TIE_TOLERANCE, UNKNOWN_DISTANCE,
                               UNKNOWN_FEEDBACK, _SOFTPLUS_THRESHOLD, 1.0, math.inf], dtype=dtype, device=device)
@@ -72,9 +76,13 @@ def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | N
         agent.epsilon.flatten(),
         agent.epsilon_rows,
         agent.log_prior,
-        *options_arrays,
+        *paper_options,
+        # constants and counts stay the 13th and 14th: placed after the last four options instead, they made the
+        # compiled loop 40 % slower at the defaults (measured on classic 9 with numba 0.68; LLVM's code for the
+        # step loop depends on where in the tuple they sit).
         constants,
         counts,
+        *policy_options,
     )
     record = ints is not None
     if not record:  # never written (one element, not none: a GPU array view needs memory behind it)

@@ -22,8 +22,9 @@ It writes the same per-step records as the torch loop, with the same decisions:
 * per-run epsilon schedules and per-run shaping options;
 * the tie rule of :func:`~legiq_torch.core.legibility.tie_break_argmax`
   (``TIE_TOLERANCE``, largest key wins, the first on equal keys);
-* log-space legibility, the normalised score, ``distances="paper"`` and
-  ``"relaxed"``, both algorithms, any number of goals.
+* log-space legibility, the normalised score, both exploit scores (``"paper"``
+  and ``"policy"``) at any ``beta`` and ``tau``, both explore rules,
+  ``distances="paper"`` and ``"relaxed"``, both algorithms, any number of goals.
 
 Equivalence: in float64 the tables and records are bitwise equal to the torch
 loop's and to the plain-Python reference's (tested). Score arithmetic is done
@@ -131,59 +132,80 @@ def _softplus(x, threshold):
     return x if x > threshold else math.log1p(math.exp(x))
 
 @njit(cache=True, inline="always")
+def _log_legibility(x, t, here, start, normalize, prior, distances, known, counts, zero, inf):
+    """``log L(x, E)`` of the cell ``x`` with ``D[E, x]`` known (target ``E = here``), as
+    :func:`legiq_torch.core.scores.legibility_inputs` scores it: the section 3 score, or with
+    ``normalize`` its share over the known goals."""
+    gain_target = distances[here, start] - distances[here, x]
+    if not normalize:
+        return (gain_target - counts[t + 1]) + prior
+    # -logsumexp over the usable goals of gain_g - gain_E, as torch.logsumexp computes it
+    top = -inf
+    for g in range(known.shape[0]):
+        if known[g] and distances[g, x] != inf:
+            top = _larger(top, (distances[g, start] - distances[g, x]) - gain_target)
+    total = zero
+    for g in range(known.shape[0]):
+        if known[g] and distances[g, x] != inf:
+            total += math.exp(((distances[g, start] - distances[g, x]) - gain_target) - top)
+    return -(math.log(total) + top)
+
+@njit(cache=True, inline="always")
+def _log_softmax(values, tau, scores):
+    """``scores`` ``[4]`` ``= log_softmax(values / tau)`` of ``values`` ``[4]``, as
+    :func:`legiq_torch.core.legibility.log_softmax` computes it: ``v - logsumexp(v)``, the
+    log-sum-exp folded left by ``logaddexp(x, y) = max(x, y) + log1p(exp(-|x - y|))``."""
+    for a in range(4):
+        scores[a] = values[a] / tau
+    total = scores[0]
+    for a in range(1, 4):
+        total = _larger(total, scores[a]) + math.log1p(math.exp(-abs(total - scores[a])))
+    for a in range(4):
+        scores[a] = scores[a] - total
+
+@njit(cache=True, inline="always")
 def _score_actions(s, t, goal, num_known, explore, modified, q, feedback, distances, known, start,
-                   log_prior, normalize, paper_squash, times_q, min_goals, constants, counts, scores):
+                   log_prior, options, constants, counts, scores):
     """The action scores (highest wins) of one run (its tables ``q [Gq, S, 4]``, ``feedback [S, 4]``,
     ``distances [G, S]``, ``known [G]``) in cell ``s`` at episode step ``t``, into ``scores`` ``[4]``:
     :func:`legiq_torch.core.scores.exploit_scores` or :func:`~legiq_torch.core.scores.explore_scores`
-    (modified), the epsilon-greedy rule (original)."""
-    num_goals = known.shape[0]
+    (modified), the epsilon-greedy rule (original). ``options`` are the run's ``(normalize,
+    paper_squash, times_q, min_goals, policy, uniform, beta, tau)``, the shaping options as
+    :func:`~legiq_torch.agents.kernel_inputs.kernel_arguments` encodes them."""
     _, zero, _, _, _, far, unseen, threshold, _, inf = constants
-    if not modified:
+    normalize, paper_squash, times_q, min_goals, policy, uniform, beta, tau = options
+    if not modified or (explore and uniform):  # the original's rule; explore_rule="uniform" explores as it does
         for a in range(4):
             scores[a] = zero if explore else q[0, s, a]
-    else:
-        prior = log_prior[num_known]
-        here = _larger(goal, 0)
-        from_start = distances[here, start]
-        for a in range(4):
-            x = feedback[s, a]
-            seen = x >= 0
-            dist_next = distances[here, _larger(x, 0)]
-            computable = seen and dist_next != inf and goal >= 0
-            legibility = zero
-            if computable:
-                gain_target = from_start - dist_next
-                if normalize:
-                    # -logsumexp over the usable goals of gain_g - gain_E, as torch.logsumexp computes it
-                    top = -inf
-                    for g in range(num_goals):
-                        if known[g] and distances[g, x] != inf:
-                            top = _larger(top, (distances[g, start] - distances[g, x]) - gain_target)
-                    total = zero
-                    for g in range(num_goals):
-                        if known[g] and distances[g, x] != inf:
-                            total += math.exp(((distances[g, start] - distances[g, x]) - gain_target) - top)
-                    legibility = -(math.log(total) + top)
-                else:
-                    legibility = (gain_target - counts[t + 1]) + prior
-            if explore:
-                if not seen:
-                    scores[a] = unseen
-                elif goal < 0:
-                    scores[a] = zero
-                else:
-                    scores[a] = -legibility if computable else far
+        return
+    prior = log_prior[num_known]
+    here = _larger(goal, 0)
+    shaped = not explore and num_known >= min_goals
+    if shaped and policy:
+        _log_softmax(q[here, s], tau, scores)
+    for a in range(4):
+        x = feedback[s, a]
+        computable = x >= 0 and distances[here, _larger(x, 0)] != inf and goal >= 0
+        legibility = zero
+        if computable:
+            legibility = _log_legibility(x, t, here, start, normalize, prior, distances, known, counts, zero, inf)
+        if explore:
+            if x < 0:
+                scores[a] = unseen
+            elif goal < 0:
+                scores[a] = zero
             else:
-                value = q[here, s, a]
-                if num_known >= min_goals:
-                    squashed = -_softplus(value if paper_squash else -value, threshold)
-                    if computable:
-                        scores[a] = legibility + squashed
-                    else:
-                        scores[a] = prior + squashed if times_q else prior
-                else:
-                    scores[a] = value if num_known > 0 else zero
+                scores[a] = -legibility if computable else far
+        elif shaped:
+            weighted = rounded_product(beta, legibility if computable else prior)  # beta * l_a
+            if policy:
+                scores[a] = scores[a] + weighted
+            else:
+                scaled = q[here, s, a] / tau
+                squashed = -_softplus(scaled if paper_squash else -scaled, threshold)
+                scores[a] = weighted + squashed if computable or times_q else weighted
+        else:
+            scores[a] = q[here, s, a] if num_known > 0 else zero
 
 @njit(cache=True, inline="always")
 def _pick(scores, tolerance, key, base):
@@ -280,7 +302,7 @@ def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen)
     project's 60: split into calls, the loop's state would pass through memory each step."""
     q, feedback, distances, known, target, cell, step, episode, clock, episode_start, visit_clock = tables
     (transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows, log_prior, normalize, paper_squash,
-     times_q, min_goals, constants, counts) = statics
+     times_q, min_goals, constants, counts, policy, uniform, weight, temperature) = statics
     modified, relaxed, episodes, max_steps = flags
     record, ints, gains = outputs
     num_actions, num_goals = q.shape[3], known.shape[1]
@@ -289,7 +311,8 @@ def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen)
                  constants[6], constants[7], constants[8], constants[9])  # scalars: never reloaded
     q_b, feedback_b, distances_b, known_b, visit_b = q[b], feedback[b], distances[b], known[b], visit_clock[b]
     key, home, offset, eps_row = keys[b], start[b], row_offset[b], epsilon_rows[b]
-    normalize_b, paper_b, times_q_b, min_goals_b = normalize[b], paper_squash[b], times_q[b], min_goals[b]
+    options = (normalize[b], paper_squash[b], times_q[b], min_goals[b], policy[b], uniform[b], weight[b],
+               temperature[b])
     s, t, e, k, began, goal = cell[b], step[b], episode[b], clock[b], episode_start[b], target[b]
     num_known = 0
     for g in range(num_goals):
@@ -298,8 +321,7 @@ def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen)
     if not learning and k < limit:  # a finished run's scores are the same at every step
         for which in range(2):
             _score_actions(s, t, goal, num_known, which == 1, modified, q_b, feedback_b, distances_b, known_b,
-                           home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants, counts,
-                           frozen[which])
+                           home, log_prior, options, constants, counts, frozen[which])
     while k < limit and (e < episodes or not learning):
         if modified and learning and t == 0:  # a new episode's target: the known goal with the largest key
             goal, best = -1, -1
@@ -311,8 +333,7 @@ def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen)
         explore = _word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
         if learning:
             _score_actions(s, t, goal, num_known, explore, modified, q_b, feedback_b, distances_b, known_b,
-                           home, log_prior, normalize_b, paper_b, times_q_b, min_goals_b, constants, counts,
-                           scores)
+                           home, log_prior, options, constants, counts, scores)
         action = _pick(scores if learning else frozen[int(explore)], constants[4], key, k * slots)
         next_cell = transitions[(offset + s) * num_actions + action]
         goal_id = goal_index[offset + next_cell]

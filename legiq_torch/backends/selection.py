@@ -1,7 +1,7 @@
 """Which learning loop runs: ``"torch"``, ``"compiled"`` (numba, CPU) or ``"cuda"`` (numba's CUDA target).
 
 :func:`select_backend` names the loop a learner runs on a device, with the shaping options it
-runs (:func:`compiled_unsupported`: the compiled step rule scores Algorithm 1 only). Whether
+runs (:func:`compiled_unsupported`: the compiled step rule scores the paper's legibility only). Whether
 numba is installed is looked up (``importlib.util.find_spec``), not imported: this module loads
 neither numba nor the launchers (:mod:`legiq_torch.backends.cpu`, :mod:`legiq_torch.backends.cuda`),
 so ``import legiq_torch`` and the torch loop never load numba. Only the questions that need numba
@@ -100,9 +100,9 @@ def compiled_unsupported(options: ShapingOptions) -> str | None:
     """Why the compiled loops cannot run ``options`` (``None``: they can), for their
     error message; ``backend="auto"`` runs the torch loop instead.
 
-    The registry's rule (:func:`legiq_torch.core.options.compiled_unsupported`) on the
+    The registry's rule (:func:`legiq_torch.core.options.kernel_refusal`) on the
     options' values, each run's where the batch mixes them: the compiled kernel scores
-    Algorithm 1 (``legibility_weight = q_temperature = 1``) with the paper's legibility score.
+    the paper's legibility score only (every exploit score, explore rule, ``beta`` and ``tau``).
 
     Examples:
         >>> compiled_unsupported(ShapingOptions()) is None

@@ -61,6 +61,7 @@ _EXPORTS = {
     "log_legibility": "legibility",
     "log_legibility_normalized": "legibility",
     "log_prior_table": "scores",
+    "log_softmax": "legibility",
     "log_squash": "legibility",
     "log_squash_per_run": "legibility",
     "log_uniform_prior": "scores",

@@ -1,5 +1,6 @@
 """The legibility arithmetic as pure tensor functions: the paper's score of a cell,
-its normalised form, the squash of Q, and the argmax whose ties the random keys break.
+its normalised form, the squash of Q, the log-softmax of Q, and the argmax whose ties the
+random keys break.
 
 Nothing here holds state or knows TorchRL; the exploit and explore scores
 (:mod:`legiq_torch.core.scores`) and the metrics call the same code.
@@ -50,6 +51,26 @@ def log_squash(q: torch.Tensor, mode: str) -> torch.Tensor:
 def log_squash_per_run(q: torch.Tensor, paper: torch.Tensor) -> torch.Tensor:
     """:func:`log_squash` of ``q`` ``[B, A]`` with the mode of each run: ``paper`` ``[B]`` bool."""
     return -torch.nn.functional.softplus(torch.where(paper[:, None], q, -q))
+
+
+def log_softmax(values: torch.Tensor) -> torch.Tensor:
+    """``[B, A]`` ``log_softmax`` of ``values`` ``[B, A]`` over the last axis, as
+    ``values - logsumexp(values)`` with the log-sum-exp folded left over the actions by
+    ``logaddexp`` (``logaddexp(x, y) = max(x, y) + log1p(exp(-|x - y|))``).
+
+    Not ``torch.log_softmax``: torch 2.13's CPU ``log_softmax`` (and ``exp``, ``log``, from
+    about 150 rows) hand even a ``[3, 4]`` tensor to the intra-op thread pool, which took
+    about 20 ms a call with two threads on a loaded machine (2 us with one);
+    ``torch.logaddexp`` never does.
+
+    Examples:
+        >>> log_softmax(torch.tensor([[0.0, 0.0, math.log(2.0), 0.0]])).exp()
+        tensor([[0.2000, 0.2000, 0.4000, 0.2000]])
+    """
+    total = values[:, 0]  # [B] log-sum-exp of the actions so far
+    for a in range(1, values.shape[1]):
+        total = torch.logaddexp(total, values[:, a])
+    return values - total[:, None]
 
 
 def log_legibility(gain_target: torch.Tensor, steps_next: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:

@@ -260,28 +260,24 @@ OPTIONS: tuple[Option, ...] = (
         "weight beta of the legibility term of the exploit score: beta * log L (beta * log P(E) where L is "
         "unknown); 1 is Algorithm 1",
         "exploit", bounds=(0.0, math.inf), flag="--legibility-weight", batch="per_run_if_mixed",
-        compiled=(1.0,), compiled_note="scores Algorithm 1 (legibility_weight = 1)",
     ),
     Option(
         "q_temperature", 1.0,
         "temperature tau of Q in the exploit score: squash(Q / tau), or softmax(Q / tau) of the policy score; "
         "1 is Algorithm 1",
         "exploit", bounds=(0.0, math.inf), open_ends=(True, False), flag="--q-temperature", batch="per_run_if_mixed",
-        compiled=(1.0,), compiled_note="scores Algorithm 1 (q_temperature = 1)",
     ),
     Option(
         "exploit_score", "paper",
         "exploit score where legibility shapes: the paper's beta * log L + log squash(Q / tau), or the shaped "
         "policy log softmax(Q / tau) + beta * log L, whose two terms are on one scale",
         "exploit", choices=("paper", "policy"), flag="--exploit-score", batch="per_run_if_mixed",
-        compiled=("paper",), compiled_note="scores the paper's exploit score",
     ),
     Option(
         "explore_rule", "least_legible",
         "explore step of the modified algorithm: untried moves, unknown distances, then the least legible move; "
         "or a uniformly random move (the original algorithm's)",
         "explore", choices=("least_legible", "uniform"), flag="--explore-rule", batch="per_run_if_mixed",
-        compiled=("least_legible",), compiled_note="explores the least legible move",
     ),
 )
 _BY_NAME = {o.name: o for o in OPTIONS}
@@ -342,10 +338,10 @@ def kernel_refusal(values: dict[str, Any], options: tuple[Option, ...] = OPTIONS
     names outside the registry are ignored.
 
     Examples:
-        >>> kernel_refusal({"legibility_score": "paper", "legibility_weight": 1.0}) is None
+        >>> kernel_refusal({"legibility_score": "paper", "legibility_weight": 0.5}) is None
         True
-        >>> kernel_refusal({"q_temperature": 0.5})
-        'the compiled loop scores Algorithm 1 (q_temperature = 1), got q_temperature=0.5'
+        >>> kernel_refusal({"legibility_score": "progress"})
+        "the compiled loop scores the paper's legibility, got legibility_score='progress'"
         >>> kernel_refusal({"legibility_score": ["paper", "posterior_ratio"]})
         "the compiled loop scores the paper's legibility, got legibility_score=indices [0, 2] per run"
     """

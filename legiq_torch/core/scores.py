@@ -21,6 +21,7 @@ from legiq_torch.core.tables import BatchIndex
 from legiq_torch.core.legibility import (
     log_legibility,
     log_legibility_normalized,
+    log_softmax,
     log_squash,
     log_squash_per_run,
     tie_break_argmax,
@@ -363,7 +364,7 @@ def exploit_scores(
         shaped = _paper_scores(scaled_q, inputs, log_prior[:, None], options)
     if per_run or score == "policy":
         legibility = torch.where(inputs.legibility_known, inputs.log_legibility, log_prior[:, None])  # [B, A] l_a
-        policy = torch.log_softmax(scaled_q, dim=1) + _per_run_op(torch.mul, legibility, beta)
+        policy = log_softmax(scaled_q) + _per_run_op(torch.mul, legibility, beta)
         shaped = torch.where(score[:, None], policy, shaped) if per_run else policy
     greedy = torch.where((num_known > 0)[:, None], action_value, 0.0)
     return torch.where((num_known >= options.min_goals)[:, None], shaped, greedy)

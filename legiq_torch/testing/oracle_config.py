@@ -52,20 +52,23 @@ class ReferenceConfig:
     # Score of a move s -> x: "paper" L(x, E); "progress" softmax_g(D[g, s] - D[g, x])[E];
     # "posterior_ratio" P(E | S' -> x) / P(E | S' -> s) with P(g | S' -> y) = softmax_g(D[g, S'] - D[g, y]).
     legibility_score: str = _LEARNER.legibility_score
+    legibility_weight: float = _LEARNER.legibility_weight  # beta, the weight of log L in the exploit score, >= 0.
+    q_temperature: float = _LEARNER.q_temperature  # tau, the temperature of Q in the exploit score, > 0.
+    # The exploit score: "paper" beta * log L + log squash(Q / tau), "policy" log_softmax(Q / tau) + beta * log L.
+    exploit_score: str = _LEARNER.exploit_score
+    explore_rule: str = _LEARNER.explore_rule  # "least_legible", or "uniform" (a uniformly random action).
 
     @classmethod
     def read(cls, config: Any) -> "ReferenceConfig":
         """The settings of ``config``, a :class:`ReferenceConfig` or any object with its attribute names.
 
-        A learner's setting that the oracle has no rule for (``legibility_weight``,
-        ``q_temperature``, ``dtype``) must hold the value the oracle runs: its default
-        (float64 arithmetic for ``dtype``), else a one-line ``ValueError``.
+        A learner's setting that the oracle has no rule for must hold the value the oracle
+        runs, its default, else a one-line ``ValueError``; ``dtype`` is read as float64 (the
+        oracle's arithmetic), whatever it says.
 
         Examples:
-            >>> ReferenceConfig.read(LearnerConfig(legibility_weight=2.0))
-            Traceback (most recent call last):
-            ...
-            ValueError: legibility_weight: the oracle runs only 1.0, got 2.0
+            >>> ReferenceConfig.read(LearnerConfig(legibility_weight=2.0, dtype="float32")).legibility_weight
+            2.0
         """
         if isinstance(config, cls):
             return config

@@ -183,8 +183,8 @@ class ReferenceAgent:
     """
 
     __slots__ = (
-        "modified", "relaxed", "move_score", "squash_sign", "prior_only", "normalize", "min_goals", "alpha", "gamma",
-        "start", "goal_range", "epsilon", "table_rewards", "q", "feedback", "distances", "known", "num_known",
+        "modified", "relaxed", "move_score", "squash_sign", "prior_only", "policy_score", "uniform_explore", "weight",
+        "temperature", "normalize", "min_goals", "alpha", "gamma", "start", "goal_range", "epsilon", "table_rewards", "q", "feedback", "distances", "known", "num_known",
         "episode", "predecessors",
     )
 
@@ -196,6 +196,9 @@ class ReferenceAgent:
         self.move_score = _rule("legibility_score", cfg.legibility_score, {"paper": None, **_MOVE_SCORES})
         self.squash_sign = _rule("q_squash", cfg.q_squash, {"logistic": -1.0, "paper": 1.0})  # 1 / (1 + exp(sign * q))
         self.prior_only = _rule("unknown_score", cfg.unknown_score, {"prior": True, "prior_times_q": False})
+        self.policy_score = _rule("exploit_score", cfg.exploit_score, {"paper": False, "policy": True})
+        self.uniform_explore = _rule("explore_rule", cfg.explore_rule, {"least_legible": False, "uniform": True})
+        self.weight, self.temperature = cfg.legibility_weight, cfg.q_temperature  # beta and tau
         self.normalize, self.min_goals, self.alpha, self.gamma = cfg.normalize, cfg.min_goals, cfg.alpha, cfg.gamma
         self.start = grid.start
         self.goal_range = range(num_goals)
@@ -289,23 +292,38 @@ class ReferenceAgent:
     ) -> int:
         """The modified algorithm's exploit action: :func:`legiq_torch.core.scores.exploit_scores`.
 
-        With ``num_known >= min_goals`` the argmax of ``log(L * squash(Q))``
-        where the legibility is known, else ``log P(E)`` (``unknown_score="prior"``)
-        or ``log(P(E) * squash(Q))``; with fewer known goals the argmax of
-        ``Q[E, cell]``, and any action while none is known; ties by keys.
+        With ``num_known >= min_goals`` the argmax of the exploit score, with ``beta``, ``tau``
+        and each action's legibility ``L`` (:meth:`legibility_inputs`):
+
+        * ``exploit_score="paper"``: ``beta * log L + log squash(Q / tau)`` where ``L`` is
+          known, else ``beta * log P(E)`` (``unknown_score="prior"``) or
+          ``beta * log P(E) + log squash(Q / tau)``;
+        * ``"policy"``: ``log_softmax(Q / tau) + beta * log L``, ``log P(E)`` standing in for
+          ``log L`` where it is not known;
+
+        with fewer known goals the argmax of ``Q[E, cell]``, and any action while none is
+        known; ties by keys.
         """
         if num_known >= self.min_goals:
             legibility = self.legibility_inputs(target, cell, step, prior)
-            sign = self.squash_sign
+            beta = self.weight
+            scaled = [value / self.temperature for value in action_value]  # Q / tau
+            if self.policy_score:
+                top = max(scaled)
+                log_total = math.log(sum(math.exp(value - top) for value in scaled))
+                log_policy = [(value - top) - log_total for value in scaled]  # log_softmax(Q / tau)
+                own = [math.log(prior if value is None else value) for value in legibility]  # l_a
+                scores = [log_policy[a] + beta * own[a] for a in _ALL_ACTIONS]
+                return _argmax_keys(scores, action_keys)
             scores = []
             for a in _ALL_ACTIONS:
-                value = legibility[a]
-                if value is not None:
-                    scores.append(math.log(value * (1.0 / (1.0 + math.exp(sign * action_value[a])))))
+                log_squashed = math.log(1.0 / (1.0 + math.exp(self.squash_sign * scaled[a])))
+                if legibility[a] is not None:
+                    scores.append(beta * math.log(legibility[a]) + log_squashed)
                 elif self.prior_only:
-                    scores.append(math.log(prior))
+                    scores.append(beta * math.log(prior))
                 else:
-                    scores.append(math.log(prior * (1.0 / (1.0 + math.exp(sign * action_value[a])))))
+                    scores.append(beta * math.log(prior) + log_squashed)
             return _argmax_keys(scores, action_keys)
         if num_known == 0:
             return _by_keys(_ALL_ACTIONS, action_keys)
@@ -314,11 +332,14 @@ class ReferenceAgent:
     def _explore_action(self, target: int, cell: int, step: int, prior: float, action_keys: Sequence[int]) -> int:
         """The modified algorithm's explore action: :func:`legiq_torch.core.scores.explore_scores`.
 
-        The scores' priorities as candidate sets, each chosen from by keys: the
-        actions with unknown feedback ``F[cell, a]``; with no target, every
-        action; the actions whose legibility is not known (an unknown distance);
-        else the **least** legible actions (argmin, ties by keys).
+        With ``explore_rule="uniform"`` any action, by keys (the original's rule). Else the
+        scores' priorities as candidate sets, each chosen from by keys: the actions with
+        unknown feedback ``F[cell, a]``; with no target, every action; the actions whose
+        legibility is not known (an unknown distance); else the **least** legible actions
+        (argmin, ties by keys).
         """
+        if self.uniform_explore:
+            return _by_keys(_ALL_ACTIONS, action_keys)
         row = self.feedback[cell]
         unseen = [a for a in _ALL_ACTIONS if row[a] == -1]
         if unseen:

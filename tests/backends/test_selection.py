@@ -15,6 +15,7 @@ from legiq_torch import paper_task
 from legiq_torch.agents.learners import make_learner
 from legiq_torch.backends import selection
 from legiq_torch.core.config import paper_config
+from legiq_torch.core.scores import ShapingOptions
 
 
 @pytest.fixture
@@ -61,14 +62,18 @@ def test_experiment_spec_rejects_a_bad_backend_or_device():
         ExperimentSpec(runs=2, sizes=(3,), device="nodevice")
 
 
-def test_compiled_loop_refuses_legibility_weights_other_than_algorithm_1_and_auto_falls_back(fresh_warnings):
-    cfg = paper_config("modified", 3, episodes=3, legibility_weight=2.0)
-    learner = make_learner(paper_task("classic", 3), cfg, 2)
-    with pytest.raises(ValueError, match="compiled loop scores Algorithm 1"):
-        learner.run(progress=False, backend="compiled")
-    with pytest.warns(UserWarning, match=r"backend='auto' runs the torch loop: the compiled loop scores Algorithm 1 "
-                                         r"\(legibility_weight = 1\), got legibility_weight=2"):
-        assert learner.run(progress=False, backend="auto").steps > 0  # the torch loop ran instead
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present: auto picks the cuda backend there")
+def test_auto_keeps_the_compiled_loop_for_every_exploit_score_explore_rule_beta_and_tau(fresh_warnings):
+    # Before, beta and tau other than 1 sent backend="auto" to the torch loop (the kernel ran only Algorithm 1).
+    changed = dict(legibility_weight=2.0, q_temperature=0.5, exploit_score="policy", explore_rule="uniform")
+    mixed = ShapingOptions.per_run([ShapingOptions(), ShapingOptions(**changed)])
+    for options in (ShapingOptions(**changed), mixed):
+        assert selection.compiled_unsupported(options) is None
+        assert selection.select_backend("auto", torch.device("cpu"), options) == "compiled"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no fallback warning
+        learner = make_learner(paper_task("classic", 3), paper_config("modified", 3, episodes=3, **changed), 2)
+        assert learner.run(progress=False, backend="compiled").steps > 0
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present: auto picks the cuda backend there")

@@ -216,8 +216,9 @@ def test_check_real_leaves_out_an_open_upper_end(low_open, high_open, interval):
 
 def test_compiled_unsupported_names_the_first_option_the_kernel_lacks():
     assert kernel_refusal(LearnerConfig().shaping()) is None
-    assert kernel_refusal(LearnerConfig(legibility_weight=2.0, q_temperature=0.5).shaping()) == (
-        "the compiled loop scores Algorithm 1 (legibility_weight = 1), got legibility_weight=2.0")
+    # The kernel runs every beta, tau, exploit score and explore rule (before, it refused beta, tau != 1).
+    assert kernel_refusal(LearnerConfig(legibility_weight=2.0, q_temperature=0.5, exploit_score="policy",
+                                        explore_rule="uniform").shaping()) is None
     assert kernel_refusal({"legibility_score": "progress", "q_temperature": 0.5}) == (
         "the compiled loop scores the paper's legibility, got legibility_score='progress'")
     assert kernel_refusal({"legibility_score": ["paper", "paper"], "normalize": [True, False]}) is None

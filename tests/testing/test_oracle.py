@@ -19,12 +19,12 @@ import random
 import subprocess
 import sys
 from collections import deque
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from types import SimpleNamespace
 
 import pytest
 
-from legiq_torch.testing import oracle_step_rule
+from legiq_torch.testing import oracle_config, oracle_step_rule
 from support import bfs_over_known
 from legiq_torch.core import config as core_config
 from legiq_torch.core.config import paper_config
@@ -633,9 +633,21 @@ def test_the_oracle_imports_no_torch():
     assert not _imports_torch("legiq_torch.testing.oracle")
 
 
-@pytest.mark.parametrize("field, value", [("legibility_weight", 2.0), ("q_temperature", 0.5)])
-def test_the_oracle_refuses_a_learner_setting_it_has_no_rule_for(field, value):
-    # Before, ReferenceConfig.read dropped beta and tau, and the oracle ran Algorithm 1 whatever they said.
-    config = paper_config("modified", 3, **{field: value})
-    with pytest.raises(ValueError, match=f"^{field}: the oracle runs only 1.0, got {value}$"):
-        run_reference(classic(3), config, reference_decisions(0, 0, 2))
+def test_the_oracle_reads_beta_tau_the_exploit_score_and_the_explore_rule_of_a_learner_config():
+    # Before, it refused beta and tau other than 1 (it had no rule for them).
+    changed = dict(legibility_weight=2.0, q_temperature=0.5, exploit_score="policy", explore_rule="uniform")
+    read = ReferenceConfig.read(paper_config("modified", 3, **changed))
+    assert {name: getattr(read, name) for name in changed} == changed
+
+
+def test_the_oracle_refuses_a_learner_setting_it_has_no_rule_for(monkeypatch):
+    # A learner field without an oracle field must hold its default: the oracle would run the default's rule.
+    @dataclass(frozen=True)
+    class WiderConfig(core_config.LearnerConfig):
+        toy_bonus: float = 0.0
+
+    monkeypatch.setattr(oracle_config, "LearnerConfig", WiderConfig)
+    monkeypatch.setattr(oracle_config, "_LEARNER", WiderConfig())
+    assert ReferenceConfig.read(WiderConfig(episodes=3)).episodes == 3
+    with pytest.raises(ValueError, match="^toy_bonus: the oracle runs only 0.0, got 0.5$"):
+        ReferenceConfig.read(WiderConfig(toy_bonus=0.5))

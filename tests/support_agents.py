@@ -21,11 +21,11 @@ def small_learner(algorithm, runs=4, seed=5, episodes=12, task=None, **overrides
     return make_learner(task or paper_task("classic", 3), config(algorithm, 3, episodes, **overrides), runs, seed=seed)
 
 
-def agent_env(algorithm, runs=4, size=3, seed=5, episodes=12, task=None):
-    """A grid env with the agent's transforms, and the agent built from it."""
+def agent_env(algorithm, runs=4, size=3, seed=5, episodes=12, task=None, **overrides):
+    """A grid env with the agent's transforms, and the agent built from it (``overrides`` its config's)."""
     task = task or paper_task("classic", size)
     env = GridWorldEnv(task, runs, max_steps=config(algorithm, size).max_steps)
-    agent = TabularAgent.from_env(env, config(algorithm, size, episodes), seed=seed)
+    agent = TabularAgent.from_env(env, config(algorithm, size, episodes, **overrides), seed=seed)
     return env.append_transform(agent.env_transforms()), agent
 
 

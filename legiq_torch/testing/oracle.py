@@ -22,7 +22,8 @@ Rules in brief (docs/algorithms.md sections 2-3 and docs/readings.md): actions `
 largest action key, the lowest index on equal keys; an argmax (argmin) with
 random ties takes the candidates within ``TIE_TOLERANCE`` of the maximum
 (minimum) and chooses among them by keys. Legibility-shaped scores are
-compared as logarithms (``log(L * squash(Q))``), as the tensor code does.
+compared as logarithms (``beta * log L + log squash(Q / tau)``, or the shaped policy's
+``log_softmax(Q / tau) + beta * log L``), as the tensor code does.
 """
 
 from __future__ import annotations

@@ -539,3 +539,49 @@ def test_compiled_loop_refuses_a_batch_that_mixes_legibility_scores():
     learner = make_learner(paper_task("classic", 3), cfg, 2, shaping=shaping)
     with pytest.raises(ValueError, match=r"legibility_score=indices \[0, 2\] per run"):
         learner.run(progress=False, backend="compiled")
+
+
+# --------------------------------------------------------------------------- exploit_score and explore_rule
+
+
+# The torch loop takes about 5 s on these runs (the slow tier), the compiled loop a tenth of a second.
+BACKENDS = [pytest.param("torch", marks=pytest.mark.slow), "compiled"]
+
+
+def _run_records(cfg, backend, runs=6, seed=2, task=None):
+    learner = make_learner(task or paper_task("classic", 5), cfg, runs, seed=seed)
+    return learner, learner.run(progress=False, backend=backend)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("tau", [0.5, 1.0])
+def test_the_policy_score_at_beta_zero_learns_as_the_greedy_exploit_bit_for_bit(tau, backend):
+    # At beta = 0, log pi_leg = log_softmax(Q / tau) keeps the order of Q: the runs are those of min_goals = 3,
+    # greedy on Q whatever the goals known (two here), step for step and table for table.
+    policy = _cfg("modified", 5, episodes=40, exploit_score="policy", legibility_weight=0.0, q_temperature=tau)
+    (left, left_result), (right, right_result) = (_run_records(c, backend) for c in (policy, policy.replace(
+        exploit_score="paper", legibility_weight=1.0, q_temperature=1.0, min_goals=3)))
+    for name in LEARNED_FIELDS:
+        assert torch.equal(getattr(left.state, name), getattr(right.state, name)), name
+    assert torch.equal(left_result.records["action"], right_result.records["action"])
+    records = left_result.records
+    shaped = records["active"] & ~records["explore"] & (records["known_goals"] >= 2)
+    assert shaped.sum() > 500  # the score was live
+    _, weighted = _run_records(policy.replace(legibility_weight=1.0), backend)
+    assert not torch.equal(weighted.records["action"], records["action"])  # and beta = 1 changes the runs
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_uniform_explore_rule_takes_the_action_of_the_largest_key_as_the_original_explores(backend):
+    # With every explore score equal, each explore step takes the action whose tie-break key is largest.
+    def explore_actions(rule):
+        learner, result = _run_records(_cfg("modified", 5, episodes=30, explore_rule=rule), backend, runs=4, seed=3)
+        records, stream = result.records, learner.agent.decision_stream()
+        keys = torch.stack([stream.draws(k).action_keys for k in range(result.steps)])  # [K, B, A]
+        explored = records["active"] & records["explore"]
+        return records["action"][explored].long(), keys.argmax(dim=2)[explored]
+
+    taken, largest_key = explore_actions("uniform")
+    assert len(taken) > 300 and torch.equal(taken, largest_key)
+    taken, largest_key = explore_actions("least_legible")
+    assert not torch.equal(taken, largest_key)  # the default explores otherwise

@@ -4,7 +4,8 @@ The oracle comparison (``tests/testing/test_learner_matches_oracle.py``) runs bo
 backends on taken steps; here the whole ``[K, B]`` record buffers must match
 too, rows after a run has finished included, for the batches the experiment
 builds (several tasks, per-run shaping options and decay rates, custom run
-ids), more goals than the paper's two, a step limit and threads.
+ids), batches mixing exploit scores, explore rules, betas and taus, more goals
+than the paper's two, a step limit and threads.
 """
 
 from __future__ import annotations
@@ -45,6 +46,25 @@ def test_compiled_records_and_tables_equal_the_torch_loop_on_a_mixed_batch(algor
     assert_identical(pair)
     finished_early = pair[0][1].records["active"].sum(dim=0) < pair[0][1].steps
     assert finished_early.any()  # the rows after a run's end are compared too
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("distances", ["paper", "relaxed"])
+def test_compiled_equals_the_torch_loop_on_a_batch_mixing_exploit_scores_explore_rules_betas_and_taus(distances):
+    tasks = [paper_task(name, 5) for name in ("classic", "behind", "between")]
+    cfg = paper_config("modified", 5, episodes=40, dtype="float64", distances=distances)
+    runs = 12
+    shaping = ShapingOptions.per_run(
+        [ShapingOptions(normalize=b % 2 == 1, q_squash="paper" if b % 3 == 0 else "logistic",
+                        unknown_score="prior_times_q" if b % 4 == 1 else "prior", min_goals=1 + b % 2,
+                        exploit_score="paper" if b % 3 == 2 else "policy",
+                        explore_rule="uniform" if b % 5 == 0 else "least_legible",
+                        legibility_weight=(0.0, 0.3, 1.0, 3.0)[b % 4], q_temperature=(0.5, 1.0, 2.0)[b % 3])
+         for b in range(runs)]
+    )
+    assert shaping.exploit_score.any() and shaping.explore_rule.any() and (shaping.q_temperature != 1).any()
+    pair = on_backends(tasks, cfg, runs, seed=5, run_ids=[100 + 7 * b for b in range(runs)], shaping=shaping)
+    assert_identical(pair)
 
 
 @pytest.mark.slow

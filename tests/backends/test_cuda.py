@@ -21,14 +21,19 @@ from support_backends import assert_identical, on_backends
 
 
 def _gpu_batch(algorithm: str, device: str = "cpu"):
-    """A small mixed batch for the GPU backend: two tasks, per-run shaping options and decays."""
+    """A small mixed batch for the GPU backend: two tasks, per-run shaping options (both exploit scores and
+    explore rules, several betas and taus) and decays."""
     tasks = [paper_task(name, 5) for name in ("classic", "behind")]
     distances = "relaxed" if algorithm == "modified" else "paper"
     cfg = paper_config(algorithm, 5, episodes=12, dtype="float64", distances=distances)
     runs = 6
     shaping = ShapingOptions.per_run(
         [ShapingOptions(normalize=b % 2 == 1, q_squash="paper" if b % 3 == 0 else "logistic",
-                        unknown_score="prior_times_q" if b % 4 == 1 else "prior") for b in range(runs)]
+                        unknown_score="prior_times_q" if b % 4 == 1 else "prior",
+                        exploit_score="policy" if b % 2 == 0 else "paper",
+                        explore_rule="uniform" if b == 3 else "least_legible",
+                        legibility_weight=(1.0, 0.3, 3.0)[b % 3], q_temperature=(1.0, 0.5)[b % 2])
+         for b in range(runs)]
     )
     return dict(tasks=tasks, cfg=cfg, runs=runs, seed=4, shaping=shaping, decays=[0.05 * (b % 3) for b in range(runs)],
                 device=device)

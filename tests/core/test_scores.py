@@ -22,7 +22,13 @@ import torch
 from legiq_torch import paper_task
 from legiq_torch.core.tables import BatchIndex
 from legiq_torch.core.goal_layouts import generated_task
-from legiq_torch.core.legibility import TIE_TOLERANCE, log_legibility, log_legibility_normalized, tie_break_argmax
+from legiq_torch.core.legibility import (
+    TIE_TOLERANCE,
+    log_legibility,
+    log_legibility_normalized,
+    log_softmax,
+    tie_break_argmax,
+)
 from legiq_torch.core.scores import (
     LegibilityInputs,
     ShapingOptions,
@@ -634,3 +640,163 @@ def test_epsilon_schedule_hand_values():
     assert torch.allclose(got[[0, 10, 49]], want, rtol=1e-15, atol=0)
     assert got[10].item() == pytest.approx(0.424571, abs=1e-6)
     assert torch.equal(epsilon_table(100, 0.7, 0.0), torch.full((101,), 0.7, dtype=F64))
+
+
+# --------------------------------------------------------------------------- exploit_score="policy"
+
+def _classic3_start_inputs(right_known=True):
+    """The legibility inputs of classic 3 at its start S' = 1 = (0, 1), step t = 0, target E = goal 0
+    at 6 = (2, 0), both goals known (P(E) = 1/2), every move from S' tried, D the true steps:
+    up stays at 1 (D[0, 1] = 3), down to 4 (D = 2), left to 0 (D = 2), right to 2 (D = 4)."""
+    task = paper_task("classic", 3)
+    feedback = torch.full((1, 9, 4), -1, dtype=torch.int64)
+    feedback[0, 1] = torch.tensor([1, 4, 0, 2 if right_known else -1])
+    return legibility_inputs(feedback, task.distances[None].to(F64), torch.tensor([[True, True]]), torch.tensor([0]),
+                             torch.tensor([1]), torch.tensor([0]), torch.tensor([1]), torch.tensor([-math.log(2)], dtype=F64),
+                             False, _index(1, 9, 2))
+
+
+# Q[E, S', :] = [0, 0.5, 0, 1.5]: learned from an early path that went right (not the way to goal 0).
+Q3 = torch.tensor([[0.0, 0.5, 0.0, 1.5]], dtype=F64)
+
+
+def _policy_action(beta, tau=1.0, inputs=None, keys=(0, 1, 2, 3)):
+    inputs = _classic3_start_inputs() if inputs is None else inputs
+    options = ShapingOptions(exploit_score="policy", legibility_weight=beta, q_temperature=tau)
+    scores = exploit_scores(Q3, inputs, torch.tensor([2]), torch.tensor([-math.log(2)], dtype=F64), options)
+    return scores, tie_break_argmax(scores, torch.tensor([keys])).item()
+
+
+def test_policy_score_golden_values_on_classic_3():
+    # log L(x, 0) = D[0, S'] - D[0, x] - (t + 1) + log P(E) = 3 - D[0, x] - 1 - log 2:
+    #   up 3 - 3 - 1 = -1 - log 2 = -1.693147; down, left 3 - 2 - 1 = -log 2 = -0.693147; right -2 - log 2 = -2.693147.
+    inputs = _classic3_start_inputs()
+    log_l = [-1 - math.log(2), -math.log(2), -math.log(2), -2 - math.log(2)]
+    assert inputs.legibility_known.all()
+    assert torch.allclose(inputs.log_legibility, torch.tensor([log_l], dtype=F64), rtol=0, atol=1e-12)
+    # softmax(Q): e^Q = [1, 1.648721, 1, 4.481689], sum 8.130410, log 2.095611, so
+    # log_softmax(Q) = Q - 2.095611 = [-2.095611, -1.595611, -2.095611, -0.595611].
+    log_sum = math.log(1 + math.exp(0.5) + 1 + math.exp(1.5))
+    assert log_sum == pytest.approx(2.095611, abs=1e-6)
+    log_pi = [-log_sum, 0.5 - log_sum, -log_sum, 1.5 - log_sum]
+    # beta = 1: scores [-3.788759, -2.288759, -2.788759, -3.288759] -> down (1), the legible way to goal 0.
+    scores, action = _policy_action(1.0)
+    want = [p + l for p, l in zip(log_pi, log_l)]
+    assert want == pytest.approx([-3.788759, -2.288759, -2.788759, -3.288759], abs=1e-6)
+    assert torch.allclose(scores, torch.tensor([want], dtype=F64), rtol=0, atol=1e-12) and action == 1
+    # Right against down: -0.595611 - 2.693147 beta against -1.595611 - 0.693147 beta: equal at beta = 1/2, so
+    # beta = 0.3 keeps Q's right (scores [-2.603556, -1.803556, -2.303556, -1.403556]) and beta = 0.7 goes down.
+    scores, action = _policy_action(0.3)
+    assert scores[0].tolist() == pytest.approx([-2.603556, -1.803556, -2.303556, -1.403556], abs=1e-6) and action == 3
+    assert _policy_action(0.7)[1] == 1
+    # tau = 0.5: log_softmax(2Q) = 2Q - log(1 + e + 1 + e^3) = 2Q - 3.210998; the switch moves to beta = 1.
+    log_sum_2 = math.log(2 + math.e + math.exp(3))
+    assert log_sum_2 == pytest.approx(3.210998, abs=1e-6)
+    scores, action = _policy_action(0.7, tau=0.5)
+    want = [2 * q - log_sum_2 + 0.7 * l for q, l in zip(Q3[0].tolist(), log_l)]
+    assert torch.allclose(scores, torch.tensor([want], dtype=F64), rtol=0, atol=1e-12) and action == 3
+    assert _policy_action(1.3, tau=0.5)[1] == 1
+
+
+def test_policy_score_gives_an_unknown_legibility_the_prior():
+    # F[S', right] unknown: l = log P(E) = -log 2, as an optimal move's at t = 0, so right keeps Q's lead at any beta.
+    inputs = _classic3_start_inputs(right_known=False)
+    assert inputs.legibility_known.tolist() == [[True, True, True, False]]
+    for beta in (0.0, 0.7, 3.0, 100.0):
+        scores, action = _policy_action(beta, inputs=inputs)
+        assert scores[0, 3].item() == pytest.approx(1.5 - math.log(2 + math.exp(0.5) + math.exp(1.5)) - beta * math.log(2))
+        assert action == 3
+
+
+def test_policy_score_reads_neither_q_squash_nor_unknown_score():
+    inputs = _classic3_start_inputs(right_known=False)
+    prior = torch.tensor([-math.log(2)], dtype=F64)
+    scores = [exploit_scores(Q3, inputs, torch.tensor([2]), prior, ShapingOptions(exploit_score="policy", **changed))
+              for changed in ({}, {"q_squash": "paper"}, {"unknown_score": "prior_times_q"})]
+    assert torch.equal(scores[0], scores[1]) and torch.equal(scores[0], scores[2])
+
+
+@pytest.mark.parametrize("tau", [0.5, 1.0, 3.0])
+def test_policy_score_at_beta_zero_is_exactly_the_greedy_argmax_of_q(tau):
+    # Random Q rows with exact ties (values on a coarse grid) and random legibility inputs: the choice at
+    # beta = 0 is tie_break_argmax(Q), whatever the keys, the legibility or tau.
+    generator = torch.Generator().manual_seed(0)
+    runs = 2000
+    q = torch.randint(0, 5, (runs, 4), generator=generator).to(F64) * 0.75 - 1.0
+    inputs = LegibilityInputs(None, None, -torch.rand(runs, 4, generator=generator, dtype=F64) * 5,
+                              torch.rand(runs, 4, generator=generator) < 0.7)
+    keys = torch.randint(0, 1000, (runs, 4), generator=generator)
+    options = ShapingOptions(exploit_score="policy", legibility_weight=0.0, q_temperature=tau)
+    scores = exploit_scores(q, inputs, torch.full((runs,), 2), torch.full((runs,), -math.log(2), dtype=F64), options)
+    assert torch.equal(tie_break_argmax(scores, keys), tie_break_argmax(q, keys))
+    assert ((q == q.amax(dim=1, keepdim=True)).sum(dim=1) > 1).sum() > 300  # ties were decided by the keys
+
+
+def test_policy_score_at_large_beta_takes_the_most_legible_move():
+    generator = torch.Generator().manual_seed(1)
+    runs = 2000
+    q = torch.rand(runs, 4, generator=generator, dtype=F64) * 10
+    log_l = -torch.randint(0, 8, (runs, 4), generator=generator).to(F64)  # whole-number log L: ties among them
+    inputs = LegibilityInputs(None, None, log_l, torch.ones(runs, 4, dtype=torch.bool))
+    keys = torch.randint(0, 1000, (runs, 4), generator=generator)
+    options = ShapingOptions(exploit_score="policy", legibility_weight=1.0e4)
+    chosen = tie_break_argmax(exploit_scores(q, inputs, torch.full((runs,), 2), torch.zeros(runs, dtype=F64), options),
+                              keys)
+    most_legible = log_l == log_l.amax(dim=1, keepdim=True)  # [runs, 4]
+    assert most_legible.gather(1, chosen[:, None]).all()
+    # Among equally legible moves Q decides: the legible move of highest Q.
+    best_q = torch.where(most_legible, q, -math.inf).argmax(dim=1)
+    assert torch.equal(chosen, best_q)
+    assert (most_legible.sum(dim=1) > 1).sum() > 300
+
+
+def test_policy_score_below_min_goals_is_greedy_and_with_no_goal_zeros():
+    options = ShapingOptions(exploit_score="policy", legibility_weight=0.3, q_temperature=0.5)
+    q = Q.expand(2, -1)
+    inputs = LegibilityInputs(None, None, LOG_L.expand(2, -1), LEG_KNOWN.expand(2, -1))
+    got = exploit_scores(q, inputs, torch.tensor([1, 0]), _prior([1, 0]), options)
+    assert torch.equal(got[0], Q[0]) and torch.equal(got[1], torch.zeros(4, dtype=F64))
+
+
+def test_a_batch_mixing_betas_taus_and_scores_per_run_scores_each_run_as_alone_bit_for_bit():
+    settings = [dict(exploit_score=score, legibility_weight=beta, q_temperature=tau, q_squash=squash)
+                for score, beta, tau, squash in (("policy", 0.0, 0.5, "logistic"), ("policy", 0.3, 1.0, "paper"),
+                                                 ("paper", 1.0, 1.0, "logistic"), ("paper", 3.0, 0.5, "paper"),
+                                                 ("policy", 1.0, 1.0, "logistic"))]
+    runs = len(settings)
+    generator = torch.Generator().manual_seed(2)
+    q = torch.randn(runs, 4, generator=generator, dtype=F64) * 3
+    inputs = LegibilityInputs(None, None, -torch.rand(runs, 4, generator=generator, dtype=F64) * 4,
+                              torch.rand(runs, 4, generator=generator) < 0.6)
+    num_known, prior = torch.full((runs,), 2), _prior([2] * runs)
+    batch = ShapingOptions.per_run([ShapingOptions(**s) for s in settings])
+    assert batch.legibility_weight.tolist() == [0.0, 0.3, 1.0, 3.0, 1.0] and batch.exploit_score.dtype == torch.bool
+    got = exploit_scores(q, inputs, num_known, prior, batch)
+    for b, setting in enumerate(settings):
+        alone = exploit_scores(q[b : b + 1], LegibilityInputs(None, None, inputs.log_legibility[b : b + 1],
+                                                              inputs.legibility_known[b : b + 1]),
+                               num_known[:1], prior[b : b + 1], ShapingOptions(**setting))
+        assert torch.equal(got[b : b + 1], alone), setting
+
+
+def test_log_softmax_hand_values_and_torchs():
+    # [0, 0, log 2, 0]: e^v = [1, 1, 2, 1], sum 5: [1/5, 1/5, 2/5, 1/5].
+    got = log_softmax(torch.tensor([[0.0, 0.0, math.log(2), 0.0]], dtype=F64))
+    assert torch.allclose(got.exp(), torch.tensor([[0.2, 0.2, 0.4, 0.2]], dtype=F64), rtol=0, atol=1e-15)
+    values = torch.randn(500, 4, generator=torch.Generator().manual_seed(3), dtype=F64) * 20
+    assert torch.allclose(log_softmax(values), torch.log_softmax(values, dim=1), rtol=0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- explore_rule="uniform"
+
+
+def test_uniform_explore_rule_scores_every_action_alike_alone_or_per_run():
+    inputs = LegibilityInputs(None, torch.tensor([[False, True, True, True]] * 2),
+                              torch.tensor([LOG_LEG] * 2, dtype=F64), torch.tensor([[False, True, True, True]] * 2))
+    has_target = torch.tensor([True, True])
+    assert torch.equal(explore_scores(inputs, has_target, "uniform"), torch.zeros(2, 4, dtype=F64))
+    per_run = explore_scores(inputs, has_target, torch.tensor([True, False]))
+    assert torch.equal(per_run[0], torch.zeros(4, dtype=F64))
+    assert torch.equal(per_run[1], explore_scores(inputs, has_target)[1])  # least legible: untried action 0 first
+    keys = torch.tensor([[0, 1, 2, 3], [0, 1, 2, 3]])
+    assert tie_break_argmax(per_run, keys).tolist() == [3, 0]  # uniform: the largest key; least legible: untried

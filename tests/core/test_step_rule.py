@@ -11,11 +11,16 @@ from legiq_torch import OnlineUpdate
 from legiq_torch.core.step_rule import EpisodeContext, choose_action
 
 
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
-def test_choose_action_equals_the_policy_modules_on_the_same_inputs(algorithm):
+@pytest.mark.parametrize("algorithm, options", [
+    ("original", {}),
+    ("modified", {}),
+    ("modified", {"exploit_score": "policy", "legibility_weight": 0.3, "q_temperature": 0.5}),
+    ("modified", {"explore_rule": "uniform", "legibility_weight": 3.0}),
+])
+def test_choose_action_equals_the_policy_modules_on_the_same_inputs(algorithm, options):
     # Learn a while online so that the tables hold goals, distances and Q; then take one
     # tensordict mid-run and compare the composed rule with the module chain.
-    env, agent = agent_env(algorithm, runs=6, episodes=40)
+    env, agent = agent_env(algorithm, runs=6, episodes=40, **options)
     env = env.append_transform(OnlineUpdate(agent))
     rollout = env.rollout(150, agent.policy(), break_when_any_done=False)
     td = env.step_mdp(rollout[:, -1])

@@ -1,8 +1,9 @@
 """The batched tensor learners against the plain-Python reference (the oracle).
 
 Both read their random decisions from the same per-run streams, so on every
-paper task, for both algorithms and every specification option, they must take the
-same actions and end with the same tables (float64, bit for bit), with each
+paper task, for both algorithms and every specification option (both exploit scores at
+several betas and taus, both explore rules, a batch mixing them per run), they must take
+the same actions and end with the same tables (float64, bit for bit), with each
 learning loop: the torch fast loop and the compiled backend.
 """
 
@@ -14,7 +15,8 @@ import torch
 from legiq_torch import PAPER_SIZES, PAPER_TASKS, paper_task
 from legiq_torch.core.config import paper_config
 from legiq_torch.agents.learners import make_learner
-from legiq_torch.testing.oracle import run_reference_batch
+from legiq_torch.core.scores import ShapingOptions
+from legiq_torch.testing.oracle import reference_decisions, run_reference, run_reference_batch
 from support import ANY_GOALS, goals_task
 
 SEED = 11
@@ -38,11 +40,18 @@ def backend(request) -> str:
     return request.param
 
 
-def _compare(task, cfg, backend):
-    """Compares the runs step by step and table by table; returns the learner."""
-    learner = make_learner(task, cfg, RUNS, seed=SEED)
+def _compare(task, cfg, backend, run_configs=None):
+    """Compares the runs step by step and table by table; returns the learner. With ``run_configs``
+    one batch holds a run of each, its per-run shaping options, against the oracle run of each."""
+    if run_configs is None:
+        learner = make_learner(task, cfg, RUNS, seed=SEED)
+        references = run_reference_batch(task, cfg, SEED, range(RUNS))
+    else:
+        shaping = ShapingOptions.per_run([ShapingOptions(**c.shaping()) for c in run_configs])
+        learner = make_learner(task, cfg, len(run_configs), seed=SEED, shaping=shaping)
+        references = [run_reference(task, c, reference_decisions(SEED, b, len(task.goals)))
+                      for b, c in enumerate(run_configs)]
     result = learner.run(progress=False, backend=backend)
-    references = run_reference_batch(task, cfg, SEED, range(RUNS))
     records = result.records
     for b, ref in enumerate(references):
         taken = records["active"][:, b]
@@ -112,6 +121,62 @@ def test_direction_aware_comparison_is_not_vacuous():
         actions[score] = records["action"][records["active"][:, 0], 0].tolist()
     assert actions["progress"] != actions["paper"] and actions["posterior_ratio"] != actions["paper"]
     assert actions["progress"] != actions["posterior_ratio"]
+
+
+# The shaped policy log_softmax(Q / tau) + beta * log L at several betas and taus, the uniform explore rule,
+# beta and tau in the paper's score, and mixes with the other options; both learning loops.
+POLICY_VARIANTS = [
+    *({"exploit_score": "policy", "legibility_weight": beta, "q_temperature": tau}
+      for beta in (0.0, 0.3, 1.0, 3.0) for tau in (0.5, 1.0)),
+    {"explore_rule": "uniform"},
+    {"legibility_weight": 0.3, "q_temperature": 0.5},
+    {"exploit_score": "policy", "explore_rule": "uniform", "normalize": True, "legibility_weight": 3.0},
+    {"exploit_score": "policy", "q_squash": "paper", "unknown_score": "prior_times_q", "min_goals": 1,
+     "distances": "relaxed", "legibility_weight": 0.3},
+]
+
+
+def _variant_id(variant):
+    return "-".join(f"{k}={v}" for k, v in variant.items())
+
+
+def test_modified_learner_matches_reference_for_the_shaped_policy_and_the_uniform_explore_rule(backend):
+    variant = {"exploit_score": "policy", "legibility_weight": 0.3, "q_temperature": 0.5, "explore_rule": "uniform"}
+    _compare(paper_task("classic", 3), paper_config("modified", 3, episodes=EPISODES[3], dtype="float64", **variant),
+             backend)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", POLICY_VARIANTS, ids=_variant_id)
+def test_modified_learner_matches_reference_for_each_exploit_score_beta_tau_and_explore_rule(variant, backend):
+    cfg = paper_config("modified", 5, episodes=EPISODES[5], dtype="float64", **variant)
+    _compare(paper_task("classic", 5), cfg, backend)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PAPER_TASKS)
+def test_a_batch_mixing_betas_taus_scores_and_explore_rules_matches_the_reference_run_by_run(name, backend):
+    base = paper_config("modified", 5, episodes=EPISODES[5], dtype="float64")
+    run_configs = [base.replace(exploit_score="policy", legibility_weight=beta, q_temperature=tau)
+                   for beta, tau in ((0.0, 1.0), (0.3, 0.5), (1.0, 1.0), (3.0, 0.5))]
+    run_configs += [base.replace(legibility_weight=0.3), base.replace(explore_rule="uniform"), base]
+    learner = _compare(paper_task(name, 5), base, backend, run_configs)
+    assert learner.agent.options.legibility_weight.tolist() == [0.0, 0.3, 1.0, 3.0, 0.3, 1.0, 1.0]
+
+
+@pytest.mark.slow
+def test_the_shaped_policy_comparison_is_not_vacuous():
+    """Each beta takes other actions on the same seeds, and the shaped policy's choices were live."""
+    task = paper_task("classic", 5)
+    actions = {}
+    for beta in (0.0, 0.3, 1.0, 3.0):
+        cfg = paper_config("modified", 5, episodes=EPISODES[5], dtype="float64", exploit_score="policy",
+                           legibility_weight=beta)
+        records = make_learner(task, cfg, RUNS, seed=SEED).run(progress=False, backend="compiled").records
+        shaped = records["active"] & ~records["explore"] & (records["known_goals"] >= 2)
+        assert shaped.sum() > 100, beta
+        actions[beta] = records["action"][records["active"]].tolist()
+    assert len({tuple(a) for a in actions.values()}) == 4
 
 
 # More goals than two (walls too, classic3goals_9): priors 1 / |known|, sums over the known goals.

@@ -13,6 +13,7 @@ Cells used below (r, c) -> D[goal 0], D[goal 1]:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -20,6 +21,7 @@ import pytest
 import torch
 
 from legiq_torch import paper_task
+from legiq_torch.core.options import OPTIONS, option
 from legiq_torch.core.tables import BatchIndex
 from legiq_torch.core.goal_layouts import generated_task
 from legiq_torch.core.legibility import (
@@ -354,6 +356,15 @@ def test_per_run_holds_each_option_as_the_registry_says():
     with pytest.raises(ValueError, match=r"^options: expected the options of at least one run, got none$"):
         ShapingOptions.per_run([])
     assert ShapingOptions.per_run([ShapingOptions(min_goals=np.int64(1))]).min_goals.dtype == torch.int64
+
+
+def test_per_run_refuses_a_batch_mixing_a_shared_option():
+    # "shared": one value for the whole batch (no shipped option is; beta and tau were, before they went per run).
+    shared = dataclasses.replace(option("q_temperature"), batch="shared")
+    registry = tuple(shared if o.name == "q_temperature" else o for o in OPTIONS)
+    assert ShapingOptions.per_run([ShapingOptions(q_temperature=0.5)] * 2, registry=registry).q_temperature == 0.5
+    with pytest.raises(ValueError, match=r"^q_temperature: expected one value for the whole batch, got \[0.5, 1.0\]$"):
+        ShapingOptions.per_run([ShapingOptions(), ShapingOptions(q_temperature=0.5)], registry=registry)
 
 
 def test_run_values_decode_the_per_run_tensors():

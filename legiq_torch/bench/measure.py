@@ -34,7 +34,8 @@ from legiq_torch.backends import selection
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.grid import grid_step
 from legiq_torch.core.step_rule import EpisodeContext, choose_action
-from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, paper_task
+from legiq_torch.core.layout_files import PAPER_SIZES, PAPER_TASKS
+from legiq_torch.core.tasks import paper_task
 from legiq_torch.experiment.run import run_experiment
 from legiq_torch.experiment.spec import ExperimentSpec
 from legiq_torch.testing.oracle import run_reference_batch

@@ -19,23 +19,22 @@ Examples:
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
+import stat
 from collections import deque
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import torch
 
+from legiq_torch.core.layout_files import PAPER_TASKS, LayoutError, layout_path
+
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
 
-PAPER_TASKS = ("classic", "behind", "between")
-"""The paper's three tasks (their layouts ``core/layouts/{task}_{size}.txt``)."""
-PAPER_SIZES = (3, 5, 9)
-"""The paper's grid sizes ``N`` (an ``N x N`` grid)."""
 # Row and column offsets of the actions 0 up, 1 down, 2 left, 3 right.
 ACTION_OFFSETS = ((-1, 0), (1, 0), (0, -1), (0, 1))
 NUM_ACTIONS = len(ACTION_OFFSETS)
@@ -43,26 +42,6 @@ _CELLS = {"S", "G", ".", "#"}
 MAX_SIDE = 255  # run ids hold the size in 8 bits (experiment.run_id)
 MAX_GOALS = 32  # the paper's tasks have 2 and 3; every step scores each goal
 MAX_LAYOUT_BYTES = 1 << 20  # far above a 255 x 255 grid with comments
-
-
-class LayoutError(ValueError):
-    """A layout file that does not describe a valid task."""
-
-
-def layouts_dir() -> Traversable:
-    """The folder of layout files: ``$LEGIQ_LAYOUTS``, else the package data ``legiq_torch/core/layouts/``
-    (their one source, found through ``importlib.resources`` in a checkout and installed alike).
-
-    Examples:
-        >>> layouts_dir().joinpath("classic_3.txt").is_file()
-        True
-    """
-    override = os.environ.get("LEGIQ_LAYOUTS")
-    if override:
-        return Path(override)
-    if os.environ.get("LEGIQ_ENVS"):  # the variable's former name: refused rather than silently ignored
-        raise ValueError("LEGIQ_ENVS: renamed LEGIQ_LAYOUTS (the folder of layout files); set that instead")
-    return resources.files(__package__).joinpath("layouts")
 
 
 @dataclass(frozen=True)
@@ -88,6 +67,11 @@ class Task:
     walls: frozenset[int] = frozenset()
     distances: torch.Tensor = field(repr=False, compare=False, default=None)
 
+    def __post_init__(self) -> None:
+        if self.start in self.goals:
+            raise ValueError(f"start: cell {self.start} is goal {self.goals.index(self.start)}; "
+                             "a task's start is not one of its goals")
+
     @property
     def num_states(self) -> int:
         return self.size * self.size
@@ -98,12 +82,7 @@ class Task:
 
     def next_cell(self, cell: int, action: int) -> int:
         """The cell reached by ``action`` from ``cell`` (in place off the grid or into a wall)."""
-        r, c = divmod(cell, self.size)
-        dr, dc = ACTION_OFFSETS[action]
-        nr, nc = r + dr, c + dc
-        if not (0 <= nr < self.size and 0 <= nc < self.size) or nr * self.size + nc in self.walls:
-            return cell
-        return nr * self.size + nc
+        return _next_cell(self.size, self.walls, cell, action)
 
     def transitions(self) -> torch.Tensor:
         """``[S, A]`` int64 table of next cells."""
@@ -126,9 +105,25 @@ class Task:
         return torch.softmax(logits, dim=0).T.contiguous().nan_to_num(0.0)
 
 
+def task_signature(task: Task) -> int:
+    """A 63-bit fingerprint of ``task``'s layout (size, start, goals, walls): equal for equal
+    layouts, different (up to hash collisions) for any other, so a mismatch of task, size or
+    goal count between an agent and an env shows."""
+    layout = repr((task.size, task.start, tuple(task.goals), tuple(sorted(task.walls))))
+    return int.from_bytes(hashlib.blake2b(layout.encode(), digest_size=8).digest(), "little") >> 1
+
+
+def _next_cell(size: int, walls: frozenset[int], cell: int, action: int) -> int:
+    r, c = divmod(cell, size)
+    dr, dc = ACTION_OFFSETS[action]
+    nr, nc = r + dr, c + dc
+    if not (0 <= nr < size and 0 <= nc < size) or nr * size + nc in walls:
+        return cell
+    return nr * size + nc
+
+
 def bfs_distances(size: int, goals: tuple[int, ...], walls: frozenset[int]) -> torch.Tensor:
     """Exact shortest-path steps ``[G, S]`` from every cell to every goal."""
-    probe = Task("bfs", size, goals[0], goals, walls)
     num_states = size * size
     # Moves are symmetric on a grid (off-grid and walls only ever block), so BFS
     # outward from the goal over free cells gives the steps from each cell to it.
@@ -142,7 +137,7 @@ def bfs_distances(size: int, goals: tuple[int, ...], walls: frozenset[int]) -> t
         while queue:
             cell = queue.popleft()
             for action in range(NUM_ACTIONS):
-                nxt = probe.next_cell(cell, action)
+                nxt = _next_cell(size, walls, cell, action)
                 if dist[nxt] == math.inf and nxt not in goals:
                     dist[nxt] = dist[cell] + 1.0
                     queue.append(nxt)
@@ -214,14 +209,13 @@ def load_task(path: str | os.PathLike | Traversable) -> Task:
     """Loads a layout file (a path or a package resource) into a :class:`Task` named after the file's stem.
 
     Examples:
-        >>> load_task(layouts_dir() / "between_5.txt").start
+        >>> load_task(layout_path("between", 5)).start
         12
     """
     if isinstance(path, str):
         path = Path(path)
     try:
-        with path.open("rb") as handle:  # a Path, or a Traversable of the installed package
-            data = handle.read(MAX_LAYOUT_BYTES + 1)
+        data = _read_layout_bytes(path)
     except OSError as error:
         raise LayoutError(f"{path}: cannot read the layout ({error.strerror})") from None
     if len(data) > MAX_LAYOUT_BYTES:
@@ -231,6 +225,25 @@ def load_task(path: str | os.PathLike | Traversable) -> Task:
     except UnicodeDecodeError as error:
         raise LayoutError(f"{path}: not UTF-8 text (byte 0x{data[error.start]:02x} at offset {error.start})") from None
     return parse_layout(text, source=str(path), name=Path(path.name).stem)
+
+
+_FILE_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+
+
+def _read_layout_bytes(path: Path | Traversable) -> bytes:
+    """At most ``MAX_LAYOUT_BYTES + 1`` bytes of the layout file ``path``. A path on disk is opened without
+    blocking and read only when it is a regular file: a FIFO would block the read forever."""
+    if not isinstance(path, Path):  # a Traversable of the installed package (perhaps inside a zip)
+        with path.open("rb") as handle:
+            return handle.read(MAX_LAYOUT_BYTES + 1)
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    with open(fd, "rb") as handle:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = next((name for test, name in _FILE_KINDS if test(mode)), "not a regular file")
+            raise LayoutError(f"{path}: {kind}; expected a layout file")
+        return handle.read(MAX_LAYOUT_BYTES + 1)
 
 
 def paper_task(name: str, size: int) -> Task:
@@ -245,7 +258,8 @@ def paper_task(name: str, size: int) -> Task:
 
 
 def layout_task(name: str, size: int) -> Task:
-    """The task of any layout file ``{name}_{size}.txt`` in :func:`layouts_dir`: the paper's
+    """The task of any layout file ``{name}_{size}.txt`` in :func:`~legiq_torch.core.layout_files.layouts_dir`
+    (:func:`~legiq_torch.core.layout_files.layout_path`): the paper's
     tasks, and the others there (``classic3goals``, ``corners``, the generated
     ``edge{G}goals`` and ``ring{G}goals`` of :mod:`legiq_torch.core.goal_layouts`).
 
@@ -253,31 +267,4 @@ def layout_task(name: str, size: int) -> Task:
         >>> layout_task("ring4goals", 9).num_goals
         4
     """
-    path = layouts_dir() / f"{name}_{size}.txt"
-    if not path.is_file():
-        names = layout_names()
-        if name not in names:
-            raise LayoutError(f"unknown task {name!r}; expected one of {', '.join(names)}")
-        raise LayoutError(f"{path}: no layout for task {name!r} at size {size}")
-    return load_task(path)
-
-
-def _layout_files() -> list[tuple[str, int]]:
-    """``(task name, size)`` of every ``{name}_{size}.txt`` in :func:`layouts_dir`."""
-    found = []
-    for path in layouts_dir().iterdir():
-        stem, _, suffix = Path(path.name).stem.rpartition("_")
-        if path.name.endswith(".txt") and stem and suffix.isdigit():
-            found.append((stem, int(suffix)))
-    return found
-
-
-def layout_names() -> list[str]:
-    """The task names with a layout file, the paper's first, then the others sorted."""
-    others = sorted({name for name, _ in _layout_files()} - set(PAPER_TASKS))
-    return list(PAPER_TASKS) + others
-
-
-def available_sizes(name: str) -> list[int]:
-    """The sizes with a layout file for task ``name``."""
-    return sorted(size for stem, size in _layout_files() if stem == name)
+    return load_task(layout_path(name, size))

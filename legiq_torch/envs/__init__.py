@@ -10,7 +10,6 @@ _EXPORTS = {
     "GridWorldEnv": "grid_world",
     "env_id": "gymnasium_env",
     "register_envs": "gymnasium_env",
-    "task_signature": "grid_world",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

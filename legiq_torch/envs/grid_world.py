@@ -18,7 +18,6 @@ Examples:
 
 from __future__ import annotations
 
-import hashlib
 from typing import Sequence
 
 import torch
@@ -27,7 +26,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from legiq_torch.core.grid import GOAL_REWARD, GridParams, episode_end, goal_reward, goal_rewards, grid_step
-from legiq_torch.core.tasks import NUM_ACTIONS, Task
+from legiq_torch.core.tasks import NUM_ACTIONS, Task, task_signature
 
 
 class GridWorldEnv(EnvBase):
@@ -43,7 +42,7 @@ class GridWorldEnv(EnvBase):
     that learn a value per goal. ``"step_count"`` ``[*, 1]`` counts the
     episode's steps; with ``max_steps`` an episode that has taken that many
     steps without entering a goal is truncated. ``"task_id"`` is each element's
-    task and ``"task_signature"`` its :func:`task_signature` (the spec holds the
+    task and ``"task_signature"`` its :func:`~legiq_torch.core.tasks.task_signature` (the spec holds the
     values, so an agent built from the env checks that it acts on its own task). The dynamics are deterministic; :meth:`set_seed` seeds the env's own
     generator, from which :meth:`rand_action` draws.
 
@@ -208,12 +207,3 @@ def _batch_shape(batch_size: int | Sequence[int] | torch.Size) -> torch.Size:
     if any(d < 1 for d in dims):
         raise ValueError(f"batch_size: expected dimensions >= 1, got {tuple(dims)}")
     return torch.Size(dims)
-
-
-def task_signature(task: Task) -> int:
-    """A 63-bit fingerprint of ``task``'s layout (size, start, goals, walls): equal for equal
-    layouts, different (up to hash collisions) for any other, so a mismatch of task, size or
-    goal count between an agent and an env shows."""
-    layout = repr((task.size, task.start, tuple(task.goals), tuple(sorted(task.walls))))
-    return int.from_bytes(hashlib.blake2b(layout.encode(), digest_size=8).digest(), "little") >> 1
-

@@ -10,7 +10,7 @@ learners' fast loop share one rule. ``info["goal_id"]`` is the goal entered
 (``-1`` for none).
 
 Importing this module registers, for every layout file ``{name}_{size}.txt``
-(:func:`~legiq_torch.core.tasks.layout_names`), the id ``legiq/{name}-{size}-v0``
+(:func:`~legiq_torch.core.layout_files.layout_names`), the id ``legiq/{name}-{size}-v0``
 with the paper's step limit for that size, and ``legiq/grid-v0``, which takes the
 task (a :class:`~legiq_torch.core.tasks.Task` or a layout name with ``size``) as a
 keyword. ``gymnasium.make("legiq_torch.envs.gymnasium_env:legiq/classic-9-v0")``
@@ -43,7 +43,8 @@ from gymnasium import spaces
 
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.grid import GridParams, episode_end, goal_reward, grid_step
-from legiq_torch.core.tasks import NUM_ACTIONS, Task, available_sizes, layout_names, layout_task
+from legiq_torch.core.layout_files import available_sizes, layout_names
+from legiq_torch.core.tasks import NUM_ACTIONS, Task, layout_task
 
 _ENTRY_POINT = f"{__name__}:GridGymEnv"
 

@@ -23,7 +23,7 @@ from legiq_torch.backends.cpu import run_compiled
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.stream_words import mix32_int
 from legiq_torch.core.scores import ShapingOptions
-from legiq_torch.core.tasks import layouts_dir
+from legiq_torch.core.layout_files import layouts_dir
 from support_backends import assert_identical, on_backends
 
 

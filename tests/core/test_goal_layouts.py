@@ -16,7 +16,7 @@ from legiq_torch.core.goal_layouts import (
     main,
     ring_cells,
 )
-from legiq_torch.core.tasks import layouts_dir
+from legiq_torch.core.layout_files import layouts_dir
 
 
 def test_the_committed_layouts_are_the_generators_output():

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from legiq_torch import PAPER_SIZES, PAPER_TASKS, LayoutError, Task, load_task, paper_task
-from legiq_torch.core.tasks import layouts_dir
+from legiq_torch.core.layout_files import layouts_dir
 
 INF = math.inf
 
@@ -343,7 +343,7 @@ def test_observer_posterior_between_5_golden_values():
 
 def test_the_layouts_variable_s_former_name_is_refused_not_ignored(monkeypatch):
     # LEGIQ_ENVS was renamed LEGIQ_LAYOUTS with the layouts' move into the package.
-    from legiq_torch.core.tasks import layouts_dir
+    from legiq_torch.core.layout_files import layouts_dir
 
     monkeypatch.delenv("LEGIQ_LAYOUTS", raising=False)
     monkeypatch.setenv("LEGIQ_ENVS", "/nowhere")

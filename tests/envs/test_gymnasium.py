@@ -15,7 +15,8 @@ from torchrl.envs import GymEnv
 from torchrl.envs.utils import check_env_specs
 
 from legiq_torch import PAPER_SIZES, PAPER_TASKS, GridWorldEnv, OriginalAgent, TabularUpdate, load_task, paper_config
-from legiq_torch.core.tasks import available_sizes, layout_names, layout_task
+from legiq_torch.core.layout_files import available_sizes, layout_names
+from legiq_torch.core.tasks import layout_task
 from legiq_torch.envs.gymnasium_env import GridGymEnv, env_id, register_envs
 
 LAYOUT_IDS = [env_id(name, size) for name in layout_names() for size in available_sizes(name)]

@@ -37,6 +37,7 @@ from legiq_torch.agents.tabular_agent import TabularAgent, agent_class
 from legiq_torch.backends.selection import compiled_unsupported, select_backend, thread_count
 from legiq_torch.core.tables import AgentState, mark_visit
 from legiq_torch.core.config import LearnerConfig
+from legiq_torch.core.tasks import task_signature
 from legiq_torch.core.grid import GridParams, episode_end, goal_reward, goal_rewards, grid_step
 from legiq_torch.core.scores import ShapingOptions, legibility_gains
 from legiq_torch.core.progress import progress_bar
@@ -134,9 +135,10 @@ class TabularLearner(nn.Module):
         self.params = GridParams.build(tasks, runs, task_id, device=self.device)
         if self.params.num_goals < 1:
             raise ValueError("tasks: expected tasks with at least one goal, got G = 0")
+        signatures = torch.tensor([task_signature(task) for task in self.params.tasks])[self.params.task_id.cpu()]
         self.agent: TabularAgent = agent_class(config.algorithm)(
             config, runs, self.params.num_states, self.params.num_goals, seed=seed, run_ids=run_ids,
-            shaping=shaping, decays=decays, device=self.device,
+            shaping=shaping, decays=decays, task_signature=signatures, device=self.device,
         )
         long = dict(dtype=torch.int64, device=self.device)
         # The fast loop's episode context and grid state (the TorchRL path keeps

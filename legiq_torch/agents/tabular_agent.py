@@ -129,8 +129,7 @@ class TabularAgent(nn.Module):
         if run_ids.shape != (runs,):
             raise ValueError(f"run_ids: expected {runs} entries, got shape {tuple(run_ids.shape)}")
         self.register_buffer("run_ids", run_ids.to(device))
-        # Configuration, not learned: not in the state dict.
-        self.register_buffer("task_signature", _per_run_signatures(task_signature, runs, device), persistent=False)
+        self.register_buffer("task_signature", _per_run_signatures(task_signature, runs, device))  # load checks it
         self._transforms = None  # the agent's last env transforms (where the policy's spec finds the env)
         epsilon, epsilon_rows = _epsilon_schedules(config, runs, decays, device)
         self.register_buffer("epsilon", epsilon, persistent=False)
@@ -147,6 +146,7 @@ class TabularAgent(nn.Module):
             else:
                 self._scalar_options[name] = value
         self._cache: dict = {}
+        _check_distinct_runs(self)
 
     # -- construction from an env ----------------------------------------------
 
@@ -237,6 +237,27 @@ class TabularAgent(nn.Module):
             goal_keys=(self.num_goals - 1 - torch.arange(self.num_goals, device=device)).expand(runs, -1),
         )
 
+    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                              error_msgs) -> None:
+        """``nn.Module``'s hook of ``load_state_dict`` (of this agent, or of a learner holding it): a one-line
+        ``ValueError`` for a saved table of another shape (another size, goal count, algorithm or run count)
+        or runs of other tasks (their ``task_signature``); a side without signatures is not checked."""
+        for name, buffer in self._buffers.items():
+            saved = state_dict.get(prefix + name)
+            if buffer is not None and isinstance(saved, torch.Tensor) and saved.shape != buffer.shape:
+                raise ValueError(f"state_dict: {prefix}{name} has the shape {list(saved.shape)}, this agent's "
+                                 f"{list(buffer.shape)} (an agent of another size, goal count, algorithm or run count)")
+        saved, own = state_dict.get(prefix + "task_signature"), self.task_signature
+        if saved is not None and own is not None and not torch.equal(saved.cpu(), own.cpu()):
+            runs = (saved.cpu() != own.cpu()).nonzero().flatten().tolist()
+            raise ValueError(f"state_dict: the runs {runs[:5]}{' ...' if len(runs) > 5 else ''} learned other tasks "
+                             "(another start, goals or walls) than this agent's; load an agent of the same tasks")
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                                      error_msgs)
+        for keys in (missing_keys, unexpected_keys):  # a signature on one side only: nothing to compare
+            if prefix + "task_signature" in keys:
+                keys.remove(prefix + "task_signature")
+
     def _apply(self, fn, recurse: bool = True):
         self._cache = {}  # offsets and streams are rebuilt on the new device
         return super()._apply(fn, recurse)
@@ -309,6 +330,24 @@ class LegibleAgent(TabularAgent):
 def agent_class(algorithm: str) -> type[TabularAgent]:
     """The agent class of ``algorithm`` (``"original"`` or ``"modified"``)."""
     return LegibleAgent if algorithm == "modified" else OriginalAgent
+
+
+def _check_distinct_runs(agent: TabularAgent) -> None:
+    """Raises a one-line ``ValueError`` where two runs of ``agent`` would be one run twice: the same run id
+    (so the same random stream), task, decay and options. (An experiment's batch holds the same ids
+    under other decays or options: the same seeds for each configuration.)"""
+    per_run = [agent.run_ids, agent.epsilon_rows]
+    per_run += [agent.task_signature] if agent.task_signature is not None else []
+    per_run += [buffer for name, buffer in agent.named_buffers() if name.startswith("option_")]
+    # [R, k] int64, a real value by its float64 bits (a task signature takes all 63 bits of an int64)
+    rows = torch.stack([v.to(torch.float64).view(torch.int64) if v.is_floating_point() else v.to(torch.int64)
+                        for v in per_run], dim=1)
+    _, first = torch.unique(rows, dim=0, return_inverse=True)
+    if int(first.max()) + 1 < agent.runs:
+        seen: dict[int, int] = {}
+        a, b = next((seen[k], r) for r, k in enumerate(first.tolist()) if seen.setdefault(k, r) != r)
+        raise ValueError(f"run_ids: runs {a} and {b} are the same run (run id {int(agent.run_ids[a])}, the same task, "
+                         "decay and options: one random stream); expected distinct run ids")
 
 
 def _per_run_signatures(task_signature, runs: int, device: torch.device) -> torch.Tensor | None:

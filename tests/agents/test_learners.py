@@ -416,7 +416,8 @@ def test_checkpoint_after_half_the_episodes_resumes_bitwise(algorithm):
 def test_state_dict_holds_the_tables_counters_and_episode_context():
     learner = make_learner(paper_task("classic", 3), _cfg("modified", 3), 2)
     keys = set(learner.state_dict())
-    expected = {"agent." + n for n in ("q", "feedback", "distances", "known", "episode", "clock", "decision_step", "run_ids")}
+    expected = {"agent." + n for n in ("q", "feedback", "distances", "known", "episode", "clock", "decision_step",
+                                       "run_ids", "task_signature")}  # the runs' tasks, checked when a state is loaded
     expected |= {"target", "cell", "step", "episode_start", "visit_clock"}
     assert keys == expected
 

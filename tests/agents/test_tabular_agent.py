@@ -138,7 +138,7 @@ def test_policy_state_dict_holds_the_agents_tables_once():
     env, agent = agent_env("modified")
     keys = set(agent.policy().state_dict())
     assert keys == {f"agent.{k}" for k in ("q", "feedback", "distances", "known", "episode", "clock",
-                                            "decision_step", "run_ids")}
+                                            "decision_step", "run_ids", "task_signature")}
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)

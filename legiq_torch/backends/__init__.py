@@ -1,6 +1,7 @@
 """The learning loop's backends: which one runs (:mod:`~legiq_torch.backends.selection`, numba-free), the
 compiled step rule (:mod:`~legiq_torch.backends.cpu_kernel`, numba) and its CPU and CUDA launchers
-(:mod:`~legiq_torch.backends.cpu`, :mod:`~legiq_torch.backends.cuda`). Takes arrays, never a learner;
+(:mod:`~legiq_torch.backends.cpu`, :mod:`~legiq_torch.backends.cuda`), and numba's environment checked before
+it loads (:mod:`~legiq_torch.backends.numba_environment`). Takes arrays, never a learner;
 imports only :mod:`legiq_torch.core`."""
 
 from legiq_torch.core.exports import lazy_exports
@@ -8,11 +9,15 @@ from legiq_torch.core.exports import lazy_exports
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
     "as_arrays": "cpu_kernel",
+    "cache_folder": "numba_environment",
+    "check_numba_threads": "numba_environment",
     "compiled_available": "selection",
     "compiled_unsupported": "selection",
     "cuda_available": "selection",
     "cuda_simulated": "selection",
     "over_threads": "cpu",
+    "prepare_numba": "numba_environment",
+    "repair_cache": "numba_environment",
     "rounded_product": "cpu_kernel",
     "run_compiled": "cpu",
     "run_cuda": "cuda",
@@ -22,6 +27,7 @@ _EXPORTS = {
     "set_threads": "selection",
     "thread_count": "selection",
     "threads": "selection",
+    "unreadable_cache_files": "numba_environment",
     "walk_over_threads": "metrics_walk",
     "walk_records": "metrics_walk",
 }

@@ -22,10 +22,14 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
-from numba import njit
 
-from legiq_torch.backends.cpu_kernel import run_kernel, run_one
-from legiq_torch.backends.selection import thread_count
+from legiq_torch.backends.numba_environment import prepare_numba
+
+prepare_numba()  # before numba loads and the kernels are decorated: a bad NUMBA_NUM_THREADS, a broken cache
+from numba import njit  # noqa: E402
+
+from legiq_torch.backends.cpu_kernel import run_kernel, run_one  # noqa: E402
+from legiq_torch.backends.selection import thread_count  # noqa: E402
 
 
 def run_compiled(arguments: tuple, limit: int, sync_every: int, threads: int | None = None) -> tuple[int, float]:

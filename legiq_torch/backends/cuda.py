@@ -31,11 +31,15 @@ learners on a CUDA device.
 from __future__ import annotations
 
 import torch
-from numba import cuda, types
-from numba.core.extending import overload
 
-from legiq_torch.backends.cpu_kernel import rounded_product, run_kernel, run_one
-from legiq_torch.backends.selection import cuda_simulated
+from legiq_torch.backends.numba_environment import prepare_numba
+
+prepare_numba()  # before numba loads and the kernels are decorated: a bad NUMBA_NUM_THREADS, a broken cache
+from numba import cuda, types  # noqa: E402
+from numba.core.extending import overload  # noqa: E402
+
+from legiq_torch.backends.cpu_kernel import rounded_product, run_kernel, run_one  # noqa: E402
+from legiq_torch.backends.selection import cuda_simulated  # noqa: E402
 
 THREADS_PER_BLOCK = 64  # runs per block: one thread each
 

@@ -12,10 +12,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from legiq_torch.backends.cpu import over_threads
-from legiq_torch.backends.selection import threads
+from legiq_torch.backends.numba_environment import prepare_numba
+
+prepare_numba()  # before numba loads and the kernels are decorated: a bad NUMBA_NUM_THREADS, a broken cache
+from numba import njit  # noqa: E402
+
+from legiq_torch.backends.cpu import over_threads  # noqa: E402
+from legiq_torch.backends.selection import threads  # noqa: E402
 
 
 def walk_over_threads(runs: int, columns: tuple, gains: np.ndarray, statics: tuple, outputs: tuple) -> None:

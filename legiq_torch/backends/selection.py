@@ -6,7 +6,9 @@ numba is installed is looked up (``importlib.util.find_spec``), not imported: th
 neither numba nor the launchers (:mod:`legiq_torch.backends.cpu`, :mod:`legiq_torch.backends.cuda`),
 so ``import legiq_torch`` and the torch loop never load numba. Only the questions that need numba
 itself import it, where they are asked: its thread count (:func:`threads`), its CUDA target
-(:func:`cuda_available`, :func:`cuda_simulated`).
+(:func:`cuda_available`, :func:`cuda_simulated`), each after
+:func:`~legiq_torch.backends.numba_environment.check_numba_threads` (a bad ``NUMBA_NUM_THREADS``
+is a one-line ``ValueError``, not numba's import error).
 
 ``backend="auto"`` falls back to the torch loop where the compiled loops cannot run the options;
 it warns once per process and reason (a ``UserWarning`` naming the option and its value), so
@@ -21,6 +23,7 @@ import warnings
 
 import torch
 
+from legiq_torch.backends.numba_environment import check_numba_threads
 from legiq_torch.core.config import BACKENDS
 from legiq_torch.core.options import kernel_refusal
 from legiq_torch.core.scores import ShapingOptions
@@ -40,6 +43,7 @@ def cuda_available() -> bool:
     when a backend on a GPU is wanted."""
     if not compiled_available():
         return False
+    check_numba_threads()
     try:
         from numba import cuda  # deferred: numba and its CUDA target load only when a GPU backend is asked for
     except ImportError:  # a numba without its CUDA target
@@ -49,6 +53,7 @@ def cuda_available() -> bool:
 
 def cuda_simulated() -> bool:
     """Whether numba's CUDA simulator stands in for the GPU (``NUMBA_ENABLE_CUDASIM=1``); needs numba."""
+    check_numba_threads()
     import numba  # deferred: asked only where numba's CUDA target is wanted
 
     return bool(numba.config.ENABLE_CUDASIM)
@@ -62,6 +67,7 @@ def threads() -> int:
         return _threads
     if not compiled_available():
         return os.cpu_count() or 1
+    check_numba_threads()
     import numba  # deferred: asked only by the compiled loops, which load numba anyway
 
     return numba.config.NUMBA_NUM_THREADS

@@ -42,6 +42,7 @@ import contextlib
 import ctypes
 import errno
 import fcntl
+import glob
 import hashlib
 import json
 import os
@@ -60,6 +61,7 @@ _TEMP_TAG = ".legiq-tmp-"
 _OLD_DEBRIS = re.compile(r"\.(results\.json\..+|REPORT\.md)\.tmp")
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
+NAME_MAX = 255  # bytes of one file name (Linux, macOS)
 
 
 class OutputError(ValueError):
@@ -83,7 +85,15 @@ def check_target(out: str | os.PathLike, entries: dict[str, bool] = RUN_ENTRIES,
     folder, a folder above it or a mount point.
     """
     given = Path(out)
-    target = given.resolve()
+    try:
+        target = given.resolve()
+    except RuntimeError:  # Python 3.11's "Symlink loop from ..." (an OSError ELOOP from 3.13)
+        raise OutputError(f"--out: {given} is a symlink loop; expected a folder") from None
+    except OSError as error:
+        raise OutputError(f"--out: cannot resolve {given} ({error.strerror})") from None
+    if len(os.fsencode(target.name)) > NAME_MAX:
+        raise OutputError(f"--out: the name {target.name[:40]}... is {len(os.fsencode(target.name))} bytes long; "
+                          f"a file name holds at most {NAME_MAX}")
     if target.exists() and not target.is_dir():
         raise OutputError(f"--out: {given} is a file; expected a folder (new, or from an earlier run)")
     for name, is_dir in entries.items():
@@ -153,10 +163,34 @@ def _lock(path: Path) -> int | None:
     return fd
 
 
+def hidden_name(target: Path, tag: str, room: int = 0) -> str:
+    """The name ``.{name}{tag}`` of a hidden file beside ``target``, its name cut and hashed where the
+    name (with ``room`` bytes more for what is appended to it) would pass :data:`NAME_MAX` bytes: a
+    legal 250-byte ``--out`` name gets its temporary folders and work folder too.
+
+    Examples:
+        >>> hidden_name(Path("reports"), ".legiq-work")
+        '.reports.legiq-work'
+        >>> len(hidden_name(Path("a" * 250), ".legiq-work"))
+        255
+    """
+    name = target.name
+    if len(os.fsencode(f".{name}{tag}")) + room <= NAME_MAX:
+        return f".{name}{tag}"
+    digest = hashlib.sha256(os.fsencode(name)).hexdigest()[:16]
+    while len(os.fsencode(f".{name}-{digest}{tag}")) + room > NAME_MAX:
+        name = name[:-1]
+    return f".{name}-{digest}{tag}"
+
+
+# mkdtemp's random part (8) and the "-old" of a swap without the exchange (4): what follows a temp prefix.
+_TEMP_ROOM = 12
+
+
 def remove_stale_temps(target: Path) -> list[Path]:
     """Removes the temporary folders of dead writers beside ``target``; returns them."""
     removed = []
-    for candidate in target.parent.glob(f".{target.name}{_TEMP_TAG}*"):
+    for candidate in target.parent.glob(glob.escape(hidden_name(target, _TEMP_TAG, _TEMP_ROOM)) + "*"):
         try:
             fd = _lock(candidate)
         except OSError:
@@ -214,7 +248,7 @@ def _parent_lock(parent: Path):
 
 def work_dir(target: Path) -> Path:
     """The folder beside ``target`` where unfinished runs keep their finished loops."""
-    return target.parent / f".{target.name}.legiq-work"
+    return target.parent / hidden_name(target, ".legiq-work")
 
 
 def verify_output(folder: str | os.PathLike) -> dict:
@@ -250,7 +284,8 @@ class OutputFolder:
         remove_stale_temps(self.target)
         self._fd = None
         while self._fd is None:
-            path = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}{_TEMP_TAG}"))
+            prefix = hidden_name(self.target, _TEMP_TAG, _TEMP_ROOM)
+            path = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=prefix))
             fd = _lock(path)
             # A dead-writer sweep by another process may have taken it between mkdtemp and the lock.
             if fd is not None and path.exists() and os.stat(path).st_ino == os.fstat(fd).st_ino:

@@ -29,6 +29,12 @@ whichever engine ran them. What Ray adds:
   cluster's head from one of its nodes; ``"ray://host:10001"`` connects from
   outside it (Ray Client). A Ray session already open in this process
   (``ray.init`` called by the caller) is used as it is and left open.
+  Before ``ray.init``, a cluster's address (``host:port``, ``ray://``, or
+  ``RAY_ADDRESS``) is asked for the gRPC greeting every Ray server answers
+  (:func:`probe_cluster`), for at most :data:`CONNECT_SECONDS`: Ray's own
+  connect retries a closed or silent port for minutes, deaf to signals. A
+  cluster that does not answer, or that ``ray.init`` refuses, raises
+  :class:`ClusterUnreachable`, one line naming the address.
 
 Examples:
     >>> RayEngine(address="auto").address
@@ -38,11 +44,11 @@ Examples:
 from __future__ import annotations
 
 import importlib.util
+import os
 import re
+import socket
 from dataclasses import dataclass
 from typing import Callable, Sequence
-
-import torch
 
 from legiq_torch.experiment.local_engine import WORKER_BASE_BYTES, WorkerDied, fit_workers
 
@@ -50,6 +56,69 @@ INSTALL = "pip install 'legiq-torch[ray]'"
 # Runs of a loop lost with its worker or node (the out-of-memory killer, a node going away).
 RETRIES = 2
 _COLOUR = re.compile(r"\x1b\[[0-9;]*m")  # ANSI colour codes
+# The longest wait for a cluster's greeting (connect and reply), in seconds.
+CONNECT_SECONDS = 10.0
+# An address ray.init takes: "auto", "local", or [ray://]HOST:PORT.
+_ADDRESS = re.compile(r"(?:ray://)?(?P<host>\[[0-9a-fA-F:.]+\]|[^\s:/\[\]]+):(?P<port>\d{1,5})")
+# The client's HTTP/2 connection preface and an empty SETTINGS frame: a gRPC server (Ray's GCS, its
+# client server) answers with a SETTINGS frame of its own (frame type 4).
+_HTTP2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+_SETTINGS = 4
+
+
+class ClusterUnreachable(ValueError):
+    """The Ray cluster of ``ray_address`` does not answer, or ``ray.init`` refuses it."""
+
+
+def check_address(address: str | None) -> None:
+    """Raises a one-line ``ValueError`` unless ``address`` is one ``ray.init`` takes: ``None``,
+    ``"auto"``, ``"local"``, ``HOST:PORT`` or ``ray://HOST:PORT``.
+
+    Examples:
+        >>> check_address("ray://head:10001")
+        >>> check_address("head")
+        Traceback (most recent call last):
+        ValueError: ray_address: expected 'auto', 'local', HOST:PORT or ray://HOST:PORT, got 'head'
+    """
+    if address is None or address in ("auto", "local"):
+        return
+    found = _ADDRESS.fullmatch(address) if isinstance(address, str) else None
+    if found is None or not 0 < int(found["port"]) < 1 << 16:
+        raise ValueError(f"ray_address: expected 'auto', 'local', HOST:PORT or ray://HOST:PORT, got {address!r}")
+
+
+def probe_cluster(address: str, timeout: float = CONNECT_SECONDS) -> None:
+    """Raises :class:`ClusterUnreachable` unless a gRPC server (a Ray cluster's GCS, or its Ray
+    Client server for ``ray://``) answers at ``address`` (``[ray://]HOST:PORT``) within ``timeout``
+    seconds. A signal (Ctrl-C, SIGTERM) interrupts the wait at once."""
+    check_address(address)
+    found = _ADDRESS.fullmatch(address)
+    host, port = found["host"].strip("[]"), int(found["port"])
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as connection:
+            connection.sendall(_HTTP2_HELLO)
+            reply = connection.recv(9)
+    except socket.timeout:
+        raise ClusterUnreachable(f"ray_address {address!r}: no answer within {timeout:g} s") from None
+    except OSError as error:
+        reason = error.strerror or str(error) or type(error).__name__
+        raise ClusterUnreachable(f"ray_address {address!r}: cannot connect ({reason})") from None
+    if len(reply) < 9 or reply[3] != _SETTINGS:
+        raise ClusterUnreachable(f"ray_address {address!r}: something answers there, but not a Ray cluster "
+                                 "(no gRPC greeting)")
+
+
+def connect_cluster(ray, address: str | None) -> None:
+    """``ray.init(address=address)`` after :func:`probe_cluster` of the address it would connect to
+    (``address``, else ``RAY_ADDRESS``); raises :class:`ClusterUnreachable` in one line where it fails."""
+    target = address if address is not None else os.environ.get("RAY_ADDRESS") or None
+    if target not in (None, "auto", "local"):
+        probe_cluster(target)
+    try:
+        ray.init(address=address)
+    except (ConnectionError, ValueError) as error:  # no cluster for "auto", an address Ray cannot parse
+        shown = target if target is not None else "(none: a new local instance)"
+        raise ClusterUnreachable(f"ray_address {shown!r}: {str(error).splitlines()[0]}") from None
 
 
 def require_ray() -> None:
@@ -91,7 +160,7 @@ class RayEngine:
 
         started = not ray.is_initialized()
         if started:
-            ray.init(address=self.address)
+            connect_cluster(ray, self.address)
         try:
             return self._submit(ray, function, jobs, pending, initializer, finish, labels)
         finally:
@@ -104,7 +173,7 @@ class RayEngine:
             room = max(node["Resources"].get("memory", 0.0) for node in ray.nodes() if node["Alive"])
             fit_workers([self.peaks[i] for i in pending], 1, int(room), [label(i) for i in pending])
         at_once = max(1, min(int(ray.cluster_resources().get("CPU", 1)), len(pending)))
-        gpus = 1 if torch.device(self.device).type == "cuda" else 0
+        gpus = 1 if str(self.device).partition(":")[0] == "cuda" else 0  # "cuda", "cuda:1": a torch device's type
         task = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=RETRIES)(_run_one)
         function_ref = ray.put(function)  # shipped once, not with every task
         running = {}  # Ray's reference to a loop's output -> the loop's index

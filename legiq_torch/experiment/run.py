@@ -32,14 +32,15 @@ from legiq_torch.backends.selection import select_backend, set_threads
 from legiq_torch.core.config import ALGORITHMS
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.core.scores import ShapingOptions
-from legiq_torch.core.tasks import PAPER_TASKS, layout_task
+from legiq_torch.core.tasks import layout_task
 from legiq_torch.core.version import package_version
 from legiq_torch.experiment.checkpoints import Checkpoints
 from legiq_torch.experiment.claim_a_check import claim_a_check
 from legiq_torch.experiment.comparisons import compare_all
 from legiq_torch.experiment.local_engine import available_bytes, fit_workers, run_loops
 from legiq_torch.experiment.ray_engine import RayEngine
-from legiq_torch.experiment.spec import WHERE_IT_RAN, Configuration, ExperimentSpec, Job, experiment_jobs, run_id
+from legiq_torch.experiment.run_ids import run_id, task_indices
+from legiq_torch.experiment.spec import WHERE_IT_RAN, Configuration, ExperimentSpec, Job, experiment_jobs
 from legiq_torch.results.metrics import run_episodes, run_metrics
 from legiq_torch.results.result_cells import cell_values, summarize_cell
 from legiq_torch.results.schema import ROLES as ROLE_ORDER
@@ -57,9 +58,7 @@ def run_size(spec: ExperimentSpec, size: int, configurations: list[Configuration
     tasks = [layout_task(name, size) for name in spec.tasks]
     config = configurations[0].config
     blocks = [(c, i) for c in configurations for i in range(len(tasks))]
-    # The paper's tasks keep their streams in any spec; other layouts take the indices after them.
-    task_index = [PAPER_TASKS.index(name) if name in PAPER_TASKS else len(PAPER_TASKS) + i
-                  for i, name in enumerate(spec.tasks)]
+    task_index = task_indices(spec.tasks)
     task_id = torch.tensor([i for c, i in blocks for _ in range(c.runs)])
     run_ids = [run_id(task_index[i], size, c.first_run + r) for c, i in blocks for r in range(c.runs)]
     per_run = [c for c, _ in blocks for _ in range(c.runs)]
@@ -172,6 +171,14 @@ def loop_peak_bytes(spec: ExperimentSpec, job: Job) -> int:
     return int(METRICS_PEAK * steps * per_step * sum(c.runs for c in configurations))
 
 
+def loop_backend(spec: ExperimentSpec, job: Job) -> str:
+    """The learning loop that runs ``job``: ``spec.backend`` as its learner resolves it for the job's
+    options on ``spec.device`` (``"auto"``: ``"compiled"``, ``"cuda"`` or ``"torch"``), what ``results.json``
+    records of each loop."""
+    shaping = ShapingOptions.per_run([ShapingOptions(**c.config.shaping()) for c in job[1]], "cpu")
+    return select_backend(spec.backend, spec.device, shaping)
+
+
 def loop_label(job: Job) -> str:
     """How errors and progress name a loop."""
     size, configurations = job
@@ -272,7 +279,8 @@ def _cells_and_loops(spec: ExperimentSpec, jobs: list[Job], outputs: list) -> tu
         loops.append({"size": size, "algorithm": configurations[0].config.algorithm,
                       "configurations": [", ".join(f"{k}={v}" for k, v in c.variant) or "paper"
                                          for c in configurations],
-                      "runs": sum(c.runs for c in configurations) * len(spec.tasks), "wall_seconds": wall})
+                      "runs": sum(c.runs for c in configurations) * len(spec.tasks),
+                      "backend": loop_backend(spec, (size, configurations)), "wall_seconds": wall})
         cells += job_cells
     cells.sort(key=lambda c: _cell_order(spec, c))
     return cells, loops

@@ -13,6 +13,7 @@ Configurations of one algorithm and size that differ only in shaping options
 and decay share a batched learner (per-run shaping options and decay rates),
 so the experiment is a few batched loops per size (:func:`experiment_jobs`). Run
 ``r`` of a task draws its decisions from the stream ``(seed, run_id(task, size, r))``
+(:mod:`~legiq_torch.experiment.run_ids`)
 in every configuration of both algorithms: the same seeds for the same run index.
 
 Examples:
@@ -30,11 +31,13 @@ from dataclasses import asdict, dataclass, field
 
 from legiq_torch.backends.selection import select_backend
 from legiq_torch.core.config import ALGORITHMS, LearnerConfig, paper_config
-from legiq_torch.core.options import ablation_alternatives
+from legiq_torch.core.options import ablation_alternatives, check_integer
 from legiq_torch.core.stream_words import run_key
-from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, layout_task
+from legiq_torch.core.layout_files import PAPER_SIZES, PAPER_TASKS
+from legiq_torch.core.tasks import layout_task
 from legiq_torch.experiment.local_engine import ENGINES
-from legiq_torch.experiment.ray_engine import require_ray
+from legiq_torch.experiment.ray_engine import check_address, require_ray
+from legiq_torch.experiment.run_ids import check_run_ids
 
 # Each specification option's alternative to the default, for the ablation at
 # the largest size; ``normalize=True`` also runs at every size (a control).
@@ -60,20 +63,26 @@ class ExperimentSpec:
     replicates: int = 0  # extra replicates of the paper's cells on disjoint runs (verdict stability)
     backend: str = "auto"  # the learners' loop: "torch", "compiled" (numba, CPU), "cuda" (numba, GPU) or "auto"
     engine: str = "local"  # where the batched loops run: "local" (worker processes) or "ray" (Ray tasks)
-    ray_address: str | None = None  # the Ray cluster of engine="ray": None, "auto" or "ray://host:10001"
+    ray_address: str | None = None  # the Ray cluster of engine="ray": None, "auto", "host:6379" or "ray://host:10001"
 
     def __post_init__(self) -> None:
-        if self.runs < 1:
-            raise ValueError(f"runs: expected an integer >= 1, got {self.runs}")
+        check_integer("runs", self.runs, minimum=1)
         if isinstance(self.tasks, str) or isinstance(self.sizes, int):
             raise ValueError(f"tasks, sizes: expected sequences such as ('classic',) and (3,), got {self.tasks!r}, "
                              f"{self.sizes!r}")
         if not self.tasks or not self.sizes:
             raise ValueError("tasks, sizes: expected at least one of each")
+        for name, values in (("tasks", self.tasks), ("sizes", self.sizes)):
+            twice = sorted({str(v) for v in values if list(values).count(v) > 1})
+            if twice:
+                raise ValueError(f"{name}: expected each once, got {', '.join(twice)} more than once")
+        for size in self.sizes:
+            check_integer("sizes", size, minimum=1)
         for name, value in (("workers", self.workers), ("sweep_runs", self.sweep_runs),
                             ("replicates", self.replicates)):
-            if value < 0:
-                raise ValueError(f"{name}: expected an integer >= 0, got {value}")
+            check_integer(name, value, minimum=0)
+        check_run_ids(self.tasks, self.sizes, (self.replicates + 1) * self.runs, "runs x (1 + replicates)")
+        check_run_ids(self.tasks, self.sizes, self.sweep_runs, "sweep_runs")
         for size in self.sizes:
             goals = {name: layout_task(name, size).num_goals for name in self.tasks}  # LayoutError: a missing layout
             if len(set(goals.values())) > 1:
@@ -86,6 +95,7 @@ class ExperimentSpec:
             raise ValueError(f"engine: expected one of {', '.join(map(repr, ENGINES))}, got {self.engine!r}")
         if self.engine == "ray":
             require_ray()  # raises ValueError naming the extra to install
+            check_address(self.ray_address)
             if self.workers:
                 raise ValueError(f"workers: the ray engine runs as many loops at once as the cluster has CPUs; "
                                  f"expected 0 with engine='ray', got {self.workers}")
@@ -95,28 +105,6 @@ class ExperimentSpec:
 
     def config(self, algorithm: str, size: int, **extra) -> LearnerConfig:
         return paper_config(algorithm, size, **{**self.options, **extra})
-
-
-# The bits of a run id: size (8), task index (4), run (20).
-_RUN_ID_FIELDS = (("size", 8), ("task_index", 4), ("run", 20))
-
-
-def run_id(task_index: int, size: int, run: int) -> int:
-    """The stream index of run ``run`` of task ``task_index`` at ``size`` (< 2**32),
-    packed as size (8 bits), task index (4 bits) and run (20 bits).
-
-    Raises:
-        ValueError: a value does not fit its bits (two runs would share a stream).
-
-    Examples:
-        >>> hex(run_id(2, 9, 5))
-        '0x9200005'
-    """
-    values = {"size": size, "task_index": task_index, "run": run}
-    for name, bits in _RUN_ID_FIELDS:
-        if not 0 <= values[name] < 1 << bits:
-            raise ValueError(f"run_id: {name} must be in [0, {1 << bits}) to get a stream of its own, got {values[name]}")
-    return (size << 24) | (task_index << 20) | run
 
 
 @dataclass(frozen=True)

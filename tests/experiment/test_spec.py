@@ -6,7 +6,8 @@ import pickle
 
 import pytest
 
-from legiq_torch.experiment.spec import MAX_BATCH_RUNS, ExperimentSpec, experiment_jobs, run_id
+from legiq_torch.experiment.run_ids import run_id
+from legiq_torch.experiment.spec import MAX_BATCH_RUNS, ExperimentSpec, experiment_jobs
 
 
 def test_jobs_are_picklable_batches_within_the_run_limit_and_distances_alone():

@@ -4,7 +4,7 @@
                               [--readings 240] [--reading-runs 20] [--seed 0] [--out reports] [--no-progress]
 
 Same as the console command ``legiq scaling``. The hyperparameters are the fields of
-legiq_torch.study.scaling_run.ScalingArgs, one flag each; ``--help`` lists them.
+legiq_torch.study.scaling_args.ScalingArgs, one flag each; ``--help`` lists them.
 """
 
 import sys

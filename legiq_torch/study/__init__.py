@@ -4,7 +4,8 @@ from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
-    "ScalingArgs": "scaling_run",
+    "ScalingArgs": "scaling_args",
+    "check_plan": "scaling_run",
     "difference_rows": "scaling",
     "make_scaling_figures": "scaling_report",
     "numeric_claims": "scaling",

@@ -61,12 +61,7 @@ from legiq_torch.core.progress import progress_bar
 from legiq_torch.results.schema import SCHEMA, cell_id
 from legiq_torch.report.verdicts import AGREES
 
-SCALING_SIZES = (3, 5, 9, 15, 25, 51)
 SCHEDULES = ("paper", "matched")
-# The goals section: the classic layout (G = 2) and the generated layouts with G = 3, 4 and 6
-# goals of both families (legiq_torch.core.goal_layouts), at N = 9.
-GOALS_SIZE = 9
-GOAL_TASKS = ("classic",) + tuple(f"{family}{g}goals" for g in (3, 4, 6) for family in ("edge", "ring"))
 # The paper's four metrics (docs/metrics.md): the two legibility objectives (observer score),
 # the episode by which every goal was found, and the mean reward over the learning phase.
 STUDY_METRICS = ("observer/exploit_legibility_both_minus_one", "observer/exploit_minus_explore_legibility",

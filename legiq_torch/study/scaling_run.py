@@ -1,7 +1,8 @@
 """The scaling study's run: what ``legiq scaling`` (:mod:`legiq_torch.cli.scaling_command`) runs.
 
-What it runs is :class:`ScalingArgs` (the command has one flag per field).
-:func:`run` runs its four parts in order: the study's loops
+What it runs is :class:`~legiq_torch.study.scaling_args.ScalingArgs` (the command has one flag per
+field). :func:`check_plan` builds and checks every part's loops before any work (their specs, and
+that each loop fits in memory); :func:`run` runs its four parts in order: the study's loops
 (:mod:`legiq_torch.study.scaling`), its differences and costs; the reading
 search's loops and ranking; the goals section (layouts with G = 2, 3, 4 and
 6 goals at N = 9) and the direction-aware section (the option
@@ -24,18 +25,15 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict
 
 import torch
 
-from legiq_torch.experiment.run import versions
-from legiq_torch.experiment.spec import ExperimentSpec
-from legiq_torch.core.options import option
+from legiq_torch.experiment.local_engine import available_bytes, fit_workers
+from legiq_torch.experiment.run import loop_label, loop_peak_bytes, versions
+from legiq_torch.experiment.spec import ExperimentSpec, Job
 from legiq_torch.study.scaling import (
-    GOAL_TASKS,
-    GOALS_SIZE,
     READING_DECAYS,
-    SCALING_SIZES,
     SCHEDULES,
     SECTION_METRICS,
     STUDY_METRICS,
@@ -47,66 +45,19 @@ from legiq_torch.study.scaling import (
     reading_space,
     run_jobs,
     sample_readings,
-    scaled_schedule,
     scaling_costs,
     scaling_differences,
     scaling_jobs,
+    scaled_schedule,
     schedule_decay,
     slim_cell,
     unreproduced_claims,
 )
-from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, layout_task
+from legiq_torch.core.tasks import layout_task
+from legiq_torch.study.scaling_args import GOALS_SIZE, ScalingArgs
 
 # Readings kept whole in scaling.json (the rest keep their distance and tally only).
 KEPT_READINGS = 20
-
-
-@dataclass(frozen=True)
-class ScalingArgs:
-    """What the scaling study and the reading search run."""
-
-    sizes: tuple[int, ...] = SCALING_SIZES  # grid sides N of the study (layouts legiq_torch/core/layouts/{task}_{N}.txt)
-    runs: tuple[int, ...] = (100, 100, 100, 40, 20, 10)  # runs per task, algorithm and schedule, one per size
-    tasks: tuple[str, ...] = PAPER_TASKS  # the tasks of both the study and the search
-    reading_sizes: tuple[int, ...] = PAPER_SIZES  # the sizes the reading search runs (the paper's figures')
-    readings: int = 120  # readings drawn from the space (fixed seed); the default reading is always one
-    reading_runs: int = 20  # runs per task of each distinct configuration of the readings
-    goal_tasks: tuple[str, ...] = GOAL_TASKS  # layouts legiq_torch/core/layouts/{task}_9.txt of the goals section (empty: none)
-    goal_runs: int = 100  # runs per layout and algorithm of the goals section
-    direction_scores: tuple[str, ...] = ("progress", "posterior_ratio")  # legibility_score values against the paper's
-    direction_sizes: tuple[int, ...] = (9, 15)  # classic sizes of the direction section (runs: the study's)
-    seed: int = 0  # the learners' streams and the draw of the readings
-    engine: str = "local"  # where the batched loops run: "local" (this process) or "ray" (Ray tasks)
-    ray_address: str = ""  # with engine "ray": the cluster ("auto", HEAD:6379, ray://HEAD:10001); "": Ray's default
-    out: str = "reports"  # folder of scaling.json, SCALING.md and figures/scaling_*.png
-    quick: bool = False  # the smoke run: sizes 3 5 9 at 4 runs, 4 readings at 3 and 5, 4 runs (seconds)
-    progress: bool = True  # progress bars over the loops and the readings
-
-    def resolved(self) -> "ScalingArgs":
-        """The arguments as run (``quick`` replaces the sizes, runs and readings)."""
-        if self.quick:
-            return replace(self, sizes=(3, 5, 9), runs=(4, 4, 4), reading_sizes=(3, 5), readings=4, reading_runs=4,
-                           goal_runs=4, direction_sizes=(5,))
-        return self
-
-    def __post_init__(self) -> None:
-        if len(self.runs) != len(self.sizes):
-            raise ValueError(f"runs: expected one count per size ({len(self.sizes)}), got {len(self.runs)}")
-        for name in ("readings", "reading_runs"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name}: expected an integer >= 1, got {getattr(self, name)}")
-        for count in self.runs:
-            if count < 2:
-                raise ValueError(f"runs: expected integers >= 2 (an interval needs two runs), got {count}")
-        for size in self.sizes:
-            scaled_schedule(size)  # raises naming a bad size
-        if self.direction_scores and not set(self.direction_sizes) <= set(self.sizes):
-            raise ValueError(f"direction_sizes: expected sizes of the study ({self.sizes}), got {self.direction_sizes}")
-        for score in self.direction_scores:
-            option("legibility_score").check(score)
-        _spec(self, self.sizes + self.reading_sizes)  # raises naming a missing layout, a bad seed or engine
-        for task in self.goal_tasks:
-            layout_task(task, GOALS_SIZE)  # raises naming a missing layout
 
 
 def _spec(args: ScalingArgs, sizes: tuple[int, ...], tasks: tuple[str, ...] | None = None) -> ExperimentSpec:
@@ -125,17 +76,52 @@ def _rule(sizes: tuple[int, ...]) -> dict:
                           for a in ("original", "modified")}} for n in sizes]}
 
 
-def run(args: ScalingArgs) -> dict:
-    """The study and the search; the ``scaling.json`` document."""
+Plan = dict[str, list[tuple[ExperimentSpec, list[Job]]]]
+
+
+def check_plan(args: ScalingArgs) -> Plan:
+    """Each part's experiment specs and batched loops, as :func:`run` runs them (``"study"``,
+    ``"readings"``, ``"goals"`` (one spec per goal count), ``"direction"``), checked before any
+    work: the specs (the tasks' goal counts at each size) and, on the local engine, that each
+    part's largest loop fits in the memory available now.
+
+    Raises:
+        ValueError: a spec that cannot run; ``NotEnoughMemory`` (a ``ValueError``) a loop that cannot fit.
+    """
     args = args.resolved()
+    runs = dict(zip(args.sizes, args.runs))
+    study, search = _spec(args, args.sizes), _spec(args, args.reading_sizes)
+    plan: Plan = {"study": [(study, scaling_jobs(study, runs))],
+                  "readings": [(search, reading_jobs(search, sample_readings(args.readings, args.seed),
+                                                     args.reading_runs))],
+                  "goals": [], "direction": []}
+    counts = {t: layout_task(t, GOALS_SIZE).num_goals for t in args.goal_tasks}
+    for count in sorted(set(counts.values())):
+        spec = _spec(args, (GOALS_SIZE,), tuple(t for t in args.goal_tasks if counts[t] == count))
+        plan["goals"].append((spec, scaling_jobs(spec, {GOALS_SIZE: args.goal_runs}, ("paper",))))
+    if args.direction_scores:
+        spec = _spec(args, args.direction_sizes, ("classic",))
+        plan["direction"].append((spec, option_jobs(spec, {n: runs[n] for n in args.direction_sizes},
+                                                    "legibility_score", args.direction_scores)))
+    if args.engine == "local":
+        for spec, jobs in (part for parts in plan.values() for part in parts):
+            fit_workers([loop_peak_bytes(spec, job) for job in jobs], 1, available_bytes(), list(map(loop_label, jobs)))
+    return plan
+
+
+def run(args: ScalingArgs, plan: Plan | None = None) -> dict:
+    """The study and the search (the loops of ``plan``, by default :func:`check_plan`'s); the
+    ``scaling.json`` document."""
+    args = args.resolved()
+    plan = check_plan(args) if plan is None else plan
     load_start, began, cpu_began = os.getloadavg(), time.perf_counter(), time.process_time()
     runs = dict(zip(args.sizes, args.runs))
-    cells, differences, costs = _study(args, runs)
+    cells, differences, costs = _study(args, *plan["study"][0])
     study_seconds = time.perf_counter() - began
-    readings = _readings(args)
+    readings = _readings(args, *plan["readings"][0])
     search_seconds = time.perf_counter() - began - study_seconds
-    goals = _goals(args) if args.goal_tasks else None
-    direction = _direction(args, runs) if args.direction_scores else None
+    goals = _goals(args, plan["goals"]) if args.goal_tasks else None
+    direction = _direction(args, runs, *plan["direction"][0]) if args.direction_scores else None
     sections_seconds = time.perf_counter() - began - study_seconds - search_seconds
     return {
         "schema": 1,
@@ -158,21 +144,18 @@ def run(args: ScalingArgs) -> dict:
     }
 
 
-def _study(args: ScalingArgs, runs: dict[int, int]) -> tuple[list[dict], list[dict], list[dict]]:
+def _study(args: ScalingArgs, study: ExperimentSpec, jobs: list[Job]) -> tuple[list[dict], list[dict], list[dict]]:
     """1. The scaling study: every task, size, algorithm and schedule, in batched loops; its cells,
     differences and costs."""
-    study = _spec(args, args.sizes)
-    cells, loops = run_jobs(study, scaling_jobs(study, runs), args.progress, "scaling loops")
+    cells, loops = run_jobs(study, jobs, args.progress, "scaling loops")
     return cells, scaling_differences(cells, args.tasks, args.sizes), scaling_costs(cells, loops, args.sizes)
 
 
-def _readings(args: ScalingArgs) -> dict:
+def _readings(args: ScalingArgs, search: ExperimentSpec, jobs: list[Job]) -> dict:
     """2. The reading search: the drawn readings' configurations share batched loops, each reading is
     decided against the paper's claims and ranked by its distance to the paper; its section of the document."""
-    search = _spec(args, args.reading_sizes)
     readings = sample_readings(args.readings, args.seed)
-    reading_cells, reading_loops = run_jobs(search, reading_jobs(search, readings, args.reading_runs),
-                                            args.progress, "reading loops")
+    reading_cells, reading_loops = run_jobs(search, jobs, args.progress, "reading loops")
     ranked = rank_readings(reading_cells, readings, args.tasks, args.reading_sizes, args.progress)
     return {
         "space": len(reading_space()), "drawn": len(readings), "decays": list(READING_DECAYS),
@@ -188,31 +171,25 @@ def _readings(args: ScalingArgs) -> dict:
     }
 
 
-def _goals(args: ScalingArgs) -> dict:
+def _goals(args: ScalingArgs, parts: list[tuple[ExperimentSpec, list[Job]]]) -> dict:
     """3. More goals: each layout's original and modified at N = 9 (the paper's schedule); its section.
-    The layouts of one goal count share a batch (an experiment's tasks must agree on it)."""
+    The layouts of one goal count share a batch (an experiment's tasks must agree on it): one of ``parts`` each."""
     counts = {t: layout_task(t, GOALS_SIZE).num_goals for t in args.goal_tasks}
     goal_cells, differences_by_goals = [], []
-    for count in sorted(set(counts.values())):
-        tasks = tuple(t for t in args.goal_tasks if counts[t] == count)
-        spec = _spec(args, (GOALS_SIZE,), tasks)
-        cells_of_count, _ = run_jobs(spec, scaling_jobs(spec, {GOALS_SIZE: args.goal_runs}, ("paper",)),
-                                     args.progress, f"loops with {count} goals")
+    for spec, jobs in parts:
+        cells_of_count, _ = run_jobs(spec, jobs, args.progress, f"loops with {counts[spec.tasks[0]]} goals")
         goal_cells += cells_of_count
-        differences_by_goals += scaling_differences(cells_of_count, tasks, (GOALS_SIZE,), ("paper",),
+        differences_by_goals += scaling_differences(cells_of_count, spec.tasks, (GOALS_SIZE,), ("paper",),
                                                     SECTION_METRICS)
     return {"size": GOALS_SIZE, "runs": args.goal_runs,
             "layouts": [{"task": t, "goals": counts[t]} for t in args.goal_tasks],
             "cells": [slim_cell(c) for c in goal_cells], "differences": differences_by_goals}
 
 
-def _direction(args: ScalingArgs, runs: dict[int, int]) -> dict:
+def _direction(args: ScalingArgs, runs: dict[int, int], spec: ExperimentSpec, jobs: list[Job]) -> dict:
     """4. Direction-aware legibility: the modified with each score against the original and the paper's
     score, on classic; its section."""
-    spec = _spec(args, args.direction_sizes, ("classic",))
-    direction_cells, _ = run_jobs(spec, option_jobs(spec, {n: runs[n] for n in args.direction_sizes},
-                                                    "legibility_score", args.direction_scores),
-                                  args.progress, "direction loops")
+    direction_cells, _ = run_jobs(spec, jobs, args.progress, "direction loops")
     return {"sizes": list(args.direction_sizes), "scores": list(args.direction_scores),
             "runs": [{"size": n, "runs": runs[n]} for n in args.direction_sizes],
             "differences": option_differences(direction_cells, ("classic",), args.direction_sizes,

@@ -31,7 +31,7 @@ from legiq_torch.study.scaling import (
     scaling_jobs,
     schedule_decay,
 )
-from legiq_torch.study.scaling_run import ScalingArgs
+from legiq_torch.study.scaling_args import ScalingArgs
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -8,6 +8,7 @@ _EXPORTS = {
     "add_dataclass_flags": "arguments",
     "add_engine_arguments": "arguments",
     "bench": "commands",
+    "check_reproduce_arguments": "commands",
     "check_device": "arguments",
     "compile_kernels": "commands",
     "dqn": "commands",

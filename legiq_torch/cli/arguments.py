@@ -16,8 +16,6 @@ import inspect
 import re
 from dataclasses import MISSING, fields
 
-import torch
-
 from legiq_torch.experiment.local_engine import ENGINES
 
 
@@ -30,6 +28,7 @@ class Parser(argparse.ArgumentParser):
 
 def check_device(device: str) -> None:
     """Raises ``ValueError`` unless a tensor can be made, computed on and read back on ``device``."""
+    import torch  # deferred: the commands check every flag that needs no torch before it loads (seconds)
 
     try:
         value = torch.ones(1, device=device).add(1).cpu().item()

@@ -1,6 +1,7 @@
 """The benchmark as a command (``legiq bench``, ``python scripts/bench.py``): the measurements of
 :func:`legiq_torch.bench.measure.run_bench` written into ``BENCH.md`` and a plot
-(:func:`legiq_torch.bench.report.write_bench_report`), the ratios printed.
+(:func:`legiq_torch.bench.report.write_bench_report`), the ratios printed. ``--out`` and
+``NUMBA_NUM_THREADS`` are checked before torch loads, the device and the backend after.
 
 Examples:
     $ legiq bench --quick --out my-bench
@@ -10,14 +11,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import torch
-
-from legiq_torch.backends import selection
-from legiq_torch.bench.measure import QUICK, BenchSpec, run_bench
-from legiq_torch.bench.report import write_bench_report
+from legiq_torch.backends.numba_environment import check_numba_threads
 from legiq_torch.cli.arguments import Parser, check_device
 from legiq_torch.core.config import BACKENDS
-from legiq_torch.experiment.output_folders import OutputError, check_target
+from legiq_torch.experiment.output_folders import check_target
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,10 +27,21 @@ def main(argv: list[str] | None = None) -> int:
                         help="learning loops to measure (auto: every one that runs here)")
     args = parser.parse_args(argv)
     try:
-        check_device(args.device)
+        check_numba_threads()
         check_target(args.out, {"BENCH.md": False, "figures": True}, swapped=False)
+    except ValueError as error:
+        parser.error(str(error))
+    # torch, the learners and matplotlib load only now, after the checks above (seconds).
+    import torch
+
+    from legiq_torch.backends import selection  # deferred: loads torch
+    from legiq_torch.bench.measure import QUICK, BenchSpec, run_bench  # deferred: loads the learners
+    from legiq_torch.bench.report import write_bench_report  # deferred: loads matplotlib
+
+    try:
+        check_device(args.device)
         selected = selection.select_backend(args.backend, args.device)
-    except (OutputError, ValueError) as error:
+    except ValueError as error:
         parser.error(str(error))
     torch.set_num_threads(1)  # as the reproduction does: the batched step is overhead-bound
     spec = QUICK if args.quick else BenchSpec()

@@ -4,7 +4,11 @@ backend's kernels into numba's on-disk cache) and the ``legiq`` dispatcher, whic
 :mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`).
 
 Bad arguments (the output folder and the device included) exit with status 2
-and a one-line error, before any work and before anything is written.
+and a one-line error, before any work and before anything is written; the
+checks that need no torch (the flags, ``--out``, the layouts, the run ids,
+``NUMBA_NUM_THREADS``, a Ray address's form) come before torch loads, so they
+answer in a fraction of a second. A closed stdout (``legiq ... | head -0``) is one
+line on stderr, status 1; warnings are one line each (``legiq: UserWarning: ...``).
 ``reproduce`` builds its folder aside and swaps it in whole (see
 :mod:`legiq_torch.experiment.output_folders`); finished loops are checkpointed beside it, so an
 interrupt (status 130, SIGTERM 143) or a dead worker (status 1) loses only
@@ -17,22 +21,24 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
-import torch
-
+from legiq_torch.backends.numba_environment import check_numba_threads
 from legiq_torch.cli.arguments import Parser, add_engine_arguments, check_device
-from legiq_torch.core.config import BACKENDS
+from legiq_torch.core.config import BACKENDS, LearnerConfig
+from legiq_torch.core.layout_files import PAPER_SIZES, PAPER_TASKS, LayoutError, layout_path
+from legiq_torch.core.options import add_option_arguments, options_from_arguments
 from legiq_torch.experiment.checkpoints import Checkpoints
 from legiq_torch.experiment.local_engine import Interrupted, NotEnoughMemory, WorkerDied, raise_on_sigterm
-from legiq_torch.experiment.run import run_experiment
-from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec
-from legiq_torch.core.options import add_option_arguments, options_from_arguments
-from legiq_torch.experiment.output_folders import OutputError, OutputFolder, work_dir, write_json_atomic
-from legiq_torch.core.tasks import PAPER_SIZES, PAPER_TASKS, LayoutError, paper_task
+from legiq_torch.experiment.output_folders import OutputError, OutputFolder, check_target, work_dir, write_json_atomic
+from legiq_torch.experiment.ray_engine import ClusterUnreachable, check_address
+from legiq_torch.experiment.run_ids import check_run_ids
+from legiq_torch.experiment.work_folders import STALE_DAYS, check_work_dir, hold, remove_stale
 
 
 def _integer(low: int, high: int | None, expected: str):
@@ -71,7 +77,7 @@ def reproduce_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-ablation", dest="ablation", action="store_false", help="skip the option ablation")
     parser.add_argument("--no-controls", dest="controls", action="store_false",
                         help="skip the controls (2x2 algorithm x decay, normalize at every size, the decay sweep)")
-    parser.add_argument("--replicates", type=int, default=0,
+    parser.add_argument("--replicates", type=_count, default=0,
                         help="extra replicates of the paper's cells on disjoint runs, for verdict stability")
     parser.add_argument("--no-figures", dest="figures", action="store_false", help="write results.json only")
     add_option_arguments(parser)  # --distances ... --q-temperature, from the options registry
@@ -92,14 +98,41 @@ def _duplicates(values: list) -> list:
     return sorted({v for v in values if values.count(v) > 1}, key=values.index)
 
 
+def check_reproduce_arguments(args: argparse.Namespace) -> None:
+    """The checks of ``legiq reproduce``'s arguments that need no torch, in the order a user would
+    fix them; each raises a one-line ``ValueError`` (:class:`~legiq_torch.core.layout_files.LayoutError`,
+    :class:`~legiq_torch.experiment.output_folders.OutputError`). The experiment's spec checks them
+    all again, with what needs torch (the device, the tasks' goal counts)."""
+    for flag, values in (("--tasks", args.tasks), ("--sizes", args.sizes)):
+        if _duplicates(values):
+            raise ValueError(f"{flag}: {', '.join(map(str, _duplicates(values)))} given more than once")
+    check_numba_threads()
+    LearnerConfig(**options_from_arguments(args))
+    for name in args.tasks:
+        for size in args.sizes:
+            layout_path(name, size)
+    if args.figures:
+        _check_figure_layouts()
+    runs = (args.replicates + 1) * args.runs
+    check_run_ids(tuple(args.tasks), tuple(args.sizes), runs, "--runs x (1 + --replicates)")
+    if args.engine == "ray":
+        check_address(args.ray_address)
+    check_work_dir(work_dir(check_target(args.out)))
+
+
 def reproduce(argv: list[str] | None = None) -> int:
     """``legiq reproduce``: runs the experiment, writes results.json, figures and REPORT.md."""
     parser = reproduce_parser()
     args = parser.parse_args(argv)
+    try:
+        check_reproduce_arguments(args)
+    except ValueError as error:
+        parser.error(str(error))
+    # torch, the learners and the experiment load only now, after the checks above (3 to 10 s here).
+    import torch
 
-    for flag, values in (("--tasks", args.tasks), ("--sizes", args.sizes)):
-        if _duplicates(values):
-            parser.error(f"{flag}: {', '.join(map(str, _duplicates(values)))} given more than once")
+    from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec  # deferred: loads torch and the learners
+
     options = options_from_arguments(args)
     try:
         spec = ExperimentSpec(
@@ -118,34 +151,47 @@ def reproduce(argv: list[str] | None = None) -> int:
             ray_address=args.ray_address,
         )
         check_device(args.device)
-        if args.figures:
-            _check_figure_layouts()
         folder = OutputFolder(args.out)
-    except (LayoutError, OutputError, ValueError) as error:
+    except ValueError as error:
         parser.error(str(error))
     except OSError as error:
         parser.error(f"--out: cannot write beside {args.out} ({error.strerror})")
     torch.set_num_threads(1)  # the batched step is overhead-bound; threads only contend
     raise_on_sigterm()
     with folder:
-        checkpoints = Checkpoints(work_dir(folder.target), checkpoint_spec(spec))
+        return _run_reproduce(parser, folder, Checkpoints(work_dir(folder.target), checkpoint_spec(spec)), spec, args)
+
+
+def _run_reproduce(parser, folder, checkpoints, spec, args) -> int:
+    """The run of ``legiq reproduce`` into ``folder``, its spec's checkpoints held: the exit status."""
+    stale = remove_stale(checkpoints.folder.parent, keep=checkpoints.folder)
+    if stale:
+        sys.stderr.write(f"legiq reproduce: removed {len(stale)} stale work folder(s) of runs that never finished "
+                         f"(untouched for {STALE_DAYS}+ days, held by no run) from {checkpoints.folder.parent}\n")
+    with contextlib.ExitStack() as held:
+        try:
+            held.enter_context(hold(checkpoints.folder))
+        except OSError as error:
+            parser.error(f"--out: cannot keep checkpoints in {checkpoints.folder} ({error.strerror})")
         try:
             return _reproduce_into(folder, checkpoints, spec, args)
-        except NotEnoughMemory as error:
+        except (NotEnoughMemory, ClusterUnreachable) as error:
             parser.error(str(error))
-        except (KeyboardInterrupt, WorkerDied) as error:
+        except (KeyboardInterrupt, WorkerDied, OSError) as error:  # OSError: a full disk, a file-size limit, ...
             return _stopped(error, folder, checkpoints)
 
 
 def _check_figure_layouts() -> None:
     for name, size in FIGURE_LAYOUTS:
         try:
-            paper_task(name, size)
+            layout_path(name, size)
         except LayoutError as error:
             raise LayoutError(f"{error} (the figures need it; --no-figures skips them)") from None
 
 
 def _reproduce_into(folder, checkpoints, spec, args) -> int:
+    from legiq_torch.experiment.run import run_experiment  # deferred: as the spec in reproduce
+
     began = time.perf_counter()
     results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
                              resume=args.resume, notice=lambda line: print(line, file=sys.stderr))
@@ -169,8 +215,13 @@ def _reproduce_into(folder, checkpoints, spec, args) -> int:
 
 def _stopped(error: BaseException, folder, checkpoints) -> int:
     """One line for an interrupted run or a dead worker; the exit status."""
-    kept = len(list(checkpoints.folder.glob("loop-*.json")))
+    try:
+        kept = len(list(checkpoints.folder.glob("loop-*.json")))
+    except OSError:
+        kept = 0
     what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
+    if isinstance(error, OSError):
+        what = f"cannot write {error.filename or 'a file'} ({error.strerror or error})"
     state = "holds the new run" if folder.committed else "left as it was"
     sys.stderr.write(f"legiq reproduce: {what}; {folder.target} {state}; {kept} finished loops kept in "
                      f"{checkpoints.folder} (rerun with --resume to reuse them)\n")
@@ -206,17 +257,24 @@ def compile_kernels(argv: list[str]) -> int:
     """``legiq compile``: :func:`legiq_torch.agents.compile_cache.warm_up_compiled`, so that the first run of the
     compiled backend after an install does not pay numba's compile (the set-up script runs it)."""
     parser = Parser(prog="legiq compile", description="Compiles the compiled backend's numba kernels (the learning "
-                    "loop and the metrics' walk) into numba's on-disk cache, once per install (about 6 s).")
+                    "loop and the metrics' walk) into numba's on-disk cache, once per install (about 6 s); "
+                    "cache files numba cannot read are moved aside first and compiled anew.")
     parser.parse_args(argv)
-    from legiq_torch.agents.compile_cache import warm_up_compiled  # deferred: the learners and metrics load numba
-    from legiq_torch.backends.selection import compiled_available  # deferred: as the warm-up, for this command only
+    try:
+        check_numba_threads()
+    except ValueError as error:
+        parser.error(str(error))
+    from legiq_torch.backends.selection import compiled_available  # deferred: loads torch, after the check
 
     if not compiled_available():
         print("numba is not installed (the 'compiled' extra): nothing to compile; the torch backend needs none")
         return 0
+    from legiq_torch.agents.compile_cache import warm_up_compiled  # deferred: the learners and metrics load numba
+    from legiq_torch.backends.numba_environment import cache_folder  # deferred: asks numba, loaded by the warm-up
+
     began = time.perf_counter()
     warm_up_compiled()
-    print(f"compiled the kernels into numba's cache in {time.perf_counter() - began:.1f} s")
+    print(f"compiled the kernels into numba's cache ({cache_folder()}) in {time.perf_counter() - began:.1f} s")
     return 0
 
 
@@ -232,4 +290,26 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] not in commands:
         sys.stderr.write(usage)
         return 2
-    return commands[argv[0]](argv[1:])
+    with _one_line_warnings():
+        try:
+            return commands[argv[0]](argv[1:])
+        except BrokenPipeError:
+            # The reader of stdout went away (``| head``); what the command wrote to files stays written.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so that the exit's flush is silent
+            sys.stderr.write(f"legiq {argv[0]}: stdout was closed (broken pipe); its lines were not all printed\n")
+            return 1
+
+
+@contextlib.contextmanager
+def _one_line_warnings():
+    """Warnings printed as one line each, ``legiq: UserWarning: ...``, while a command runs."""
+    shown = warnings.formatwarning
+    warnings.formatwarning = lambda message, category, *where, **line: f"legiq: {category.__name__}: {message}\n"
+    try:
+        yield
+    finally:
+        warnings.formatwarning = shown
+
+
+if __name__ == "__main__":  # python -m legiq_torch.cli.commands reproduce ...
+    sys.exit(main())

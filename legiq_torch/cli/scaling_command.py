@@ -1,8 +1,11 @@
 """The scaling study as a command (``legiq scaling``, ``python scripts/scaling.py``).
 
-One flag per field of :class:`~legiq_torch.study.scaling_run.ScalingArgs`;
+One flag per field of :class:`~legiq_torch.study.scaling_args.ScalingArgs`;
 :func:`main` runs :func:`~legiq_torch.study.scaling_run.run` and writes
 ``scaling.json``, ``SCALING.md`` and the figures (:mod:`legiq_torch.study.scaling_report`).
+The flags, ``--out`` and ``NUMBA_NUM_THREADS`` are checked before torch loads (one line, status 2,
+in a fraction of a second); every part's loops are planned and checked (the specs, the memory)
+before any work.
 
 Examples:
     $ legiq scaling --quick --out my-reports
@@ -12,12 +15,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import torch
-
+from legiq_torch.backends.numba_environment import check_numba_threads
 from legiq_torch.cli.arguments import Parser, add_dataclass_flags
-from legiq_torch.experiment.output_folders import write_json_atomic
-from legiq_torch.study.scaling_report import write_scaling_report
-from legiq_torch.study.scaling_run import ScalingArgs, run
+from legiq_torch.experiment.output_folders import check_target, write_json_atomic
+from legiq_torch.experiment.ray_engine import ClusterUnreachable
+from legiq_torch.study.scaling_args import ScalingArgs
+
+# What the command writes into --out, with whether each is a folder.
+SCALING_ENTRIES = {"scaling.json": False, "SCALING.md": False, "figures": True}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,12 +31,27 @@ def main(argv: list[str] | None = None) -> int:
     add_dataclass_flags(parser, ScalingArgs)
     given = {k: v for k, v in vars(parser.parse_args(argv)).items() if v is not None}
     try:
+        check_numba_threads()
+        check_target(given.get("out", ScalingArgs.out), SCALING_ENTRIES, swapped=False)
         args = ScalingArgs(**given)
         args.resolved()
     except ValueError as error:
         parser.error(str(error))
+    # torch, the learners and matplotlib load only now, after the checks above (seconds).
+    import torch
+
+    from legiq_torch.study.scaling_report import write_scaling_report  # deferred: loads matplotlib
+    from legiq_torch.study.scaling_run import check_plan, run  # deferred: loads torch and the learners
+
+    try:
+        plan = check_plan(args)
+    except ValueError as error:  # NotEnoughMemory among them
+        parser.error(str(error))
     torch.set_num_threads(1)
-    document = run(args)
+    try:
+        document = run(args, plan)
+    except ClusterUnreachable as error:
+        parser.error(str(error))
     out = Path(args.out)
     write_json_atomic(document, out / "scaling.json")
     report = write_scaling_report(document, out)

@@ -48,7 +48,8 @@ def check_work_dir(work: Path) -> None:
 @contextlib.contextmanager
 def hold(folder: Path) -> Iterator[None]:
     """Makes ``folder`` (a spec's checkpoints) and holds it for the block: :func:`remove_stale` leaves it
-    alone. Raises ``OSError`` naming it where it cannot be made or written in."""
+    alone. Raises ``OSError`` naming it where it cannot be made or written in. Left empty (a run refused
+    before its first loop), it is removed after the block, and its work folder if that is empty too."""
     folder.mkdir(parents=True, exist_ok=True)
     tempfile.TemporaryFile(dir=folder).close()  # writable: refused now, not at the first finished loop
     fd = os.open(folder, os.O_RDONLY)
@@ -57,6 +58,9 @@ def hold(folder: Path) -> Iterator[None]:
         yield
     finally:
         os.close(fd)
+        for empty in (folder, folder.parent):
+            with contextlib.suppress(OSError):  # not empty, or gone
+                empty.rmdir()
 
 
 def _newest(folder: Path) -> float:

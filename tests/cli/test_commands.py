@@ -149,3 +149,102 @@ def test_reproduce_without_figures_never_imports_torchrl_tensordict_nor_matplotl
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split("\n")[-2] == "0 []"  # the command's status, then the modules it loaded
+
+
+def _layouts_with_copies(tmp_path: Path, count: int) -> Path:
+    """A layouts folder: the package's, and ``count`` copies of classic 3 named t1 ... t{count}."""
+    folder = tmp_path / "layouts"
+    folder.mkdir()
+    for path in (ROOT / "legiq_torch" / "core" / "layouts").glob("*.txt"):
+        (folder / path.name).write_text(path.read_text())
+    for i in range(1, count + 1):
+        (folder / f"t{i}_3.txt").write_text((folder / "classic_3.txt").read_text())
+    return folder
+
+
+def _symlink_loop(tmp_path: Path) -> Path:
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    return tmp_path / "a"
+
+
+@pytest.mark.parametrize("args, message", [
+    # Each was a traceback, or failed late (after the experiment) or blamed the wrong thing.
+    (["--tasks", "sub/classic"], "task 'sub/classic': expected a layout's name"),
+    (["--runs", "300", "--replicates", "3500"],  # before: failed on loop 1,402 (run id past 2**20)
+     "--runs x (1 + --replicates): 1050300 runs per task and size do not fit the run ids' 20-bit run index"),
+    (["--replicates", "-1"], "--replicates: expected an integer >= 0, got -1"),
+    (["--engine", "ray", "--ray-address", "nonsense"],
+     "ray_address: expected 'auto', 'local', HOST:PORT or ray://HOST:PORT, got 'nonsense'"),
+])
+def test_reproduce_refuses_before_loading_torch_what_needs_no_torch(legiq, tmp_path, args, message):
+    done = legiq("reproduce", *SMALL, "--out", str(tmp_path / "out"), *args)
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
+
+
+def test_fourteen_tasks_overflow_the_run_ids_task_index_and_are_refused(legiq, tmp_path, monkeypatch):
+    # The paper's tasks take indices 0-2, another 3 plus its place: t14 (place 13) would take 16 of 0-15.
+    monkeypatch.setenv("LEGIQ_LAYOUTS", str(_layouts_with_copies(tmp_path, 14)))
+    tasks = [f"t{i}" for i in range(1, 15)]
+    done = legiq("reproduce", *SMALL, "--no-figures", "--tasks", *tasks, "--out", str(tmp_path / "out"))
+    assert done.returncode == 2 and "tasks: task 't14' would take task index 16" in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_a_layouts_folder_that_does_not_exist_is_named_not_blamed_on_out(legiq, tmp_path, monkeypatch):
+    monkeypatch.setenv("LEGIQ_LAYOUTS", str(tmp_path / "nonexistent"))
+    done = legiq("reproduce", *SMALL, "--out", str(tmp_path / "out"))
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == f"legiq reproduce: error: LEGIQ_LAYOUTS: {tmp_path / 'nonexistent'} is not a folder; " \
+                          "expected the folder of layout files\n"  # before: "--out: cannot write beside ..."
+
+
+@pytest.mark.parametrize("target, message", [
+    (_symlink_loop, "is a symlink loop; expected a folder"),  # before: RuntimeError: Symlink loop from ...
+    (lambda p: p / ("n" * 256), "is 256 bytes long; a file name holds at most 255"),
+])
+def test_odd_out_paths_are_one_line(legiq, tmp_path, target, message):
+    done = legiq("reproduce", *SMALL, "--out", str(target(tmp_path)))
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_a_work_folder_that_is_a_file_is_refused_before_any_work(legiq, tmp_path):
+    (tmp_path / ".out.legiq-work").write_text("x")  # before: NotADirectoryError at the first finished loop
+    done = legiq("reproduce", *SMALL, "--out", str(tmp_path / "out"))
+    assert done.returncode == 2 and f"{tmp_path / '.out.legiq-work'} (where unfinished runs keep" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_scaling_and_bench_refuse_an_out_that_is_a_file_in_one_line(legiq, tmp_path):
+    out = _file(tmp_path)
+    for command in ("scaling", "bench"):
+        done = legiq(command, "--out", str(out))  # scaling before: FileExistsError after the whole study
+        assert done.returncode == 2, done.stderr
+        assert done.stderr == f"legiq {command}: error: --out: {out} is a file; expected a folder (new, or from an " \
+                              "earlier run)\n"
+
+
+def test_scaling_out_a_file_answers_in_one_line_without_loading_torch(tmp_path):
+    out = _file(tmp_path)
+    probe = ("import sys, time; began = time.perf_counter(); from legiq_torch.cli.commands import main\n"
+             f"try: main(['scaling', '--out', {str(out)!r}])\n"
+             "except SystemExit as stop: print(stop.code, time.perf_counter() - began, "
+             "sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'numpy', 'numba', 'torchrl', 'matplotlib'}))")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=60)
+    code, seconds, loaded = done.stdout.split(" ", 2)
+    assert (code, loaded.strip()) == ("2", "[]"), done.stderr
+    assert done.stderr.count("\n") == 1 and "is a file" in done.stderr
+    assert float(seconds) < 1.0  # import and answer; about 0.15 s of CPU (torch alone takes seconds)
+
+
+@pytest.mark.parametrize("module", ["legiq_torch.cli", "legiq_torch.cli.commands"])
+def test_python_m_runs_the_command(module):
+    # Before: "No module named legiq_torch.cli.__main__" (status 1), and legiq_torch.cli.commands did nothing (status 0).
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-m", module, "reproduce", "--runs", "0"], capture_output=True, text=True,
+                          env=env, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr == "legiq reproduce: error: argument --runs: expected an integer >= 1, got 0\n"

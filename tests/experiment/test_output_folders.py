@@ -6,6 +6,7 @@ import json
 import math
 import os
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -14,8 +15,10 @@ from legiq_torch.experiment.output_folders import (
     OutputError,
     OutputFolder,
     check_target,
+    hidden_name,
     json_text,
     verify_output,
+    work_dir,
     write_json_atomic,
 )
 
@@ -168,3 +171,26 @@ def test_json_text_reads_back_as_json_does_with_each_list_of_scalars_on_one_line
     assert json.loads(text) == json.loads(json.dumps(document))
     assert ' "values": [1.5, 2, null, true, "a"],' in text.splitlines()  # one line, one space per level
     assert '   "per_run": [0.25, -1.0]' in text.splitlines()
+
+
+def test_a_legal_250_byte_name_gets_its_temporary_and_work_folders(tmp_path):
+    # Before: ".{name}.legiq-tmp-XXXXXXXX" passed 255 bytes and mkdtemp failed "File name too long".
+    target = tmp_path / ("r" * 250)
+    _write_run(target, {"results.json": "{}"})
+    assert sorted(verify_output(target)["files"]) == ["results.json"] and _siblings(tmp_path) == [target.name]
+    work = work_dir(target)
+    assert len(work.name) == 255 and work.parent == tmp_path and work.name.endswith(".legiq-work")
+    work.mkdir()  # a name the file system takes
+    assert work_dir(target) != work_dir(tmp_path / ("r" * 249 + "s"))  # the hash keeps long names apart
+
+
+def test_hidden_names_stay_as_they_were_for_short_names():
+    assert hidden_name(Path("reports"), ".legiq-work") == ".reports.legiq-work"
+    assert work_dir(Path("/x/reports")) == Path("/x/.reports.legiq-work")
+
+
+def test_a_symlink_loop_as_out_is_one_line(tmp_path):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    with pytest.raises(OutputError, match=f"^--out: {tmp_path / 'a'} is a symlink loop; expected a folder$"):
+        check_target(tmp_path / "a")

@@ -13,10 +13,11 @@ import torch
 
 from legiq_torch import paper_task
 from legiq_torch.agents.learners import make_learner
+from legiq_torch.backends import selection
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.scores import ShapingOptions
-from legiq_torch.experiment.run import run_experiment, run_size, what_ran
-from legiq_torch.experiment.spec import DECAY_SWEEP, Configuration, ExperimentSpec
+from legiq_torch.experiment.run import loop_backend, run_experiment, run_size, what_ran
+from legiq_torch.experiment.spec import DECAY_SWEEP, Configuration, ExperimentSpec, experiment_jobs
 from legiq_torch.results.result_cells import merge_cells
 from legiq_torch.results.schema import SCHEMA, cell_id, find_cell, find_comparison
 from legiq_torch.results.statistics import paired, welch
@@ -212,3 +213,16 @@ def test_a_batch_mixing_shaping_options_equals_one_batch_per_configuration():
         assert torch.equal(mixed_result.records["action"][: result.steps, block][taken], result.records["action"][taken])
     # the configurations really differ
     assert not torch.equal(mixed.state.q[:runs], mixed.state.q[2 * runs : 3 * runs])
+
+
+def test_each_loop_records_the_backend_that_ran_it(small_results, monkeypatch):
+    # The spec says backend "auto"; before, nothing said which loop ran (numba is in the test extra).
+    assert small_results["spec"]["backend"] == "auto"
+    assert [loop["backend"] for loop in small_results["loops"]] == ["compiled"] * len(small_results["loops"])
+    spec = ExperimentSpec(runs=2, tasks=("classic",), sizes=(3,), controls=False, ablation=False,
+                          options={"legibility_score": "progress"})  # the compiled kernel scores the paper's only
+    monkeypatch.setattr(selection, "_warned", set())  # as in a process that has not warned yet
+    with pytest.warns(UserWarning, match="backend='auto' runs the torch loop"):
+        assert {loop_backend(spec, job) for job in experiment_jobs(spec)} == {"torch"}
+    assert {loop_backend(ExperimentSpec(**{**spec.__dict__, "options": {}, "backend": "torch"}), job)
+            for job in experiment_jobs(spec)} == {"torch"}

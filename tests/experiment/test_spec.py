@@ -6,7 +6,6 @@ import pickle
 
 import pytest
 
-from legiq_torch.experiment.run_ids import run_id
 from legiq_torch.experiment.spec import MAX_BATCH_RUNS, ExperimentSpec, experiment_jobs
 
 
@@ -39,11 +38,22 @@ def test_bad_specs_raise_errors_naming_the_problem():
         ExperimentSpec(sweep_runs=-1)
 
 
-def test_run_ids_pack_size_task_and_run_and_reject_what_does_not_fit():
-    # 9 << 24 | 2 << 20 | 5 = 150994944 + 2097152 + 5
-    assert run_id(2, 9, 5) == 150994944 + 2097152 + 5
-    assert len({run_id(t, s, r) for t in (0, 15) for s in (3, 255) for r in (0, 2**20 - 1)}) == 8
-    for task_index, size, run, name in [(16, 9, 0, "task_index"), (0, 256, 0, "size"), (0, 9, 2**20, "run"),
-                                        (-1, 9, 0, "task_index")]:
-        with pytest.raises(ValueError, match=f"run_id: {name} must be in"):
-            run_id(task_index, size, run)
+@pytest.mark.parametrize("fields, message", [
+    # Each was accepted (runs=3.0 failed later, inside a loop; sizes=(3.0,) looked for classic_3.0.txt).
+    (dict(runs=True), "runs: expected an integer >= 1, got True"),
+    (dict(runs=3.0), "runs: expected an integer >= 1, got 3.0"),
+    (dict(sizes=(3.0,)), "sizes: expected an integer >= 1, got 3.0"),
+    (dict(replicates=1.5), "replicates: expected an integer >= 0, got 1.5"),
+    (dict(tasks=("classic", "classic")), "tasks: expected each once, got classic more than once"),
+    (dict(sizes=(3, 3)), "sizes: expected each once, got 3 more than once"),
+])
+def test_non_integer_and_repeated_fields_are_refused_in_one_line(fields, message):
+    with pytest.raises(ValueError, match=f"^{message}$"):
+        ExperimentSpec(**{"sizes": (3,), **fields})
+
+
+def test_replicates_past_the_run_ids_are_refused_before_any_loop():
+    # 3501 x 300 = 1050300 runs per task > 2**20 = 1048576; before, loop 1,402 raised inside the run.
+    with pytest.raises(ValueError, match=r"^runs x \(1 \+ replicates\): 1050300 runs per task and size do not fit"):
+        ExperimentSpec(runs=300, replicates=3500, sizes=(3,))
+    ExperimentSpec(runs=256, replicates=4095, sizes=(3,))  # 4096 x 256 = 2**20: the last that fits

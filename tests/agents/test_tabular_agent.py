@@ -13,7 +13,8 @@ from torchrl.envs import ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
 
 from support_agents import ALGORITHMS, TABLES, agent_env, assert_same_tables, config, make_base_env, small_learner
-from legiq_torch import GridWorldEnv, LegibleAgent, OnlineUpdate, OriginalAgent, TabularAgent, paper_task
+from legiq_torch import (GridWorldEnv, LegibleAgent, OnlineUpdate, OriginalAgent, TabularAgent, make_learner,
+                         paper_config, paper_task)
 from legiq_torch.agents.tabular_agent import _OPTION_FIELDS
 from legiq_torch.core.options import SHAPING_OPTIONS
 from legiq_torch.core.scores import ShapingOptions
@@ -187,3 +188,46 @@ def test_agent_on_cuda_learns_the_cpu_tables():
     agent.update(env.rollout(100, agent.policy(), break_when_any_done=False))
     for name in TABLES:
         assert torch.equal(getattr(agent, name).cpu(), getattr(cpu_agent, name)), name
+
+
+def _learner(task: str, runs: int = 2, **kwargs):
+    return make_learner(paper_task(task, 3), paper_config("modified", 3), runs=runs, seed=0, **kwargs)
+
+
+def test_a_state_of_other_tasks_is_refused_by_the_agent_and_the_learner():
+    # behind 3 and classic 3 have the same shapes (9 cells, 2 goals); before, the load was accepted.
+    behind, classic = _learner("behind"), _learner("classic")
+    for load in (lambda: classic.agent.load_state_dict(behind.agent.state_dict()),
+                 lambda: classic.load_state_dict(behind.state_dict())):
+        with pytest.raises(ValueError, match=r"^state_dict: the runs \[0, 1\] learned other tasks \(another start, "
+                                             r"goals or walls\) than this agent's; load an agent of the same tasks$"):
+            load()
+    before = classic.agent.q.clone()
+    classic.load_state_dict(_learner("classic").state_dict())  # the same tasks: accepted
+    assert torch.equal(classic.agent.q, before)
+
+
+def test_a_state_of_other_shapes_is_one_line():
+    # Before: torch's RuntimeError, one line per mismatched buffer.
+    with pytest.raises(ValueError, match=r"^state_dict: agent.q has the shape \[3, 2, 9, 4\], this agent's "
+                                         r"\[2, 2, 9, 4\] \(an agent of another size"):
+        _learner("classic").load_state_dict(_learner("classic", runs=3).state_dict())
+
+
+def test_a_state_without_task_signatures_loads_unchecked():
+    agent = LegibleAgent(config("modified"), 2, 9, 2)  # built by hand: no task to sign
+    learner = _learner("classic")
+    learner.agent.load_state_dict(agent.state_dict())
+    agent.load_state_dict(learner.agent.state_dict())
+
+
+def test_one_run_twice_is_refused_but_one_id_under_other_decays_or_options_is_not():
+    # Before: run_ids=[5, 5] gave two identical runs. An experiment's batch holds each id once per configuration.
+    with pytest.raises(ValueError, match=r"^run_ids: runs 0 and 1 are the same run \(run id 5, the same task, decay "
+                                         r"and options: one random stream\); expected distinct run ids$"):
+        _learner("classic", run_ids=[5, 5])
+    _learner("classic", run_ids=[5, 5], decays=[0.05, 0.01])
+    _learner("classic", run_ids=[5, 5],
+             shaping=ShapingOptions.per_run([ShapingOptions(), ShapingOptions(normalize=True)], "cpu"))
+    make_learner([paper_task("classic", 3), paper_task("behind", 3)], paper_config("modified", 3), runs=2,
+                 run_ids=[5, 5])  # one id on two tasks: two runs

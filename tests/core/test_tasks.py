@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 import re
+import threading
 
 import pytest
 import torch
@@ -341,11 +343,32 @@ def test_observer_posterior_between_5_golden_values():
     torch.testing.assert_close(post[7], torch.tensor([expected, 1 - expected], dtype=torch.float64))
 
 
-def test_the_layouts_variable_s_former_name_is_refused_not_ignored(monkeypatch):
-    # LEGIQ_ENVS was renamed LEGIQ_LAYOUTS with the layouts' move into the package.
-    from legiq_torch.core.layout_files import layouts_dir
+def test_a_fifo_is_refused_and_never_read(tmp_path):
+    # Before: load_task opened the FIFO for reading and blocked until a writer came, forever.
+    fifo = tmp_path / "layout.txt"
+    os.mkfifo(fifo)
+    outcome = []
+    reader = threading.Thread(target=lambda: outcome.append(_raised(load_task, fifo)), daemon=True)
+    reader.start()
+    reader.join(10)
+    assert not reader.is_alive(), "load_task blocked on a FIFO"
+    assert outcome == [f"LayoutError: {fifo}: a FIFO; expected a layout file"]
 
-    monkeypatch.delenv("LEGIQ_LAYOUTS", raising=False)
-    monkeypatch.setenv("LEGIQ_ENVS", "/nowhere")
-    with pytest.raises(ValueError, match="^LEGIQ_ENVS: renamed LEGIQ_LAYOUTS"):
-        layouts_dir()
+
+def _raised(function, *args) -> str:
+    try:
+        function(*args)
+    except Exception as error:  # noqa: BLE001 - the test reads what was raised
+        return f"{type(error).__name__}: {error}"
+    return "nothing raised"
+
+
+def test_a_folder_is_refused_as_a_layout(tmp_path):
+    assert _raised(load_task, tmp_path).startswith(f"LayoutError: {tmp_path}: ")
+
+
+def test_a_task_whose_start_is_a_goal_is_refused():
+    # Before: Task("x", 3, 6, (6, 8)) was accepted and ran (every episode over at its first step).
+    with pytest.raises(ValueError, match=r"^start: cell 6 is goal 0; a task's start is not one of its goals$"):
+        Task("x", 3, 6, (6, 8))
+    assert Task("x", 3, 1, (6, 8)).start == 1

@@ -177,6 +177,8 @@ def _run_reproduce(parser, folder, checkpoints, spec, args) -> int:
             return _reproduce_into(folder, checkpoints, spec, args)
         except (NotEnoughMemory, ClusterUnreachable) as error:
             parser.error(str(error))
+        except BrokenPipeError:  # stdout's reader went away: main says so
+            raise
         except (KeyboardInterrupt, WorkerDied, OSError) as error:  # OSError: a full disk, a file-size limit, ...
             return _stopped(error, folder, checkpoints)
 
@@ -221,7 +223,7 @@ def _stopped(error: BaseException, folder, checkpoints) -> int:
         kept = 0
     what = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
     if isinstance(error, OSError):
-        what = f"cannot write {error.filename or 'a file'} ({error.strerror or error})"
+        what = f"cannot write {error.filename} ({error.strerror})" if error.filename else f"a write failed ({error})"
     state = "holds the new run" if folder.committed else "left as it was"
     sys.stderr.write(f"legiq reproduce: {what}; {folder.target} {state}; {kept} finished loops kept in "
                      f"{checkpoints.folder} (rerun with --resume to reuse them)\n")
@@ -292,7 +294,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     with _one_line_warnings():
         try:
-            return commands[argv[0]](argv[1:])
+            status = commands[argv[0]](argv[1:])
+            sys.stdout.flush()  # a closed stdout shows here, not as the interpreter's exit traceback
+            return status
         except BrokenPipeError:
             # The reader of stdout went away (``| head``); what the command wrote to files stays written.
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so that the exit's flush is silent

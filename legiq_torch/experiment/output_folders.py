@@ -370,7 +370,8 @@ def write_json_atomic(document, path: str | os.PathLike) -> None:
 
     NaN is written as JSON ``NaN`` (Python's ``json`` reads it back). The
     file gets the umask's ordinary mode (``0o644`` under ``022``), not
-    ``mkstemp``'s ``0o600``.
+    ``mkstemp``'s ``0o600``. A failed write (a full disk, a file-size limit)
+    raises an ``OSError`` naming ``path`` and leaves no temporary file.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -380,7 +381,9 @@ def write_json_atomic(document, path: str | os.PathLike) -> None:
             handle.write(json_text(document) + "\n")
         os.chmod(tmp, file_mode())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as error:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(error, OSError) and error.filename is None:  # a write's ENOSPC or EFBIG names no file
+            raise OSError(error.errno, error.strerror, str(path)) from error
         raise

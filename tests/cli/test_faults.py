@@ -1,4 +1,5 @@
-"""Fault injection on small runs: killed parents and workers, interrupts, two writers.
+"""Fault injection on small runs: killed parents and workers, interrupts, two writers, a file-size limit
+and a full disk, a closed stdout, stale and unwritable work folders, a long output name.
 
 Each test checks that the output folder then holds exactly one consistent run
 (its manifest's hashes match) or the untouched earlier one, and that no process
@@ -8,8 +9,11 @@ of the run survives. The runs are real ``legiq reproduce`` processes
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import re
+import resource
 import shutil
 import signal
 import subprocess
@@ -199,3 +203,90 @@ def test_two_writers_on_one_folder_leave_one_whole_run(out):
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     assert files == sorted([*manifest["files"], "MANIFEST.json"])
     assert sorted(p.name for p in out.parent.iterdir()) == ["out"]
+
+
+def _file_size_limit(limit: int):
+    """A ``preexec_fn``: files of the child may grow to ``limit`` bytes (a write past it fails EFBIG; Python
+    ignores the SIGXFSZ that comes with it)."""
+    return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+
+def test_a_file_size_limit_mid_run_is_one_line_naming_the_file(out, earlier):
+    # 64 KiB: the first loop's checkpoint (about 100 KiB) is refused. Before: a traceback.
+    done = subprocess.run([sys.executable, "-c", CODE, "reproduce", *SMALL, "--seed", "5", "--out", str(out)],
+                          capture_output=True, text=True, timeout=TIMEOUT, preexec_fn=_file_size_limit(64 * 1024))
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 1 and len(lines) == 1, done.stderr
+    assert re.match(rf"legiq reproduce: cannot write {re.escape(str(work_dir(out)))}/\w+/loop-\d+\.json \(File too "
+                    r"large\); .* left as it was", lines[0]), lines[0]
+    assert_untouched(out, earlier)
+    assert sorted(p.name for p in out.parent.iterdir()) == ["out"]  # no temporary folder, no empty work folder
+
+
+def test_a_full_disk_mid_run_is_one_line_naming_the_file(out, earlier, monkeypatch, capsys):
+    from legiq_torch.cli import commands
+
+    def full(document, path):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    monkeypatch.setattr(commands, "write_json_atomic", full)  # results.json, after the loops
+    status = commands.main(["reproduce", *SMALL, "--workers", "1", "--no-controls", "--seed", "5", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert status == 1 and err.count("\n") == 1, err
+    assert "cannot write " in err and "results.json (No space left on device);" in err and "left as it was" in err
+    assert_untouched(out, earlier)
+
+
+def test_a_closed_stdout_is_one_line_and_the_run_is_written(tmp_path):
+    # `legiq reproduce ... | true`: the reader is gone when the closing line is printed. Before: a traceback.
+    process = subprocess.Popen([sys.executable, "-c", CODE, "reproduce", *SMALL, "--workers", "1", "--no-figures",
+                                "--out", str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process.stdout.close()
+    stderr = process.stderr.read()
+    assert process.wait(timeout=TIMEOUT) == 1
+    assert stderr == "legiq reproduce: stdout was closed (broken pipe); its lines were not all printed\n"
+    assert verify_output(tmp_path / "out")["seed"] == 0
+
+
+def test_stale_work_folders_are_removed_and_said_so(tmp_path, capsys):
+    from legiq_torch.cli.commands import main
+
+    work = work_dir(tmp_path / "out")
+    stale, recent = work / "0123456789abcdef", work / "fedcba9876543210"
+    for folder in (stale, recent):
+        folder.mkdir(parents=True)
+        (folder / "loop-000.json").write_text("[]")
+    month_ago = time.time() - 30 * 86400
+    for path in (stale / "loop-000.json", stale):
+        os.utime(path, (month_ago, month_ago))
+    assert main(["reproduce", *SMALL, "--workers", "1", "--no-controls", "--no-figures", "--out",
+                 str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert f"removed 1 stale work folder(s) of runs that never finished (untouched for 7+ days, held by no run) " \
+           f"from {work}" in err
+    assert sorted(p.name for p in work.iterdir()) == [recent.name]  # the recent one stays for its --resume
+
+
+def test_an_unwritable_checkpoint_folder_is_refused_before_any_loop(tmp_path, monkeypatch, capsys):
+    from legiq_torch.cli.commands import main
+    from legiq_torch.experiment import work_folders
+
+    def read_only(dir):  # what a read-only folder answers (root writes anywhere, so it is staged)
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), dir)
+
+    monkeypatch.setattr(work_folders.tempfile, "TemporaryFile", read_only)
+    with pytest.raises(SystemExit) as stop:
+        main(["reproduce", *SMALL, "--workers", "1", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.count("\n") == 1
+    assert err.startswith(f"legiq reproduce: error: --out: cannot keep checkpoints in {work_dir(tmp_path / 'out')}/")
+    assert err.endswith("(Permission denied)\n")
+
+
+def test_a_250_byte_out_name_runs(tmp_path):
+    # Legal (255 is the limit), refused before: the temporary folder's prefix pushed it past 255.
+    from legiq_torch.cli.commands import main
+
+    out = tmp_path / ("o" * 250)
+    assert main(["reproduce", *SMALL, "--workers", "1", "--no-controls", "--no-figures", "--out", str(out)]) == 0
+    assert verify_output(out)["seed"] == 0 and sorted(p.name for p in tmp_path.iterdir()) == [out.name]

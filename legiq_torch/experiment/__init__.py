@@ -40,6 +40,7 @@ _EXPORTS = {
     "raise_on_sigterm": "local_engine",
     "remove_stale": "work_folders",
     "remove_stale_temps": "output_folders",
+    "remove_unheld": "output_folders",
     "require_ray": "ray_engine",
     "run_experiment": "run",
     "run_id": "run_ids",

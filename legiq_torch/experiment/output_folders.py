@@ -187,22 +187,25 @@ def hidden_name(target: Path, tag: str, room: int = 0) -> str:
 _TEMP_ROOM = 12
 
 
+def remove_unheld(folder: Path) -> bool:
+    """Removes ``folder`` unless a live process holds a lock on it (``flock``); whether it did."""
+    try:
+        fd = _lock(folder)
+    except OSError:
+        return False
+    if fd is None:
+        return False  # a live writer's
+    try:
+        shutil.rmtree(folder, ignore_errors=True)
+        return True
+    finally:
+        os.close(fd)
+
+
 def remove_stale_temps(target: Path) -> list[Path]:
     """Removes the temporary folders of dead writers beside ``target``; returns them."""
-    removed = []
-    for candidate in target.parent.glob(glob.escape(hidden_name(target, _TEMP_TAG, _TEMP_ROOM)) + "*"):
-        try:
-            fd = _lock(candidate)
-        except OSError:
-            continue
-        if fd is None:
-            continue  # a live writer's
-        try:
-            shutil.rmtree(candidate, ignore_errors=True)
-            removed.append(candidate)
-        finally:
-            os.close(fd)
-    return removed
+    candidates = target.parent.glob(glob.escape(hidden_name(target, _TEMP_TAG, _TEMP_ROOM)) + "*")
+    return [candidate for candidate in candidates if remove_unheld(candidate)]
 
 
 def _exchange(new: Path, target: Path) -> bool:

@@ -26,13 +26,12 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
-import shutil
 import tempfile
 import time
 from pathlib import Path
 from typing import Iterator
 
-from legiq_torch.experiment.output_folders import OutputError
+from legiq_torch.experiment.output_folders import OutputError, remove_unheld
 
 STALE_DAYS = 7  # a work folder untouched this long, and held by no run, is removed
 
@@ -82,19 +81,9 @@ def remove_stale(work: Path, keep: Path, days: float = STALE_DAYS) -> list[Path]
         if folder == keep or folder.is_symlink() or not folder.is_dir():
             continue
         try:
-            if _newest(folder) > limit:
-                continue
-            fd = os.open(folder, os.O_RDONLY)
-        except OSError:
+            old = _newest(folder) <= limit
+        except OSError:  # removed meanwhile
             continue
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:  # a live run holds it
-            os.close(fd)
-            continue
-        try:
-            shutil.rmtree(folder, ignore_errors=True)
+        if old and remove_unheld(folder):  # held: a live run uses it
             removed.append(folder)
-        finally:
-            os.close(fd)
     return removed

@@ -19,6 +19,7 @@ from legiq_torch import load_task, paper_task
 from legiq_torch.agents.kernel_inputs import kernel_arguments
 from legiq_torch.agents.learners import make_learner
 from legiq_torch.backends import cpu_kernel, selection
+from legiq_torch.backends.numba_environment import cache_folder
 from legiq_torch.backends.cpu import run_compiled
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.stream_words import mix32_int
@@ -144,7 +145,8 @@ def test_compile_command_fills_the_cache_and_says_so(capsys):
     from legiq_torch.cli.commands import main
 
     assert main(["compile"]) == 0
-    assert capsys.readouterr().out.startswith("compiled the kernels into numba's cache in ")
+    out = capsys.readouterr().out
+    assert out.startswith(f"compiled the kernels into numba's cache ({cache_folder()}) in ") and out.endswith(" s\n")
 
 
 def test_the_kernels_hash_is_the_cores_mix32_int_compiled():

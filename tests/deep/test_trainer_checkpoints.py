@@ -15,7 +15,7 @@ from legiq_torch import paper_task
 from legiq_torch.core.config import paper_config
 from legiq_torch.deep.checkpoints import TrainerRandomStream
 from legiq_torch.deep.torchrl_trainer import make_trainer
-from legiq_torch.deep.training import DQNConfig, make_agent
+from legiq_torch.deep.training import AGENTS, DQNConfig, make_agent
 
 ROOT = Path(__file__).resolve().parents[2]
 DQN = DQNConfig(hidden=(16,), batch_size=16, anneal_frames=100)
@@ -75,8 +75,10 @@ def test_a_trainer_resumed_from_its_file_ends_bitwise_as_the_uninterrupted_one(a
     _assert_same(_outcome(resumed), _outcome(whole))
 
 
-def test_the_trainer_file_loads_with_weights_only(tmp_path):
-    trainer = _trainer("legible_dqn", save_trainer_file=tmp_path / "trainer.pt")
+@pytest.mark.parametrize("agent", AGENTS)
+def test_the_trainer_file_loads_with_weights_only(agent, tmp_path):
+    # Loading never runs code: every agent's trainer file holds tensors, dicts, lists and numbers only.
+    trainer = _trainer(agent, save_trainer_file=tmp_path / "trainer.pt")
     _stop_at(trainer, STOP)
     trainer.train()
     saved = torch.load(tmp_path / "trainer.pt", weights_only=True)

@@ -106,12 +106,15 @@ def test_ablation_switches_each_option_once_per_task(small_results):
     assert switched == {(t, o) for t in ("classic", "between") for o in options}
 
 
-def test_a_configuration_repeated_in_one_batch_gives_the_same_runs():
+def test_a_configuration_gives_the_same_runs_wherever_it_sits_in_its_batch():
+    # Alone, and behind another decay's runs (the same run ids: one batch holds each id once per configuration;
+    # the learner refuses one configuration twice, which would be the same runs twice).
     spec = ExperimentSpec(runs=3, tasks=("classic",), sizes=(3,))
     config = spec.config("modified", 3)
-    cells, _ = run_size(spec, 3, [Configuration(config, runs=3), Configuration(config, (("decay", config.decay),), 3,
-                                                                                "variant")], progress=False)
-    assert _same(cells[0]["values"], cells[1]["values"])
+    alone, _ = run_size(spec, 3, [Configuration(config, runs=3)], progress=False)
+    behind, _ = run_size(spec, 3, [Configuration(config.replace(decay=0.0), (("decay", 0.0),), 3, "variant"),
+                                   Configuration(config, runs=3)], progress=False)
+    assert _same(alone[0]["values"], behind[1]["values"]) and not _same(behind[0]["values"], behind[1]["values"])
 
 
 def test_cells_of_run_chunks_merge_into_the_cell_of_all_runs():

@@ -9,6 +9,7 @@ _EXPORTS = {
     "add_engine_arguments": "arguments",
     "add_overwrite_argument": "arguments",
     "bench": "commands",
+    "check_reproduce_arguments": "commands",
     "check_device": "arguments",
     "compile_kernels": "commands",
     "dqn": "commands",

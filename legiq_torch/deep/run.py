@@ -36,7 +36,7 @@ from legiq_torch.experiment.run import init_one_core_worker, run_experiment, ver
 from legiq_torch.experiment.spec import ExperimentSpec
 from legiq_torch.results.metrics import run_metrics
 from legiq_torch.core.options import check_integer
-from legiq_torch.experiment.output_folders import write_json_atomic
+from legiq_torch.experiment.json_files import write_json_atomic
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.results.schema import SCHEMA, algorithm_label, cell_id, find_cell
 from legiq_torch.results.statistics import summarize

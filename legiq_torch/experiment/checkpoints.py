@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from legiq_torch.core.version import package_version
-from legiq_torch.experiment.output_folders import write_json_atomic
+from legiq_torch.experiment.json_files import write_json_atomic
 
 FORMAT = "legiq-loop-checkpoint/1"
 _FIELDS = ("format", "spec_key", "code", "version", "loop", "sha256", "output")

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import glob
 import hashlib
 import json
 import os
@@ -63,6 +64,7 @@ _TEMP_TAG = ".legiq-tmp-"
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 OVERWRITE_HINT = "pass --overwrite to write the run into it anyway (its files replace those of the same names; " \
                  "nothing else is touched)"
+NAME_MAX = 255  # bytes of one file name (Linux, macOS)
 
 
 class OutputError(ValueError):
@@ -86,7 +88,15 @@ def check_target(out: str | os.PathLike, entries: dict[str, bool] = RUN_ENTRIES,
     folder, a folder above it or a mount point.
     """
     given = Path(out)
-    target = given.resolve()
+    try:
+        target = given.resolve()
+    except RuntimeError:  # Python 3.11's "Symlink loop from ..." (an OSError ELOOP from 3.13)
+        raise OutputError(f"--out: {given} is a symlink loop; expected a folder") from None
+    except OSError as error:
+        raise OutputError(f"--out: cannot resolve {given} ({error.strerror})") from None
+    if len(os.fsencode(target.name)) > NAME_MAX:
+        raise OutputError(f"--out: the name {target.name[:40]}... is {len(os.fsencode(target.name))} bytes long; "
+                          f"a file name holds at most {NAME_MAX}")
     if target.exists() and not target.is_dir():
         raise OutputError(f"--out: {given} is a file; expected a folder (new, or from an earlier run)")
     for name, is_dir in entries.items():
@@ -248,22 +258,49 @@ def _lock(path: Path) -> int | None:
     return fd
 
 
+def hidden_name(target: Path, tag: str, room: int = 0) -> str:
+    """The name ``.{name}{tag}`` of a hidden file beside ``target``, its name cut and hashed where the
+    name (with ``room`` bytes more for what is appended to it) would pass :data:`NAME_MAX` bytes: a
+    legal 250-byte ``--out`` name gets its temporary folders and work folder too.
+
+    Examples:
+        >>> hidden_name(Path("reports"), ".legiq-work")
+        '.reports.legiq-work'
+        >>> len(hidden_name(Path("a" * 250), ".legiq-work"))
+        255
+    """
+    name = target.name
+    if len(os.fsencode(f".{name}{tag}")) + room <= NAME_MAX:
+        return f".{name}{tag}"
+    digest = hashlib.sha256(os.fsencode(name)).hexdigest()[:16]
+    while len(os.fsencode(f".{name}-{digest}{tag}")) + room > NAME_MAX:
+        name = name[:-1]
+    return f".{name}-{digest}{tag}"
+
+
+# mkdtemp's random part: what follows a temp prefix.
+_TEMP_ROOM = 8
+
+
+def remove_unheld(folder: Path) -> bool:
+    """Removes ``folder`` unless a live process holds a lock on it (``flock``); whether it did."""
+    try:
+        fd = _lock(folder)
+    except OSError:
+        return False
+    if fd is None:
+        return False  # a live writer's
+    try:
+        shutil.rmtree(folder, ignore_errors=True)
+        return True
+    finally:
+        os.close(fd)
+
+
 def remove_stale_temps(target: Path) -> list[Path]:
     """Removes the temporary folders of dead writers beside ``target``; returns them."""
-    removed = []
-    for candidate in target.parent.glob(f".{target.name}{_TEMP_TAG}*"):
-        try:
-            fd = _lock(candidate)
-        except OSError:
-            continue
-        if fd is None:
-            continue  # a live writer's
-        try:
-            shutil.rmtree(candidate, ignore_errors=True)
-            removed.append(candidate)
-        finally:
-            os.close(fd)
-    return removed
+    candidates = target.parent.glob(glob.escape(hidden_name(target, _TEMP_TAG, _TEMP_ROOM)) + "*")
+    return [candidate for candidate in candidates if remove_unheld(candidate)]
 
 
 def _check_room(new: Path, target: Path, written: set[str], earlier: set[str], overwrite: bool) -> None:
@@ -311,7 +348,7 @@ def _parent_lock(parent: Path):
 
 def work_dir(target: Path) -> Path:
     """The folder beside ``target`` where unfinished runs keep their finished loops."""
-    return target.parent / f".{target.name}.legiq-work"
+    return target.parent / hidden_name(target, ".legiq-work")
 
 
 class OutputFolder:
@@ -334,7 +371,8 @@ class OutputFolder:
         remove_stale_temps(self.target)
         self._fd = None
         while self._fd is None:
-            path = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}{_TEMP_TAG}"))
+            prefix = hidden_name(self.target, _TEMP_TAG, _TEMP_ROOM)
+            path = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=prefix))
             # A dead-writer sweep by another process may have taken it between mkdtemp and the lock.
             try:
                 fd = _lock(path)
@@ -389,50 +427,3 @@ class OutputFolder:
     def __exit__(self, *exc) -> None:
         self.close()
 
-
-def json_text(document, level: int = 0) -> str:
-    """``document`` as JSON indented by one space per level, but a list of
-    scalars (the per-run values) on one line; NaN as ``NaN``.
-
-    Examples:
-        >>> print(json_text({"values": [1.5, float("nan")], "cells": [{"id": "a"}]}))
-        {
-         "values": [1.5, NaN],
-         "cells": [
-          {
-           "id": "a"
-          }
-         ]
-        }
-    """
-    inner = " " * (level + 1)
-    if isinstance(document, dict) and document:
-        items = (f"{inner}{json.dumps(k if isinstance(k, str) else json.dumps(k))}: {json_text(v, level + 1)}"
-                 for k, v in document.items())
-    elif isinstance(document, (list, tuple)) and any(isinstance(v, (dict, list, tuple)) for v in document):
-        items = (f"{inner}{json_text(v, level + 1)}" for v in document)
-    else:
-        return json.dumps(document, allow_nan=True)
-    brackets = "{}" if isinstance(document, dict) else "[]"
-    return f"{brackets[0]}\n" + ",\n".join(items) + f"\n{' ' * level}{brackets[1]}"
-
-
-def write_json_atomic(document, path: str | os.PathLike) -> None:
-    """Writes ``document`` to ``path`` (as :func:`json_text`) through a unique temporary file and a rename.
-
-    NaN is written as JSON ``NaN`` (Python's ``json`` reads it back). The
-    file gets the umask's ordinary mode (``0o644`` under ``022``), not
-    ``mkstemp``'s ``0o600``.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(json_text(document) + "\n")
-        os.chmod(tmp, file_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

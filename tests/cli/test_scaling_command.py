@@ -9,6 +9,7 @@ import pytest
 
 from legiq_torch.cli import scaling_command
 from legiq_torch.experiment.output_folders import OutputFolder
+from legiq_torch.study import scaling_run
 
 
 class Started(Exception):
@@ -17,10 +18,10 @@ class Started(Exception):
 
 @pytest.fixture
 def started(monkeypatch):
-    def run(args):
+    def run(args, plan):
         raise Started(args.out)
 
-    monkeypatch.setattr(scaling_command, "run", run)
+    monkeypatch.setattr(scaling_run, "run", run)  # the command imports it on use, after its checks
 
 
 def _foreign(tmp_path):

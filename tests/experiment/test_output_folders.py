@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
-import os
 import stat
 import threading
 from pathlib import Path
@@ -19,9 +17,9 @@ from legiq_torch.experiment.output_folders import (
     OutputFolder,
     check_target,
     earlier_run,
-    json_text,
+    hidden_name,
     verify_output,
-    write_json_atomic,
+    work_dir,
 )
 from support_folders import FOREIGN, snapshot
 
@@ -122,44 +120,12 @@ def test_the_current_folder_is_not_swapped(tmp_path, monkeypatch):
         check_target(".")
 
 
-def test_results_json_gets_the_same_mode_as_other_files(tmp_path):
-    write_json_atomic({"a": 1}, tmp_path / "results.json")
-    (tmp_path / "REPORT.md").write_text("r")
-    assert os.stat(tmp_path / "results.json").st_mode == os.stat(tmp_path / "REPORT.md").st_mode
-
-
 def test_a_file_that_changed_after_the_manifest_fails_verification(tmp_path):
     target = tmp_path / "out"
     _write_run(target, {"results.json": "{}"})
     (target / "results.json").write_text('{"torn": 1}')
     with pytest.raises(OutputError, match="not the file of the manifest"):
         verify_output(target)
-
-
-def test_write_json_atomic_leaves_no_temporary_file_and_reads_back_nan(tmp_path):
-    path = tmp_path / "out" / "results.json"
-    write_json_atomic({"cells": [{"task": "classic", "mean": math.nan}]}, path)
-    back = json.loads(path.read_text())
-    assert back["cells"][0]["task"] == "classic" and math.isnan(back["cells"][0]["mean"])
-    assert [p.name for p in path.parent.iterdir()] == ["results.json"]
-
-
-def test_write_json_atomic_keeps_the_old_file_when_writing_fails(tmp_path):
-    path = tmp_path / "results.json"
-    path.write_text('{"old": true}')
-    with pytest.raises(TypeError):
-        write_json_atomic({"bad": object()}, path)
-    assert json.loads(path.read_text()) == {"old": True}
-    assert [p.name for p in tmp_path.iterdir()] == ["results.json"]
-
-
-def test_json_text_reads_back_as_json_does_with_each_list_of_scalars_on_one_line():
-    document = {"values": [1.5, 2, None, True, "a"], "empty": {}, "none": [], 3: {"nested": [[1, 2], [3]]},
-                "cells": [{"id": "classic 3 original", "per_run": [0.25, -1.0]}]}
-    text = json_text(document)
-    assert json.loads(text) == json.loads(json.dumps(document))
-    assert ' "values": [1.5, 2, null, true, "a"],' in text.splitlines()  # one line, one space per level
-    assert '   "per_run": [0.25, -1.0]' in text.splitlines()
 
 
 RUN = {"results.json": '{"new": 1}', "REPORT.md": "new", "figures/a.png": "A"}
@@ -283,3 +249,26 @@ def test_verify_output_refuses_a_manifest_entry_outside_the_folder(tmp_path, ent
     (target / MANIFEST).write_text(json.dumps(manifest))
     with pytest.raises(OutputError, match=message.replace("(", r"\(").replace(")", r"\)").replace(".", r"\.")):
         verify_output(target)
+
+
+def test_a_legal_250_byte_name_gets_its_temporary_and_work_folders(tmp_path):
+    # Before: ".{name}.legiq-tmp-XXXXXXXX" passed 255 bytes and mkdtemp failed "File name too long".
+    target = tmp_path / ("r" * 250)
+    _write_run(target, {"results.json": "{}"})
+    assert sorted(verify_output(target)["files"]) == ["results.json"] and _siblings(tmp_path) == [target.name]
+    work = work_dir(target)
+    assert len(work.name) == 255 and work.parent == tmp_path and work.name.endswith(".legiq-work")
+    work.mkdir()  # a name the file system takes
+    assert work_dir(target) != work_dir(tmp_path / ("r" * 249 + "s"))  # the hash keeps long names apart
+
+
+def test_hidden_names_stay_as_they_were_for_short_names():
+    assert hidden_name(Path("reports"), ".legiq-work") == ".reports.legiq-work"
+    assert work_dir(Path("/x/reports")) == Path("/x/.reports.legiq-work")
+
+
+def test_a_symlink_loop_as_out_is_one_line(tmp_path):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    with pytest.raises(OutputError, match=f"^--out: {tmp_path / 'a'} is a symlink loop; expected a folder$"):
+        check_target(tmp_path / "a")

@@ -14,10 +14,11 @@ import torch
 
 from legiq_torch import paper_task
 from legiq_torch.agents.learners import make_learner
+from legiq_torch.backends import selection
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.scores import ShapingOptions
 from legiq_torch.experiment.checkpoints import Checkpoints
-from legiq_torch.experiment.run import loop_identity, run_experiment, run_size, what_ran
+from legiq_torch.experiment.run import loop_backend, loop_identity, run_experiment, run_size, what_ran
 from legiq_torch.experiment.spec import DECAY_SWEEP, Configuration, ExperimentSpec, checkpoint_spec, experiment_jobs
 from legiq_torch.results.result_cells import merge_cells
 from legiq_torch.results.schema import SCHEMA, cell_id, find_cell, find_comparison
@@ -108,12 +109,15 @@ def test_ablation_switches_each_option_once_per_task(small_results):
     assert switched == {(t, o) for t in ("classic", "between") for o in options}
 
 
-def test_a_configuration_repeated_in_one_batch_gives_the_same_runs():
+def test_a_configuration_gives_the_same_runs_wherever_it_sits_in_its_batch():
+    # Alone, and behind another decay's runs (the same run ids: one batch holds each id once per configuration;
+    # the learner refuses one configuration twice, which would be the same runs twice).
     spec = ExperimentSpec(runs=3, tasks=("classic",), sizes=(3,))
     config = spec.config("modified", 3)
-    cells, _ = run_size(spec, 3, [Configuration(config, runs=3), Configuration(config, (("decay", config.decay),), 3,
-                                                                                "variant")], progress=False)
-    assert _same(cells[0]["values"], cells[1]["values"])
+    alone, _ = run_size(spec, 3, [Configuration(config, runs=3)], progress=False)
+    behind, _ = run_size(spec, 3, [Configuration(config.replace(decay=0.0), (("decay", 0.0),), 3, "variant"),
+                                   Configuration(config, runs=3)], progress=False)
+    assert _same(alone[0]["values"], behind[1]["values"]) and not _same(behind[0]["values"], behind[1]["values"])
 
 
 def test_cells_of_run_chunks_merge_into_the_cell_of_all_runs():
@@ -277,3 +281,16 @@ def test_a_batch_mixing_shaping_options_equals_one_batch_per_configuration():
         assert torch.equal(mixed_result.records["action"][: result.steps, block][taken], result.records["action"][taken])
     # the configurations really differ
     assert not torch.equal(mixed.state.q[:runs], mixed.state.q[2 * runs : 3 * runs])
+
+
+def test_each_loop_records_the_backend_that_ran_it(small_results, monkeypatch):
+    # The spec says backend "auto"; before, nothing said which loop ran (numba is in the test extra).
+    assert small_results["spec"]["backend"] == "auto"
+    assert [loop["backend"] for loop in small_results["loops"]] == ["compiled"] * len(small_results["loops"])
+    spec = ExperimentSpec(runs=2, tasks=("classic",), sizes=(3,), controls=False, ablation=False,
+                          options={"legibility_score": "progress"})  # the compiled kernel scores the paper's only
+    monkeypatch.setattr(selection, "_warned", set())  # as in a process that has not warned yet
+    with pytest.warns(UserWarning, match="backend='auto' runs the torch loop"):
+        assert {loop_backend(spec, job) for job in experiment_jobs(spec)} == {"torch"}
+    assert {loop_backend(ExperimentSpec(**{**spec.__dict__, "options": {}, "backend": "torch"}), job)
+            for job in experiment_jobs(spec)} == {"torch"}

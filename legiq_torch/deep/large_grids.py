@@ -84,6 +84,8 @@ class LargeGridSettings:
     frames: int = 3_000  # env steps of each run (every agent's budget): what fits about 3 minutes on 2 cores
     agents: tuple[str, ...] = ("dqn", "legible_dqn")  # the DQN agents; the tabular modified algorithm is added
     dqn: DQNConfig = field(default_factory=lambda: DQNConfig(features="coordinates"))
+    # the legible agents' shaping (legible DQN and the tabular algorithm): the policy score on the Dragan posterior
+    shaping: tuple[tuple[str, object], ...] = (("exploit_score", "policy"), ("normalize", True))
     workers: int = 0  # rows at once, each in a single-threaded worker process; 0: one per core (at most 4); 1: here
 
     def __post_init__(self) -> None:
@@ -156,7 +158,7 @@ def dqn_row(settings: LargeGridSettings, size: int, agent: str) -> dict:
     """One DQN agent at ``size``: every task and seed in one training on the frame budget, then evaluated."""
     start = time.perf_counter()
     tasks = [paper_task(name, size) for name in settings.tasks]
-    config = paper_config("modified", size)
+    config = paper_config("modified", size).replace(**dict(settings.shaping))
     training = train(tasks, config, settings.dqn, agent, seeds=range(settings.seeds), envs=1,
                      max_frames=settings.frames)
     built, params = training.agent, training.agent.env.base_env.params
@@ -171,7 +173,7 @@ def tabular_row(settings: LargeGridSettings, size: int) -> dict:
     """The tabular modified algorithm at ``size`` on the same budget (compiled fast loop), then evaluated."""
     start = time.perf_counter()
     tasks = [paper_task(name, size) for name in settings.tasks]
-    config = paper_config(TABULAR, size)
+    config = paper_config(TABULAR, size).replace(**dict(settings.shaping))
     runs = len(tasks) * settings.seeds
     task_id = torch.arange(len(tasks)).repeat_interleave(settings.seeds)  # task-major, as the DQN members
     run_ids = torch.arange(settings.seeds).repeat(len(tasks))  # run s of every task: seed s

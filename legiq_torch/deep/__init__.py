@@ -36,7 +36,7 @@ _EXPORTS = {
     "make_trainer": "torchrl_trainer",
     "observer_potential": "potential_shaping",
     "plot_dqn_curves": "report",
-    "record_and_learn": "training",
+    "record_and_learn": "table_records",
     "register_checkpoint_hooks": "checkpoints",
     "render_dqn_report": "report",
     "section_metrics": "report",

@@ -20,7 +20,7 @@ and optimal-steps tables (legible DQN's map of the world), the known goals and
 the episode counters behind the paper's epsilon schedule. :class:`TableLearningHook`
 is that piece as a trainer hook: on every collected batch it applies the
 transitions to the tables (in time order, each step recorded first, as
-:func:`~legiq_torch.deep.training.record_and_learn` does for the library's own loop)
+:func:`~legiq_torch.deep.table_records.record_and_learn` does for the library's own loop)
 and keeps the step records, so the paper's metrics score a trainer-trained
 agent too. :func:`make_trainer` builds the whole ``DQNTrainer`` with it.
 
@@ -51,7 +51,8 @@ from torchrl.trainers.algorithms import DQNTrainer as TorchRLDQNTrainer
 
 from legiq_torch.agents.checkpoints import ResumableCollector, plain_state
 from legiq_torch.deep.checkpoints import TrainerRandomStream, register_checkpoint_hooks
-from legiq_torch.deep.training import EXPLORATION_STREAM, DQNAgent, DQNConfig, record_and_learn
+from legiq_torch.deep.table_records import record_and_learn
+from legiq_torch.deep.training import EXPLORATION_STREAM, DQNAgent, DQNConfig
 from legiq_torch.core.options import check_integer
 
 

@@ -45,7 +45,11 @@ therefore trains as it would alone (tested); the baseline's exploration
 draws come from torch's global generator over the whole batch
 (``EGreedyModule``), so its seeds are independent but not batch-invariant.
 The ``envs`` grids of one seed share its network: they are one learner
-acting in parallel.
+acting in parallel. A training may also hold ``A`` *arms* (``arms=``: learner
+configs that differ only in the options of the action choice, held per run):
+member ``m = (a * T + t) * S + s`` is seed ``seeds[s]`` on task ``t`` under arm
+``a``, with the same streams under every arm (common random numbers), so an
+arm in the batch trains as it would alone (tested).
 
 New agents: :data:`AGENT_BUILDERS` maps a name to a builder
 (:class:`AgentParts` to :class:`DQNAgent`); adding an agent is adding an entry.
@@ -81,15 +85,15 @@ from legiq_torch.deep.losses import LOSS_FUNCTIONS, AllGoalsDQNLoss, MemberDQNLo
 from legiq_torch.envs.grid_world import GridWorldEnv
 from legiq_torch.deep.network_distances import DISTANCE_SOURCES, legibility_features
 from legiq_torch.deep.networks import goal_q_module, seed_batched_mlp
-from legiq_torch.core.options import check_integer, check_real
-from legiq_torch.core.scores import legibility_gains
+from legiq_torch.core.options import SHAPING_OPTIONS, check_integer, check_real
+from legiq_torch.core.scores import ShapingOptions
 from legiq_torch.deep.potential_dqn import NAME as POTENTIAL_DQN
 from legiq_torch.deep.potential_dqn import with_potential_shaping
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.deep.seed_replay import SeedReplayBuffer
+from legiq_torch.deep.table_records import record_and_learn
 from legiq_torch.core.tasks import NUM_ACTIONS, Task
 from legiq_torch.envs.transforms import CellFeatures
-from legiq_torch.agents.update import TabularUpdate
 
 # What a transition in the replay buffer keeps (both losses' inputs).
 _BUFFER_KEYS = ("cell_features", "action", ("next", "cell_features"), ("next", "reward"), ("next", "goal_reward"),
@@ -162,7 +166,13 @@ class DQNAgent:
 
 @dataclass
 class AgentParts:
-    """What an agent builder gets: the run's settings, the batched grids and their features."""
+    """What an agent builder gets: the run's settings, the batched grids and their features.
+
+    ``arms`` holds the learner config of each arm of the batch (by default ``(config,)``): arms differ
+    only in the options of the action choice (:data:`~legiq_torch.core.options.SHAPING_OPTIONS`), which
+    the tabular agent holds per run, so one batch trains them side by side (member
+    ``(a * T + t) * S + s`` is seed ``s`` on task ``t`` under arm ``a``).
+    """
 
     tasks: tuple[Task, ...]
     config: LearnerConfig
@@ -171,17 +181,24 @@ class AgentParts:
     envs: int
     base: GridWorldEnv
     features: CellFeatures
+    arms: tuple[LearnerConfig, ...] = ()
 
     @property
     def members(self) -> tuple[int, ...]:
-        """The seed of each member ``t * S + s`` (one network each)."""
-        return self.seeds * len(self.tasks)
+        """The seed of each member ``(a * T + t) * S + s`` (one network each)."""
+        return self.seeds * (len(self.tasks) * max(len(self.arms), 1))
 
     def tabular(self, algorithm: str) -> TabularAgent:
         """The tabular agent of ``algorithm`` on the batched grids: member ``m``'s grid ``e`` is run stream
-        ``members[m] * envs + e`` of experiment seed 0."""
+        ``members[m] * envs + e`` of experiment seed 0 (the same streams under every arm), with each arm's
+        options of the action choice on its members' grids."""
         run_ids = torch.tensor([seed * self.envs + e for seed in self.members for e in range(self.envs)])
-        return TabularAgent.from_env(self.base, self.config.replace(algorithm=algorithm), seed=0, run_ids=run_ids)
+        config = self.config.replace(algorithm=algorithm)
+        shaping = None
+        if len(self.arms) > 1:
+            grids = len(self.tasks) * len(self.seeds) * self.envs  # an arm's grids
+            shaping = ShapingOptions.per_run([ShapingOptions(**arm.shaping()) for arm in self.arms for _ in range(grids)])
+        return TabularAgent.from_env(self.base, config, seed=0, run_ids=run_ids, shaping=shaping)
 
     def env(self, tabular: TabularAgent) -> TransformedEnv:
         """The batched grids with ``tabular``'s transforms, then the ``CellFeatures`` the networks read and
@@ -190,7 +207,6 @@ class AgentParts:
         env.append_transform(self.features)
         env.append_transform(RewardSum(in_keys=["reward"], out_keys=["reward_sum"]))
         return env
-
 
 def build_dqn(parts: AgentParts) -> DQNAgent:
     """The baseline: a seed-batched MLP, ``QValueModule``, ``EGreedyModule`` and ``DQNLoss``."""
@@ -233,19 +249,28 @@ AGENTS = tuple(AGENT_BUILDERS)
 
 
 def make_agent(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
-               seeds: Sequence[int] = (0,), envs: int = 4) -> DQNAgent:
-    """Builds ``agent`` (a key of :data:`AGENT_BUILDERS`) for every task (one size) and seed, ``envs`` grids each."""
+               seeds: Sequence[int] = (0,), envs: int = 4, arms: Sequence[LearnerConfig] = ()) -> DQNAgent:
+    """Builds ``agent`` (a key of :data:`AGENT_BUILDERS`) for every task (one size) and seed, ``envs`` grids
+    each, under each of ``arms`` (configs that differ from ``config`` only in the options of the action
+    choice; none: ``config`` alone)."""
     if agent not in AGENT_BUILDERS:
         raise ValueError(f"agent: expected one of {', '.join(AGENT_BUILDERS)}, got {agent!r}")
     seeds = tuple(int(s) for s in seeds)
     if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
         raise ValueError(f"seeds: expected distinct seeds >= 0, got {seeds!r}")
     check_integer("envs", envs, minimum=1)
+    arms = tuple(arms)
+    shared = {name: getattr(config, name) for name in SHAPING_OPTIONS}
+    for arm in arms:
+        if arm.replace(**shared) != config:
+            raise ValueError(f"arms: expected configs that differ from config only in {', '.join(SHAPING_OPTIONS)}, "
+                             f"got {arm}")
     tasks = (tasks,) if isinstance(tasks, Task) else tuple(tasks)
-    task_id = torch.arange(len(tasks)).repeat_interleave(len(seeds) * envs)  # task-major grids
-    base = GridWorldEnv(tasks, len(tasks) * len(seeds) * envs, max_steps=config.max_steps, task_id=task_id)
+    blocks = max(len(arms), 1)
+    task_id = torch.arange(len(tasks)).repeat_interleave(len(seeds) * envs).repeat(blocks)  # arm-, then task-major
+    base = GridWorldEnv(tasks, blocks * len(tasks) * len(seeds) * envs, max_steps=config.max_steps, task_id=task_id)
     features = CellFeatures(tasks[0].size, len(tasks))
-    return AGENT_BUILDERS[agent](AgentParts(tasks, config, dqn, seeds, envs, base, features))
+    return AGENT_BUILDERS[agent](AgentParts(tasks, config, dqn, seeds, envs, base, features, arms))
 
 
 @dataclass
@@ -267,39 +292,6 @@ class Training:
     losses: torch.Tensor
     frames: int
     wall_seconds: float
-
-
-def record_and_learn(agent: DQNAgent, batch: TensorDictBase) -> TensorDict:
-    """Applies a collector batch ``[envs, T]`` to the tabular agent's tables in
-    time order and returns its ``[T, envs]`` step records, each taken from the
-    tables before its step (as the learners' fast loop records)."""
-    tabular = agent.tabular
-    update, index, episodes = TabularUpdate(tabular), tabular.step_params().index, tabular.config.episodes
-    rows = []
-    for t in range(batch.shape[-1]):
-        step = batch[..., t]
-        after = step.get("next")
-        if agent.egreedy is None:
-            explore = step.get("explore")
-        else:  # an epsilon-greedy step explored if it left the greedy action
-            explore = step.get("action") != step.get("action_value").argmax(dim=-1)
-        start_cells = index.goal_cells + step.get("start_cell")[:, None]
-        rows.append(TensorDict(
-            run=torch.arange(tabular.runs),
-            episode=tabular.episode.clone(),
-            step=step.get("step_count").reshape(-1),
-            explore=explore.reshape(-1),
-            known_goals=tabular.known.sum(dim=1),
-            cell=step.get("observation").reshape(-1),
-            target_goal=step.get("target_goal", torch.full((tabular.runs,), -1)).reshape(-1),
-            next_cell=after.get("observation"),
-            goal_entered=after.get("goal_id"),
-            active=tabular.episode < episodes,
-            legibility_gain=legibility_gains(tabular.distances, start_cells, after.get("observation"), index),
-            batch_size=[tabular.runs],
-        ))
-        update.learn_step(step, after)
-    return torch.stack(rows)
 
 
 class SeedBatchedTrainer:
@@ -333,8 +325,9 @@ class SeedBatchedTrainer:
     """
 
     def __init__(self, tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
-                 seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None) -> None:
-        self.built = built = make_agent(tasks, config, dqn, agent, seeds, envs)
+                 seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None,
+                 arms: Sequence[LearnerConfig] = ()) -> None:
+        self.built = built = make_agent(tasks, config, dqn, agent, seeds, envs, arms)
         self.dqn, self.episodes, self.envs = dqn, config.episodes, envs
         self.size = built.env.base_env.params.tasks[0].size  # N, for the progress bar
         self.updater = SoftUpdate(built.loss, eps=dqn.target_update)
@@ -435,9 +428,10 @@ class SeedBatchedTrainer:
 
 def train(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,
           seeds: Sequence[int] = (0,), envs: int = 4, max_frames: int | None = None,
-          progress: bool | None = False) -> Training:
-    """Trains ``agent`` for every task and seed on ``envs`` grids each, to the end (a :class:`SeedBatchedTrainer` run once)."""
-    trainer = SeedBatchedTrainer(tasks, config, dqn, agent, seeds, envs, max_frames)
+          progress: bool | None = False, arms: Sequence[LearnerConfig] = ()) -> Training:
+    """Trains ``agent`` for every task and seed (under each of ``arms``) on ``envs`` grids each, to the end
+    (a :class:`SeedBatchedTrainer` run once)."""
+    trainer = SeedBatchedTrainer(tasks, config, dqn, agent, seeds, envs, max_frames, arms)
     training = trainer.run(progress=progress)
     trainer.shutdown()
     return training

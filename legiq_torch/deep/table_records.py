@@ -9,22 +9,18 @@ as it scores a tabular learner.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 from tensordict import TensorDict, TensorDictBase
 
 from legiq_torch.agents.update import TabularUpdate
 from legiq_torch.core.scores import legibility_gains
 
-if TYPE_CHECKING:
-    from legiq_torch.deep.training import DQNAgent
 
-
-def record_and_learn(agent: "DQNAgent", batch: TensorDictBase) -> TensorDict:
-    """Applies a collector batch ``[envs, T]`` to the tabular agent's tables in
-    time order and returns its ``[T, envs]`` step records, each taken from the
-    tables before its step (as the learners' fast loop records)."""
+def record_and_learn(agent, batch: TensorDictBase) -> TensorDict:
+    """Applies a collector batch ``[envs, T]`` to the tables of ``agent`` (a
+    :class:`~legiq_torch.deep.training.DQNAgent`: its ``tabular`` agent and ``egreedy``
+    module) in time order and returns its ``[T, envs]`` step records, each taken
+    from the tables before its step (as the learners' fast loop records)."""
     tabular = agent.tabular
     update, index, episodes = TabularUpdate(tabular), tabular.step_params().index, tabular.config.episodes
     rows = []

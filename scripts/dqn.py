@@ -1,7 +1,8 @@
-"""Train the DQN baseline and legible DQN on the paper's tasks into reports/dqn/results.json.
+"""Train legible DQN's arms (the 2x2 of exploitation x exploration, the beta sweep of the policy score, the
+paper's algorithm) on the paper's tasks into reports/dqn/results.json, beside the tabular algorithms.
 
     python scripts/dqn.py [--quick] [--tasks classic,behind,between] [--sizes 9,15] [--seeds 20]
-                          [--envs 4] [--out reports/dqn] [--double-dqn] [--learning-rate 0.001] ...
+                          [--pareto-weights 0,0.1,0.3,1,3,10] [--out reports/dqn] [--learning-rate 0.001] ...
 
 The hyperparameters are the fields of legiq_torch.deep.run.DQNRunArgs (what is run) and
 legiq_torch.deep.training.DQNConfig (the agents), one flag each; ``--help`` lists them.

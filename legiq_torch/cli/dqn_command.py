@@ -1,4 +1,4 @@
-"""The DQN run: every DQN agent on the paper's tasks, beside the tabular algorithms, scored with the paper's metrics.
+"""The DQN run: legible DQN's arms (the 2x2, the beta sweep, the paper's algorithm) on the paper's tasks, beside the tabular algorithms.
 
 ``legiq dqn`` (``python scripts/dqn.py``): one flag per field of
 :class:`~legiq_torch.deep.run.DQNRunArgs` (what is run) and of
@@ -34,12 +34,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     document = run(args, dqn)
     for cell in document["cells"]:
-        leg = cell["metrics"]["observer/mean_step_legibility"]
-        speed = f", {cell['frames_per_second']:.0f} frames/s" if "frames_per_second" in cell else ""
-        print(f"{cell['task']} N={cell['size']} {cell['algorithm']}: mean step legibility {leg['mean']:.3f} "
-              f"[{leg['ci95'][0]:.3f}, {leg['ci95'][1]:.3f}], reward last 20% "
-              f"{cell['metrics']['reward_slice_5']['mean']:.2f}{speed}")
+        leg = cell["metrics"]["observer/exploit_legibility"]
+        print(f"{cell['id']}: exploit legibility {leg['mean']:.3f} [{leg['ci95'][0]:.3f}, {leg['ci95'][1]:.3f}], "
+              f"reward last 20% {cell['metrics']['reward_slice_5']['mean']:.2f}")
     print(f"DQN: {document['dqn_frames']} frames in {document['dqn_wall_seconds']:.0f} s "
-          f"({document['dqn_frames_per_second']:.0f} frames/s); whole run {document['wall_seconds']:.0f} s")
+          f"({document['dqn_frames_per_second']:.0f} frames/s); tabular {document['tabular_wall_seconds']:.0f} s; "
+          f"whole run {document['wall_seconds']:.0f} s")
     print(f"wrote {Path(document['args']['out']) / 'results.json'}")
     return 0

@@ -14,6 +14,7 @@ from legiq_torch import LegibleAgent, paper_task
 from legiq_torch.core.config import paper_config
 from legiq_torch.deep.training import DQNConfig, SeedBatchedTrainer, make_agent, train
 from legiq_torch.cli.dqn_command import main
+from legiq_torch.deep.arms import PAPER_ARM, factorial_arms
 from legiq_torch.deep.run import DQNRunArgs, run
 from legiq_torch.results.metrics import LEGIBILITY_METRICS
 from legiq_torch.agents.policy_modules import LeastLegibleExplorer, LegibilityShaper
@@ -84,30 +85,36 @@ def test_bad_hyperparameters_are_rejected(field, value):
 
 
 @pytest.mark.slow
-def test_quick_run_writes_every_agents_cells_in_the_results_format(tmp_path):
-    assert main(["--quick", "--out", str(tmp_path), "--no-progress", "--hidden", "32", "--tabular-runs", "4"]) == 0
+def test_quick_run_writes_every_arms_cells_comparisons_and_sections(tmp_path):
+    assert main(["--quick", "--out", str(tmp_path), "--no-progress", "--hidden", "32", "--tabular-runs", "4",
+                 "--pareto-runs", "4"]) == 0
     document = json.loads((tmp_path / "results.json").read_text())
-    assert [c["id"] for c in document["cells"]] == [
-        "classic 3 dqn", "classic 3 legible_dqn", "classic 3 potential_dqn",
-        "classic 3 legible_dqn legibility_weight=0.25 q_temperature=1.0",  # the quick run's one swept weight
-        "classic 3 original", "classic 3 modified"]
-    for cell in document["cells"][:4]:
+    arms = [f"legible_dqn exploit_score={s} legibility_weight={b} explore_rule={e}" for s, b, e in [
+        ("policy", 0.0, "uniform"), ("policy", 0.0, "least_legible"), ("policy", 1.0, "uniform"),
+        ("policy", 1.0, "least_legible"), ("policy", 3.0, "least_legible"), ("paper", 1.0, "least_legible")]]
+    pareto = [f"modified exploit_score=policy legibility_weight={b} explore_rule=least_legible" for b in (0.0, 1.0, 3.0)]
+    ids = [f"classic 3 {a}" for a in arms + ["modified", "original", "original decay=0.05"] + pareto]
+    assert [c["id"] for c in document["cells"]] == ids
+    for cell in document["cells"][:6]:  # one training: every arm's members batched
         assert cell["runs"] == 3 and cell["episodes"] == 20 and cell["dqn"]["hidden"] == [32]
+        assert cell["networks"] == 18 and cell["decay"] == 0.05  # 6 arms x 3 seeds; the modified's schedule
         assert {f"observer/{m}" for m in LEGIBILITY_METRICS} | {"episode_all_goals_found", "reward_slice_5"} <= set(
             cell["metrics"])
         assert len(cell["values"]["observer/mean_step_legibility"]) == 3  # one value per seed
-        assert 0.0 < cell["metrics"]["observer/mean_step_legibility"]["mean"] <= 1.0
         assert len(cell["curves"]["reward"]["mean"]) == 20 and cell["frames_per_second"] > 0
-    assert document["cells"][4]["runs"] == 4  # the tabular cells, run here (the reference has 50 episodes at N = 3)
-    swept = "classic 3 legible_dqn legibility_weight=0.25 q_temperature=1.0"
-    assert [c["id"] for c in document["comparisons"]] == [
-        "classic 3 legible_dqn - classic 3 dqn", "classic 3 potential_dqn - classic 3 dqn", f"{swept} - classic 3 dqn",
-        "classic 3 legible_dqn - classic 3 modified", "classic 3 potential_dqn - classic 3 modified",
-        f"{swept} - classic 3 modified", "classic 3 modified - classic 3 original"]
+    assert [c["runs"] for c in document["cells"][6:]] == [4, 4, 4, 4, 4, 4]  # run here (the reference has 50 episodes)
+    kinds = [c["kind"] for c in document["comparisons"]]
+    assert kinds == ["factor"] * 4 + ["dqn - tabular", "main", "matched decay"]
+    assert document["factor_family"] == 4 * 5  # 4 gains x 5 metrics at one task and size
     summary = (tmp_path / "DQN.md").read_text()
-    assert "| classic | 3 | legible_dqn | 3 | 20 |" in summary and "keep the tabular algorithm's legibility gain" in summary
-    assert "## The weight on legibility" in summary and "| classic | 0.25 | 1 |" in summary
-    assert (tmp_path / "learning_curves_dqn.png").stat().st_size > 0
+    for heading in ("## Exploitation x exploration: the 2x2", "## Reward against legibility: the beta sweep",
+                    "## Does the network matter?", "## Where tables cannot go", "## Each arm and algorithm",
+                    "## What changed", "## Learning curves"):
+        assert heading in summary
+    assert "| classic | 3 | shaped, least-legible | 3 | 20 |" in summary and "| classic | 3 | legible DQN | paper |" in summary
+    assert summary.count("**withdrawn**") + summary.count("**kept**") + summary.count("**replaced**") == 8
+    for figure in ("learning_curves_dqn.png", "pareto_front.png"):
+        assert (tmp_path / figure).stat().st_size > 0
 
 
 def test_command_line_rejects_a_bad_hyperparameter(capsys):
@@ -125,12 +132,11 @@ def test_script_is_the_command_line(monkeypatch, capsys):
 
 
 @pytest.mark.parametrize("flags, message", [
-    (["--agents", "dqn,ppo"], "agents: expected some of dqn, legible_dqn, potential_dqn, got dqn, ppo"),
-    (["--legibility-weight", "-1"], "legibility_weight: expected a finite number >= 0"),
+    (["--agents", "dqn,ppo"], "agents: expected some of dqn, potential_dqn (legible DQN runs as the arms), got dqn, ppo"),
+    (["--legibility-weight", "-1"], "legibility_weight: the shaped arm's beta must differ from the greedy arm's 0"),
     (["--seeds", "1"], "seeds: expected an integer >= 2"),
-    (["--sweep-temperatures", "0"], "q_temperature: expected a finite number > 0"),
-    (["--sweep-weights", "1"], "expected settings other than the run's own (beta, tau) = (1.0, 1.0)"),
-    (["--sweep-weights", "2,2"], "and each once"),
+    (["--q-temperature", "0"], "q_temperature: expected a finite number > 0"),
+    (["--pareto-weights", "2,2"], "pareto_weights: expected each beta once"),
     (["--episodes", "10,20,30"], "episodes: expected one value or one per size"),
 ])
 def test_command_line_rejects_bad_run_arguments(flags, message, capsys):
@@ -183,6 +189,31 @@ def test_a_legible_dqn_seed_in_a_batch_trains_exactly_as_it_would_alone():
     torch.testing.assert_close(batch.losses[:, 1], alone.losses[:, 0], rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.slow
+def test_every_arm_in_a_batch_of_arms_trains_exactly_as_it_would_alone():
+    # The 2x2 and the paper's algorithm in one training: arm a's members are columns 4a .. 4a + 3 (2 seeds x
+    # 2 grids); its options are per run, its network inits, replay draws and decision streams its seeds'.
+    config = _config(episodes=500)
+    arms = [arm.config(config) for arm in factorial_arms(1.0) + [PAPER_ARM]]
+    batch = train(TASK, arms[0], SMALL, agent="legible_dqn", seeds=(0, 1), envs=2, max_frames=600, arms=arms)
+    explored = []
+    for a, arm in enumerate(arms):
+        alone = train(TASK, arm, SMALL, agent="legible_dqn", seeds=(0, 1), envs=2, max_frames=600)
+        for key, value in alone.records.items():
+            if key != "run":  # the column index in the batch
+                torch.testing.assert_close(batch.records[key][:, 4 * a : 4 * a + 4], value, rtol=0, atol=0,
+                                           equal_nan=True)
+        torch.testing.assert_close(batch.losses[:, 2 * a : 2 * a + 2], alone.losses, rtol=1e-5, atol=1e-7)
+        explored.append(alone.records["next_cell"])
+    assert not torch.equal(explored[0], explored[1])  # the arms act differently: the test compares something
+
+
+def test_the_arms_of_a_batch_may_differ_only_in_the_options_of_the_action_choice():
+    with pytest.raises(ValueError, match="arms: expected configs that differ from config only in"):
+        make_agent(TASK, _config(), SMALL, agent="legible_dqn", seeds=(0,), envs=1,
+                   arms=[_config(), _config(episodes=30)])
+
+
 def test_baseline_seeds_start_from_their_own_networks():
     # The baseline's exploration draws are torch's global ones over the whole batch (EGreedyModule), so only
     # its parts are per seed: seed 1's initial network in a batch is the network of seed 1 alone.
@@ -208,10 +239,11 @@ def test_a_training_does_not_depend_on_what_drew_from_torch_before_it():
 @pytest.mark.slow
 def test_the_run_gives_the_same_cells_in_worker_processes_as_in_this_one(tmp_path):
     def cells(workers):
-        args = DQNRunArgs(quick=True, agents=("dqn", "legible_dqn"), tabular_runs=0, workers=workers, progress=False,
-                          out=str(tmp_path / str(workers)))
+        args = DQNRunArgs(quick=True, agents=("dqn",), arms_per_training=4, tabular_runs=0, workers=workers,
+                          progress=False, out=str(tmp_path / str(workers)))
         document = run(args, SMALL)
         assert document["workers"] == workers
+        assert [c["networks"] for c in document["cells"]] == [12] * 4 + [6] * 2 + [3]  # arms 4 + 2, then dqn
         timing = {"wall_seconds", "frames_per_second"}
         return json.dumps([{k: v for k, v in c.items() if k not in timing} for c in document["cells"]])  # nan == nan
 

@@ -67,10 +67,13 @@ class SeedReplayBuffer:
         seeds = len(self.seeds)
         if self.data is None:
             self.data = transitions[:1].expand(seeds * self.capacity).clone().zero_()
-        one_hot = torch.nn.functional.one_hot(seed_index, seeds)  # [N, S]
-        rank = (one_hot.cumsum(0) - 1).gather(1, seed_index[:, None]).squeeze(1)  # [N] place among its seed's rows
+        added = torch.bincount(seed_index, minlength=seeds)  # [S]
+        # [N] each row's place among its seed's rows, in the order given: its index in the rows sorted
+        # stably by seed, less its seed's first index there (O(N log N), where a one-hot cumsum is O(N S))
+        order = torch.argsort(seed_index, stable=True)
+        rank = torch.empty_like(seed_index)
+        rank[order] = torch.arange(len(seed_index)) - (added.cumsum(0) - added)[seed_index[order]]
         self.data[seed_index * self.capacity + (self.cursor[seed_index] + rank) % self.capacity] = transitions
-        added = one_hot.sum(0)  # [S]
         self.cursor = (self.cursor + added) % self.capacity
         self.counts = (self.counts + added).clamp(max=self.capacity)
 

@@ -66,7 +66,7 @@ def plot_pareto(document: dict, out_dir: Path) -> Path | None:
     if not args["pareto_weights"]:
         return None
     tasks, sizes = args["tasks"], args["sizes"]
-    fig, axes = figure(3.2 * len(tasks) + 1.6, 3.0 * len(sizes), len(sizes), len(tasks))
+    fig, axes = figure(3.2 * len(tasks) + 1.6, 3.3 * len(sizes), len(sizes), len(tasks))
     for row, size in enumerate(sizes):
         for col, task in enumerate(tasks):
             ax = axes[row][col]

@@ -55,7 +55,7 @@ class DQNRunArgs:
 
     tasks: tuple[str, ...] = ("classic", "behind", "between")  # the paper's tasks to train on
     sizes: tuple[int, ...] = (9, 15)  # grid sides N; step limits (and episodes, unless set) from paper_config
-    seeds: int = 20  # independent runs per arm and task (seeds 0 .. seeds-1, the same in every arm)
+    seeds: int = 12  # independent runs per arm and task (seeds 0 .. seeds-1, the same in every arm)
     episodes: tuple[int, ...] = (200, 100)  # episodes per run at each size (one value: every size); 0: paper_config's
     max_frames: int = 0  # env steps per run at most (0: no limit beyond the episodes' step limits)
     legibility_weight: float = 1.0  # beta of the 2x2's shaped arms: the policy score log softmax(Q/tau) + beta log L
@@ -63,7 +63,7 @@ class DQNRunArgs:
     pareto_weights: tuple[float, ...] = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0)  # betas of the Pareto sweep (policy score, least-legible), DQN and tabular; (): none
     paper_arm: bool = True  # also train the paper's algorithm (exploit_score paper, beta 1), the Pareto figure's point
     agents: tuple[str, ...] = ()  # other DQN agents at their own defaults beside the arms (dqn, potential_dqn)
-    arms_per_training: int = 0  # arms batched in one training (0: every arm of a size in one)
+    arms_per_training: int = 5  # arms batched in one training (0: every arm of a size in one)
     tabular_runs: int = 150  # runs per task of each tabular comparator cell run here (0: no tabular cells)
     pareto_runs: int = 100  # runs per task of the tabular Pareto sweep at each beta (0: none)
     tabular_reference: str = "reports/results.json"  # the experiment's results, read where its episodes match

@@ -95,9 +95,9 @@ def test_quick_run_writes_every_arms_cells_comparisons_and_sections(tmp_path):
     pareto = [f"modified exploit_score=policy legibility_weight={b} explore_rule=least_legible" for b in (0.0, 1.0, 3.0)]
     ids = [f"classic 3 {a}" for a in arms + ["modified", "original", "original decay=0.05"] + pareto]
     assert [c["id"] for c in document["cells"]] == ids
-    for cell in document["cells"][:6]:  # one training: every arm's members batched
+    for k, cell in enumerate(document["cells"][:6]):  # two trainings: 5 arms and 1 (arms_per_training=5)
         assert cell["runs"] == 3 and cell["episodes"] == 20 and cell["dqn"]["hidden"] == [32]
-        assert cell["networks"] == 18 and cell["decay"] == 0.05  # 6 arms x 3 seeds; the modified's schedule
+        assert cell["networks"] == (15 if k < 5 else 3) and cell["decay"] == 0.05  # arms x seeds; the modified's decay
         assert {f"observer/{m}" for m in LEGIBILITY_METRICS} | {"episode_all_goals_found", "reward_slice_5"} <= set(
             cell["metrics"])
         assert len(cell["values"]["observer/mean_step_legibility"]) == 3  # one value per seed

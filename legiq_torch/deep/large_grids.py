@@ -84,8 +84,8 @@ class LargeGridSettings:
     frames: int = 3_000  # env steps of each run (every agent's budget): what fits about 3 minutes on 2 cores
     agents: tuple[str, ...] = ("dqn", "legible_dqn")  # the DQN agents; the tabular modified algorithm is added
     dqn: DQNConfig = field(default_factory=lambda: DQNConfig(features="coordinates"))
-    # the legible agents' shaping (legible DQN and the tabular algorithm): the policy score on the Dragan posterior
-    shaping: tuple[tuple[str, object], ...] = (("exploit_score", "policy"), ("normalize", True))
+    # the legible agents' shaping (legible DQN and the tabular algorithm): the policy score, as the DQN run's arms
+    shaping: tuple[tuple[str, object], ...] = (("exploit_score", "policy"),)
     workers: int = 0  # rows at once, each in a single-threaded worker process; 0: one per core (at most 4); 1: here
 
     def __post_init__(self) -> None:

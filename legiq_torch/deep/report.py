@@ -26,6 +26,7 @@ import numpy as np
 
 from legiq_torch.bench.report import BENCH_BEGIN, BENCH_END
 from legiq_torch.deep.arms import ARM_OPTIONS, PAPER_ARM, arm_of, factorial_arms
+from legiq_torch.deep.dqn_sections import ablation_lines, large_grid_lines
 from legiq_torch.deep.factor_gains import section_factors
 from legiq_torch.deep.pareto import plot_pareto, section_pareto
 from legiq_torch.deep.what_changed import section_what_changed
@@ -49,12 +50,12 @@ FIGURE = "learning_curves_dqn.png"
 # The sections other modules add to the document (issue 21 items 4 and 6, branch deepx): the document key
 # each reads, its heading, and what the report says until a run has it. Their renderers plug in here.
 PLUGGED_SECTIONS = (
-    ("ablation", "## Does the network matter? Trained, random and zero networks",
-     "Not in this run: the ablation (a trained, a randomly initialised and a zero network behind the shaped "
-     "policy, over a fixed probe set of states) is issue 21 item 4."),
-    ("large_grids", "## Where tables cannot go: N = 25 and 51",
-     "Not in this run: DQN and legible DQN on the large grids with coordinate features, on a stated frame "
-     "budget, are issue 21 item 6."),
+    ("ablation", "## Does the network matter? Trained, random and zero networks", ablation_lines,
+     "Not in this run (`ablation=False`): a trained, a randomly initialised and a zero network behind the shaped "
+     "policy, over a fixed probe set of states."),
+    ("large_grids", "## Where tables cannot go: N = 25 and 51", large_grid_lines,
+     "Not in this run (`large_grids=False`): DQN and legible DQN on the large grids with coordinate features, "
+     "on a stated frame budget."),
 )
 
 
@@ -99,11 +100,11 @@ def section_metrics(document: dict) -> list[str]:
 
 
 def section_plugged(document: dict) -> list[str]:
-    """The lines of the sections of :data:`PLUGGED_SECTIONS`: the document's own text under each heading
-    (``document[key]["lines"]``), or what the report says until a run has it."""
+    """The lines of the sections of :data:`PLUGGED_SECTIONS`: each rendered from the document's section
+    under its heading, or what the report says where the run left it out."""
     lines = []
-    for key, heading, missing in PLUGGED_SECTIONS:
-        lines += [heading, ""] + (list(document[key]["lines"]) if key in document else [missing, ""])
+    for key, heading, render, missing in PLUGGED_SECTIONS:
+        lines += [heading, ""] + (render(document[key]) if key in document else [missing, ""])
         if lines[-1]:
             lines.append("")
     return lines

@@ -33,6 +33,8 @@ from legiq_torch.core.options import check_integer
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.core.tasks import paper_task
 from legiq_torch.deep.arms import PAPER_ARM, Arm, run_arms
+from legiq_torch.deep.dqn_sections import AblationSettings, ablation_section
+from legiq_torch.deep.large_grids import LargeGridSettings, large_grids
 from legiq_torch.deep.factor_gains import FACTOR_METRICS, factor_comparisons, holm_family
 from legiq_torch.deep.report import write_bench_section, write_dqn_report
 from legiq_torch.deep.tabular_cells import tabular_cells
@@ -72,6 +74,8 @@ class DQNRunArgs:
     quick: bool = False  # the smoke run: classic 3, 3 seeds, 20 episodes, betas 0, 1, 3, few tabular runs (seconds)
     progress: bool = True  # show a progress bar over the trainings
     workers: int = 0  # trainings at once, each in a single-threaded worker process; 0: one per core (at most 4); 1: here
+    ablation: bool = True  # the trained / random / zero network ablation (deep.dqn_sections)
+    large_grids: bool = True  # DQN and legible DQN at N = 25 and 51 on coordinate features (deep.large_grids)
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.agents) - set(OTHER_AGENTS))
@@ -97,6 +101,21 @@ class DQNRunArgs:
         return replace(self, tasks=("classic",), sizes=(3,), seeds=3, episodes=(20,), bench="",
                        tabular_runs=min(self.tabular_runs, 20), pareto_runs=min(self.pareto_runs, 10),
                        pareto_weights=tuple(b for b in self.pareto_weights if b in (0.0, 1.0, 3.0)))
+
+    def ablation_settings(self, dqn: DQNConfig) -> AblationSettings:
+        """The ablation's settings (``--quick``: classic 3, 3 seeds, 20 episodes)."""
+        if self.quick:
+            return AblationSettings(size=3, seeds=3, episodes=20, legibility_weight=self.legibility_weight, dqn=dqn)
+        return AblationSettings(legibility_weight=self.legibility_weight, dqn=dqn)
+
+    def large_grid_settings(self, dqn: DQNConfig) -> LargeGridSettings:
+        """The large grids' settings (``--quick``: N = 5, classic, 2 seeds, 200 frames)."""
+        dqn = replace(dqn, features="coordinates")
+        shaping = (("exploit_score", "policy"), ("legibility_weight", self.legibility_weight))
+        if self.quick:
+            return LargeGridSettings(sizes=(5,), tasks=("classic",), seeds=2, frames=200, dqn=dqn, shaping=shaping,
+                                     workers=1)
+        return LargeGridSettings(dqn=dqn, shaping=shaping, workers=self.workers)
 
     def arms(self) -> list[Arm]:
         """Every arm of the run, each once (:func:`~legiq_torch.deep.arms.run_arms`)."""
@@ -237,9 +256,10 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
         "dqn_frames": frames, "dqn_wall_seconds": dqn_wall, "dqn_frames_per_second": frames / dqn_wall,
         "tabular_wall_seconds": tabular_wall,
     }
-    # -- Issue 21 items 4 and 6 (branch deepx) plug in here: the network ablation and the large grids each
-    #    add their key ("ablation", "large_grids", with the section's "lines") to ``document``;
-    #    deep/report.py's PLUGGED_SECTIONS renders them. The full run's 20 minutes keep about 1 and 3 for them.
+    if args.ablation:
+        document["ablation"] = ablation_section(args.ablation_settings(dqn), workers=1 if args.quick else args.workers)
+    if args.large_grids:
+        document["large_grids"] = large_grids(args.large_grid_settings(dqn))
     document.update({"wall_seconds": time.perf_counter() - start, "cores": os.cpu_count(),
                      "load_average": {"start": load_start, "end": list(os.getloadavg())}, "workers": workers,
                      "versions": versions()})

@@ -6,6 +6,7 @@ from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
+    "AblationSettings": "dqn_sections",
     "AgentParts": "training",
     "AllGoalsDQNLoss": "losses",
     "Arm": "arms",
@@ -26,7 +27,10 @@ _EXPORTS = {
     "TargetGoalSelect": "networks",
     "TrainerRandomStream": "checkpoints",
     "Training": "training",
+    "ablation_lines": "dqn_sections",
     "ablation_networks": "network_ablation",
+    "ablation_section": "dqn_sections",
+    "ablation_training": "dqn_sections",
     "arm_cell_ids": "factor_gains",
     "arm_of": "arms",
     "bench_section": "report",
@@ -49,6 +53,7 @@ _EXPORTS = {
     "greedy_episodes": "greedy_evaluation",
     "greedy_evaluation": "greedy_evaluation",
     "holm_family": "factor_gains",
+    "large_grid_lines": "dqn_sections",
     "large_grids": "large_grids",
     "late_window": "large_grids",
     "legibility_features": "network_distances",

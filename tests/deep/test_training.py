@@ -112,6 +112,10 @@ def test_quick_run_writes_every_arms_cells_comparisons_and_sections(tmp_path):
                     "## What changed", "## Learning curves"):
         assert heading in summary
     assert "| classic | 3 | shaped, least-legible | 3 | 20 |" in summary and "| classic | 3 | legible DQN | paper |" in summary
+    assert [row["normalize"] for row in document["ablation"]["rows"]] == [False, True]
+    assert [(row["size"], row["agent"]) for row in document["large_grids"]["rows"]] == [
+        (5, "dqn"), (5, "legible_dqn"), (5, "modified")]
+    assert "| false | " in summary and "| true | " in summary and "| 5 | legible_dqn | 2 |" in summary
     assert summary.count("**withdrawn**") + summary.count("**kept**") + summary.count("**replaced**") == 8
     for figure in ("learning_curves_dqn.png", "pareto_front.png"):
         assert (tmp_path / figure).stat().st_size > 0
@@ -240,7 +244,7 @@ def test_a_training_does_not_depend_on_what_drew_from_torch_before_it():
 def test_the_run_gives_the_same_cells_in_worker_processes_as_in_this_one(tmp_path):
     def cells(workers):
         args = DQNRunArgs(quick=True, agents=("dqn",), arms_per_training=4, tabular_runs=0, workers=workers,
-                          progress=False, out=str(tmp_path / str(workers)))
+                          progress=False, out=str(tmp_path / str(workers)), ablation=False, large_grids=False)
         document = run(args, SMALL)
         assert document["workers"] == workers
         assert [c["networks"] for c in document["cells"]] == [12] * 4 + [6] * 2 + [3]  # arms 4 + 2, then dqn

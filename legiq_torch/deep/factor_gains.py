@@ -149,8 +149,8 @@ def section_factors(document: dict) -> list[str]:
 
 
 def _tally(counts: list[int], item: dict | None) -> None:
-    """Adds ``item`` to ``[significant up, significant down, rows]``."""
-    if item is None:
+    """Adds ``item`` to ``[significant up, significant down, rows]`` (an item without a difference: none)."""
+    if item is None or not math.isfinite(item["difference"]):
         return
     counts[2] += 1
     if item.get("p_holm", math.nan) < ALPHA:

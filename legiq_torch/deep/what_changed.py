@@ -23,6 +23,10 @@ REWARD = "reward_slice_5"
 AGENT = "legible_dqn"
 
 
+def _signed(value: float) -> str:
+    return f"{value:+.3f}" if math.isfinite(value) else "n/a"
+
+
 def _paper_cell_id(task: str, size: int) -> str:
     return cell_id(task, size, AGENT, PAPER_ARM.variant)
 
@@ -52,8 +56,8 @@ def _comparator_claim(document: dict) -> tuple[str, str]:
             matched = matched_comparator(document, task, size)
             paper = find_comparison(document, cell_id(task, size, "modified"), cell_id(task, size, "original"))
             if matched and paper:
-                shown.append(f"{task} {size}: {paper['metrics'][GAP]['difference']:+.3f} in the paper's design, "
-                             f"{matched['metrics'][GAP]['difference']:+.3f} at matched decay")
+                shown.append(f"{task} {size}: {_signed(paper['metrics'][GAP]['difference'])} in the paper's design, "
+                             f"{_signed(matched['metrics'][GAP]['difference'])} at matched decay")
     return "withdrawn", "the comparator is now the tabular gain at matched decay (" + "; ".join(shown) + ")"
 
 
@@ -75,7 +79,7 @@ def _tabular_reward_claim(document: dict) -> tuple[str, str]:
     items = [(t, c["metrics"][REWARD]) for t, c in items if c]
     above = [t for t, i in items if i["ci95"][0] > 0]
     shown = "; ".join(f"{t} {i['difference']:+.2f} [{i['ci95'][0]:+.2f}, {i['ci95'][1]:+.2f}]" for t, i in items)
-    status = "kept" if above else "withdrawn"
+    status = f"kept on {', '.join(above)}" if above else "withdrawn"
     return status, f"paper arm minus the modified tabular algorithm, late reward at N = {size}: {shown}"
 
 

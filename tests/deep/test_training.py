@@ -112,7 +112,7 @@ def test_quick_run_writes_every_arms_cells_comparisons_and_sections(tmp_path):
                     "## What changed", "## Learning curves"):
         assert heading in summary
     assert "| classic | 3 | shaped, least-legible | 3 | 20 |" in summary and "| classic | 3 | legible DQN | paper |" in summary
-    assert summary.count("**withdrawn**") + summary.count("**kept**") + summary.count("**replaced**") == 8
+    assert summary.count("**withdrawn**") + summary.count("**kept") + summary.count("**replaced**") == 8  # every old claim
     for figure in ("learning_curves_dqn.png", "pareto_front.png"):
         assert (tmp_path / figure).stat().st_size > 0
 

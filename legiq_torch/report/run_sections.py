@@ -195,9 +195,9 @@ def section_sensitivity(results: dict, rows: list[ClaimRow]) -> list[str]:
 
 
 DQN_SECTION = ["## Legible DQN", "",
-               "The paper's shaper behind neural Q-networks (legible DQN, beside a DQN baseline and the tabular "
-               "algorithms) on the same tasks at N = 9 and 15: [dqn/DQN.md](dqn/DQN.md), written by "
-               "`scripts/dqn.py` with its own results.", ""]
+               "The paper's shaper behind neural Q-networks (legible DQN's arms: exploitation x exploration and "
+               "a beta sweep, beside the tabular algorithms at matched decay) on the same tasks at N = 9 and 15: "
+               "[dqn/DQN.md](dqn/DQN.md), written by `scripts/dqn.py` with its own results.", ""]
 
 
 def section_dqn(out_dir: Path) -> list[str]:

@@ -1,4 +1,4 @@
-"""The DQN report's parts that other sections plug into, and the names it gives the cells."""
+"""The DQN report (deep/report.py): the parts other sections plug into, and the names it gives the cells."""
 
 from __future__ import annotations
 

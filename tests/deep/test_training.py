@@ -116,7 +116,7 @@ def test_quick_run_writes_every_arms_cells_comparisons_and_sections(tmp_path):
     assert [(row["size"], row["agent"]) for row in document["large_grids"]["rows"]] == [
         (5, "dqn"), (5, "legible_dqn"), (5, "modified")]
     assert "| false | " in summary and "| true | " in summary and "| 5 | legible_dqn | 2 |" in summary
-    assert summary.count("**withdrawn**") + summary.count("**kept**") + summary.count("**replaced**") == 8
+    assert summary.count("**withdrawn**") + summary.count("**kept") + summary.count("**replaced**") == 8  # every old claim
     for figure in ("learning_curves_dqn.png", "pareto_front.png"):
         assert (tmp_path / figure).stat().st_size > 0
 

@@ -42,9 +42,9 @@ def field_docs(cls) -> dict[str, str]:
     """The line of doc of each field of the dataclass ``cls``: the comment after it in the class's source.
 
     Examples:
-        >>> from legiq_torch.deep.run import DQNRunArgs
+        >>> from legiq_torch.deep.settings import DQNRunArgs
         >>> field_docs(DQNRunArgs)["seeds"]
-        'independent runs per agent and task (seeds 0 .. seeds-1), trained as one batch'
+        'independent runs per arm and task (seeds 0 .. seeds-1, the same in every arm)'
     """
     try:
         source = inspect.getsource(cls)

@@ -84,6 +84,33 @@ def layout_path(name: str, size: int) -> Traversable:
     return path
 
 
+def layout_rows(text: str) -> list[tuple[int, str]]:
+    """The rows of a layout's text with their line numbers: its lines, stripped, less the empty ones and
+    the comments (a line that starts with ``# ``, hash and space; a row may start with a wall ``#``).
+
+    Examples:
+        >>> layout_rows("# a comment\\n.S.\\n\\n#G#\\n")
+        [(2, '.S.'), (4, '#G#')]
+    """
+    rows = []
+    for number, raw in enumerate(text.removeprefix("\ufeff").splitlines(), start=1):
+        line = raw.strip()
+        if line and not line.startswith("# "):
+            rows.append((number, line))
+    return rows
+
+
+def goal_count(name: str, size: int) -> int:
+    """The goals ``G`` of the layout of task ``name`` at ``size`` (its rows' ``G`` cells), read without
+    parsing the task (:func:`~legiq_torch.core.tasks.parse_layout` checks the rest).
+
+    Examples:
+        >>> goal_count("classic", 3)
+        2
+    """
+    return sum(line.count("G") for _, line in layout_rows(layout_path(name, size).read_text()))
+
+
 def _layout_files() -> list[tuple[str, int]]:
     """``(task name, size)`` of every ``{name}_{size}.txt`` in :func:`layouts_dir`."""
     found = []

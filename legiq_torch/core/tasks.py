@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 
 import torch
 
-from legiq_torch.core.layout_files import PAPER_TASKS, LayoutError, layout_path
+from legiq_torch.core.layout_files import PAPER_TASKS, LayoutError, layout_path, layout_rows
 
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
@@ -158,10 +158,7 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
         return LayoutError(f"{where}: {problem}")
 
     rows: list[tuple[int, str]] = []
-    for number, raw in enumerate(text.removeprefix("\ufeff").splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith("# "):
-            continue
+    for number, line in layout_rows(text):
         unknown = next(((c, char) for c, char in enumerate(line) if char not in _CELLS), None)
         if unknown is not None:
             c, char = unknown

@@ -24,7 +24,8 @@ from legiq_torch.core.config import paper_config
 from legiq_torch.core.options import check_integer
 from legiq_torch.core.tasks import paper_task
 from legiq_torch.deep.network_ablation import ARMS, network_ablation
-from legiq_torch.deep.training import DQNConfig, train
+from legiq_torch.deep.settings import DQNConfig
+from legiq_torch.deep.training import train
 from legiq_torch.experiment.local_engine import run_loops
 from legiq_torch.experiment.run import init_one_core_worker
 from legiq_torch.report.formatting import fmt

@@ -2,7 +2,7 @@
 
 A Q-table holds one row per cell; a network that reads the cell's coordinates instead of a one-hot
 cell (:class:`~legiq_torch.envs.transforms.CellFeatures` with ``encoding="coordinates"``,
-:attr:`~legiq_torch.deep.training.DQNConfig.features`) can generalise across cells. On the paper's
+:attr:`~legiq_torch.deep.settings.DQNConfig.features`) can generalise across cells. On the paper's
 tasks at the larger sizes (every one of them has a layout at 25 and 51), the scaled schedule
 (:func:`~legiq_torch.core.config.paper_config`: ``200 N / 9`` episodes of up to ``100 N / 9``
 steps) is far beyond a short run, so every agent here gets the same **frame budget**: each run
@@ -65,7 +65,8 @@ from legiq_torch.core.options import check_integer
 from legiq_torch.core.tasks import PAPER_TASKS, paper_task
 from legiq_torch.deep.greedy_evaluation import evaluation_summary, greedy_evaluation
 from legiq_torch.deep.network_ablation import shaped_policy, trained_network
-from legiq_torch.deep.training import AGENTS, DQNConfig, train
+from legiq_torch.deep.settings import AGENTS, DQNConfig
+from legiq_torch.deep.training import train
 from legiq_torch.experiment.local_engine import run_loops
 from legiq_torch.experiment.run import init_one_core_worker
 from legiq_torch.results.statistics import summarize

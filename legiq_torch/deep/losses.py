@@ -46,8 +46,7 @@ from torchrl.objectives import DQNLoss, LossModule, distance_loss
 from torchrl.objectives.value.functional import td0_return_estimate
 
 from legiq_torch.core.options import check_real
-
-LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
+from legiq_torch.deep.settings import LOSS_FUNCTIONS, check_choice
 
 
 def seed_means(loss: torch.Tensor, seeds: int) -> torch.Tensor:
@@ -88,8 +87,7 @@ class AllGoalsDQNLoss(LossModule):
         seeds: int = 1,
     ) -> None:
         super().__init__()
-        if loss_function not in LOSS_FUNCTIONS:
-            raise ValueError(f"loss_function: expected one of {', '.join(LOSS_FUNCTIONS)}, got {loss_function!r}")
+        check_choice("loss_function", loss_function, LOSS_FUNCTIONS)
         self.gamma = check_real("gamma", gamma, 0.0, 1.0)
         self.loss_function, self.double_dqn, self.seeds = loss_function, double_dqn, seeds
         self.value_key = value_network.out_keys[0]

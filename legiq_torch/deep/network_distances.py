@@ -56,9 +56,8 @@ from legiq_torch.core.legibility import log_legibility, log_legibility_normalize
 from legiq_torch.agents.policy_modules import flat_runs, set_runs
 from legiq_torch.core.options import check_real
 from legiq_torch.core.scores import LegibilityInputs
+from legiq_torch.deep.settings import DISTANCE_SOURCES, check_choice
 from legiq_torch.envs.transforms import CellFeatures
-
-DISTANCE_SOURCES = ("tables", "network")  # where legible DQN's legibility distances come from
 
 
 def network_distances(
@@ -157,6 +156,5 @@ def legibility_features(
     """The legibility-features module of legible DQN for ``source``: ``None``
     for ``"tables"`` (the policy's default :class:`~legiq_torch.agents.policy_modules.LegibilityFeatures`),
     a :class:`NetworkLegibilityFeatures` for ``"network"``."""
-    if source not in DISTANCE_SOURCES:
-        raise ValueError(f"distances: expected one of {', '.join(DISTANCE_SOURCES)}, got {source!r}")
+    check_choice("distances", source, DISTANCE_SOURCES)
     return NetworkLegibilityFeatures(agent, heads, features, gamma) if source == "network" else None

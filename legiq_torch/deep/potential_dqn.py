@@ -17,7 +17,8 @@ hold ``lambda ...: with_potential_shaping(<legible DQN agent>, gamma)``.
 Examples:
     >>> from legiq_torch import paper_task
     >>> from legiq_torch.core.config import paper_config
-    >>> from legiq_torch.deep.training import DQNConfig, make_agent
+    >>> from legiq_torch.deep.settings import DQNConfig
+    >>> from legiq_torch.deep.training import make_agent
     >>> dqn = DQNConfig(hidden=(8,))
     >>> legible = make_agent(paper_task("classic", 3), paper_config("modified", 3), dqn, "legible_dqn", seeds=(0,), envs=2)
     >>> agent = with_potential_shaping(legible, dqn.gamma)
@@ -38,8 +39,8 @@ from legiq_torch.agents.policy_modules import (
     UniformExplorer,
 )
 from legiq_torch.deep.potential_shaping import LegibilityPotentialShaping
+from legiq_torch.deep.settings import POTENTIAL_DQN
 
-NAME = "potential_dqn"
 
 
 def with_potential_shaping(legible, gamma: float, weight: float = GOAL_REWARD):
@@ -63,4 +64,4 @@ def with_potential_shaping(legible, gamma: float, weight: float = GOAL_REWARD):
     legible.env.append_transform(LegibilityPotentialShaping(tabular, gamma, weight))
     policy = AgentPolicy(tabular, heads, EpisodeContextModule(tabular), head_of_target, GreedyExploit(),
                          UniformExplorer(), ExploreOrExploit())
-    return replace(legible, name=NAME, policy=policy)
+    return replace(legible, name=POTENTIAL_DQN, policy=policy)

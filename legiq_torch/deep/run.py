@@ -25,111 +25,45 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
-from legiq_torch.core.config import LearnerConfig, paper_config
-from legiq_torch.core.options import check_integer
+from legiq_torch.core.config import LearnerConfig
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.core.tasks import paper_task
-from legiq_torch.deep.arms import PAPER_ARM, Arm, run_arms
+from legiq_torch.deep.arms import PAPER_ARM, Arm
 from legiq_torch.deep.dqn_sections import AblationSettings, ablation_section
 from legiq_torch.deep.large_grids import LargeGridSettings, large_grids
 from legiq_torch.deep.factor_gains import FACTOR_METRICS, factor_comparisons, holm_family
 from legiq_torch.deep.report import write_bench_section, write_dqn_report
 from legiq_torch.deep.tabular_cells import tabular_cells
-from legiq_torch.deep.training import AGENTS, DQNConfig, Training, train
+from legiq_torch.deep.run_memory import training_peaks
+from legiq_torch.deep.settings import ARMS_AGENT, DQNConfig, DQNRunArgs
+from legiq_torch.deep.training import Training, train
 from legiq_torch.experiment.json_files import write_json_atomic
-from legiq_torch.experiment.local_engine import run_loops
+from legiq_torch.experiment.local_engine import available_bytes, fit_workers, run_loops
 from legiq_torch.experiment.run import init_one_core_worker, versions
 from legiq_torch.results.metrics import run_metrics
 from legiq_torch.results.result_cells import cell_values, compare_cells, summarize_cell
 from legiq_torch.results.schema import SCHEMA, algorithm_label, cell_id, find_cell
 from legiq_torch.results.statistics import summarize
 
-ARMS_AGENT = "legible_dqn"  # the builder the arms are config variants of
-OTHER_AGENTS = tuple(a for a in AGENTS if a != ARMS_AGENT)
+
+def ablation_settings(args: DQNRunArgs, dqn: DQNConfig) -> AblationSettings:
+    """The ablation's settings of a run (``--quick``: classic 3, 3 seeds, 20 episodes)."""
+    if args.quick:
+        return AblationSettings(size=3, seeds=3, episodes=20, legibility_weight=args.legibility_weight, dqn=dqn)
+    return AblationSettings(legibility_weight=args.legibility_weight, dqn=dqn)
 
 
-@dataclass(frozen=True)
-class DQNRunArgs:
-    """What the DQN run covers (the agents' hyperparameters are a :class:`~legiq_torch.deep.training.DQNConfig`)."""
-
-    tasks: tuple[str, ...] = ("classic", "behind", "between")  # the paper's tasks to train on
-    sizes: tuple[int, ...] = (9, 15)  # grid sides N; step limits (and episodes, unless set) from paper_config
-    seeds: int = 12  # independent runs per arm and task (seeds 0 .. seeds-1, the same in every arm)
-    episodes: tuple[int, ...] = (200, 100)  # episodes per run at each size (one value: every size); 0: paper_config's
-    max_frames: int = 0  # env steps per run at most (0: no limit beyond the episodes' step limits)
-    legibility_weight: float = 1.0  # beta of the 2x2's shaped arms: the policy score log softmax(Q/tau) + beta log L
-    q_temperature: float = 1.0  # tau of every arm's exploit score
-    pareto_weights: tuple[float, ...] = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0)  # betas of the Pareto sweep (policy score, least-legible), DQN and tabular; (): none
-    paper_arm: bool = True  # also train the paper's algorithm (exploit_score paper, beta 1), the Pareto figure's point
-    agents: tuple[str, ...] = ()  # other DQN agents at their own defaults beside the arms (dqn, potential_dqn)
-    arms_per_training: int = 5  # arms batched in one training (0: every arm of a size in one)
-    tabular_runs: int = 150  # runs per task of each tabular comparator cell run here (0: no tabular cells)
-    pareto_runs: int = 100  # runs per task of the tabular Pareto sweep at each beta (0: none)
-    tabular_reference: str = "reports/results.json"  # the experiment's results, read where its episodes match
-    out: str = "reports/dqn"  # output folder of results.json, DQN.md and the figures
-    bench: str = "reports/BENCH.md"  # where the run's frames/s section goes ("": nowhere; --quick: nowhere)
-    quick: bool = False  # the smoke run: classic 3, 3 seeds, 20 episodes, betas 0, 1, 3, few tabular runs (seconds)
-    progress: bool = True  # show a progress bar over the trainings
-    workers: int = 0  # trainings at once, each in a single-threaded worker process; 0: one per core (at most 4); 1: here
-    ablation: bool = True  # the trained / random / zero network ablation (deep.dqn_sections)
-    large_grids: bool = True  # DQN and legible DQN at N = 25 and 51 on coordinate features (deep.large_grids)
-
-    def __post_init__(self) -> None:
-        unknown = sorted(set(self.agents) - set(OTHER_AGENTS))
-        if unknown:
-            raise ValueError(f"agents: expected some of {', '.join(OTHER_AGENTS)} (legible DQN runs as the arms), "
-                             f"got {', '.join(self.agents)}")
-        check_integer("seeds", self.seeds, minimum=2)
-        for name in ("max_frames", "arms_per_training", "tabular_runs", "pareto_runs", "workers"):
-            check_integer(name, getattr(self, name), minimum=0)
-        if len(self.episodes) not in (1, len(self.sizes)):
-            raise ValueError(f"episodes: expected one value or one per size ({len(self.sizes)}), got {self.episodes}")
-        for value in self.episodes:
-            check_integer("episodes", value, minimum=0)
-        if len(set(self.pareto_weights)) < len(self.pareto_weights):
-            raise ValueError(f"pareto_weights: expected each beta once, got {self.pareto_weights}")
-        for arm in self.arms():  # checks beta > 0 for the shaped arms, and every arm's options
-            arm.config(LearnerConfig(q_temperature=self.q_temperature))
-
-    def resolved(self) -> "DQNRunArgs":
-        """The args with ``quick``'s overrides applied."""
-        if not self.quick:
-            return self
-        return replace(self, tasks=("classic",), sizes=(3,), seeds=3, episodes=(20,), bench="",
-                       tabular_runs=min(self.tabular_runs, 20), pareto_runs=min(self.pareto_runs, 10),
-                       pareto_weights=tuple(b for b in self.pareto_weights if b in (0.0, 1.0, 3.0)))
-
-    def ablation_settings(self, dqn: DQNConfig) -> AblationSettings:
-        """The ablation's settings (``--quick``: classic 3, 3 seeds, 20 episodes)."""
-        if self.quick:
-            return AblationSettings(size=3, seeds=3, episodes=20, legibility_weight=self.legibility_weight, dqn=dqn)
-        return AblationSettings(legibility_weight=self.legibility_weight, dqn=dqn)
-
-    def large_grid_settings(self, dqn: DQNConfig) -> LargeGridSettings:
-        """The large grids' settings (``--quick``: N = 5, classic, 2 seeds, 200 frames)."""
-        dqn = replace(dqn, features="coordinates")
-        shaping = (("exploit_score", "policy"), ("legibility_weight", self.legibility_weight))
-        if self.quick:
-            return LargeGridSettings(sizes=(5,), tasks=("classic",), seeds=2, frames=200, dqn=dqn, shaping=shaping,
-                                     workers=1)
-        return LargeGridSettings(dqn=dqn, shaping=shaping, workers=self.workers)
-
-    def arms(self) -> list[Arm]:
-        """Every arm of the run, each once (:func:`~legiq_torch.deep.arms.run_arms`)."""
-        return run_arms(self.legibility_weight, self.pareto_weights, self.paper_arm)
-
-    def episodes_at(self, size: int) -> int:
-        """The episodes of a run at ``size``."""
-        episodes = self.episodes[0] if len(self.episodes) == 1 else self.episodes[self.sizes.index(size)]
-        return episodes or paper_config("modified", size).episodes
-
-    def config(self, size: int) -> LearnerConfig:
-        """The learner config at ``size`` that every arm varies: the modified algorithm's epsilon schedule, the
-        run's episodes and ``tau``."""
-        return paper_config("modified", size).replace(episodes=self.episodes_at(size), q_temperature=self.q_temperature)
+def large_grid_settings(args: DQNRunArgs, dqn: DQNConfig) -> LargeGridSettings:
+    """The large grids' settings of a run (``--quick``: N = 5, classic, 2 seeds, 200 frames)."""
+    dqn = replace(dqn, features="coordinates")
+    shaping = (("exploit_score", "policy"), ("legibility_weight", args.legibility_weight))
+    if args.quick:
+        return LargeGridSettings(sizes=(5,), tasks=("classic",), seeds=2, frames=200, dqn=dqn, shaping=shaping,
+                                 workers=1)
+    return LargeGridSettings(dqn=dqn, shaping=shaping, workers=args.workers)
 
 
 def make_cell(training: Training, block: int, seeds: int, name: str, config: LearnerConfig, dqn: DQNConfig,
@@ -184,23 +118,18 @@ def train_cells(job: Job) -> list[dict]:
 
 
 def training_jobs(args: DQNRunArgs, dqn: DQNConfig, progress: bool | None) -> list[Job]:
-    """Every training of ``args``, the largest size first: the arms of each size in batches of
-    ``arms_per_training`` (0: all in one), then each other agent."""
-    arms = tuple(args.arms())
-    per = args.arms_per_training or len(arms)
-    jobs = []
-    for size in sorted(args.sizes, reverse=True):
-        jobs += [(args, dqn, size, ARMS_AGENT, arms[i : i + per], progress) for i in range(0, len(arms), per)]
-        jobs += [(args, dqn, size, agent, (), progress) for agent in args.agents]
-    return jobs
+    """Every training of ``args`` (:meth:`~legiq_torch.deep.settings.DQNRunArgs.trainings`) as a job."""
+    return [(args, dqn, size, agent, arms, progress) for size, agent, arms in args.trainings()]
 
 
 def train_all(args: DQNRunArgs, dqn: DQNConfig) -> tuple[list[dict], int]:
-    """Every training of ``args`` in ``args.workers`` processes; their cells in the report's order, and the
-    workers used."""
-    count = len(training_jobs(args, dqn, False))
-    workers = min(args.workers or min(4, os.cpu_count() or 1), count)
-    bar = progress_bar(count, show=None if args.progress else False, label="dqn", unit="training")
+    """Every training of ``args`` in ``args.workers`` processes (fewer where their estimated memory,
+    :mod:`~legiq_torch.deep.run_memory`, would not fit); their cells in the report's order, and the workers used."""
+    peaks = training_peaks(args, dqn)
+    # as many at once as fit in memory (the command refused a run where one alone does not)
+    workers = fit_workers([peak for _, peak in peaks], args.workers or min(4, os.cpu_count() or 1), available_bytes(),
+                          [label for label, _ in peaks], fewer="--seeds")
+    bar = progress_bar(len(peaks), show=None if args.progress else False, label="dqn", unit="training")
     # one training in this process shows its own bar over frames; workers show the bar over trainings
     jobs = training_jobs(args, dqn, None if args.progress and workers == 1 else False)
     labels = [f"{size} {agent} x{len(arms) or 1}" for _, _, size, agent, arms, _ in jobs]
@@ -257,9 +186,9 @@ def run(args: DQNRunArgs, dqn: DQNConfig = DQNConfig()) -> dict:
         "tabular_wall_seconds": tabular_wall,
     }
     if args.ablation:
-        document["ablation"] = ablation_section(args.ablation_settings(dqn), workers=1 if args.quick else args.workers)
+        document["ablation"] = ablation_section(ablation_settings(args, dqn), workers=1 if args.quick else args.workers)
     if args.large_grids:
-        document["large_grids"] = large_grids(args.large_grid_settings(dqn))
+        document["large_grids"] = large_grids(large_grid_settings(args, dqn))
     document.update({"wall_seconds": time.perf_counter() - start, "cores": os.cpu_count(),
                      "load_average": {"start": load_start, "end": list(os.getloadavg())}, "workers": workers,
                      "versions": versions()})

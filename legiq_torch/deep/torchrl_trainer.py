@@ -28,7 +28,8 @@ Examples:
     >>> import warnings
     >>> from legiq_torch import paper_task
     >>> from legiq_torch.core.config import paper_config
-    >>> from legiq_torch.deep.training import DQNConfig, make_agent
+    >>> from legiq_torch.deep.settings import DQNConfig
+    >>> from legiq_torch.deep.training import make_agent
     >>> dqn = DQNConfig(hidden=(8,), batch_size=16)
     >>> agent = make_agent(paper_task("classic", 3), paper_config("modified", 3, episodes=5), dqn,
     ...                    agent="legible_dqn", seeds=(0,), envs=2)
@@ -52,7 +53,8 @@ from torchrl.trainers.algorithms import DQNTrainer as TorchRLDQNTrainer
 from legiq_torch.agents.checkpoints import ResumableCollector, plain_state
 from legiq_torch.deep.checkpoints import TrainerRandomStream, register_checkpoint_hooks
 from legiq_torch.deep.table_records import record_and_learn
-from legiq_torch.deep.training import EXPLORATION_STREAM, DQNAgent, DQNConfig
+from legiq_torch.deep.settings import DQNConfig
+from legiq_torch.deep.training import EXPLORATION_STREAM, DQNAgent
 from legiq_torch.core.options import check_integer
 
 

@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import time
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import torch
@@ -81,19 +81,19 @@ from torchrl.objectives import SoftUpdate
 from legiq_torch.agents.checkpoints import carry_tensordict, plain_state
 from legiq_torch.agents.tabular_agent import TabularAgent
 from legiq_torch.core.config import LearnerConfig
-from legiq_torch.deep.losses import LOSS_FUNCTIONS, AllGoalsDQNLoss, MemberDQNLoss
+from legiq_torch.deep.losses import AllGoalsDQNLoss, MemberDQNLoss
 from legiq_torch.envs.grid_world import GridWorldEnv
-from legiq_torch.deep.network_distances import DISTANCE_SOURCES, legibility_features
+from legiq_torch.deep.network_distances import legibility_features
 from legiq_torch.deep.networks import goal_q_module, seed_batched_mlp
-from legiq_torch.core.options import SHAPING_OPTIONS, check_integer, check_real
+from legiq_torch.core.options import SHAPING_OPTIONS, check_integer
 from legiq_torch.core.scores import ShapingOptions
-from legiq_torch.deep.potential_dqn import NAME as POTENTIAL_DQN
 from legiq_torch.deep.potential_dqn import with_potential_shaping
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.deep.seed_replay import SeedReplayBuffer
+from legiq_torch.deep.settings import DQN, LEGIBLE_DQN, POTENTIAL_DQN, DQNConfig
 from legiq_torch.deep.table_records import record_and_learn
 from legiq_torch.core.tasks import NUM_ACTIONS, Task
-from legiq_torch.envs.transforms import FEATURE_ENCODINGS, CellFeatures
+from legiq_torch.envs.transforms import CellFeatures
 
 # What a transition in the replay buffer keeps (both losses' inputs).
 _BUFFER_KEYS = ("cell_features", "action", ("next", "cell_features"), ("next", "reward"), ("next", "goal_reward"),
@@ -101,51 +101,6 @@ _BUFFER_KEYS = ("cell_features", "action", ("next", "cell_features"), ("next", "
 # The trainer's torch random stream (EGreedyModule's draws) is seeded by its first seed plus this,
 # apart from the networks' initialisations (the seed itself) and the replay samplers' (2**20 above it).
 EXPLORATION_STREAM = 1 << 21
-
-
-@dataclass(frozen=True)
-class DQNConfig:
-    """The DQN agents' hyperparameters (the tabular schedule, episodes and
-    step limit come from the :class:`~legiq_torch.core.config.LearnerConfig`)."""
-
-    hidden: tuple[int, ...] = (64, 64)  # widths of the Q-network's hidden layers
-    learning_rate: float = 1e-3  # Adam's step size
-    gamma: float = 0.85  # discount factor of the TD target (the paper's)
-    batch_size: int = 32  # transitions per gradient step and network, sampled uniformly from its buffer
-    buffer_size: int = 5_000  # replay buffer capacity per network, in transitions
-    steps_per_batch: int = 4  # env steps per collector batch (times the grids)
-    updates_per_batch: int = 1  # gradient steps after each collector batch
-    learning_starts: int = 256  # transitions in the buffer before the first gradient step
-    target_update: float = 0.98  # SoftUpdate's eps: target <- eps * target + (1 - eps) * online
-    double_dqn: bool = False  # next action from the online network, its value from the target
-    loss_function: str = "smooth_l1"  # TorchRL distance_loss: l2, l1 or smooth_l1
-    eps_init: float = 1.0  # the baseline's EGreedyModule: epsilon at frame 0
-    eps_end: float = 0.05  # the baseline's epsilon after annealing
-    anneal_frames: int = 3000  # frames over which the baseline's epsilon anneals linearly
-    distances: str = "tables"  # legible DQN's legibility distances: the agent's tables, or the network's own
-    features: str = FEATURE_ENCODINGS[0]  # what the networks read (CellFeatures' encoding): with the one-hot cell or not
-
-    def __post_init__(self) -> None:
-        if not self.hidden or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in self.hidden):
-            raise ValueError(f"hidden: expected one or more layer widths >= 1, got {self.hidden!r}")
-        check_real("learning_rate", self.learning_rate, 0.0, low_open=True)
-        check_real("gamma", self.gamma, 0.0, 1.0)
-        for name in ("batch_size", "buffer_size", "steps_per_batch", "anneal_frames"):
-            check_integer(name, getattr(self, name), minimum=1)
-        check_integer("updates_per_batch", self.updates_per_batch, minimum=0)
-        check_integer("learning_starts", self.learning_starts, minimum=0)
-        check_real("target_update", self.target_update, 0.0, 1.0, low_open=True)
-        check_real("eps_init", self.eps_init, 0.0, 1.0)
-        check_real("eps_end", self.eps_end, 0.0, 1.0)
-        if self.distances not in DISTANCE_SOURCES:
-            raise ValueError(f"distances: expected one of {', '.join(DISTANCE_SOURCES)}, got {self.distances!r}")
-        if self.features not in FEATURE_ENCODINGS:
-            raise ValueError(f"features: expected one of {', '.join(FEATURE_ENCODINGS)}, got {self.features!r}")
-        if self.loss_function not in LOSS_FUNCTIONS:
-            raise ValueError(f"loss_function: expected one of {', '.join(LOSS_FUNCTIONS)}, got {self.loss_function!r}")
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass
@@ -179,7 +134,7 @@ class AgentParts:
 
     tasks: tuple[Task, ...]
     config: LearnerConfig
-    dqn: "DQNConfig"
+    dqn: DQNConfig
     seeds: tuple[int, ...]
     envs: int
     base: GridWorldEnv
@@ -223,7 +178,7 @@ def build_dqn(parts: AgentParts) -> DQNAgent:
     loss = MemberDQNLoss(actor, action_space=spec, loss_function=dqn.loss_function, delay_value=True,
                          double_dqn=dqn.double_dqn, members=len(parts.members))
     loss.make_value_estimator(gamma=dqn.gamma)
-    return DQNAgent("dqn", tabular, env, TensorDictSequential(actor, egreedy), loss, egreedy, parts.members)
+    return DQNAgent(DQN, tabular, env, TensorDictSequential(actor, egreedy), loss, egreedy, parts.members)
 
 
 def build_legible_dqn(parts: AgentParts) -> DQNAgent:
@@ -237,7 +192,7 @@ def build_legible_dqn(parts: AgentParts) -> DQNAgent:
     policy = tabular.policy(q_module=head_of_target, network=heads, features=features)
     loss = AllGoalsDQNLoss(TensorDictSequential(heads), dqn.gamma, dqn.loss_function, dqn.double_dqn,
                            seeds=len(parts.members))
-    return DQNAgent("legible_dqn", tabular, parts.env(tabular), policy, loss, None, parts.members)
+    return DQNAgent(LEGIBLE_DQN, tabular, parts.env(tabular), policy, loss, None, parts.members)
 
 
 def build_potential_dqn(parts: AgentParts) -> DQNAgent:
@@ -245,10 +200,10 @@ def build_potential_dqn(parts: AgentParts) -> DQNAgent:
     return with_potential_shaping(build_legible_dqn(parts), parts.dqn.gamma)
 
 
-# The agents by name; the first is the baseline the others are compared with.
+# The builder of each agent of deep.settings.AGENTS, in its order; the first is the baseline the others are
+# compared with.
 AGENT_BUILDERS: dict[str, Callable[[AgentParts], DQNAgent]] = {
-    "dqn": build_dqn, "legible_dqn": build_legible_dqn, POTENTIAL_DQN: build_potential_dqn}
-AGENTS = tuple(AGENT_BUILDERS)
+    DQN: build_dqn, LEGIBLE_DQN: build_legible_dqn, POTENTIAL_DQN: build_potential_dqn}
 
 
 def make_agent(tasks: Task | Sequence[Task], config: LearnerConfig, dqn: DQNConfig, agent: str,

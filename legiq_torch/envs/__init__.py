@@ -9,6 +9,7 @@ _EXPORTS = {
     "GridGymEnv": "gymnasium_env",
     "GridWorldEnv": "grid_world",
     "env_id": "gymnasium_env",
+    "feature_width": "feature_encodings",
     "register_envs": "gymnasium_env",
 }
 __all__ = sorted(_EXPORTS)

@@ -8,9 +8,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
-# What CellFeatures writes: the one-hot cell beside its coordinates (a table in disguise, one
-# input per cell), or the coordinates alone (a network that can generalise across cells).
-FEATURE_ENCODINGS = ("one_hot_and_coordinates", "coordinates")
+from legiq_torch.envs.feature_encodings import FEATURE_ENCODINGS, feature_width
 
 
 class CellFeatures(Transform):
@@ -23,7 +21,7 @@ class CellFeatures(Transform):
         size: ``N``, the grid side (``S = N * N``).
         num_tasks: ``T``, the tasks of the env's batch (``GridWorldEnv.params.tasks``).
         out_key: where to write.
-        encoding: one of :data:`FEATURE_ENCODINGS`.
+        encoding: one of :data:`~legiq_torch.envs.feature_encodings.FEATURE_ENCODINGS`.
 
     Examples:
         >>> from legiq_torch import GridWorldEnv, paper_task
@@ -39,14 +37,12 @@ class CellFeatures(Transform):
         super().__init__(in_keys=["observation", "task_id"], out_keys=[out_key])
         if size < 2 or num_tasks < 1:
             raise ValueError(f"size, num_tasks: expected a side >= 2 and >= 1 task, got {size}, {num_tasks}")
-        if encoding not in FEATURE_ENCODINGS:
-            raise ValueError(f"encoding: expected one of {', '.join(FEATURE_ENCODINGS)}, got {encoding!r}")
+        feature_width(size, num_tasks, encoding)  # raises for an unknown encoding
         self.size, self.num_tasks, self.encoding = size, num_tasks, encoding
 
     @property
     def num_features(self) -> int:
-        cells = self.size * self.size if self.encoding == "one_hot_and_coordinates" else 0
-        return cells + 2 + self.num_tasks
+        return feature_width(self.size, self.num_tasks, self.encoding)
 
     def encode(self, cell: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
         """``[*, F]`` the features of ``cell`` ``[*]`` in task ``task`` ``[*]``."""

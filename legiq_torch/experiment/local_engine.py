@@ -87,8 +87,10 @@ def available_bytes() -> int | None:
     return None
 
 
-def fit_workers(peaks: Sequence[int], wanted: int, available: int | None, labels: Sequence[str] = ()) -> int:
-    """The most workers, at most ``wanted``, whose concurrent loops fit in ``available`` bytes.
+def fit_workers(peaks: Sequence[int], wanted: int, available: int | None, labels: Sequence[str] = (),
+                fewer: str = "--runs") -> int:
+    """The most workers, at most ``wanted``, whose concurrent loops fit in ``available`` bytes (the refusal
+    names the flag to lower, ``fewer``).
 
     With ``w`` workers the ``w`` largest loops may run at once, each in a
     worker of :data:`WORKER_BASE_BYTES` plus its peak.
@@ -114,7 +116,7 @@ def fit_workers(peaks: Sequence[int], wanted: int, available: int | None, labels
     share = (budget - WORKER_BASE_BYTES) / largest[0]
     raise NotEnoughMemory(
         f"not enough memory: the largest loop{label} needs about {(largest[0] + WORKER_BASE_BYTES) / 2**30:.1f} GiB, "
-        f"{available / 2**30:.1f} GiB available; use fewer --runs (about {max(0.0, share):.0%} of them would fit)"
+        f"{available / 2**30:.1f} GiB available; use fewer {fewer} (about {max(0.0, share):.0%} of them would fit)"
     )
 
 

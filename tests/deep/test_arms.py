@@ -8,7 +8,7 @@ import pytest
 
 from legiq_torch.core.config import LearnerConfig, paper_config
 from legiq_torch.deep.arms import ARM_OPTIONS, PAPER_ARM, arm_of, factorial_arms, pareto_arms, run_arms
-from legiq_torch.deep.run import DQNRunArgs
+from legiq_torch.deep.settings import DQNRunArgs
 
 BASE = paper_config("modified", 9).replace(episodes=200)
 

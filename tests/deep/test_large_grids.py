@@ -15,7 +15,8 @@ from legiq_torch import paper_task
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.grid import GridParams
 from legiq_torch.deep.large_grids import LargeGridSettings, large_grids, late_window
-from legiq_torch.deep.training import DQNConfig, make_agent
+from legiq_torch.deep.settings import DQNConfig
+from legiq_torch.deep.training import make_agent
 
 P = 1.0 / (1.0 + math.exp(-2.0))  # a posterior of classic 3 (tests/deep/test_greedy_evaluation.py)
 

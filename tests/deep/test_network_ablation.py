@@ -19,7 +19,8 @@ from legiq_torch.deep.network_ablation import (
     probe_states,
     trained_network,
 )
-from legiq_torch.deep.training import DQNConfig, make_agent, train
+from legiq_torch.deep.settings import DQNConfig
+from legiq_torch.deep.training import make_agent, train
 
 TINY = DQNConfig(hidden=(8,), learning_starts=16)
 

@@ -14,7 +14,8 @@ from torch import nn
 
 from legiq_torch import GridWorldEnv, LegibleAgent, paper_task
 from legiq_torch.core.config import paper_config
-from legiq_torch.deep.training import DQNConfig, train
+from legiq_torch.deep.settings import DQNConfig
+from legiq_torch.deep.training import train
 from legiq_torch.core.grid import GOAL_REWARD
 from legiq_torch.agents.policy_modules import LegibilityFeatures, LegibilityShaper
 from legiq_torch.deep.network_distances import NetworkLegibilityFeatures, legibility_features, network_distances

@@ -11,8 +11,9 @@ import torch
 
 from legiq_torch import GridWorldEnv, LegibleAgent, paper_task
 from legiq_torch.core.config import paper_config
-from legiq_torch.deep.training import DQNConfig, make_agent
-from legiq_torch.deep.potential_dqn import NAME, with_potential_shaping
+from legiq_torch.deep.settings import POTENTIAL_DQN, DQNConfig
+from legiq_torch.deep.training import make_agent
+from legiq_torch.deep.potential_dqn import with_potential_shaping
 from legiq_torch.deep.potential_shaping import LegibilityPotentialShaping, observer_potential
 from legiq_torch.deep.torchrl_trainer import make_trainer
 
@@ -80,7 +81,7 @@ def test_potential_dqn_trains_under_torchrls_trainer_on_shaped_goal_rewards():
     dqn = DQNConfig(hidden=(32,), batch_size=32)
     config = paper_config("modified", 3, episodes=20)
     built = with_potential_shaping(make_agent(TASK, config, dqn, "legible_dqn", seeds=(0,), envs=4), dqn.gamma)
-    assert built.name == NAME and built.egreedy is None
+    assert built.name == POTENTIAL_DQN and built.egreedy is None
     trainer = make_trainer(built, dqn, total_frames=320)
     losses, shaped = [], []
 

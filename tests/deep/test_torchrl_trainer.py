@@ -22,7 +22,8 @@ from torchrl.trainers.algorithms import DQNTrainer as TorchRLDQNTrainer
 
 from legiq_torch import paper_task
 from legiq_torch.core.config import paper_config
-from legiq_torch.deep.training import DQNConfig, make_agent
+from legiq_torch.deep.settings import DQNConfig
+from legiq_torch.deep.training import make_agent
 from legiq_torch.results.metrics import run_metrics
 from legiq_torch.deep.torchrl_trainer import TableLearningHook, make_trainer
 

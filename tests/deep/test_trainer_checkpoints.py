@@ -15,7 +15,8 @@ from legiq_torch import paper_task
 from legiq_torch.core.config import paper_config
 from legiq_torch.deep.checkpoints import TrainerRandomStream
 from legiq_torch.deep.torchrl_trainer import make_trainer
-from legiq_torch.deep.training import AGENTS, DQNConfig, make_agent
+from legiq_torch.deep.settings import AGENTS, DQNConfig
+from legiq_torch.deep.training import make_agent
 
 ROOT = Path(__file__).resolve().parents[2]
 DQN = DQNConfig(hidden=(16,), batch_size=16, anneal_frames=100)

@@ -12,10 +12,11 @@ import torch
 
 from legiq_torch import LegibleAgent, paper_task
 from legiq_torch.core.config import paper_config
-from legiq_torch.deep.training import DQNConfig, SeedBatchedTrainer, make_agent, train
+from legiq_torch.deep.settings import DQNConfig, DQNRunArgs
+from legiq_torch.deep.training import SeedBatchedTrainer, make_agent, train
 from legiq_torch.cli.dqn_command import main
 from legiq_torch.deep.arms import PAPER_ARM, factorial_arms
-from legiq_torch.deep.run import DQNRunArgs, run
+from legiq_torch.deep.run import run
 from legiq_torch.results.metrics import LEGIBILITY_METRICS
 from legiq_torch.agents.policy_modules import LeastLegibleExplorer, LegibilityShaper
 

@@ -16,10 +16,12 @@ def test_cells_are_named_by_their_arm_or_their_algorithm():
     assert cell_label({"algorithm": "dqn", "variant": {}}, 2.0) == "dqn"
 
 
-def test_a_plugged_section_shows_the_documents_lines_or_says_it_did_not_run():
+def test_a_plugged_section_is_rendered_from_the_documents_section_or_says_it_did_not_run():
     missing = section_plugged({})
-    assert [line for line in missing if line.startswith("## ")] == [heading for _, heading, _ in PLUGGED_SECTIONS]
-    assert all(text in missing for _, _, text in PLUGGED_SECTIONS)
-    key, heading, text = PLUGGED_SECTIONS[0]
-    lines = section_plugged({key: {"lines": ["| probe | 12% |"]}})
-    assert lines[lines.index(heading) + 2] == "| probe | 12% |" and text not in lines
+    assert [line for line in missing if line.startswith("## ")] == [heading for _, heading, _, _ in PLUGGED_SECTIONS]
+    assert all(text in missing for _, _, _, text in PLUGGED_SECTIONS)
+    key, heading, render, text = PLUGGED_SECTIONS[0]
+    section = {"settings": {"legibility_weight": 1.0, "task": "classic", "size": 3, "seeds": 2}, "rows": [],
+               "workers": 1, "wall_seconds": 1.0}
+    lines = section_plugged({key: section})
+    assert lines[lines.index(heading) + 2] == render(section)[0] and text not in lines

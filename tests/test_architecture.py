@@ -163,3 +163,9 @@ def test_the_version_of_a_source_tree_never_installed_is_unknown(monkeypatch):
 
     monkeypatch.setattr(metadata, "version", missing)
     assert package_version() == "unknown"
+
+
+def test_test_modules_have_distinct_basenames():
+    # pytest imports test files by basename (no packages under tests/): two tests/*/test_x.py stop collection.
+    names = [path.name for path in Path(__file__).parent.rglob("test_*.py")]
+    assert sorted({n for n in names if names.count(n) > 1}) == []

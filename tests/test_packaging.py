@@ -118,9 +118,9 @@ def test_wheel_holds_every_layout_file_as_package_data(built_wheel):
 @pytest.mark.slow
 def test_installed_wheel_is_imported_and_reads_its_layouts(wheel_venv, clean_env, tmp_path):
     probe = (
-        "import legiq_torch, legiq_torch.core.tasks as t; "
-        "print(legiq_torch.__file__); print(t.layouts_dir()); "
-        "print(t.paper_task('classic', 3).goals, t.available_sizes('between'))"
+        "import legiq_torch, legiq_torch.core.tasks as t, legiq_torch.core.layout_files as f; "
+        "print(legiq_torch.__file__); print(f.layouts_dir()); "
+        "print(t.paper_task('classic', 3).goals, f.available_sizes('between'))"
     )
     result = _run([str(_venv_python(wheel_venv)), "-c", probe], cwd=tmp_path, env=clean_env)
     assert result.returncode == 0, result.stderr
@@ -153,8 +153,8 @@ def test_editable_install_reads_the_layouts_of_the_checkout(tmp_path, source_cop
     venv = _fresh_venv(tmp_path, clean_env)
     _install(venv, clean_env, "--no-build-isolation", "-e", str(source_copy))
     probe = (
-        "import importlib.resources as r, legiq_torch.core.tasks as t; "
-        "print(r.files('legiq_torch.core') / 'layouts', t.layouts_dir())"
+        "import importlib.resources as r, legiq_torch.core.layout_files as f; "
+        "print(r.files('legiq_torch.core') / 'layouts', f.layouts_dir())"
     )
     result = _run([str(_venv_python(venv)), "-c", probe], cwd=tmp_path, env=clean_env)
     assert result.returncode == 0, result.stderr

@@ -27,22 +27,15 @@ import numpy as np
 from legiq_torch.bench.report import BENCH_BEGIN, BENCH_END
 from legiq_torch.deep.arms import ARM_OPTIONS, PAPER_ARM, arm_of, factorial_arms
 from legiq_torch.deep.dqn_sections import ablation_lines, large_grid_lines
-from legiq_torch.deep.factor_gains import section_factors
+from legiq_torch.deep.factor_gains import FACTOR_METRICS, section_factors
 from legiq_torch.deep.pareto import plot_pareto, section_pareto
 from legiq_torch.deep.what_changed import section_what_changed
 from legiq_torch.report.figure_style import figure, legend_outside, save
 from legiq_torch.report.markdown_parts import fmt_summary, table
 from legiq_torch.results.schema import algorithm_label, find_cell
 
-# The paper's metrics, observer reading (key, label, digits).
-METRICS = (
-    ("observer/exploit_legibility_both_minus_one", "exploit legibility, both minus one known", 3),
-    ("observer/exploit_minus_explore_legibility", "exploit minus explore legibility", 3),
-    ("observer/mean_step_legibility", "mean step legibility", 3),
-    ("observer/exploit_legibility", "exploit legibility", 3),
-    ("episode_all_goals_found", "episode all goals found", 1),
-    ("reward_slice_5", "reward, last 20% of episodes", 2),
-)
+# The paper's metrics, observer reading (key, label, digits): the factor gains' and the episode all goals are found.
+METRICS = FACTOR_METRICS[:-1] + (("episode_all_goals_found", "episode all goals found", 1),) + FACTOR_METRICS[-1:]
 # The learning curves' colours: the 2x2's arms (factorial_arms' order), the paper arm, the tabular algorithms.
 ARM_COLORS = ("tab:gray", "tab:green", "tab:blue", "tab:purple")
 COLORS = {"paper": "tab:red", "original": "tab:cyan", "modified": "tab:orange"}

@@ -16,7 +16,6 @@ Examples:
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -26,8 +25,7 @@ from legiq_torch.core.tasks import paper_task
 from legiq_torch.deep.network_ablation import ARMS, network_ablation
 from legiq_torch.deep.settings import DQNConfig
 from legiq_torch.deep.training import train
-from legiq_torch.experiment.local_engine import run_loops
-from legiq_torch.experiment.run import init_one_core_worker
+from legiq_torch.experiment.run import default_workers, run_one_core_loops
 from legiq_torch.report.formatting import fmt
 from legiq_torch.report.markdown_parts import fmt_summary, table
 
@@ -67,8 +65,7 @@ def ablation_section(settings: AblationSettings = AblationSettings(), workers: i
     """The ablation section: one :func:`ablation_training` per ``normalize`` setting, in ``workers`` processes."""
     start = time.perf_counter()
     jobs = [(settings, normalize) for normalize in settings.normalize]
-    workers = min(workers or min(4, os.cpu_count() or 1), len(jobs))
-    rows, workers = run_loops(ablation_training, jobs, workers, initializer=init_one_core_worker if workers > 1 else None)
+    rows, workers = run_one_core_loops(ablation_training, jobs, min(default_workers(workers), len(jobs)))
     return {"settings": asdict(settings), "rows": rows, "workers": workers, "wall_seconds": time.perf_counter() - start}
 
 

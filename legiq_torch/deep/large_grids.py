@@ -50,7 +50,6 @@ Examples:
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -67,8 +66,7 @@ from legiq_torch.deep.greedy_evaluation import evaluation_summary, greedy_evalua
 from legiq_torch.deep.network_ablation import shaped_policy, trained_network
 from legiq_torch.deep.settings import AGENTS, DQNConfig
 from legiq_torch.deep.training import train
-from legiq_torch.experiment.local_engine import run_loops
-from legiq_torch.experiment.run import init_one_core_worker
+from legiq_torch.experiment.run import default_workers, run_one_core_loops
 from legiq_torch.results.statistics import summarize
 
 LATE_WINDOW = 0.2  # the share of a run's frames whose completed episodes are its late ones
@@ -200,9 +198,8 @@ def large_grids(settings: LargeGridSettings = LargeGridSettings()) -> dict:
     processes, the largest size first; each training owns its random streams, so they do not depend on it."""
     start = time.perf_counter()
     order = [(size, agent) for size in sorted(settings.sizes, reverse=True) for agent in (*settings.agents, TABULAR)]
-    workers = min(settings.workers or min(4, os.cpu_count() or 1), len(order))
-    rows, workers = run_loops(section_row, [(settings, size, agent) for size, agent in order], workers,
-                              initializer=init_one_core_worker if workers > 1 else None)
+    rows, workers = run_one_core_loops(section_row, [(settings, size, agent) for size, agent in order],
+                                       min(default_workers(settings.workers), len(order)))
     rows.sort(key=lambda row: (settings.sizes.index(row["size"]), [*settings.agents, TABULAR].index(row["agent"])))
     return {"settings": asdict(settings), "tabular": TABULAR, "late_window": LATE_WINDOW, "rows": rows,
             "workers": workers, "wall_seconds": time.perf_counter() - start}

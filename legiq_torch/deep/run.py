@@ -41,8 +41,8 @@ from legiq_torch.deep.run_memory import training_peaks
 from legiq_torch.deep.settings import ARMS_AGENT, DQNConfig, DQNRunArgs
 from legiq_torch.deep.training import Training, train
 from legiq_torch.experiment.json_files import write_json_atomic
-from legiq_torch.experiment.local_engine import available_bytes, fit_workers, run_loops
-from legiq_torch.experiment.run import init_one_core_worker, versions
+from legiq_torch.experiment.local_engine import available_bytes, fit_workers
+from legiq_torch.experiment.run import default_workers, run_one_core_loops, versions
 from legiq_torch.results.metrics import run_metrics
 from legiq_torch.results.result_cells import cell_values, compare_cells, summarize_cell
 from legiq_torch.results.schema import SCHEMA, algorithm_label, cell_id, find_cell
@@ -127,15 +127,14 @@ def train_all(args: DQNRunArgs, dqn: DQNConfig) -> tuple[list[dict], int]:
     :mod:`~legiq_torch.deep.run_memory`, would not fit); their cells in the report's order, and the workers used."""
     peaks = training_peaks(args, dqn)
     # as many at once as fit in memory (the command refused a run where one alone does not)
-    workers = fit_workers([peak for _, peak in peaks], args.workers or min(4, os.cpu_count() or 1), available_bytes(),
+    workers = fit_workers([peak for _, peak in peaks], default_workers(args.workers), available_bytes(),
                           [label for label, _ in peaks], fewer="--seeds")
     bar = progress_bar(len(peaks), show=None if args.progress else False, label="dqn", unit="training")
     # one training in this process shows its own bar over frames; workers show the bar over trainings
     jobs = training_jobs(args, dqn, None if args.progress and workers == 1 else False)
     labels = [f"{size} {agent} x{len(arms) or 1}" for _, _, size, agent, arms, _ in jobs]
     # workers share the cores; one training here keeps the process's threads
-    outputs, workers = run_loops(train_cells, jobs, workers, initializer=init_one_core_worker if workers > 1 else None,
-                                 labels=labels, on_done=lambda _: bar.update(1))
+    outputs, workers = run_one_core_loops(train_cells, jobs, workers, labels=labels, on_done=lambda _: bar.update(1))
     bar.close()
     order = [algorithm_label(ARMS_AGENT, arm.variant) for arm in args.arms()] + list(args.agents)
     cells = [cell for output in outputs for cell in output]

@@ -161,6 +161,17 @@ def init_one_core_worker() -> None:
     set_threads(1)
 
 
+def default_workers(requested: int = 0) -> int:
+    """``requested`` workers, or for ``0`` one per core, at most 4."""
+    return requested or min(4, os.cpu_count() or 1)
+
+
+def run_one_core_loops(function: Callable, jobs, workers: int, **options) -> tuple[list, int]:
+    """:func:`~legiq_torch.experiment.local_engine.run_loops` of ``jobs`` in ``workers`` processes of one
+    core each (:func:`init_one_core_worker`), or here, with the process's threads, for one worker."""
+    return run_loops(function, jobs, workers, initializer=init_one_core_worker if workers > 1 else None, **options)
+
+
 def loop_engine(spec: ExperimentSpec, peaks: list[int], labels: list[str]) -> tuple[RayEngine | None, int, Callable]:
     """Where the loops of ``spec`` run, as :func:`~legiq_torch.experiment.local_engine.run_loops` takes it:
     ``(engine, workers, initializer)``. Ray: the cluster decides how many run at once (workers 0:
@@ -170,7 +181,7 @@ def loop_engine(spec: ExperimentSpec, peaks: list[int], labels: list[str]) -> tu
     if spec.engine == "ray":
         return RayEngine(spec.ray_address, peaks, spec.device), 0, init_one_core_worker
     in_process = select_backend(spec.backend, spec.device) in ("compiled", "cuda")
-    wanted = spec.workers or (1 if in_process else min(4, os.cpu_count() or 1))
+    wanted = spec.workers or (1 if in_process else default_workers())
     return None, fit_workers(peaks, wanted, available_bytes(), labels), init_worker
 
 

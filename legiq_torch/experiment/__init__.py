@@ -9,6 +9,7 @@ _EXPORTS = {
     "Checkpoints": "checkpoints",
     "ClusterUnreachable": "ray_engine",
     "Configuration": "spec",
+    "early_and_late": "run",
     "ExperimentSpec": "spec",
     "Interrupted": "local_engine",
     "NotEnoughMemory": "local_engine",

@@ -125,12 +125,12 @@ def _cells_of(spec: ExperimentSpec, size: int, c: Configuration, metrics: dict, 
         }
         if c.role == "main":
             cell["sums"]["q"] = learner.state.q[cols].to(torch.float64).sum(dim=0).tolist()
-            cell["trajectory"] = _early_and_late(run_episodes(records, cols.start))
+            cell["trajectory"] = early_and_late(run_episodes(records, cols.start))
         cells.append(summarize_cell(cell))
     return cells
 
 
-def _early_and_late(episodes: list[dict], shown: int = 3) -> list[dict]:
+def early_and_late(episodes: list[dict], shown: int = 3) -> list[dict]:
     """The first and the last ``shown`` episodes that ended in a goal."""
     ended = [e for e in episodes if e["goal"] >= 0]
     return ended[:shown] + ended[shown:][-shown:]

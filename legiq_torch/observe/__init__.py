@@ -1,0 +1,1 @@
+"""People in the loop: a browser study of legibility with human (or simulated) observers."""

@@ -1,8 +1,8 @@
 """Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq report`` (its figures and
 ``REPORT.md`` again from its ``results.json``), ``legiq compile`` (the compiled
 backend's kernels into numba's on-disk cache) and the ``legiq`` dispatcher, which also runs
-``legiq bench``, ``legiq dqn`` and ``legiq scaling`` (:mod:`legiq_torch.cli.bench_command`,
-:mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`).
+``legiq bench``, ``legiq dqn``, ``legiq scaling`` and ``legiq observe`` (:mod:`legiq_torch.cli.bench_command`,
+:mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`, :mod:`legiq_torch.cli.observe_command`).
 
 Bad arguments (the output folder and the device included) exit with status 2
 and a one-line error, before any work and before anything is written; the
@@ -305,6 +305,13 @@ def scaling(argv: list[str]) -> int:
     return scaling_main(argv)
 
 
+def observe(argv: list[str]) -> int:
+    """``legiq observe``: :func:`legiq_torch.cli.observe_command.main`."""
+    from legiq_torch.cli.observe_command import main as observe_main  # on use: the study's web and database stack
+
+    return observe_main(argv)
+
+
 def compile_kernels(argv: list[str]) -> int:
     """``legiq compile``: :func:`legiq_torch.agents.compile_cache.warm_up_compiled`, so that the first run of the
     compiled backend after an install does not pay numba's compile (the set-up script runs it)."""
@@ -331,12 +338,13 @@ def compile_kernels(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``legiq {reproduce,report,bench,dqn,scaling,compile} ...``."""
+    """``legiq {reproduce,report,bench,dqn,scaling,observe,compile} ...``."""
     argv = sys.argv[1:] if argv is None else argv
     commands = {"reproduce": reproduce, "report": report, "bench": bench, "dqn": dqn, "scaling": scaling,
-                "compile": compile_kernels}
-    usage = ("usage: legiq {reproduce,report,bench,dqn,scaling,compile} [options]; see legiq reproduce --help, "
-             "legiq report --help, legiq bench --help, legiq dqn --help, legiq scaling --help, legiq compile --help\n")
+                "observe": observe, "compile": compile_kernels}
+    usage = ("usage: legiq {reproduce,report,bench,dqn,scaling,observe,compile} [options]; see legiq reproduce --help, "
+             "legiq report --help, legiq bench --help, legiq dqn --help, legiq scaling --help, legiq observe --help, "
+             "legiq compile --help\n")
     if argv[:1] in (["-h"], ["--help"]):
         sys.stdout.write(usage)
         return 0

@@ -1,13 +1,15 @@
 """The checks of a submitted answer, before anything is written: each bad body is a
 :class:`BadAnswer` with its HTTP status and one line naming the value and what was expected.
 
-An answer is a JSON object of exactly ``trial``, ``step``, ``stimulus``, ``goal``, ``confidence``,
-``mode`` and optionally ``response_ms``, at most ``MAX_BODY_BYTES``. Whether it answers the
+An answer is a JSON object of exactly ``trial``, ``step``, ``stimulus``, ``goal``, ``confidence``
+(of the goal, in [0, 1]), ``mode``, ``mode_confidence`` (in [0, 1]: 0 a guess, 1 sure) and
+optionally ``response_ms``, at most ``MAX_BODY_BYTES``. Whether it answers the
 question the participant was shown is the storage's check, in the transaction that writes it.
 
 Examples:
     >>> study = {"stimuli": [{"id": "s000", "layout": "classic_3"}], "layouts": {"classic_3": {"goals": [6, 8]}}}
-    >>> body = b'{"trial": 0, "step": 1, "stimulus": "s000", "goal": 1, "confidence": 0.5, "mode": "explore"}'
+    >>> body = b'{"trial": 0, "step": 1, "stimulus": "s000", "goal": 1, "confidence": 0.5, "mode": "explore",
+    ...         b'"mode_confidence": 1}'
     >>> parse_answer(body, study)["goal"]
     1
     >>> parse_answer(b'{"trial": 0, "step": 1, "stimulus": "../etc", "goal": 1}', study)
@@ -25,7 +27,7 @@ MAX_BODY_BYTES = 1024
 STIMULUS_ID = re.compile(r"[a-z0-9][a-z0-9-]{0,31}")
 PARTICIPANT_ID = re.compile(r"[0-9a-f]{16}")
 MODES = ("explore", "exploit")
-_REQUIRED = ("trial", "step", "stimulus", "goal", "confidence", "mode")
+_REQUIRED = ("trial", "step", "stimulus", "goal", "confidence", "mode", "mode_confidence")
 _MAX_RESPONSE_MS = 24 * 3600 * 1000
 
 
@@ -42,6 +44,13 @@ def _integer(body: dict, name: str, low: int, high: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise BadAnswer(f"{name}: expected an integer in [{low}, {high}], got {json.dumps(value)[:40]}")
     return value
+
+
+def _fraction(body: dict, name: str) -> float:
+    value = body[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+        raise BadAnswer(f"{name}: expected a number in [0, 1], got {json.dumps(value)[:40]}")
+    return float(value)
 
 
 def parse_answer(body: bytes, study: dict) -> dict:
@@ -67,13 +76,11 @@ def parse_answer(body: bytes, study: dict) -> dict:
     if found is None:
         raise BadAnswer(f"stimulus: {stimulus!r} is not a stimulus of this study", status=404)
     goals = len(study["layouts"][found["layout"]]["goals"])
-    confidence = answer["confidence"]
-    if isinstance(confidence, bool) or not isinstance(confidence, (int, float)) or not 0 <= confidence <= 1:
-        raise BadAnswer(f"confidence: expected a number in [0, 1], got {json.dumps(confidence)[:40]}")
     if answer["mode"] not in MODES:
         raise BadAnswer(f"mode: expected one of {', '.join(MODES)}, got {json.dumps(answer['mode'])[:40]}")
     response = answer.get("response_ms")
     return {"trial": _integer(answer, "trial", 0, 10_000), "step": _integer(answer, "step", 1, 10_000),
-            "stimulus": stimulus, "goal": _integer(answer, "goal", 0, goals - 1), "confidence": float(confidence),
-            "mode": answer["mode"],
+            "stimulus": stimulus, "goal": _integer(answer, "goal", 0, goals - 1),
+            "confidence": _fraction(answer, "confidence"), "mode": answer["mode"],
+            "mode_confidence": _fraction(answer, "mode_confidence"),
             "response_ms": None if response is None else _integer(answer, "response_ms", 0, _MAX_RESPONSE_MS)}

@@ -8,8 +8,9 @@ whatever the code defines now.
 
 * 1: the study document, the participants (random id, join number), the answers (one row per
   question, keyed by participant, trial and step);
-* 2: each answer's response time in the browser, ``response_ms`` (``NULL`` for answers of
-  version 1).
+* 2: how sure the participant is of the mode, ``mode_confidence`` (what makes the mode answers
+  a graded score, for an AUC), and the answer's response time in the browser, ``response_ms``
+  (both ``NULL`` for answers of version 1).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def _version_one(connection: Connection) -> None:
 
 
 def _version_two(connection: Connection) -> None:
+    connection.execute(text("ALTER TABLE answers ADD COLUMN mode_confidence FLOAT"))
     connection.execute(text("ALTER TABLE answers ADD COLUMN response_ms INTEGER"))
 
 

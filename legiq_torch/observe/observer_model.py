@@ -12,10 +12,10 @@ move. After ``t`` moves ``s_0 .. s_t`` it answers from its posterior:
 * mode: ``P(exploit | last move) = L_exploit / (L_exploit + L_explore)`` with
   ``L_exploit = sum_g P(g | s_0 .. s_{t-1}) * pi_g(s_{t-1} -> s_t)`` and ``L_explore`` the
   uniform move's probability of the same transition (prior 1/2); it answers ``exploit`` with
-  that probability.
+  that probability, as sure as its posterior is: ``mode_confidence = |2 P(exploit) - 1|``.
 
 With probability ``noise`` an answer is a lapse: a uniform goal (confidence ``1 / G``) and a
-fair coin for the mode. Each participant's ``beta`` is ``rationality * exp(spread * z)``,
+fair coin for the mode (a mode confidence of 0). Each participant's ``beta`` is ``rationality * exp(spread * z)``,
 ``z ~ N(0, 1)`` from the participant's seed, so participants differ as people do.
 
 Shapes: ``Q`` questions, ``G`` goals (the most of any layout; missing goals get probability 0).
@@ -55,12 +55,14 @@ def question_features(layouts: dict, questions: list[tuple[str, list[int], int]]
     unreachable) and ``taken`` ``[Q, 4]`` the moves that lead from ``s_{t-1}`` to ``s_t``."""
     goals = max(len(layout["goals"]) for layout in layouts.values())
     count = len(questions)
+    distances = {name: np.array([[np.inf if d is None else d for d in row] for row in layout["distances"]])
+                 for name, layout in layouts.items()}  # [G, S] each
     progress, before = np.full((count, goals), -np.inf), np.full((count, goals), -np.inf)
     successors, taken = np.full((count, goals, 4), np.inf), np.zeros((count, 4), dtype=bool)
     for q, (name, cells, step) in enumerate(questions):
         layout = layouts[name]
         walls = set(layout["walls"])
-        distance = np.array([[np.inf if d is None else d for d in row] for row in layout["distances"]])  # [G, S]
+        distance = distances[name]
         last, here = cells[step - 1], cells[step]
         g = distance.shape[0]
         progress[q, :g] = distance[:, cells[0]] - distance[:, here]
@@ -115,20 +117,21 @@ class ObserverModel:
 
     def answers(self, features: dict[str, np.ndarray], goal_counts: np.ndarray, beta: float,
                 rng: np.random.Generator) -> list[dict]:
-        """The answers (``goal``, ``confidence``, ``mode``) of a participant of rationality ``beta`` to the
+        """The answers (``goal``, ``confidence``, ``mode``, ``mode_confidence``) of a participant of rationality ``beta`` to the
         questions of ``features``, ``goal_counts`` ``[Q]`` the goals of each question's layout; the
-        draws of each question in turn from ``rng`` (so answering one question at a time draws the same)."""
+        draws of each question in turn from ``rng``, three uniforms each (so answering one question at a
+        time draws the same)."""
         goal_p, exploit_p = observer_probabilities(features, beta)
-        out = []
-        for q in range(len(goal_counts)):
-            if rng.random() < self.noise:
-                goal, confidence = int(rng.integers(goal_counts[q])), 1.0 / goal_counts[q]
-                exploit = rng.random() < 0.5
-            else:
-                goal = int(rng.choice(goal_p.shape[1], p=goal_p[q]))
-                confidence, exploit = float(goal_p[q, goal]), rng.random() < exploit_p[q]
-            out.append({"goal": goal, "confidence": round(confidence, 4), "mode": MODES[int(exploit)]})
-        return out
+        uniform = rng.random((len(goal_counts), 3))  # [Q, 3] per question: lapse, goal, mode
+        lapse = uniform[:, 0] < self.noise
+        drawn = np.minimum((np.cumsum(goal_p, axis=1) <= uniform[:, 1:2]).sum(axis=1), goal_counts - 1)
+        goal = np.where(lapse, np.floor(uniform[:, 1] * goal_counts).astype(int), drawn)
+        confidence = np.where(lapse, 1.0 / goal_counts, goal_p[np.arange(len(goal)), goal])
+        exploit = uniform[:, 2] < np.where(lapse, 0.5, exploit_p)
+        sure = np.where(lapse, 0.0, np.abs(2.0 * exploit_p - 1.0))
+        # Stated as the page's sliders state them, in whole percent.
+        return [{"goal": int(g), "confidence": round(float(c), 2), "mode": MODES[int(e)], "mode_confidence": round(float(m), 2)}
+                for g, c, e, m in zip(goal, confidence, exploit, sure)]
 
 
 def participant_rng(seed: int, participant: int) -> np.random.Generator:

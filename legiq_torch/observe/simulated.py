@@ -2,11 +2,15 @@
 
 Each joins (``POST /api/participants``), asks for its next question, answers it with the
 :class:`~legiq_torch.observe.observer_model.ObserverModel` and posts the answer, until the study
-says it is done. The observer knows the grid it is shown: its distances come from the study's
+says it is done. They join one after another (so simulated participant ``k`` is the study's
+participant ``k`` and a seed gives the same answers) and then answer ``concurrently`` at a time,
+as people at once do. The observer knows the grid it is shown: its distances come from the study's
 frozen layout of the same size, start, goals and walls.
 """
 
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import numpy as np
@@ -21,11 +25,11 @@ def _layout_name(layouts: dict, shown: dict) -> str:
     raise ValueError(f"layout: the server showed a {shown['size']}x{shown['size']} grid that is not in the study")
 
 
-def simulate_participant(client: httpx.Client, study: dict, model: ObserverModel, rng: np.random.Generator) -> int:
-    """One simulated participant (its draws from ``rng``) through ``client``'s server, to the end of its
-    plan: its answers' count."""
+def simulate_participant(client: httpx.Client, study: dict, model: ObserverModel, ident: str,
+                         rng: np.random.Generator) -> int:
+    """Participant ``ident`` answered by a simulated observer (its draws from ``rng``) through ``client``'s
+    server, to the end of its plan: its answers' count."""
     beta = model.draw_rationality(rng)
-    ident = client.post("/api/participants").raise_for_status().json()["participant"]
     answered = 0
     while True:
         question = client.get(f"/api/participants/{ident}/next").raise_for_status().json()
@@ -40,9 +44,13 @@ def simulate_participant(client: httpx.Client, study: dict, model: ObserverModel
         answered += 1
 
 
-def simulate_study(base_url: str, study: dict, model: ObserverModel, participants: int, seed: int) -> int:
-    """``participants`` simulated participants through the server at ``base_url``, one after another:
-    the answers they gave."""
+def simulate_study(base_url: str, study: dict, model: ObserverModel, participants: int, seed: int,
+                   concurrently: int = 4) -> int:
+    """``participants`` simulated participants through the server at ``base_url``: the answers they gave."""
     with httpx.Client(base_url=base_url, timeout=30.0) as client:
-        return sum(simulate_participant(client, study, model, participant_rng(seed, k))
-                   for k in range(participants))
+        idents = [client.post("/api/participants").raise_for_status().json()["participant"]
+                  for _ in range(participants)]
+        with ThreadPoolExecutor(concurrently) as pool:
+            counts = pool.map(lambda k: simulate_participant(client, study, model, idents[k], participant_rng(seed, k)),
+                              range(participants))
+            return sum(counts)

@@ -39,10 +39,10 @@ participants = Table("participants", _schema, Column("id", String(32), primary_k
 answers = Table("answers", _schema, Column("participant", String(32), ForeignKey("participants.id")),
                 Column("trial", Integer), Column("step", Integer), Column("stimulus", String(32)),
                 Column("goal", Integer), Column("confidence", Float), Column("mode", String(8)),
-                Column("answered", Float), Column("response_ms", Integer),
+                Column("answered", Float), Column("mode_confidence", Float), Column("response_ms", Integer),
                 PrimaryKeyConstraint("participant", "trial", "step"))
-ANSWER_COLUMNS = ("participant", "number", "trial", "step", "stimulus", "goal", "confidence", "mode", "answered",
-                  "response_ms")
+ANSWER_COLUMNS = ("participant", "number", "trial", "step", "stimulus", "goal", "confidence", "mode",
+                  "mode_confidence", "answered", "response_ms")
 
 
 class UnknownParticipant(LookupError):
@@ -98,7 +98,7 @@ class Storage:
     def create(self, study: dict, design: dict) -> None:
         """Freezes ``study`` and its ``design`` into a database that holds no study yet."""
         with self.engine.begin() as connection:
-            if connection.execute(select(func.count()).select_from(study_table)).scalar_one():
+            if connection.execute(select(func.count()).where(study_table.c.key == "study")).scalar_one():
                 raise ValueError("--db: this database already holds a study; give a new file or URL")
             connection.execute(study_table.insert(), [{"key": "study", "document": json.dumps(study)},
                                                       {"key": "design", "document": json.dumps(design)}])
@@ -115,6 +115,20 @@ class Storage:
 
     def design(self) -> dict:
         return self._document("design")
+
+    def add_simulation(self, run: dict) -> None:
+        """Records a run of simulated observers (its parameters), so the report says whose answers it holds."""
+        with self.engine.begin() as connection:
+            found = connection.execute(select(study_table.c.document).where(study_table.c.key == "simulations"))
+            runs = json.loads(found.scalar() or "[]") + [run]
+            connection.execute(study_table.delete().where(study_table.c.key == "simulations"))
+            connection.execute(study_table.insert().values(key="simulations", document=json.dumps(runs)))
+
+    def simulations(self) -> list[dict]:
+        """The runs of simulated observers recorded so far (:meth:`add_simulation`)."""
+        with self.engine.connect() as connection:
+            found = connection.execute(select(study_table.c.document).where(study_table.c.key == "simulations"))
+            return json.loads(found.scalar() or "[]")
 
     def join(self) -> tuple[str, int]:
         """A new anonymous participant: ``(id, number)``, the number counting from 0 in joining order."""
@@ -143,7 +157,7 @@ class Storage:
 
     def record(self, ident: str, plan: list[Question], answer: dict) -> int:
         """Writes ``answer`` (``trial``, ``step``, ``stimulus``, ``goal``, ``confidence``, ``mode``,
-        ``response_ms``) of participant ``ident`` in one transaction, if it answers the participant's
+        ``mode_confidence``, ``response_ms``) of participant ``ident`` in one transaction, if it answers the participant's
         next question of ``plan``; else raises :class:`AnswerRefused` and writes nothing. The number of
         answers the participant has given, this one included."""
         with self.engine.begin() as connection:
@@ -169,7 +183,7 @@ class Storage:
         """Every answer with its participant's number (``ANSWER_COLUMNS``), in participant and question order."""
         query = (select(answers.c.participant, participants.c.number, answers.c.trial, answers.c.step,
                         answers.c.stimulus, answers.c.goal, answers.c.confidence, answers.c.mode,
-                        answers.c.answered, answers.c.response_ms)
+                        answers.c.mode_confidence, answers.c.answered, answers.c.response_ms)
                  .join(participants, participants.c.id == answers.c.participant)
                  .order_by(participants.c.number, answers.c.trial, answers.c.step))
         with self.engine.connect() as connection:

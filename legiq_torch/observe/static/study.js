@@ -69,6 +69,7 @@ function ask(q) {
   });
   $("question").reset();
   $("confidence-value").textContent = "50%";
+  $("mode-confidence-value").textContent = "50%";
   $("submit").disabled = true;
   $("question").hidden = false;
   askedAt = performance.now();
@@ -96,6 +97,7 @@ function chosen(name) {
 
 $("question").addEventListener("input", () => {
   $("confidence-value").textContent = `${$("confidence").value}%`;
+  $("mode-confidence-value").textContent = `${$("mode-confidence").value}%`;
   $("submit").disabled = chosen("goal") === null || chosen("mode") === null;
 });
 
@@ -107,6 +109,7 @@ $("question").addEventListener("submit", async (event) => {
     await api(`api/participants/${await participant()}/answers`, {
       trial: q.trial, step: q.step, stimulus: q.stimulus, goal: Number(chosen("goal")),
       confidence: Number($("confidence").value) / 100, mode: chosen("mode"),
+      mode_confidence: Number($("mode-confidence").value) / 100,
       response_ms: Math.round(performance.now() - askedAt)});
     $("message").textContent = "";
   } catch (error) {

@@ -1,0 +1,93 @@
+import threading
+
+import pytest
+from sqlalchemy import text
+
+from legiq_torch.observe.design import Question
+from legiq_torch.observe.storage import AnswerRefused, Storage, UnknownParticipant, database_url
+from support_observe import stored_study
+
+PLAN = [Question(0, "s003", 1), Question(1, "s005", 2)]
+
+
+def _answer(question: Question, goal: int = 0) -> dict:
+    return {"trial": question.trial, "step": question.step, "stimulus": question.stimulus, "goal": goal,
+            "confidence": 0.75, "mode": "exploit", "mode_confidence": 0.5, "response_ms": 1200}
+
+
+def test_a_path_is_a_sqlite_file_and_a_url_is_kept(tmp_path):
+    assert database_url(tmp_path / "a.db") == f"sqlite:///{tmp_path / 'a.db'}"
+    assert database_url("postgresql://user@localhost/study") == "postgresql://user@localhost/study"
+    with pytest.raises(ValueError, match="neither a file path nor a SQLAlchemy URL"):
+        database_url("no such://thing")
+
+
+def test_sqlite_runs_in_wal_mode_with_full_sync(tmp_path):
+    storage = stored_study(tmp_path / "s.db")
+    with storage.engine.connect() as connection:
+        assert connection.execute(text("PRAGMA journal_mode")).scalar() == "wal"
+        assert connection.execute(text("PRAGMA synchronous")).scalar() == 2  # FULL
+
+
+def test_a_database_holds_one_study(tmp_path):
+    storage = stored_study(tmp_path / "s.db")
+    with pytest.raises(ValueError, match="already holds a study"):
+        storage.create(storage.study(), storage.design())
+    with pytest.raises(ValueError, match="holds no study"):
+        Storage(tmp_path / "empty.db").study()
+
+
+def test_participants_are_random_ids_numbered_in_joining_order(tmp_path):
+    storage = stored_study(tmp_path / "s.db")
+    (a, na), (b, nb) = storage.join(), storage.join()
+    assert (na, nb) == (0, 1) and a != b and len(a) == 16 and int(a, 16) >= 0
+    assert storage.participant_number(b) == 1
+    with pytest.raises(UnknownParticipant, match="no such participant"):
+        storage.participant_number("0" * 16)
+
+
+def test_an_answer_is_written_once_and_only_for_the_question_shown(tmp_path):
+    storage = stored_study(tmp_path / "s.db")
+    ident, _ = storage.join()
+    with pytest.raises(AnswerRefused, match="trial 1 step 2 of stimulus s005: not the question shown; the next "
+                                            "question is trial 0 step 1 of stimulus s003") as refused:
+        storage.record(ident, PLAN, _answer(PLAN[1]))
+    assert not refused.value.duplicate and storage.answered(ident) == 0
+    assert storage.record(ident, PLAN, _answer(PLAN[0])) == 1
+    with pytest.raises(AnswerRefused, match="already answered") as refused:
+        storage.record(ident, PLAN, _answer(PLAN[0], goal=1))
+    assert refused.value.duplicate
+    assert storage.record(ident, PLAN, _answer(PLAN[1])) == 2
+    with pytest.raises(AnswerRefused, match="the next question is none .the study is complete."):
+        storage.record(ident, PLAN, _answer(Question(2, "s001", 1)))
+    rows = storage.answer_rows()
+    assert [(r["trial"], r["step"], r["goal"], r["response_ms"]) for r in rows] == [(0, 1, 0, 1200), (1, 2, 0, 1200)]
+
+
+def test_concurrent_submissions_of_one_answer_write_one_row(tmp_path):
+    storage = stored_study(tmp_path / "s.db")
+    ident, _ = storage.join()
+    outcomes, barrier = [], threading.Barrier(4)
+
+    def submit():
+        barrier.wait()
+        try:
+            outcomes.append(storage.record(ident, PLAN, _answer(PLAN[0])))
+        except AnswerRefused as error:
+            outcomes.append(error.duplicate)
+
+    threads = [threading.Thread(target=submit) for _ in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert sorted(outcomes, key=str) == sorted([1, True, True, True], key=str)
+    assert storage.answered(ident) == 1
+
+
+def test_simulations_are_recorded_in_order(tmp_path):
+    storage = stored_study(tmp_path / "s.db")
+    assert storage.simulations() == []
+    storage.add_simulation({"participants": 2})
+    storage.add_simulation({"participants": 3})
+    assert storage.simulations() == [{"participants": 2}, {"participants": 3}]

@@ -44,16 +44,17 @@ class SimulatedStudies:
                                np.array([self.goals[q.stimulus] for q in plan])))
         return self.plans[number]
 
+    def rows_of(self, number: int, rng: np.random.Generator) -> list[dict]:
+        """Storage-like answer rows of simulated participant ``number``, its draws from ``rng``."""
+        plan, picked, goals = self._plan(number)
+        features = {name: value[picked] for name, value in self.features.items()}
+        answers = self.model.answers(features, goals, self.model.draw_rationality(rng), rng)
+        return [{"number": number, "trial": q.trial, "step": q.step, "stimulus": q.stimulus, **answer}
+                for q, answer in zip(plan, answers)]
+
     def rows(self, participants: int, rng: np.random.Generator) -> list[dict]:
-        """Storage-like answer rows of ``participants`` simulated participants (numbers 0 ..)."""
-        out = []
-        for number in range(participants):
-            plan, picked, goals = self._plan(number)
-            features = {name: value[picked] for name, value in self.features.items()}
-            answers = self.model.answers(features, goals, self.model.draw_rationality(rng), rng)
-            out += [{"number": number, "trial": q.trial, "step": q.step, "stimulus": q.stimulus, **answer}
-                    for q, answer in zip(plan, answers)]
-        return out
+        """The rows of ``participants`` simulated participants (numbers 0 ..), one stream for all."""
+        return [row for number in range(participants) for row in self.rows_of(number, rng)]
 
 
 def power_analysis(study: dict, design: StudyDesign, model: ObserverModel, sizes: tuple[int, ...] = (5, 10, 20, 40, 80),

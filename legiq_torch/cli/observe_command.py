@@ -176,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         storage = Storage(args.db)
         if args.command == "create":
+            storage.check_empty()  # before any stimulus is built (fresh runs take seconds)
             print(_create(args, storage))
             return 0
         storage.study()  # a database without a study is refused here, in one line

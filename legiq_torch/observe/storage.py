@@ -95,11 +95,16 @@ class Storage:
         self.engine = open_engine(where)
         migrate(self.engine)
 
-    def create(self, study: dict, design: dict) -> None:
-        """Freezes ``study`` and its ``design`` into a database that holds no study yet."""
-        with self.engine.begin() as connection:
+    def check_empty(self) -> None:
+        """A one-line ``ValueError`` if the database already holds a study."""
+        with self.engine.connect() as connection:
             if connection.execute(select(func.count()).where(study_table.c.key == "study")).scalar_one():
                 raise ValueError("--db: this database already holds a study; give a new file or URL")
+
+    def create(self, study: dict, design: dict) -> None:
+        """Freezes ``study`` and its ``design`` into a database that holds no study yet."""
+        self.check_empty()
+        with self.engine.begin() as connection:
             connection.execute(study_table.insert(), [{"key": "study", "document": json.dumps(study)},
                                                       {"key": "design", "document": json.dumps(design)}])
 

@@ -9,9 +9,10 @@ from legiq_torch.observe.server import served
 from support_observe import stored_study
 
 
-@pytest.fixture
-def study(tmp_path):
-    storage = stored_study(tmp_path / "s.db", per_group=1, pauses=2)
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    """One server for the module's tests (each joins as its own participants)."""
+    storage = stored_study(tmp_path_factory.mktemp("routes") / "s.db", per_group=1, pauses=2)
     with served(make_app(storage)) as url, httpx.Client(base_url=url) as client:  # uvicorn on 127.0.0.1
         yield storage, client
 
@@ -60,7 +61,7 @@ def test_a_participant_answers_every_question_and_a_new_request_resumes(study):
         assert response.status_code == 201 and response.json() == {"answered": len(seen) + 1}
         seen.append((question["trial"], question["step"]))
     assert question == {"done": True, "questions": 8}
-    assert [(r["trial"], r["step"]) for r in storage.answer_rows()] == seen
+    assert [(r["trial"], r["step"]) for r in storage.answer_rows() if r["participant"] == ident] == seen
 
 
 def _refusal(client, ident: str, body: bytes, status: int, message: str, storage) -> None:

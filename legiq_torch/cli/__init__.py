@@ -18,6 +18,7 @@ _EXPORTS = {
     "field_docs": "arguments",
     "holds_a_study": "scaling_command",
     "main": "bench_command",
+    "observe": "commands",
     "report": "commands",
     "reproduce": "commands",
     "reproduce_parser": "commands",

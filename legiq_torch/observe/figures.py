@@ -15,6 +15,7 @@ from legiq_torch.report.figure_style import ALGORITHMS, COLORS, errors, figure, 
 
 
 def plot_goal_accuracy(results: dict, out_dir) -> Path:
+    """``goal_accuracy.png``: accuracy per quarter of the episode, per algorithm, early and late panels."""
     fig, axes = figure(9.0, 3.4, 1, 2, sharey=True)
     for ax, phase in zip(axes[0], ("early", "late")):
         for offset, algorithm in zip((-0.02, 0.02), ALGORITHMS):
@@ -35,6 +36,7 @@ def plot_goal_accuracy(results: dict, out_dir) -> Path:
 
 
 def plot_explore_exploit(results: dict, out_dir) -> Path:
+    """``explore_exploit.png``: the explore/exploit accuracy and AUC of each algorithm."""
     fig, axes = figure(7.0, 3.0, 1, 2)
     for ax, key, label in zip(axes[0], ("accuracy", "auc"), ("accuracy", "AUC")):
         for i, row in enumerate(results["mode"]):
@@ -47,6 +49,7 @@ def plot_explore_exploit(results: dict, out_dir) -> Path:
 
 
 def plot_calibration(results: dict, out_dir) -> Path:
+    """``calibration.png``: per bin of the model's P(true goal), the observers' accuracy and confidence."""
     fig, axes = figure(4.2, 3.8)
     ax = axes[0][0]
     bins = results["calibration"]["bins"]
@@ -61,6 +64,7 @@ def plot_calibration(results: dict, out_dir) -> Path:
 
 
 def plot_power(power: dict, out_dir) -> Path:
+    """``power.png``: each effect's power against the number of participants."""
     fig, axes = figure(7.5, 3.4)
     ax = axes[0][0]
     for row in power["effects"]:

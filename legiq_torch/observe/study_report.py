@@ -116,6 +116,7 @@ def render_study_report(results: dict, power: dict | None) -> str:
 
 
 def write_study_report(results: dict, power: dict | None, out_dir) -> Path:
+    """Writes ``out_dir/STUDY.md`` (:func:`render_study_report`); its path."""
     path = Path(out_dir) / "STUDY.md"
     path.write_text(render_study_report(results, power))
     return path

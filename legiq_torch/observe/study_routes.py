@@ -32,6 +32,7 @@ STATIC = files("legiq_torch.observe") / "static"
 
 
 def refused(status: int, message: str) -> JSONResponse:
+    """A refusal: ``status`` with ``{"error": message}``."""
     return JSONResponse({"error": message}, status_code=status)
 
 
@@ -48,56 +49,57 @@ async def _limited_body(request: Request) -> bytes:
     return body
 
 
-def study_routes(storage: Storage) -> list[BaseRoute]:
-    """The routes of the study page over ``storage``'s study."""
-    study = storage.study()
-    design = StudyDesign(**storage.design())
-    stimuli = {s["id"]: s for s in study["stimuli"]}
-    shown_layouts = {name: {k: layout[k] for k in ("size", "start", "goals", "walls")}
-                     for name, layout in study["layouts"].items()}
+class StudyPage:
+    """The study page's handlers over ``storage``'s study (its plans cached per participant number)."""
 
-    @lru_cache(maxsize=4096)
-    def plan(number: int):
-        return design.plan(study, number)
+    def __init__(self, storage: Storage) -> None:
+        self.storage, self.study = storage, storage.study()
+        self.design = StudyDesign(**storage.design())
+        self.stimuli = {s["id"]: s for s in self.study["stimuli"]}
+        self.layouts = {name: {k: layout[k] for k in ("size", "start", "goals", "walls")}
+                        for name, layout in self.study["layouts"].items()}  # shown: no distances, no posterior
+        self.plan = lru_cache(maxsize=4096)(lambda number: self.design.plan(self.study, number))
 
-    def participant(request: Request) -> tuple[str, int]:
+    def participant(self, request: Request) -> tuple[str, int]:
+        """The id and number of the request's participant, or :class:`UnknownParticipant`."""
         ident = request.path_params["participant"]
         if not PARTICIPANT_ID.fullmatch(ident):
             raise UnknownParticipant(f"participant: expected 16 hex digits, got {ident[:40]!r}")
-        return ident, storage.participant_number(ident)
+        return ident, self.storage.participant_number(ident)
 
-    async def page(request: Request) -> FileResponse:
+    async def page(self, request: Request) -> FileResponse:
         return FileResponse(str(STATIC / "study.html"), media_type="text/html")
 
-    async def join(request: Request) -> JSONResponse:
-        ident, _ = await run_in_threadpool(storage.join)
+    async def join(self, request: Request) -> JSONResponse:
+        ident, _ = await run_in_threadpool(self.storage.join)
         return JSONResponse({"participant": ident}, status_code=201)
 
-    def _next(request: Request) -> JSONResponse:
+    def question(self, request: Request) -> JSONResponse:
+        """The participant's next question, or ``done``."""
         try:
-            ident, number = participant(request)
+            ident, number = self.participant(request)
         except UnknownParticipant as error:
             return refused(404, str(error))
-        questions = plan(number)
-        given = storage.answered(ident)
+        questions = self.plan(number)
+        given = self.storage.answered(ident)
         if given >= len(questions):
             return JSONResponse({"done": True, "questions": len(questions)})
         question = questions[given]
-        stimulus = stimuli[question.stimulus]
+        stimulus = self.stimuli[question.stimulus]
         return JSONResponse({"done": False, "question": given, "questions": len(questions),
                              "trial": question.trial, "trials": questions[-1].trial + 1,
                              "stimulus": question.stimulus, "step": question.step,
-                             "layout": shown_layouts[stimulus["layout"]],
+                             "layout": self.layouts[stimulus["layout"]],
                              "cells": stimulus["cells"][: question.step + 1]})
 
-    async def next_question(request: Request) -> JSONResponse:
-        return await run_in_threadpool(_next, request)
+    async def next_question(self, request: Request) -> JSONResponse:
+        return await run_in_threadpool(self.question, request)
 
-    async def answer(request: Request) -> JSONResponse:
+    async def answer(self, request: Request) -> JSONResponse:
         try:
-            ident, number = await run_in_threadpool(participant, request)
-            given = parse_answer(await _limited_body(request), study)
-            count = await run_in_threadpool(storage.record, ident, plan(number), given)
+            ident, number = await run_in_threadpool(self.participant, request)
+            given = parse_answer(await _limited_body(request), self.study)
+            count = await run_in_threadpool(self.storage.record, ident, self.plan(number), given)
         except UnknownParticipant as error:
             return refused(404, str(error))
         except BadAnswer as error:
@@ -106,7 +108,11 @@ def study_routes(storage: Storage) -> list[BaseRoute]:
             return refused(409, str(error))
         return JSONResponse({"answered": count}, status_code=201)
 
-    return [Route("/", page), Mount("/static", StaticFiles(directory=str(STATIC)), name="static"),
-            Route("/api/participants", join, methods=["POST"]),
-            Route("/api/participants/{participant}/next", next_question),
-            Route("/api/participants/{participant}/answers", answer, methods=["POST"])]
+
+def study_routes(storage: Storage) -> list[BaseRoute]:
+    """The routes of the study page over ``storage``'s study."""
+    page = StudyPage(storage)
+    return [Route("/", page.page), Mount("/static", StaticFiles(directory=str(STATIC)), name="static"),
+            Route("/api/participants", page.join, methods=["POST"]),
+            Route("/api/participants/{participant}/next", page.next_question),
+            Route("/api/participants/{participant}/answers", page.answer, methods=["POST"])]

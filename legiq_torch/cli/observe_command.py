@@ -103,8 +103,8 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def _create(args: argparse.Namespace, storage) -> str:
-    from legiq_torch.observe.design import StudyDesign
-    from legiq_torch.observe.stimuli import fresh_cells, results_cells, study_document  # deferred: loads torch
+    # deferred: the stimuli load torch and the learners
+    from legiq_torch.observe import StudyDesign, fresh_cells, results_cells, study_document
 
     if args.runs is None:
         cells, source = results_cells(args.results, args.tasks, args.sizes), {"from": str(args.source)}
@@ -119,10 +119,8 @@ def _create(args: argparse.Namespace, storage) -> str:
 
 
 def _simulate(args: argparse.Namespace, storage) -> str:
-    from legiq_torch.observe.app import make_app  # deferred: the web stack, for serve and simulate only
-    from legiq_torch.observe.observer_model import ObserverModel
-    from legiq_torch.observe.server import served
-    from legiq_torch.observe.simulated import simulate_study
+    # deferred: the web stack, for serve and simulate only
+    from legiq_torch.observe import ObserverModel, make_app, served, simulate_study
 
     model = ObserverModel(args.rationality, args.spread, args.noise)
     study = storage.study()
@@ -136,13 +134,10 @@ def _simulate(args: argparse.Namespace, storage) -> str:
 
 
 def _report(args: argparse.Namespace, storage) -> str:
-    from legiq_torch.observe.analysis import study_results  # deferred: numpy and matplotlib for the report only
-    from legiq_torch.observe.answers_csv import answers_csv
-    from legiq_torch.observe.design import StudyDesign
-    from legiq_torch.observe.figures import make_study_figures
-    from legiq_torch.observe.observer_model import ObserverModel
-    from legiq_torch.observe.power import power_analysis
-    from legiq_torch.observe.study_report import write_study_report
+    # deferred: numpy and matplotlib, for the report only
+    from legiq_torch.observe import (ObserverModel, StudyDesign, make_study_figures, power_analysis, study_results,
+                                     write_study_report)
+    from legiq_torch.observe.answers_csv import answers_csv  # deferred: as the report's modules
 
     study, design, rows = storage.study(), storage.design(), storage.answer_rows()
     results = study_results(study, design, rows, storage.simulations(), draws=args.draws)
@@ -181,8 +176,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         storage.study()  # a database without a study is refused here, in one line
         if args.command == "serve":
-            from legiq_torch.observe.app import make_app  # deferred: the web stack, for serve and simulate only
-            from legiq_torch.observe.server import serve
+            # deferred: the web stack, for serve and simulate only
+            from legiq_torch.observe import make_app, serve
 
             print(f"legiq observe: serving {args.db} on http://{args.host}:{args.port}/", file=sys.stderr)
             serve(make_app(storage), args.host, args.port)

@@ -29,7 +29,13 @@ from __future__ import annotations
 import math
 import random
 
+import torch
+
+from legiq_torch.agents.learners import make_learner
+from legiq_torch.core.config import paper_config
 from legiq_torch.core.tasks import Task, layout_task
+from legiq_torch.experiment.run import early_and_late
+from legiq_torch.results.metrics import run_episodes, taken_steps
 
 STUDY_KIND = "legiq-observe-study"
 STUDY_SCHEMA = 1
@@ -108,13 +114,6 @@ def fresh_cells(runs: int, tasks: list[str], sizes: list[int], seed: int) -> lis
     """Cells like a results document's, from ``runs`` fresh learning runs of each task, size and
     algorithm (the paper's configuration); each run's first and last episodes that ended in a goal,
     with the goals known at each."""
-    import torch  # deferred: only fresh runs need the learners
-
-    from legiq_torch.agents.learners import make_learner  # deferred: loads the learning loop
-    from legiq_torch.core.config import paper_config
-    from legiq_torch.experiment.run import early_and_late
-    from legiq_torch.results.metrics import run_episodes, taken_steps
-
     torch.set_num_threads(1)
     cells = []
     for size in sizes:

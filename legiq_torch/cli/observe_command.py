@@ -6,8 +6,9 @@
 * ``simulate --db study.db --participants 40``: simulated observers through the HTTP API (of a
   server it starts on ``127.0.0.1``, or of ``--url``);
 * ``export --db study.db --out answers.csv``: the answers as CSV;
-* ``report --db study.db --out reports/study``: ``answers.csv``, ``results.json``, ``power.json``,
-  ``STUDY.md`` and ``figures/`` (the files of an earlier report there are replaced).
+* ``report --db study.db --out reports/study``: ``study.json`` (the frozen study and design),
+  ``answers.csv``, ``results.json``, ``power.json``, ``STUDY.md`` and ``figures/`` (the files of an
+  earlier report there are replaced).
 
 Bad arguments are one line, status 2, before torch (or the web stack) loads; only ``create --runs``
 loads torch, to run the learners.
@@ -147,13 +148,15 @@ def _report(args: argparse.Namespace, storage) -> str:
         model = ObserverModel(**{k: runs[-1][k] for k in ("rationality", "spread", "noise")}) if runs else ObserverModel()
         power = power_analysis(study, StudyDesign(**design), model, tuple(args.power_sizes), args.power_replicates)
     args.out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic({"study": study, "design": design}, args.out / "study.json")
     (args.out / "answers.csv").write_text(answers_csv(study, rows))
     write_json_atomic(results, args.out / "results.json")
     if power:
         write_json_atomic(power, args.out / "power.json")
     figures = make_study_figures(results, power, args.out / "figures")
     write_study_report(results, power, args.out)
-    return f"wrote {args.out}: answers.csv, results.json{', power.json' if power else ''}, STUDY.md, {len(figures)} figures"
+    return (f"wrote {args.out}: study.json, answers.csv, results.json{', power.json' if power else ''}, STUDY.md, "
+            f"{len(figures)} figures")
 
 
 def main(argv: list[str] | None = None) -> int:

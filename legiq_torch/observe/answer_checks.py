@@ -8,14 +8,14 @@ question the participant was shown is the storage's check, in the transaction th
 
 Examples:
     >>> study = {"stimuli": [{"id": "s000", "layout": "classic_3"}], "layouts": {"classic_3": {"goals": [6, 8]}}}
-    >>> body = b'{"trial": 0, "step": 1, "stimulus": "s000", "goal": 1, "confidence": 0.5, "mode": "explore",
-    ...         b'"mode_confidence": 1}'
+    >>> body = (b'{"trial": 0, "step": 1, "stimulus": "s000", "goal": 1, "confidence": 0.5, "mode": "explore", '
+    ...         b'"mode_confidence": 1}')
     >>> parse_answer(body, study)["goal"]
     1
     >>> parse_answer(b'{"trial": 0, "step": 1, "stimulus": "../etc", "goal": 1}', study)
     Traceback (most recent call last):
     ...
-    legiq_torch.observe.answer_checks.BadAnswer: stimulus: expected an id of 1 to 32 lowercase letters, digits or '-', got '../etc'
+    legiq_torch.observe.answer_checks.BadAnswer: stimulus: expected an id of 1 to 32 lowercase letters, digits or '-', got "../etc"
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ fair coin for the mode (a mode confidence of 0). Each participant's ``beta`` is 
 Shapes: ``Q`` questions, ``G`` goals (the most of any layout; missing goals get probability 0).
 
 Examples:
-    >>> layout = {"size": 3, "start": 1, "goals": [6, 8], "walls": [],
+    >>> layout = {"goals": [6, 8], "transitions": [[0, 3, 0, 1], [1, 4, 0, 2]],  # cells 0 and 1 of classic 3
     ...           "distances": [[2, 3, 4, 1, 2, 3, 0, 1, None], [4, 3, 2, 3, 2, 1, None, 1, 0]]}
     >>> features = question_features({"classic_3": layout}, [("classic_3", [1, 4, 7], 1)])
     >>> goal, exploit = observer_probabilities(features, 1.0)
@@ -37,19 +37,12 @@ import numpy as np
 
 from legiq_torch.observe.answer_checks import MODES
 
-_MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1))  # up, down, left, right (core.tasks.ACTION_OFFSETS)
-
-
-def _successor(size: int, walls: set[int], cell: int, move: tuple[int, int]) -> int:
-    r, c = divmod(cell, size)
-    nr, nc = r + move[0], c + move[1]
-    if not (0 <= nr < size and 0 <= nc < size) or nr * size + nc in walls:
-        return cell
-    return nr * size + nc
+MOVES = 4  # up, down, left, right: the columns of a layout's frozen ``transitions`` [S][4]
 
 
 def question_features(layouts: dict, questions: list[tuple[str, list[int], int]]) -> dict[str, np.ndarray]:
-    """The arrays the observer reads for each ``(layout name, cells, step)``: ``progress`` ``[Q, G]``
+    """The arrays the observer reads for each ``(layout name, cells, step)`` of ``layouts`` (a study's,
+    with their ``transitions`` and ``distances``): ``progress`` ``[Q, G]``
     ``V_g(s_0) - V_g(s_t)``, ``before`` ``[Q, G]`` the same at ``t - 1`` (``-inf``: unreachable or no
     such goal), ``successors`` ``[Q, G, 4]`` ``V_g`` after each move from ``s_{t-1}`` (``inf``:
     unreachable) and ``taken`` ``[Q, 4]`` the moves that lead from ``s_{t-1}`` to ``s_t``."""
@@ -58,17 +51,14 @@ def question_features(layouts: dict, questions: list[tuple[str, list[int], int]]
     distances = {name: np.array([[np.inf if d is None else d for d in row] for row in layout["distances"]])
                  for name, layout in layouts.items()}  # [G, S] each
     progress, before = np.full((count, goals), -np.inf), np.full((count, goals), -np.inf)
-    successors, taken = np.full((count, goals, 4), np.inf), np.zeros((count, 4), dtype=bool)
+    successors, taken = np.full((count, goals, MOVES), np.inf), np.zeros((count, MOVES), dtype=bool)
     for q, (name, cells, step) in enumerate(questions):
-        layout = layouts[name]
-        walls = set(layout["walls"])
         distance = distances[name]
         last, here = cells[step - 1], cells[step]
         g = distance.shape[0]
         progress[q, :g] = distance[:, cells[0]] - distance[:, here]
         before[q, :g] = distance[:, cells[0]] - distance[:, last]
-        for a, move in enumerate(_MOVES):
-            after = _successor(layout["size"], walls, last, move)
+        for a, after in enumerate(layouts[name]["transitions"][last]):
             successors[q, :g, a] = distance[:, after]
             taken[q, a] = after == here
     progress[np.isnan(progress)], before[np.isnan(before)] = -np.inf, -np.inf  # inf - inf: unreachable
@@ -90,7 +80,7 @@ def observer_probabilities(features: dict[str, np.ndarray], beta: float) -> tupl
     policy = _softmax(-beta * features["successors"])  # [Q, G, 4] each goal's Boltzmann policy at s_{t-1}
     moved = (policy * features["taken"][:, None, :]).sum(axis=-1)  # [Q, G]
     exploit = (earlier * moved).sum(axis=-1)
-    explore = features["taken"].sum(axis=-1) / len(_MOVES)
+    explore = features["taken"].sum(axis=-1) / MOVES
     return goal, exploit / (exploit + explore)
 
 

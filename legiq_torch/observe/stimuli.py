@@ -8,7 +8,7 @@ in the first half of its run's episodes, else ``late``) and, from fresh runs, th
 the agent knew (``None`` where the source did not record it). The algorithm, the phase, the flags
 and the goal are what the study measures against: the participant never sees them.
 
-The document also freezes each layout's goal distances ``[G][S]`` (``None`` for unreachable)
+The document also freezes each layout's moves ``[S][A]``, goal distances ``[G][S]`` (``None`` for unreachable)
 and the project's model observer, :meth:`~legiq_torch.core.tasks.Task.observer_posterior`
 ``[S][G]``, so that serving, simulating and reporting need no torch and give the same numbers
 whatever the code later computes. Stimulus ids are ``s000``, ``s001``, ... in an order shuffled
@@ -53,12 +53,13 @@ def phase_of(episode: int, episodes: int) -> str:
 
 
 def layout_record(task: Task) -> dict:
-    """What a study freezes of ``task``: size, start, goals, walls, distances ``[G][S]`` (``None``:
-    unreachable) and the model observer's posterior ``[S][G]``."""
+    """What a study freezes of ``task``: size, start, goals, walls, the next cell of each move
+    ``[S][A]``, distances ``[G][S]`` (``None``: unreachable) and the model observer's posterior ``[S][G]``."""
     distances = [[None if math.isinf(d) else int(d) for d in row] for row in task.distances.tolist()]
     posterior = [[round(p, 6) for p in row] for row in task.observer_posterior().tolist()]
     return {"task": task.name, "size": task.size, "start": task.start, "goals": list(task.goals),
-            "walls": sorted(task.walls), "distances": distances, "posterior": posterior}
+            "walls": sorted(task.walls), "transitions": task.transitions().tolist(), "distances": distances,
+            "posterior": posterior}
 
 
 def cell_stimuli(cell: dict, max_moves: int) -> list[dict]:

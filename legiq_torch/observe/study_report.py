@@ -98,7 +98,8 @@ def _power_lines(power: dict) -> list[str]:
             f"{power['replicates']} simulated studies per number of participants (Boltzmann-rational observers, "
             f"rationality {model['rationality']}, spread {model['spread']}, noise {model['noise']}; the study's "
             f"stimuli and design), each analysed as above ({power['draws']} bootstrap draws): the share whose "
-            "interval excludes 0.", "",
+            "interval excludes 0. A percentile bootstrap over few participants is too narrow, so at the smallest "
+            "sizes part of each share is false positives (compare an effect whose mean is near 0).", "",
             *_table(["effect", *(f"n={n}" for n in power["sizes"]), f"mean effect at n={power['sizes'][-1]}"], rows),
             "", "![power](figures/power.png)"]
 

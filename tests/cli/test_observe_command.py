@@ -66,7 +66,8 @@ def test_create_simulate_export_and_report_a_study(tmp_path, capsys):
                             "--power-sizes", 3, 6)
     assert code == 0, err
     assert sorted(p.name for p in report.iterdir()) == ["STUDY.md", "answers.csv", "figures", "power.json",
-                                                        "results.json"]
+                                                        "results.json", "study.json"]
+    assert json.loads((report / "study.json").read_text())["study"] == Storage(db).study()
     document = json.loads((report / "results.json").read_text())
     assert document["answers"] == 48 and document["simulations"][0]["seed"] == 4
     assert (report / "answers.csv").read_text() == (tmp_path / "answers.csv").read_text()

@@ -116,6 +116,13 @@ def test_wheel_holds_every_layout_file_as_package_data(built_wheel):
 
 
 @pytest.mark.slow
+def test_wheel_holds_the_study_page_as_package_data(built_wheel):
+    with zipfile.ZipFile(built_wheel[0]) as wheel:
+        shipped = sorted(Path(name).name for name in wheel.namelist() if name.startswith("legiq_torch/observe/static/"))
+    assert shipped == sorted(path.name for path in (ROOT / "legiq_torch" / "observe" / "static").iterdir())
+
+
+@pytest.mark.slow
 def test_installed_wheel_is_imported_and_reads_its_layouts(wheel_venv, clean_env, tmp_path):
     probe = (
         "import legiq_torch, legiq_torch.core.tasks as t, legiq_torch.core.layout_files as f; "

@@ -1,3 +1,6 @@
+import json
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -65,3 +68,12 @@ def test_fresh_runs_record_the_goals_known_and_both_phases():
     assert {s["phase"] for s in study["stimuli"]} == {"early", "late"}
     assert all(isinstance(s["known_goals"], int) and 0 <= s["known_goals"] <= 2 for s in study["stimuli"])
     assert fresh_cells(1, ["classic"], [3], seed=0) == cells  # deterministic for a seed
+
+
+def test_the_committed_results_document_freezes_into_a_study():
+    results = json.loads((Path(__file__).resolve().parents[2] / "reports" / "results.json").read_text())
+    study = study_document(results_cells(results, None, [3]), seed=0, source={"from": "reports/results.json"})
+    groups = {(s["algorithm"], s["phase"]) for s in study["stimuli"]}
+    assert groups == {(a, p) for a in ("original", "modified") for p in ("early", "late")}
+    assert set(study["layouts"]) == {"behind_3", "between_3", "classic_3"}
+    assert all(s["known_goals"] is None and 2 <= s["moves"] <= 40 for s in study["stimuli"])

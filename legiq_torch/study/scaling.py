@@ -20,46 +20,27 @@ with :func:`~legiq_torch.results.result_cells.merge_cells`), and reports each of
 four metrics (:data:`STUDY_METRICS`) as mod - orig with its Welch 95%
 interval against N, and the cost per run (seconds, state and record bytes).
 
-**The readings** (:func:`reading_space`, :func:`reading_jobs`,
-:func:`rank_readings`): every combination of the specification options, the
-two algorithms' decay rates and the min-goals threshold is a *reading*. The
-modified's configurations of all readings share its batched learners (the
-shaping options and decays are per run); the original ignores the shaping
-options but ``normalize`` (its agent score), so its cells are shared by the
-readings that differ only in those. Each reading's cells are decided against
-``claims.json`` (:func:`legiq_torch.report.claims.evaluate_claims`) and ranked by
-:func:`paper_distance`: the root mean square, over the paper's numeric
-section VI figures (the tallied ``magnitude`` claims), of the distance from
-our mean to the paper's value in units of the paper's margin.
+**The readings** of the paper and the search for the one that reproduces it are
+:mod:`legiq_torch.study.readings`'s; they run their loops with :func:`pack_jobs` and :func:`run_jobs`.
 
 Examples:
     >>> scaled_schedule(9), scaled_schedule(51)
     ({'episodes': 200, 'max_steps': 100}, {'episodes': 1250, 'max_steps': 625})
-    >>> paper_distance({"B1": (0.15, 0.12, 0.03), "B2": (0.13, 0.13, 0.03)})  # sqrt((1**2 + 0**2) / 2)
-    0.7071067811865476
 """
 
 from __future__ import annotations
 
-import itertools
-import math
 import time
 from dataclasses import replace
 from functools import partial
 
-import numpy as np
-
 from legiq_torch.results.result_cells import FOUND, compare_cells, merge_cells
-from legiq_torch.report.claims import evaluate_claims, load_claims
 from legiq_torch.core.config import ALGORITHMS, LearnerConfig, paper_config
 from legiq_torch.experiment.local_engine import run_loops
 from legiq_torch.experiment.run import loop_engine, loop_label, loop_peak_bytes, run_size
 from legiq_torch.experiment.spec import Configuration, ExperimentSpec, Job
-from legiq_torch.results.metrics import LEGIBILITY_METRICS, SLICES
-from legiq_torch.core.options import option
 from legiq_torch.core.progress import progress_bar
-from legiq_torch.results.schema import SCHEMA, cell_id
-from legiq_torch.report.verdicts import AGREES
+from legiq_torch.results.schema import cell_id
 
 SCHEDULES = ("paper", "matched")
 # The paper's four metrics (docs/metrics.md): the two legibility objectives (observer score),
@@ -71,15 +52,6 @@ SECTION_METRICS = STUDY_METRICS[:2] + ("observer/mean_step_legibility",) + STUDY
 # The most a batched loop's step records and metrics may take (the machine is shared);
 # larger configurations are split into run chunks.
 MAX_LOOP_BYTES = 2 * 2**30
-# The legibility scores a reading can read its legibility claims with (docs/metrics.md).
-SCORES = ("observer", "target", "agent")
-# The per-run metrics the claims read (every score's legibility objectives).
-CLAIM_METRICS = tuple(f"{score}/{m}" for score in SCORES for m in LEGIBILITY_METRICS) + \
-    tuple(f"reward_slice_{i}" for i in range(1, SLICES + 1)) + (FOUND, "reward_mean")
-# The decay rates a reading gives each algorithm: "paper" is the paper's table.
-READING_DECAYS = ("paper", 0.0, 0.01, 0.025, 0.05)
-# The options that shape only the modified's action choice: the original's cells ignore them.
-MODIFIED_ONLY = ("q_squash", "unknown_score", "min_goals")
 
 
 def scaled_schedule(size: int) -> dict:
@@ -274,134 +246,3 @@ def scaling_costs(cells: list[dict], loops: list[dict], sizes: tuple[int, ...]) 
                         "peak_bytes_per_run": sum(x["peak_bytes"] for x in mine) / runs,
                         "agent_steps_per_run": sum(c["agent_steps"] for c in group) / sum(c["runs"] for c in group)})
     return out
-
-
-# -- the readings --------------------------------------------------------------------------------
-
-
-def reading_space() -> list[dict]:
-    """Every reading: each specification option's values (``options.OPTIONS``; ``min_goals`` 1 or 2),
-    and each algorithm's decay from :data:`READING_DECAYS`, as one dict per reading.
-
-    Examples:
-        >>> space = reading_space()
-        >>> len(space), space[0]
-        (800, {'distances': 'paper', 'normalize': False, 'q_squash': 'logistic', 'unknown_score': 'prior', \
-'min_goals': 1, 'decay_original': 'paper', 'decay_modified': 'paper'})
-    """
-    choices = {name: option(name).choices or (1, 2) for name in ("distances", "normalize", "q_squash",
-                                                                 "unknown_score", "min_goals")}
-    choices["decay_original"] = choices["decay_modified"] = READING_DECAYS
-    return [dict(zip(choices, values)) for values in itertools.product(*choices.values())]
-
-
-def sample_readings(count: int, seed: int = 0) -> list[dict]:
-    """``count`` readings of :func:`reading_space` drawn without replacement (numpy, ``seed``),
-    always with the defaults' reading (the one the reproduction runs) first; all of them when
-    ``count`` is at least the space."""
-    space = reading_space()
-    default = {**{n: getattr(LearnerConfig, n) for n in ("distances", "normalize", "q_squash", "unknown_score",
-                                                       "min_goals")}, "decay_original": "paper",
-               "decay_modified": "paper"}
-    rest = [r for r in space if r != default]
-    if count >= len(space):
-        return [default] + rest
-    picks = np.random.default_rng(seed).choice(len(rest), size=max(count - 1, 0), replace=False)
-    return [default] + [rest[i] for i in sorted(picks)]
-
-
-def reading_variant(reading: dict, algorithm: str, size: int) -> dict:
-    """The options ``reading`` gives ``algorithm`` at ``size`` (a cell variant: option -> value)."""
-    decay = reading[f"decay_{algorithm}"]
-    variant = {k: v for k, v in reading.items() if not k.startswith("decay_")
-               and (algorithm == "modified" or k not in MODIFIED_ONLY)}
-    variant["decay"] = paper_config(algorithm, size).decay if decay == "paper" else decay
-    return variant
-
-
-def reading_jobs(spec: ExperimentSpec, readings: list[dict], runs: int) -> list[Job]:
-    """The loops of the reading search at the spec's sizes: one configuration per distinct
-    ``(algorithm, variant)``, ``runs`` runs per task, batched per algorithm, size and distances."""
-    jobs = []
-    for size in spec.sizes:
-        for algorithm in ALGORITHMS:
-            variants = {tuple(reading_variant(r, algorithm, size).items()): None for r in readings}
-            configurations = [Configuration(paper_config(algorithm, size, **dict(v)), v, runs, "variant")
-                              for v in variants]
-            jobs += pack_jobs(spec, size, configurations)
-    return jobs
-
-
-def paper_distance(deviations: dict[str, tuple[float, float, float]]) -> float:
-    """Root mean square of ``(ours - paper) / margin`` over ``{claim: (ours, paper, margin)}``
-    (``nan`` values are left out; ``nan`` when none is left)."""
-    z = [(ours - paper) / margin for ours, paper, margin in deviations.values() if math.isfinite(ours)]
-    return math.sqrt(sum(x * x for x in z) / len(z)) if z else math.nan
-
-
-def numeric_claims() -> list[dict]:
-    """The paper's numeric section VI figures: the tallied ``magnitude`` claims of ``claims.json``."""
-    return [c for c in load_claims()["claims"] if c["rule"] == "magnitude" and c["tally"]]
-
-
-def reading_document(cells_by_id: dict[str, dict], reading: dict, tasks: tuple[str, ...],
-                     sizes: tuple[int, ...]) -> dict:
-    """A results document of one reading: its cells renamed as the paper's (variant ``{}``,
-    role main) and their mod - orig comparisons, for :func:`~legiq_torch.report.claims.evaluate_claims`."""
-    cells, comparisons = [], []
-    for task in tasks:
-        for size in sizes:
-            pair = []
-            for algorithm in ALGORITHMS:
-                source = cells_by_id[cell_id(task, size, algorithm, reading_variant(reading, algorithm, size))]
-                pair.append({**source, "id": cell_id(task, size, algorithm), "variant": {}, "role": "main"})
-            cells += pair
-            comparisons.append(compare_cells(*(restricted(c, CLAIM_METRICS) for c in pair[::-1]), "main", False))
-    return {"schema": SCHEMA, "spec": {"tasks": list(tasks), "sizes": list(sizes)}, "cells": cells,
-            "comparisons": comparisons}
-
-
-def _deviation(document: dict, claim: dict, score: str) -> tuple[float, float, float]:
-    """``(ours, paper, margin)`` of a magnitude claim on ``document`` (``nan`` where not run)."""
-    task, size = claim["cells"][0].split()
-    metric = claim["metric"].replace("{reading}", score)
-    wanted = (cell_id(task, int(size), "modified"), cell_id(task, int(size), "original"))
-    item = next((c["metrics"].get(metric) for c in document["comparisons"] if (c["a"], c["b"]) == wanted), None)
-    ours = math.nan if item is None else item["relative" if claim.get("relative") else "difference"]
-    return ours, claim["value"], claim["margin"]
-
-
-def score_reading(document: dict, score: str, observer_verdicts: dict[str, str]) -> dict:
-    """The distance of one reading (``score``: the legibility score its legibility claims read)
-    and its verdicts on the tallied claims (``observer_verdicts``: those of the observer score,
-    which the other scores' legibility verdicts replace)."""
-    deviations = {c["id"]: _deviation(document, c, score) for c in numeric_claims()}
-    verdicts = dict(observer_verdicts)
-    if score != "observer":
-        verdicts.update({row.id: row.verdict for row in evaluate_claims(document, reading=score) if row.tally})
-    return {"distance": paper_distance(deviations),
-            "deviations": {k: {"ours": o, "paper": p, "margin": m} for k, (o, p, m) in deviations.items()},
-            "agrees": sum(v == AGREES for v in verdicts.values()), "verdicts": verdicts}
-
-
-def rank_readings(cells: list[dict], readings: list[dict], tasks: tuple[str, ...], sizes: tuple[int, ...],
-                  progress: bool | None = None) -> list[dict]:
-    """Every reading with every legibility score (:data:`SCORES`), scored and ranked by
-    :func:`paper_distance` (then by the claims agreed, more first)."""
-    by_id = {c["id"]: c for c in cells}
-    bar = progress_bar(len(readings), progress, "readings", unit="reading", leave=True)
-    ranked = []
-    for reading in readings:
-        document = reading_document(by_id, reading, tasks, sizes)
-        observer = {row.id: row.verdict for row in evaluate_claims(document) if row.tally}
-        ranked += [{"reading": reading, "score": score, **score_reading(document, score, observer)}
-                   for score in SCORES]
-        bar.update(1)
-    bar.close()
-    return sorted(ranked, key=lambda r: (r["distance"] if math.isfinite(r["distance"]) else math.inf, -r["agrees"]))
-
-
-def unreproduced_claims(ranked: list[dict]) -> list[str]:
-    """The tallied claims that no reading's verdict agrees with."""
-    ids = [c["id"] for c in load_claims()["claims"] if c["tally"]]
-    return [i for i in ids if not any(r["verdicts"].get(i) == AGREES for r in ranked)]

@@ -39,31 +39,33 @@ class ScalingArgs:
     runs: tuple[int, ...] = (100, 100, 100, 40, 20, 10)  # runs per task, algorithm and schedule, one per size
     tasks: tuple[str, ...] = PAPER_TASKS  # the tasks of both the study and the search
     reading_sizes: tuple[int, ...] = PAPER_SIZES  # the sizes the reading search runs (the paper's figures')
-    readings: int = 120  # readings drawn from the space (fixed seed); the default reading is always one
-    reading_runs: int = 20  # runs per task of each distinct configuration of the readings
+    readings: int = 0  # readings scored: 0 every reading; k the defaults' and the next k - 1 (study.readings)
+    reading_runs: int = 150  # runs per task of each configuration in each seed set (selection, held out)
+    noise_resamples: int = 200  # bootstrap resamplings of the defaults' reading: the distance's noise floor
     goal_tasks: tuple[str, ...] = GOAL_TASKS  # layouts legiq_torch/core/layouts/{task}_9.txt of the goals section (empty: none)
     goal_runs: int = 100  # runs per layout and algorithm of the goals section
     direction_scores: tuple[str, ...] = ("progress", "posterior_ratio")  # legibility_score values against the paper's
     direction_sizes: tuple[int, ...] = (9, 15)  # classic sizes of the direction section (runs: the study's)
-    seed: int = 0  # the learners' streams and the draw of the readings
+    seed: int = 0  # the learners' streams and the noise floor's resamplings
     engine: str = "local"  # where the batched loops run: "local" (this process) or "ray" (Ray tasks)
     ray_address: str = ""  # with engine "ray": the cluster ("auto", HEAD:6379, ray://HEAD:10001); "": Ray's default
     out: str = "reports"  # folder of scaling.json, SCALING.md and figures/scaling_*.png
-    quick: bool = False  # the smoke run: sizes 3 5 9 at 4 runs, 4 readings at 3 and 5, 4 runs (seconds)
+    quick: bool = False  # the smoke run: sizes 3 5 9 at 4 runs, 4 readings at 3 and 5, 4 runs a seed set (seconds)
     progress: bool = True  # progress bars over the loops and the readings
 
     def resolved(self) -> "ScalingArgs":
         """The arguments as run (``quick`` replaces the sizes, runs and readings)."""
         if self.quick:
             return replace(self, sizes=(3, 5, 9), runs=(4, 4, 4), reading_sizes=(3, 5), readings=4, reading_runs=4,
-                           goal_runs=4, direction_sizes=(5,))
+                           noise_resamples=20, goal_runs=4, direction_sizes=(5,))
         return self
 
     def __post_init__(self) -> None:
         if len(self.runs) != len(self.sizes):
             raise ValueError(f"runs: expected one count per size ({len(self.sizes)}), got {len(self.runs)}")
-        for name in ("readings", "reading_runs"):
-            check_integer(name, getattr(self, name), minimum=1)
+        check_integer("readings", self.readings, minimum=0)
+        for name in ("reading_runs", "noise_resamples"):
+            check_integer(name, getattr(self, name), minimum=2)
         for count in (*self.runs, self.goal_runs):
             if check_integer("runs", count, minimum=1) < 2:
                 raise ValueError(f"runs: expected integers >= 2 (an interval needs two runs), got {count}")
@@ -90,7 +92,7 @@ class ScalingArgs:
 
     def _parts(self) -> list[tuple[tuple[str, ...], tuple[int, ...], int, str]]:
         """Each part's tasks, sizes and most runs per task, and the field naming the runs."""
-        parts = [(self.tasks, self.sizes, max(self.runs), "runs"), (self.tasks, self.reading_sizes, self.reading_runs,
-                                                                   "reading_runs")]
+        parts = [(self.tasks, self.sizes, max(self.runs), "runs"), (self.tasks, self.reading_sizes,
+                                                                   2 * self.reading_runs, "reading_runs x 2 (its two seed sets)")]
         parts += [(self.goal_tasks, (GOALS_SIZE,), self.goal_runs, "goal_runs")] if self.goal_tasks else []
         return parts

@@ -6,19 +6,17 @@ the figures use the style helpers of :mod:`legiq_torch.report.figure_style`.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 from pathlib import Path
 
-import numpy as np
 from matplotlib.ticker import NullLocator
 
 from legiq_torch.results.result_cells import FOUND
-from legiq_torch.report.claims import load_claims
 from legiq_torch.report.figure_style import COLORS, difference_errors, figure, legend_outside, save
 from legiq_torch.report.formatting import fmt, fmt_effect
 from legiq_torch.report.markdown_parts import fmt_summary, label, table
+from legiq_torch.study.readings_report import plot_readings, section_readings
 from legiq_torch.study.scaling import SCHEDULES
 
 TASK_MARKERS = {"classic": "o", "behind": "s", "between": "^"}
@@ -33,9 +31,9 @@ SCALING_CAPTIONS = {
     "scaling_direction.png": "Direction-aware legibility, classic: the modified with each legibility score minus "
     "the original (solid, Welch) and minus the modified with the paper's score (dashed, paired), 95% intervals, "
     "against N.",
-    "scaling_readings.png": "The reading search: the distance to the paper of every reading and legibility score, "
-    "ranked (left), and the closest reading's deviation from each numeric figure in units of the paper's margin "
-    "(right).",
+    "scaling_readings.png": "The reading search: every reading's distance to the paper on the held-out runs against "
+    "its distance on the selection runs, with the defaults' noise floor (left), and per tallied claim the share of "
+    "readings whose held-out verdict agrees (right; grey: no reading changes the verdict).",
 }
 
 
@@ -110,39 +108,6 @@ def plot_cost(document: dict, out_dir) -> Path:
     axes[0][0].legend(fontsize=7)
     axes[0][1].legend(fontsize=7)
     return save(fig, out_dir, "scaling_cost.png")
-
-
-def plot_readings(document: dict, out_dir) -> Path:
-    """``scaling_readings.png`` in ``out_dir``: every reading's distance, ranked, and the closest one's deviations."""
-    readings = document["readings"]
-    fig, axes = figure(11, 4, 1, 2)
-    ranked, bars = axes[0]
-    for score, color in zip(("observer", "target", "agent"), ("black", "#2ca02c", "#9467bd")):
-        distances = sorted(r["distance"] for r in readings["all"] if r["score"] == score and
-                           math.isfinite(r["distance"]))
-        ranked.plot(np.arange(1, len(distances) + 1), distances, ".", ms=3, color=color, label=f"{score} score")
-    ranked.axhline(1.0, color="red", lw=0.8, label="within the paper's margins (1)")
-    ranked.set_yscale("log")
-    ranked.set_xlabel("readings, closest first")
-    ranked.set_ylabel("distance to the paper (RMS of z)")
-    ranked.legend(fontsize=7)
-    closest = readings["ranked"][0]
-    ids = list(closest["deviations"])
-    z = [(d["ours"] - d["paper"]) / d["margin"] for d in closest["deviations"].values()]
-    default = readings["default"]["deviations"]
-    x = np.arange(len(ids))
-    bars.bar(x - 0.2, z, 0.4, color="#ff7f0e", label="closest reading")
-    bars.bar(x + 0.2, [(default[i]["ours"] - default[i]["paper"]) / default[i]["margin"] for i in ids], 0.4,
-             color="#1f77b4", label="the defaults' reading")
-    bars.axhspan(-1, 1, color="grey", alpha=0.2, label="within the margin")
-    bars.set_xticks(x)
-    bars.set_xticklabels(ids)
-    bars.set_ylabel("(ours - paper) / margin")
-    bars.axhline(0.0, color="black", lw=0.8)
-    bars.legend(fontsize=7)
-    for ax in axes[0]:
-        ax.grid(alpha=0.3)
-    return save(fig, out_dir, "scaling_readings.png")
 
 
 def _family(task: str) -> str:
@@ -305,57 +270,6 @@ def _trend_lines(document: dict) -> list[str]:
     return lines + [""]
 
 
-def _reading_text(reading: dict) -> str:
-    return ", ".join(f"{k}={v}" for k, v in reading.items())
-
-
-def section_readings(document: dict, out_dir: Path, figures: list[Path]) -> list[str]:
-    """The lines of "The reading that reproduces the paper": the space, the closest readings, the unreproduced claims."""
-    readings = document["readings"]
-    claims = {c["id"]: c for c in load_claims()["claims"]}
-    numeric = readings["numeric_claims"]
-    lines = ["## The reading that reproduces the paper", "",
-             f"A reading is one value of each specification option (distances, normalize, q_squash, unknown_score), "
-             f"of the min-goals threshold (1 or 2) and of each algorithm's decay ({', '.join(map(str, readings['decays']))}; "
-             f"*paper*: the paper's table), read with one legibility score (observer, target or agent). The space holds "
-             f"{readings['space']} readings of the options and decays; {readings['drawn']} were drawn (numpy, seed "
-             f"{document['args']['seed']}, the defaults' reading always among them) and each was read with the three "
-             f"scores. Their configurations ran at N = {', '.join(map(str, readings['sizes']))}, "
-             f"{readings['runs']} runs per task and configuration, sharing {readings['loops']} batched loops "
-             "(shaping options and decays are per run in a batch; the original's cells are shared by the readings "
-             "that differ only in options it ignores).", "",
-             "**Distance to the paper**: the root mean square, over the paper's numeric section VI figures "
-             f"({', '.join(c['id'] for c in numeric)}: "
-             + "; ".join(f"{c['id']} {c['cells'][0]} {'%+.0f%%' % (100 * c['value']) if c['relative'] else '%+.2f' % c['value']}"
-                         f" ± {'%.0f%%' % (100 * c['margin']) if c['relative'] else '%.2f' % c['margin']}" for c in numeric)
-             + ") of (ours - paper) / the paper's margin. 1 means every figure is off by one margin on average; "
-             "ties go to the reading whose verdicts agree with more tallied claims.", ""]
-    rows = []
-    for rank, r in enumerate(readings["ranked"][:10], start=1):
-        rows.append([rank, _reading_text(r["reading"]), r["score"], fmt(r["distance"], 2), r["agrees"]]
-                    + [fmt(r["deviations"][c["id"]]["ours"], 3, True) for c in numeric])
-    default = readings["default"]
-    rows.append(["defaults", _reading_text(default["reading"]), default["score"], fmt(default["distance"], 2),
-                 default["agrees"]] + [fmt(default["deviations"][c["id"]]["ours"], 3, True) for c in numeric])
-    rows.append(["the paper", "", "", "0", ""] + [fmt(c["value"], 3, True) for c in numeric])
-    lines += table(["rank", "reading", "score", "distance", "claims agreed"] + [c["id"] for c in numeric], rows)
-    best = readings["ranked"][0]
-    tallied = len(best["verdicts"])
-    lines += ["", f"**Closest**: {_reading_text(best['reading'])}, {best['score']} score, distance "
-              f"{fmt(best['distance'], 2)} (the defaults' reading: {fmt(default['distance'], 2)}); its verdicts agree "
-              f"with {best['agrees']} of {tallied} tallied claims. Its figures off by more than one margin: "
-              + (", ".join(f"{i} ({fmt(d['ours'], 3, True)} vs {fmt(d['paper'], 2, True)})"
-                           for i, d in best["deviations"].items()
-                           if not math.isfinite(d["ours"]) or abs(d["ours"] - d["paper"]) > d["margin"]) or "none")
-              + ".", ""]
-    missing = readings["unreproduced"]
-    lines += [f"**No reading reproduces** ({len(missing)} of the tallied claims: no drawn reading's verdict is "
-              "*agrees*):", ""]
-    lines += [f"* {i}: {claims[i]['claim']}" for i in missing] or ["* none"]
-    lines += [""]
-    return lines + _figure_named(out_dir, figures, "scaling_readings.png")
-
-
 def section_goals(goals: dict, out_dir: Path, figures: list[Path]) -> list[str]:
     """The lines of "More than two goals" from the document's ``goals``: each layout's metrics and mod - orig."""
     count = {layout["task"]: layout["goals"] for layout in goals["layouts"]}
@@ -406,7 +320,7 @@ def render_scaling_report(document: dict, out_dir, figures: list[Path]) -> str:
              "`python scripts/scaling.py`). Every number below comes from that document.", ""]
     lines += section_study_run(document)
     lines += section_sizes(document, out_dir, figures)
-    lines += section_readings(document, out_dir, figures)
+    lines += section_readings(document) + _figure_named(out_dir, figures, "scaling_readings.png")
     for title, key, flag, section in (("More than two goals", "goals", "goal_tasks", section_goals),
                                       ("Direction-aware legibility", "direction", "direction_scores",
                                        section_direction)):

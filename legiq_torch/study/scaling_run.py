@@ -15,7 +15,8 @@ shared with other work: a run at N = 51 costs about 2 s on an idle core (its
 loop 0.5 s, the metrics of its 780k step records the rest) and scoring one
 reading with its three legibility scores about 0.5 s, so N = 51 gets 10 runs
 per cell, N = 25 20, N = 15 40 and the paper's sizes 100; the reading search
-draws 120 of the 800 readings (seed 0) at 20 runs per configuration. The
+scores all 32 readings at 150 runs per configuration in each of its two seed sets
+(:mod:`legiq_torch.study.readings`), as the paper's experiment runs 150. The
 direction-aware scores run in the torch loop (the compiled one scores only
 the paper's legibility), whose cost is its sequential steps (61k at N = 15,
 180k at N = 25), so that section stops at N = 15.
@@ -32,33 +33,24 @@ import torch
 from legiq_torch.experiment.local_engine import available_bytes, fit_workers
 from legiq_torch.experiment.run import loop_label, loop_peak_bytes, versions
 from legiq_torch.experiment.spec import ExperimentSpec, Job
+from legiq_torch.study.readings import PAPER_DECAYS, SEED_SETS, reading_jobs, search_readings, search_section, \
+    search_settings
 from legiq_torch.study.scaling import (
-    READING_DECAYS,
     SCHEDULES,
     SECTION_METRICS,
     STUDY_METRICS,
-    numeric_claims,
     option_differences,
     option_jobs,
-    rank_readings,
-    reading_jobs,
-    reading_space,
     run_jobs,
-    sample_readings,
     scaling_costs,
     scaling_differences,
     scaling_jobs,
     scaled_schedule,
     schedule_decay,
     slim_cell,
-    unreproduced_claims,
 )
 from legiq_torch.core.tasks import layout_task
 from legiq_torch.study.scaling_args import GOALS_SIZE, ScalingArgs
-
-# Readings kept whole in scaling.json (the rest keep their distance and tally only).
-KEPT_READINGS = 20
-
 
 def _spec(args: ScalingArgs, sizes: tuple[int, ...], tasks: tuple[str, ...] | None = None) -> ExperimentSpec:
     """The experiment spec of one part's jobs (the engine's: Ray sizes its own workers)."""
@@ -91,9 +83,12 @@ def check_plan(args: ScalingArgs) -> Plan:
     args = args.resolved()
     runs = dict(zip(args.sizes, args.runs))
     study, search = _spec(args, args.sizes), _spec(args, args.reading_sizes)
+    readings = search_readings(args.readings or None)
     plan: Plan = {"study": [(study, scaling_jobs(study, runs))],
-                  "readings": [(search, reading_jobs(search, sample_readings(args.readings, args.seed),
-                                                     args.reading_runs))],
+                  "readings": [(search, reading_jobs(search, search_settings(readings) if k else
+                                                     [(r, PAPER_DECAYS) for r in readings],
+                                                     args.reading_runs, k * args.reading_runs))
+                               for _, k in SEED_SETS],
                   "goals": [], "direction": []}
     counts = {t: layout_task(t, GOALS_SIZE).num_goals for t in args.goal_tasks}
     for count in sorted(set(counts.values())):
@@ -118,7 +113,7 @@ def run(args: ScalingArgs, plan: Plan | None = None) -> dict:
     runs = dict(zip(args.sizes, args.runs))
     cells, differences, costs = _study(args, *plan["study"][0])
     study_seconds = time.perf_counter() - began
-    readings = _readings(args, *plan["readings"][0])
+    readings = _readings(args, plan["readings"])
     search_seconds = time.perf_counter() - began - study_seconds
     goals = _goals(args, plan["goals"]) if args.goal_tasks else None
     direction = _direction(args, runs, *plan["direction"][0]) if args.direction_scores else None
@@ -151,24 +146,16 @@ def _study(args: ScalingArgs, study: ExperimentSpec, jobs: list[Job]) -> tuple[l
     return cells, scaling_differences(cells, args.tasks, args.sizes), scaling_costs(cells, loops, args.sizes)
 
 
-def _readings(args: ScalingArgs, search: ExperimentSpec, jobs: list[Job]) -> dict:
-    """2. The reading search: the drawn readings' configurations share batched loops, each reading is
-    decided against the paper's claims and ranked by its distance to the paper; its section of the document."""
-    readings = sample_readings(args.readings, args.seed)
-    reading_cells, reading_loops = run_jobs(search, jobs, args.progress, "reading loops")
-    ranked = rank_readings(reading_cells, readings, args.tasks, args.reading_sizes, args.progress)
-    return {
-        "space": len(reading_space()), "drawn": len(readings), "decays": list(READING_DECAYS),
-        "sizes": list(args.reading_sizes), "runs": args.reading_runs,
-        "loops": len(reading_loops), "cells": len(reading_cells),
-        "numeric_claims": [{k: c[k] for k in ("id", "cells", "metric", "value", "margin")} |
-                           {"relative": c.get("relative", False)} for c in numeric_claims()],
-        "ranked": ranked[:KEPT_READINGS],
-        "all": [{"reading": r["reading"], "score": r["score"], "distance": r["distance"], "agrees": r["agrees"]}
-                for r in ranked],
-        "default": next(r for r in ranked if r["reading"] == readings[0] and r["score"] == "observer"),
-        "unreproduced": unreproduced_claims(ranked),
-    }
+def _readings(args: ScalingArgs, parts: list[tuple[ExperimentSpec, list[Job]]]) -> dict:
+    """2. The reading search: each seed set's loops (:data:`~legiq_torch.study.readings.SEED_SETS`: the
+    selection runs, then the held-out runs with the decay axis), every reading scored on both sets;
+    its section of the document (:func:`~legiq_torch.study.readings.search_section`)."""
+    cells = []
+    for (name, _), (search, jobs) in zip(SEED_SETS, parts):
+        cells.append(run_jobs(search, jobs, args.progress, f"reading loops ({name.replace('_', ' ')})")[0])
+    section = search_section(*cells, search_readings(args.readings or None), args.tasks, args.reading_sizes,
+                             args.noise_resamples, args.seed, args.progress)
+    return {**section, "loops": sum(len(jobs) for _, jobs in parts), "cells": sum(map(len, cells))}
 
 
 def _goals(args: ScalingArgs, parts: list[tuple[ExperimentSpec, list[Job]]]) -> dict:

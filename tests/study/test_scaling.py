@@ -1,5 +1,5 @@
-"""The scaling study (legiq_torch.study.scaling): the scaling rule, the schedules, the run chunks, the
-reading search's distance, and the command end to end."""
+"""The scaling study (legiq_torch.study.scaling): the scaling rule, the schedules, the run chunks,
+and the command end to end (with the reading search of legiq_torch.study.readings)."""
 
 from __future__ import annotations
 
@@ -19,13 +19,8 @@ from legiq_torch.cli.scaling_command import main
 from legiq_torch.experiment.run import loop_peak_bytes
 from legiq_torch.experiment.spec import Configuration, ExperimentSpec
 from legiq_torch.study.scaling import (
-    MODIFIED_ONLY,
     pack_jobs,
-    paper_distance,
-    reading_space,
-    reading_variant,
     run_jobs,
-    sample_readings,
     scaled_schedule,
     scaling_config,
     scaling_jobs,
@@ -70,33 +65,6 @@ def test_matched_schedule_gives_both_algorithms_the_modifieds_decay():
         schedule_decay("original", 9, "both")
 
 
-def test_distance_is_the_root_mean_square_of_deviations_in_margins():
-    # z = (0.5 - 0.4) / 0.1 = 1, (0.12 - 0.12) / 0.03 = 0, (-0.6 - -0.3) / 0.1 = -3:
-    # sqrt((1 + 0 + 9) / 3) = sqrt(10 / 3) = 1.8257...
-    deviations = {"A2": (0.5, 0.4, 0.1), "B1": (0.12, 0.12, 0.03), "C1b": (-0.6, -0.3, 0.1)}
-    assert paper_distance(deviations) == pytest.approx(math.sqrt(10 / 3))
-    # a figure we could not compute is left out: sqrt((1 + 9) / 2) = sqrt(5)
-    assert paper_distance({**deviations, "B1": (math.nan, 0.12, 0.03)}) == pytest.approx(math.sqrt(5))
-    assert math.isnan(paper_distance({"B1": (math.nan, 0.12, 0.03)}))
-
-
-def test_reading_space_crosses_every_option_and_both_decays():
-    space = reading_space()
-    # distances, normalize, q_squash, unknown_score, min_goals: 2 each; 5 decays per algorithm: 2**5 * 5 * 5
-    assert len(space) == 800 and len({tuple(r.items()) for r in space}) == 800
-    drawn = sample_readings(10, seed=3)
-    assert drawn == sample_readings(10, seed=3) and len({tuple(r.items()) for r in drawn}) == 10
-    assert drawn[0] == {"distances": "paper", "normalize": False, "q_squash": "logistic", "unknown_score": "prior",
-                        "min_goals": 2, "decay_original": "paper", "decay_modified": "paper"}
-
-
-def test_the_originals_variant_leaves_out_the_options_it_ignores():
-    reading = {**sample_readings(1)[0], "min_goals": 1, "decay_modified": 0.025}
-    original, modified = (reading_variant(reading, a, 9) for a in ("original", "modified"))
-    assert original == {"distances": "paper", "normalize": False, "decay": 0.0}  # the paper's size-9 decay
-    assert all(k in modified for k in MODIFIED_ONLY) and modified["decay"] == 0.025
-
-
 def test_run_chunks_keep_their_seeds_and_merge_into_the_unchunked_cell():
     spec = ExperimentSpec(runs=1, tasks=("classic",), sizes=(3,), controls=False, ablation=False, workers=1)
     configuration = Configuration(scaling_config("modified", 3), runs=5)
@@ -134,9 +102,12 @@ def test_quick_script_writes_the_document_the_figures_and_the_report(tmp_path):
     assert {c["size"] for c in document["costs"]} == {3, 5, 9}
     assert all(c["seconds_per_run"] > 0 and c["state_bytes_per_run"] > 0 for c in document["costs"])
     readings = document["readings"]
-    assert readings["drawn"] == 4 and len(readings["all"]) == 4 * 3  # three legibility scores each
-    distances = [r["distance"] for r in readings["all"] if math.isfinite(r["distance"])]
-    assert distances == sorted(distances)
+    assert readings["scored"] == 4 and len(readings["all"]) == 4 * 3  # three legibility scores each
+    distances = [r["selection"]["distance"] for r in readings["all"] if math.isfinite(r["selection"]["distance"])]
+    assert distances == sorted(distances)  # ranked on the selection runs
+    assert readings["seed_sets"] == {"selection": [0, 4], "held_out": [4, 8]}
+    assert all(r["held_out"]["distance"] != r["selection"]["distance"] for r in readings["all"][:3])
+    assert len(readings["decays"]["settings"]) == 25 * 3 and readings["noise_floor"]["resamples"] == 20
     report = (tmp_path / "SCALING.md").read_text()
     assert [layout["goals"] for layout in document["goals"]["layouts"]] == [2, 3, 3, 4, 4, 6, 6]
     # per layout: 5 metrics mod - orig; per direction score and size: 5 metrics against the original and the paper's

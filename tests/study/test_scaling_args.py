@@ -11,7 +11,8 @@ from legiq_torch.study.scaling_args import ScalingArgs
     # Before: accepted, and the run failed at the loop whose run id overflowed.
     (dict(sizes=(3,), runs=(2_000_000,), direction_sizes=(3,)),
      r"^runs: 2000000 runs per task and size do not fit the run ids' 20-bit run index"),
-    (dict(reading_runs=2**20 + 1), r"^reading_runs: 1048577 runs per task and size do not fit"),
+    # the reading search runs two seed sets of reading_runs each: 2 * (2**19 + 1) = 1048578 runs
+    (dict(reading_runs=2**19 + 1), r"^reading_runs x 2 \(its two seed sets\): 1048578 runs per task and size do not fit"),
     (dict(goal_runs=2**21), r"^goal_runs: 2097152 runs per task and size do not fit"),
     (dict(sizes=(3,), runs=(2.5,), direction_sizes=(3,)), r"^runs: expected an integer >= 1, got 2.5"),
     (dict(tasks=("sub/classic",)), r"^task 'sub/classic': expected a layout's name"),

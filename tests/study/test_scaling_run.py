@@ -14,8 +14,9 @@ QUICK = ScalingArgs(quick=True, progress=False)
 
 def test_the_plan_holds_every_part_and_fits_here():
     plan = scaling_run.check_plan(QUICK)
-    # The goals section: one spec per goal count of its layouts (G = 2, 3, 4, 6).
-    assert {part: len(specs) for part, specs in plan.items()} == {"study": 1, "readings": 1, "goals": 4, "direction": 1}
+    # The readings: one spec per seed set (selection, held out); the goals section: one spec per goal count of
+    # its layouts (G = 2, 3, 4, 6).
+    assert {part: len(specs) for part, specs in plan.items()} == {"study": 1, "readings": 2, "goals": 4, "direction": 1}
     assert all(jobs for specs in plan.values() for _, jobs in specs)
 
 

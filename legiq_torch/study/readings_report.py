@@ -15,6 +15,8 @@ from legiq_torch.report.formatting import fmt
 from legiq_torch.report.markdown_parts import table
 
 SCORE_COLORS = {"observer": "black", "target": "#2ca02c", "agent": "#9467bd"}
+# Distances beyond this are drawn at it (triangles): the agent score's un-normalised legibility reaches 1e30.
+DISTANCE_CAP = 20.0
 
 
 def plot_readings(document: dict, out_dir) -> Path:
@@ -25,12 +27,12 @@ def plot_readings(document: dict, out_dir) -> Path:
     scatter, bars = axes[0]
     for score, color in SCORE_COLORS.items():
         rows = [r for r in readings["all"] if r["score"] == score]
-        scatter.plot([r["selection"]["distance"] for r in rows], [r["held_out"]["distance"] for r in rows], ".",
-                     ms=5, color=color, label=f"{score} score")
-    finite = [x for r in readings["all"] for x in (r["selection"]["distance"], r["held_out"]["distance"])
-              if math.isfinite(x)]
-    line = [min(finite), max(finite)]
-    scatter.plot(line, line, color="grey", lw=0.8, label="held out = in sample")
+        x, y = (np.array([r[part]["distance"] for r in rows]) for part in ("selection", "held_out"))
+        inside = (x <= DISTANCE_CAP) & (y <= DISTANCE_CAP)
+        scatter.plot(x[inside], y[inside], ".", ms=5, color=color, label=f"{score} score")
+        scatter.plot(np.minimum(x[~inside], DISTANCE_CAP), np.minimum(y[~inside], DISTANCE_CAP), "^", ms=4,
+                     color=color, alpha=0.5)
+    scatter.plot([0, DISTANCE_CAP], [0, DISTANCE_CAP], color="grey", lw=0.8, label="held out = in sample")
     low, high = readings["noise_floor"]["ci95"]
     scatter.axhspan(low, high, color="#1f77b4", alpha=0.15, label="the defaults' noise floor (95%)")
     scatter.set_xlabel("distance to the paper, selection runs (in sample)")

@@ -32,7 +32,7 @@ SCALING_CAPTIONS = {
     "the original (solid, Welch) and minus the modified with the paper's score (dashed, paired), 95% intervals, "
     "against N.",
     "scaling_readings.png": "The reading search: every reading's distance to the paper on the held-out runs against "
-    "its distance on the selection runs, with the defaults' noise floor (left), and per tallied claim the share of "
+    "its distance on the selection runs, with the defaults' noise floor (left; triangles: distances above 20 drawn at 20), and per tallied claim the share of "
     "readings whose held-out verdict agrees (right; grey: no reading changes the verdict).",
 }
 

@@ -1,12 +1,14 @@
 """The algorithm itself, in plain torch: grid tasks and their layouts, the grid dynamics, the legibility
 arithmetic, the Q-observer's posterior, the agents' tables and their update rules, the action scores,
-the step rule, the random streams, and the configuration with its one options registry. Imports torch
-alone (no TorchRL)."""
+the step rule, policy shaping from human feedback (Advise), the random streams, and the configuration
+with its one options registry. Imports torch alone (no TorchRL)."""
 
 from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
+    "ADVICE_SLOTS": "advised_choice",
+    "ActionScores": "step_rule",
     "AgentState": "tables",
     "BatchIndex": "tables",
     "Decision": "step_rule",
@@ -22,10 +24,19 @@ _EXPORTS = {
     "StepParams": "step_rule",
     "Tables": "step_rule",
     "Task": "tasks",
+    "WordStream": "random_streams",
     "ablation_alternatives": "options",
+    "action_scores": "step_rule",
     "active_runs": "step_rule",
     "add_option_arguments": "options",
+    "advice_at": "advice",
+    "advice_policy": "advice",
+    "advice_row": "advised_choice",
+    "advice_rows": "advice",
+    "advised_epsilon_greedy": "advised_choice",
+    "advised_exploit_score": "advised_choice",
     "agent_legibility": "scores",
+    "as_uniform": "random_streams",
     "available_sizes": "layout_files",
     "begin_step": "step_rule",
     "bfs_distances": "tasks",
@@ -35,10 +46,12 @@ _EXPORTS = {
     "check_real": "options",
     "check_task_name": "layout_files",
     "choose_action": "step_rule",
+    "choose_advised_action": "advised_choice",
     "choose_targets": "tables",
     "draw_words": "stream_words",
     "edge_cells": "goal_layouts",
     "episode_end": "grid",
+    "epsilon_now": "step_rule",
     "epsilon_table": "scores",
     "exploit_scores": "scores",
     "explore_or_exploit": "scores",
@@ -79,6 +92,8 @@ _EXPORTS = {
     "mix32_int": "stream_words",
     "move_log_legibility": "scores",
     "needed_state_bytes": "tables",
+    "optimal_actions": "advice",
+    "optimal_probability": "advice",
     "option": "options",
     "option_names": "options",
     "option_record": "options",
@@ -92,13 +107,16 @@ _EXPORTS = {
     "progress_bar": "progress",
     "propagate_distances": "tables",
     "q_values": "scores",
+    "record_advice": "advice",
     "record_feedback": "tables",
     "relax_distances": "tables",
     "ring_cells": "goal_layouts",
     "run_key": "stream_words",
+    "sample_weights": "advised_choice",
     "step_log_posterior": "q_observer",
     "taken_log_policy": "q_observer",
     "task_signature": "tasks",
+    "teacher_labels": "advice",
     "tie_break_argmax": "legibility",
     "uniform_explore_scores": "scores",
     "update_q_tables": "tables",

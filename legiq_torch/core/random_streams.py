@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import torch
 
-from legiq_torch.core.stream_words import MASK32, MULT1, MULT2, run_key
+from legiq_torch.core.stream_words import MASK32, MULT1, MULT2, mix32_int, run_key
 
 def mix32(x: torch.Tensor) -> torch.Tensor:
     """Hashes int32 bit patterns of unsigned 32-bit words to well-mixed words (int32)."""
@@ -57,6 +57,11 @@ def _as_unsigned(words: torch.Tensor) -> torch.Tensor:
     return words.to(torch.int64) & MASK32
 
 
+def as_uniform(words: torch.Tensor) -> torch.Tensor:
+    """Words in ``[0, 2**32)`` (int64) as float64 uniforms ``word / 2**32`` in ``[0, 1)``."""
+    return words.to(torch.float64) / 4294967296.0
+
+
 class Draws(NamedTuple):
     """The random decisions of one batched step."""
 
@@ -65,36 +70,36 @@ class Draws(NamedTuple):
     goal_keys: torch.Tensor  # [B, G] int64 target-choice keys
 
 
-class DecisionStream:
-    """Batched decision draws for runs ``run_ids`` under ``seed``.
+class WordStream:
+    """Batched 32-bit words, ``num_slots`` per step, for runs ``run_ids`` under ``seed``.
 
     Words are generated a chunk of steps at a time (one hash over a
-    ``[chunk, B, 1 + A + G]`` tensor), so a step costs three slices.
+    ``[chunk, B, num_slots]`` tensor), so a step costs one slice.
 
     Args:
         seed: the experiment's seed.
         run_ids: ``[B]`` integer run indices; the stream of run ``i`` is the
             same in any batch.
-        num_actions: ``A``.
-        num_goals: ``G``.
+        num_slots: the words of each step.
         device: where the words live.
-        chunk: steps generated at once; by default sized to about a million words.
+        chunk: steps generated at once; by default sized to about 32 Ki words.
+        salt: ``0`` for the decision streams; another word gives every run a second
+            stream, independent of the first (its key is ``mix32(run_key ^ salt)``).
     """
 
     def __init__(
         self,
         seed: int,
         run_ids: torch.Tensor,
-        num_actions: int,
-        num_goals: int,
+        num_slots: int,
         device: torch.device | str = "cpu",
         chunk: int | None = None,
+        salt: int = 0,
     ) -> None:
         self.device = torch.device(device)
-        self.num_actions = num_actions
-        self.num_goals = num_goals
-        self.num_slots = 1 + num_actions + num_goals
+        self.num_slots = num_slots
         keys = [run_key(seed, int(r)) for r in run_ids.tolist()]
+        keys = [mix32_int(key ^ salt) for key in keys] if salt else keys
         self.keys = _as_int32(torch.tensor(keys, dtype=torch.int64, device=self.device))  # [B]
         batch = len(keys)
         # About 32 Ki words a chunk: large enough to amortise the call overhead,
@@ -110,13 +115,48 @@ class DecisionStream:
         self._words = _as_unsigned(mix32(counter[:, None, :] ^ self.keys[None, :, None]))  # [chunk, B, slots]
         self._chunk_start = start
 
-    def draws(self, k: int) -> Draws:
-        """The draws of step ``k`` for every run of the batch."""
+    def words(self, k: int) -> torch.Tensor:
+        """``[B, num_slots]`` int64 the words of step ``k`` of every run, in ``[0, 2**32)``."""
         if not self._chunk_start <= k < self._chunk_start + self.chunk:
             self._fill(k - k % self.chunk)
-        words = self._words[k - self._chunk_start]  # [B, slots]
+        return self._words[k - self._chunk_start]
+
+    def uniforms(self, k: int) -> torch.Tensor:
+        """``[B, num_slots]`` float64 the words of step ``k`` as uniforms ``word / 2**32`` in ``[0, 1)``."""
+        return as_uniform(self.words(k))
+
+
+class DecisionStream(WordStream):
+    """The decision draws (:class:`Draws`) of runs ``run_ids`` under ``seed``: a
+    :class:`WordStream` of ``1 + A + G`` slots, read as the module docstring says.
+
+    Args:
+        seed: the experiment's seed.
+        run_ids: ``[B]`` integer run indices.
+        num_actions: ``A``.
+        num_goals: ``G``.
+        device: where the words live.
+        chunk: steps generated at once (:class:`WordStream`).
+    """
+
+    def __init__(
+        self,
+        seed: int,
+        run_ids: torch.Tensor,
+        num_actions: int,
+        num_goals: int,
+        device: torch.device | str = "cpu",
+        chunk: int | None = None,
+    ) -> None:
+        super().__init__(seed, run_ids, 1 + num_actions + num_goals, device, chunk)
+        self.num_actions = num_actions
+        self.num_goals = num_goals
+
+    def draws(self, k: int) -> Draws:
+        """The draws of step ``k`` for every run of the batch."""
+        words = self.words(k)  # [B, slots]
         return Draws(
-            explore_uniform=words[:, 0].to(torch.float64) / 4294967296.0,
+            explore_uniform=as_uniform(words[:, 0]),
             action_keys=words[:, 1 : 1 + self.num_actions],
             goal_keys=words[:, 1 + self.num_actions :],
         )

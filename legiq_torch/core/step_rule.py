@@ -2,9 +2,11 @@
 update, as functions of ``(params, tables, inputs)``.
 
 This is the single implementation of both algorithms' step (docs/algorithms.md
-sections 2 and 3). The learners' fast loop calls :func:`choose_action` and
-:func:`learn` directly; the TorchRL path calls the same pieces, one per
-policy module (:mod:`legiq_torch.agents.policy_modules`), and :func:`learn` from
+sections 2 and 3); :func:`action_scores` is the choice before its last comparison,
+which the policy shaping from human feedback (:mod:`legiq_torch.core.advised_choice`)
+reshapes. The learners' fast loop calls :func:`choose_action` and :func:`learn` directly;
+the TorchRL path calls the same pieces, one per policy module
+(:mod:`legiq_torch.agents.policy_modules`), and :func:`learn` from
 :class:`~legiq_torch.agents.update.TabularUpdate`. In the style of gymnax, the static
 :class:`StepParams` live apart from the :class:`Tables` the agent learns, and
 the per-episode :class:`EpisodeContext` is an input and an output; whoever owns
@@ -127,25 +129,40 @@ def begin_step(
     return EpisodeContext(target, known, torch.where(starting, cell, context.start))
 
 
+def epsilon_now(params: StepParams, tables: Tables) -> torch.Tensor:
+    """``[B]`` float64 ``epsilon_e``, the exploration rate of each run's episode ``e``."""
+    return params.epsilon.take(params.epsilon_rows + tables.episode)
+
+
 def exploring(params: StepParams, tables: Tables, explore_uniform: torch.Tensor) -> torch.Tensor:
     """``[B]`` bool: the step explores, ``u < epsilon_e`` for the run's episode ``e``."""
-    return explore_uniform < params.epsilon.take(params.epsilon_rows + tables.episode)
+    return explore_uniform < epsilon_now(params, tables)
 
 
-def choose_action(
+class ActionScores(NamedTuple):
+    """What one batched action choice compares: the explore draw and the two scores."""
+
+    explore: torch.Tensor  # [B] bool, the step explores (u < epsilon_e)
+    explore_score: torch.Tensor  # [B, A]
+    exploit_score: torch.Tensor  # [B, A]
+    active: torch.Tensor  # [B] bool, runs still learning
+    num_known: torch.Tensor  # [B] goals known at the episode's start
+
+
+def action_scores(
     params: StepParams,
     tables: Tables,
     context: EpisodeContext,
     cell: torch.Tensor,
     step: torch.Tensor,
     draws: Draws,
-) -> tuple[EpisodeContext, Decision]:
-    """The action of every run at ``cell`` ``[B]``, episode step ``step`` ``[B]``.
+) -> tuple[EpisodeContext, ActionScores]:
+    """The scores of every run's action choice at ``cell`` ``[B]``, episode step ``step`` ``[B]``.
 
     The composition of the policy modules, in their order: the episode context
     and the explore draw, ``Q[E, cell]``, the legibility features, the shaped
     exploit and the explore scores of option ``explore_rule`` (modified) or greedy
-    and uniform scores (original), and the epsilon choice between them.
+    and uniform scores (original).
     """
     active = active_runs(params, tables)
     context = begin_step(params, tables, context, cell, step, draws.goal_keys, active)
@@ -162,8 +179,22 @@ def choose_action(
         explore_score = explore_scores(inputs, context.target >= 0, params.options.explore_rule)
     else:
         exploit, explore_score = action_value, uniform_explore_scores(action_value)
-    action = explore_or_exploit(explore, explore_score, exploit, draws.action_keys)
-    return context, Decision(action, explore, active, num_known)
+    return context, ActionScores(explore, explore_score, exploit, active, num_known)
+
+
+def choose_action(
+    params: StepParams,
+    tables: Tables,
+    context: EpisodeContext,
+    cell: torch.Tensor,
+    step: torch.Tensor,
+    draws: Draws,
+) -> tuple[EpisodeContext, Decision]:
+    """The action of every run at ``cell`` ``[B]``, episode step ``step`` ``[B]``:
+    the :func:`action_scores` and the epsilon choice between them."""
+    context, scores = action_scores(params, tables, context, cell, step, draws)
+    action = explore_or_exploit(scores.explore, scores.explore_score, scores.exploit_score, draws.action_keys)
+    return context, Decision(action, scores.explore, scores.active, scores.num_known)
 
 
 def learn(

@@ -18,6 +18,7 @@ __version__ = package_version()
 
 # Each name and the module (under legiq_torch) that defines it.
 _EXPORTS = {
+    "AdvisedLearner": "agents.advised_learners",
     "CellFeatures": "envs.transforms",
     "EpisodePath": "agents.transforms",
     "GridParams": "core.grid",

@@ -1,12 +1,14 @@
 """The tabular agents: their learning state as an ``nn.Module``, the TorchRL policy modules (those reading the
 agent's tables, and the pure scoring modules), the Q-observer's modules, the update, the agents' env
-transforms, the checkpoints of TorchRL runs, the fast-loop learners, the compiled backends' inputs from a
-learner and the warm-up that fills numba's cache."""
+transforms, the checkpoints of TorchRL runs, the fast-loop learners (and the one shaped by human feedback),
+the compiled backends' inputs from a learner and the warm-up that fills numba's cache."""
 
 from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
+    "ADVICE_SALT": "advised_learners",
+    "AdvisedLearner": "advised_learners",
     "AgentPolicy": "policy_modules",
     "EpisodeContextModule": "policy_modules",
     "EpisodePath": "transforms",
@@ -39,6 +41,7 @@ _EXPORTS = {
     "load_collector_state": "checkpoints",
     "make_learner": "learners",
     "make_policy": "policy_modules",
+    "per_run_rates": "advised_learners",
     "plain_state": "checkpoints",
     "require": "checks",
     "resume_run": "checkpoints",

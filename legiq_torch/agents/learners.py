@@ -42,7 +42,7 @@ from legiq_torch.core.grid import GridParams, episode_end, goal_reward, goal_rew
 from legiq_torch.core.scores import ShapingOptions, legibility_gains
 from legiq_torch.core.progress import progress_bar
 from legiq_torch.results.step_records import StepRecords
-from legiq_torch.core.step_rule import EpisodeContext, choose_action, learn
+from legiq_torch.core.step_rule import Decision, EpisodeContext, choose_action, learn
 from legiq_torch.core.tasks import Task
 
 if TYPE_CHECKING:
@@ -280,7 +280,7 @@ class TabularLearner(nn.Module):
                     break
                 bar.update(min(sync_every, limit - k)) if k else None
             context = EpisodeContext(target, tables.known, start)
-            context, decision = choose_action(params, tables, context, cell, step, agent.draws(first + k))
+            context, decision = self.decide(params, tables, context, cell, step, first + k)
             target, action, active = context.target, decision.action, decision.active
             next_cell, goal_id = grid_step(grid, cell, action)
             if ints is not None:
@@ -300,6 +300,13 @@ class TabularLearner(nn.Module):
             getattr(self, name).copy_(value)
         agent.decision_step.fill_(first + k)
         return k, wall
+
+    def decide(self, params, tables, context: EpisodeContext, cell: torch.Tensor, step: torch.Tensor,
+               k: int) -> tuple[EpisodeContext, Decision]:
+        """The fast loop's action choice at batched step ``k``: the step rule's
+        :func:`~legiq_torch.core.step_rule.choose_action` with the agent's draws (an
+        :class:`~legiq_torch.agents.advised_learners.AdvisedLearner` shapes it by advice)."""
+        return choose_action(params, tables, context, cell, step, self.agent.draws(k))
 
     def learn_and_advance(self, params, tables, where, action, next_cell, goal_id, active):
         """One transition of every run, as the fast loop applies it: the episode's

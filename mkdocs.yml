@@ -21,6 +21,7 @@ nav:
       - TorchRL: torchrl.md
       - Scaling: scaling.md
       - DQN: dqn.md
+      - Advise: advise.md
   - API reference:
       - api/index.md
       - core: api/core.md
@@ -34,6 +35,7 @@ nav:
       - bench: api/bench.md
       - deep: api/deep.md
       - study: api/study.md
+      - advise: api/advise.md
       - cli: api/cli.md
 # The guides link to files of the repository outside docs/ (../reports/REPORT.md, ../legiq_torch/...):
 # they resolve on GitHub and in a checkout, not in the site, so a link MkDocs cannot find is noted

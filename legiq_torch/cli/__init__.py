@@ -8,6 +8,8 @@ _EXPORTS = {
     "add_dataclass_flags": "arguments",
     "add_engine_arguments": "arguments",
     "add_overwrite_argument": "arguments",
+    "advise": "commands",
+    "advise_main": "advise_command",
     "bench": "commands",
     "check_device": "arguments",
     "check_dqn_arguments": "dqn_command",

@@ -1,8 +1,8 @@
 """Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq report`` (its figures and
 ``REPORT.md`` again from its ``results.json``), ``legiq compile`` (the compiled
 backend's kernels into numba's on-disk cache) and the ``legiq`` dispatcher, which also runs
-``legiq bench``, ``legiq dqn`` and ``legiq scaling`` (:mod:`legiq_torch.cli.bench_command`,
-:mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`).
+``legiq bench``, ``legiq dqn``, ``legiq scaling`` and ``legiq advise`` (:mod:`legiq_torch.cli.bench_command`,
+:mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`, :mod:`legiq_torch.cli.advise_command`).
 
 Bad arguments (the output folder and the device included) exit with status 2
 and a one-line error, before any work and before anything is written; the
@@ -298,6 +298,13 @@ def dqn(argv: list[str]) -> int:
     return dqn_main(argv)
 
 
+def advise(argv: list[str]) -> int:
+    """``legiq advise``: :func:`legiq_torch.cli.advise_command.advise_main`."""
+    from legiq_torch.cli.advise_command import advise_main  # on use, as the others
+
+    return advise_main(argv)
+
+
 def scaling(argv: list[str]) -> int:
     """``legiq scaling``: :func:`legiq_torch.cli.scaling_command.main` (its report draws with matplotlib)."""
     from legiq_torch.cli.scaling_command import main as scaling_main  # on use: it loads matplotlib
@@ -331,12 +338,13 @@ def compile_kernels(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``legiq {reproduce,report,bench,dqn,scaling,compile} ...``."""
+    """``legiq {reproduce,report,bench,dqn,scaling,advise,compile} ...``."""
     argv = sys.argv[1:] if argv is None else argv
     commands = {"reproduce": reproduce, "report": report, "bench": bench, "dqn": dqn, "scaling": scaling,
-                "compile": compile_kernels}
-    usage = ("usage: legiq {reproduce,report,bench,dqn,scaling,compile} [options]; see legiq reproduce --help, "
-             "legiq report --help, legiq bench --help, legiq dqn --help, legiq scaling --help, legiq compile --help\n")
+                "advise": advise, "compile": compile_kernels}
+    usage = ("usage: legiq {reproduce,report,bench,dqn,scaling,advise,compile} [options]; see legiq reproduce "
+             "--help, legiq report --help, legiq bench --help, legiq dqn --help, legiq scaling --help, legiq advise "
+             "--help, legiq compile --help\n")
     if argv[:1] in (["-h"], ["--help"]):
         sys.stdout.write(usage)
         return 0

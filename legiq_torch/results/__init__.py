@@ -34,6 +34,7 @@ _EXPORTS = {
     "ratio_of_estimates": "statistics",
     "run_episodes": "metrics",
     "run_metrics": "metrics",
+    "slice_means": "metrics",
     "short": "result_cells",
     "step_legibility": "metrics",
     "summarize": "statistics",

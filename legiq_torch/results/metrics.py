@@ -247,6 +247,19 @@ def legibility_trend(sums: np.ndarray, counts: np.ndarray) -> np.ndarray:
     return np.where((n >= 2) & (sxx > 0), slope, math.nan)
 
 
+def slice_means(values: torch.Tensor) -> list[torch.Tensor]:
+    """The ``[B]`` mean of ``values`` ``[B, E]`` (per run and episode) over each 20% slice of the episodes,
+    ``SLICES`` of them: slice ``i`` (from 0) holds the episodes ``E * i // 5`` to ``E * (i + 1) // 5 - 1``.
+
+    Examples:
+        >>> [m.tolist() for m in slice_means(torch.arange(10.0)[None])]
+        [[0.5], [2.5], [4.5], [6.5], [8.5]]
+    """
+    episodes = values.shape[1]
+    bounds = [episodes * i // SLICES for i in range(SLICES + 1)]
+    return [values[:, lo:hi].mean(dim=1) for lo, hi in zip(bounds, bounds[1:])]
+
+
 def run_metrics(
     records: Records, params: GridParams, episodes: int, normalize: bool | torch.Tensor = False
 ) -> dict[str, np.ndarray]:
@@ -305,9 +318,8 @@ def metrics_of_tally(tally: StepTally, params: GridParams, episodes: int) -> dic
     last_found = found_at.amax(dim=1)  # the first episode index by whose end every goal was visited
     censored = last_found >= episodes
     returns = (goals >= 0).to(torch.float64) * GOAL_REWARD  # [B, E]
-    bounds = [episodes * i // SLICES for i in range(SLICES + 1)]
-    for j, (lo, hi) in enumerate(zip(bounds, bounds[1:]), start=1):
-        out[f"reward_slice_{j}"] = returns[:, lo:hi].mean(dim=1).numpy()
+    for j, mean in enumerate(slice_means(returns), start=1):
+        out[f"reward_slice_{j}"] = mean.numpy()
     out.update({
         "episode_all_goals_found": torch.where(censored, episodes, last_found + 1).to(torch.float64).numpy(),
         "censored": censored.numpy(),

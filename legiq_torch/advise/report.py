@@ -112,12 +112,16 @@ def render_advise_report(document: dict) -> str:
         for algorithm in args["algorithms"]:
             lines += section_pooled(document, size, algorithm)
     lines += section_per_task(document)
-    batches = ", ".join(f"{b['algorithm']} {b['size']}: {b['wall_seconds']:.0f} s" for b in document["batches"])
+    batches = ", ".join(f"{b['algorithm']} {b['size']}: {b['wall_seconds']:.0f} s wall, {b['cpu_seconds']:.0f} s CPU"
+                        for b in document["batches"])
+    load = ", ".join(f"{x:.1f}" for x in document["load_average"])
     lines += [
         "## Run",
         "",
-        f"Whole run {document['wall_seconds']:.0f} s on {document['threads']} torch thread(s) ({batches}); "
-        f"torch {document['machine']['torch']}, Python {document['machine']['python']}.",
+        f"Whole run {document['wall_seconds']:.0f} s wall, {document['cpu_seconds']:.0f} s CPU, on "
+        f"{document['threads']} torch thread(s) ({batches}); load average at the end {load} (other work shared "
+        f"the machine's cores, so the wall time is above the CPU time); torch {document['machine']['torch']}, "
+        f"Python {document['machine']['python']}.",
         "",
     ]
     return "\n".join(lines)

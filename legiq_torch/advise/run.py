@@ -11,6 +11,7 @@ the tasks pooled.
 
 from __future__ import annotations
 
+import os
 import platform
 import time
 from pathlib import Path
@@ -65,12 +66,12 @@ def run_batch(args: AdviseArgs, size: int, algorithm: str) -> tuple[list[dict], 
     task_id, run_ids, consistency, likelihood = batch_layout(len(tasks), arms, runs)
     learner = AdvisedLearner(tasks, config, len(task_id), consistency, likelihood, seed=args.seed, run_ids=run_ids,
                              task_id=task_id)
-    began = time.perf_counter()
+    began, began_cpu = time.perf_counter(), time.process_time()
     result = learner.run(progress=False)
     metrics = run_metrics(result.records, learner.params, config.episodes, config.normalize)
     steps = slice_means(torch.as_tensor(metrics["episode_steps"]))
     metrics.update({f"steps_slice_{j}": mean.numpy() for j, mean in enumerate(steps, start=1)})
-    wall = time.perf_counter() - began
+    wall, cpu = time.perf_counter() - began, time.process_time() - began_cpu
     labels = learner.labels.to(torch.float64).numpy()
     arm_of = np.arange(len(task_id)) // (len(tasks) * runs)
     cells = []
@@ -87,7 +88,8 @@ def run_batch(args: AdviseArgs, size: int, algorithm: str) -> tuple[list[dict], 
                 "vs_no_feedback": {name: welch(metrics[name][mine], metrics[name][baseline]) for name in COMPARED},
             })
     record = {"size": size, "algorithm": algorithm, "runs": len(task_id), "episodes": config.episodes,
-              "batched_steps": result.steps, "agent_steps": result.agent_steps, "wall_seconds": wall}
+              "batched_steps": result.steps, "agent_steps": result.agent_steps, "wall_seconds": wall,
+              "cpu_seconds": cpu}
     return cells, record
 
 
@@ -102,7 +104,7 @@ def run(args: AdviseArgs) -> dict:
     """Runs the experiment of ``args`` (its ``quick`` resolved) and, unless ``args.out`` is ``""``, writes
     ``results.json`` and ``ADVISE.md`` into it; returns the document."""
     resolved = args.resolved()
-    began = time.perf_counter()
+    began, began_cpu = time.perf_counter(), time.process_time()
     cells, batches = [], []
     for size in resolved.sizes:
         for algorithm in resolved.algorithms:
@@ -119,6 +121,8 @@ def run(args: AdviseArgs) -> dict:
         "cells": cells,
         "batches": batches,
         "wall_seconds": time.perf_counter() - began,
+        "cpu_seconds": time.process_time() - began_cpu,  # this process's CPU time: the cost, whatever else ran
+        "load_average": list(os.getloadavg()),  # the machine's 1, 5 and 15 minute load at the end
         "threads": torch.get_num_threads(),
         "machine": {"python": platform.python_version(), "torch": torch.__version__, "legiq_torch": package_version(),
                     "processor": platform.machine()},

@@ -43,7 +43,7 @@ class AdviseArgs:
     algorithms: tuple[str, ...] = ("original", "modified")  # the learners shaped by the feedback
     consistencies: tuple[float, ...] = (0.55, 0.8, 1.0)  # C, the probability that a label is correct (the agent assumes the same)
     likelihoods: tuple[float, ...] = (0.01, 0.1, 1.0)  # L, the probability that the teacher labels a step
-    runs: int = 20  # learning runs per task, size, algorithm and arm (95% intervals over them)
+    runs: int = 30  # learning runs per task, size, algorithm and arm (95% intervals over them)
     seed: int = 0  # experiment seed, 0 <= seed < 2**32
     out: str = "reports/advise"  # output folder of results.json and ADVISE.md
     quick: bool = False  # the smoke run: classic 3, 4 runs, C 0.8 and 1, L 1 (seconds)

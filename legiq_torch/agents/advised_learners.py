@@ -10,7 +10,8 @@ teacher (each step labelled with probability ``likelihood``, correctly with prob
 and from :meth:`AdvisedLearner.give_label` (a person, between steps). With ``likelihood = 0`` and no
 label given, it learns bit for bit as :class:`~legiq_torch.agents.learners.OriginalQLearner` and
 :class:`~legiq_torch.agents.learners.LegibleQLearner` do (tested). The torch loop only: the compiled
-kernels do not learn Advise.
+kernels and the TorchRL policy modules do not read the advice (:meth:`AdvisedLearner.policy` and
+``run_rollout`` are refused).
 
 Examples:
     >>> from legiq_torch import paper_config, paper_task
@@ -96,6 +97,16 @@ class AdvisedLearner(TabularLearner):
         if backend != "torch":
             raise ValueError(f"backend: an AdvisedLearner learns on the torch loop only, got {backend!r}")
         return super().run(record, progress, sync_every, label, max_batched_steps, "torch", threads)
+
+    def policy(self, q_module=None):
+        """Refused: the TorchRL policy modules do not read the advice (one-line ``ValueError``)."""
+        raise ValueError("policy: an AdvisedLearner's choice reads its advice, which the TorchRL policy modules do "
+                         "not; learn with run()")
+
+    def run_rollout(self):
+        """Refused, as :meth:`policy`: the rollout would act without the advice."""
+        raise ValueError("run_rollout: an AdvisedLearner's choice reads its advice, which the TorchRL policy modules "
+                         "do not; learn with run()")
 
     def decide(self, params, tables, context: EpisodeContext, cell: torch.Tensor, step: torch.Tensor,
                k: int) -> tuple[EpisodeContext, Decision]:

@@ -26,8 +26,9 @@ DOCUMENT = {
              {"label": "C=1 L=1", "consistency": 1.0, "likelihood": 1.0}],
     "cells": [_cell(t, "no feedback", 0.0, 0.0) for t in ("classic", "all")]
     + [_cell(t, "C=1 L=1", 1.0, 1.25) for t in ("classic", "all")],
-    "batches": [{"algorithm": "original", "size": 5, "wall_seconds": 12.3}],
-    "wall_seconds": 12.6, "threads": 1, "machine": {"torch": "2.x", "python": "3.x"},
+    "batches": [{"algorithm": "original", "size": 5, "wall_seconds": 12.3, "cpu_seconds": 11.6}],
+    "wall_seconds": 12.6, "cpu_seconds": 11.8, "load_average": [1.04, 2.0, 3.0], "threads": 1,
+    "machine": {"torch": "2.x", "python": "3.x"},
 }
 
 
@@ -41,4 +42,5 @@ def test_the_report_renders_from_the_document_alone():
     assert "### original, size 5 (tasks pooled, 3 runs per arm)" in report
     assert "| C=1 L=1 | 10 | 6.25 [5.75, 6.75] |" in report  # labels per run, then reward in the first 20%
     assert "| classic | 5 | original | 5.00 [4.50, 5.50] | +1.25 [+0.75, +1.75]* |" in report
-    assert "Whole run 13 s on 1 torch thread(s) (original 5: 12 s)" in report
+    assert ("Whole run 13 s wall, 12 s CPU, on 1 torch thread(s) (original 5: 12 s wall, 12 s CPU); load average "
+            "at the end 1.0, 2.0, 3.0") in report

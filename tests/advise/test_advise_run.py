@@ -44,4 +44,4 @@ def test_the_quick_run_writes_its_document_and_report(tmp_path):
     assert [b["algorithm"] for b in saved["batches"]] == ["original", "modified"]
     report = (tmp_path / "advise" / "ADVISE.md").read_text()
     assert "### original, size 3 (tasks pooled, 4 runs per arm)" in report
-    assert f"Whole run {document['wall_seconds']:.0f} s" in report
+    assert f"Whole run {document['wall_seconds']:.0f} s wall, {document['cpu_seconds']:.0f} s CPU" in report

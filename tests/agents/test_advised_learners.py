@@ -20,9 +20,11 @@ def _same_records(a, b) -> bool:
                else torch.equal(a[k], b[k]) for k in a.keys())
 
 
-@pytest.mark.parametrize("algorithm", ["original", "modified"])
-def test_no_feedback_learns_bit_for_bit_as_the_existing_learner(algorithm):
-    task, config = paper_task("behind", 5), paper_config(algorithm, 5, episodes=40)
+@pytest.mark.parametrize("algorithm, size", [("original", 3), ("modified", 3),
+                                             pytest.param("original", 5, marks=pytest.mark.slow),
+                                             pytest.param("modified", 5, marks=pytest.mark.slow)])
+def test_no_feedback_learns_bit_for_bit_as_the_existing_learner(algorithm, size):
+    task, config = paper_task("behind", size), paper_config(algorithm, size, episodes=40)
     plain = LEARNERS[algorithm](task, config, runs=6, seed=11)
     advised = AdvisedLearner(task, config, runs=6, seed=11, consistency=0.8, likelihood=0.0)
     a, b = plain.run(progress=False), advised.run(progress=False)
@@ -40,6 +42,7 @@ def _late_steps(learner) -> list[float]:
     return (late.sum(dim=0).double() / 10).tolist()
 
 
+@pytest.mark.slow
 def test_a_perfect_teacher_brings_the_original_learner_to_the_optimum_sooner():
     # classic 5: start (0, 2), goals (4, 0) and (4, 4), each 6 steps away: the optimum is 6 steps an episode.
     # The size-5 schedule over 30 episodes: eps 0.7 e^(-0.05 e) is still 0.17 at the last (e = 29).
@@ -52,7 +55,7 @@ def test_a_perfect_teacher_brings_the_original_learner_to_the_optimum_sooner():
 
 
 def test_labels_are_deterministic_per_seed_and_differ_across_seeds():
-    task, config = paper_task("classic", 3), paper_config("modified", 3)
+    task, config = paper_task("classic", 3), paper_config("modified", 3, episodes=20)
     runs = [AdvisedLearner(task, config, runs=3, seed=seed, consistency=0.8, likelihood=0.5) for seed in (1, 1, 2)]
     for learner in runs:
         learner.run(progress=False)
@@ -102,3 +105,17 @@ def test_bad_rates_and_another_backend_are_refused():
     learner = AdvisedLearner(paper_task("classic", 3), paper_config("original", 3), runs=1)
     with pytest.raises(ValueError, match=r"^backend: an AdvisedLearner learns on the torch loop only, got 'compiled'"):
         learner.run(backend="compiled")
+    for refused in (learner.policy, learner.run_rollout):
+        with pytest.raises(ValueError, match=r"^(policy|run_rollout): an AdvisedLearner's choice reads its advice"):
+            refused()
+
+
+def test_a_run_stopped_and_resumed_learns_as_one_run():
+    task, config = paper_task("between", 3), paper_config("original", 3)
+    whole = AdvisedLearner(task, config, runs=3, seed=4, consistency=0.8, likelihood=0.3)
+    whole.run(progress=False)
+    parts = AdvisedLearner(task, config, runs=3, seed=4, consistency=0.8, likelihood=0.3)
+    parts.run(progress=False, max_batched_steps=100)
+    parts.run(progress=False)
+    assert torch.equal(whole.advice, parts.advice) and torch.equal(whole.agent.q, parts.agent.q)
+    assert torch.equal(whole.labels, parts.labels)

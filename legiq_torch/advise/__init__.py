@@ -7,9 +7,6 @@ from legiq_torch.core.exports import lazy_exports
 _EXPORTS = {
     "AdviseArgs": "settings",
     "Arm": "settings",
-    "COMPARED": "run",
-    "METRICS": "run",
-    "POOLED": "report",
     "arm_cell": "report",
     "batch_layout": "run",
     "render_advise_report": "report",

@@ -64,7 +64,9 @@ class AdvisedLearner(TabularLearner):
     """``B`` runs of ``config.algorithm`` shaped by advice (the module docstring says how).
 
     Args:
-        tasks, config, runs: as :class:`~legiq_torch.agents.learners.TabularLearner`.
+        tasks: one :class:`~legiq_torch.core.tasks.Task` or several of one size.
+        config: the :class:`~legiq_torch.core.config.LearnerConfig` (either algorithm).
+        runs: ``B``, the number of learning runs.
         consistency: ``C`` in ``(0, 1]`` the agent assumes of its teacher, and the simulated
             teacher's own (the probability that its label is correct); one float or ``[B]``.
         likelihood: ``L`` in ``[0, 1]`` the simulated teacher labels a step with; ``0`` (the

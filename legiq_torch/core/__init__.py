@@ -7,7 +7,6 @@ from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
-    "ADVICE_SLOTS": "advised_choice",
     "ActionScores": "step_rule",
     "AgentState": "tables",
     "BatchIndex": "tables",

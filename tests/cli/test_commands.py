@@ -50,7 +50,7 @@ def legiq(capsys):
 
 def test_help_exits_0_and_a_missing_command_exits_2(legiq):
     done = legiq("--help")
-    assert done.returncode == 0 and "legiq {reproduce,report,bench,dqn,scaling,compile}" in done.stdout \
+    assert done.returncode == 0 and "legiq {reproduce,report,bench,dqn,scaling,advise,compile}" in done.stdout \
         and not done.stderr
     assert legiq().returncode == 2 and legiq("nope").returncode == 2
 

@@ -21,6 +21,7 @@ nav:
       - TorchRL: torchrl.md
       - Scaling: scaling.md
       - DQN: dqn.md
+      - Advise: advise.md
       - Observer study: observe.md
   - API reference:
       - api/index.md
@@ -35,6 +36,7 @@ nav:
       - bench: api/bench.md
       - deep: api/deep.md
       - study: api/study.md
+      - advise: api/advise.md
       - observe: api/observe.md
       - cli: api/cli.md
 # The guides link to files of the repository outside docs/ (../reports/REPORT.md, ../legiq_torch/...):

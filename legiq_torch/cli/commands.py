@@ -1,8 +1,9 @@
 """Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq report`` (its figures and
 ``REPORT.md`` again from its ``results.json``), ``legiq compile`` (the compiled
 backend's kernels into numba's on-disk cache) and the ``legiq`` dispatcher, which also runs
-``legiq bench``, ``legiq dqn``, ``legiq scaling`` and ``legiq observe`` (:mod:`legiq_torch.cli.bench_command`,
-:mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`, :mod:`legiq_torch.cli.observe_command`).
+``legiq bench``, ``legiq dqn``, ``legiq scaling``, ``legiq advise`` and ``legiq observe``
+(:mod:`legiq_torch.cli.bench_command`, :mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`,
+:mod:`legiq_torch.cli.advise_command`, :mod:`legiq_torch.cli.observe_command`).
 
 Bad arguments (the output folder and the device included) exit with status 2
 and a one-line error, before any work and before anything is written; the
@@ -298,6 +299,13 @@ def dqn(argv: list[str]) -> int:
     return dqn_main(argv)
 
 
+def advise(argv: list[str]) -> int:
+    """``legiq advise``: :func:`legiq_torch.cli.advise_command.advise_main`."""
+    from legiq_torch.cli.advise_command import advise_main  # on use, as the others
+
+    return advise_main(argv)
+
+
 def scaling(argv: list[str]) -> int:
     """``legiq scaling``: :func:`legiq_torch.cli.scaling_command.main` (its report draws with matplotlib)."""
     from legiq_torch.cli.scaling_command import main as scaling_main  # on use: it loads matplotlib
@@ -338,13 +346,13 @@ def compile_kernels(argv: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``legiq {reproduce,report,bench,dqn,scaling,observe,compile} ...``."""
+    """``legiq {reproduce,report,bench,dqn,scaling,advise,observe,compile} ...``."""
     argv = sys.argv[1:] if argv is None else argv
     commands = {"reproduce": reproduce, "report": report, "bench": bench, "dqn": dqn, "scaling": scaling,
-                "observe": observe, "compile": compile_kernels}
-    usage = ("usage: legiq {reproduce,report,bench,dqn,scaling,observe,compile} [options]; see legiq reproduce --help, "
-             "legiq report --help, legiq bench --help, legiq dqn --help, legiq scaling --help, legiq observe --help, "
-             "legiq compile --help\n")
+                "advise": advise, "observe": observe, "compile": compile_kernels}
+    usage = ("usage: legiq {reproduce,report,bench,dqn,scaling,advise,observe,compile} [options]; see legiq reproduce "
+             "--help, legiq report --help, legiq bench --help, legiq dqn --help, legiq scaling --help, legiq advise "
+             "--help, legiq observe --help, legiq compile --help\n")
     if argv[:1] in (["-h"], ["--help"]):
         sys.stdout.write(usage)
         return 0

@@ -79,6 +79,27 @@ def section_per_task(document: dict) -> list[str]:
             *table(["task", "size", "algorithm", "no feedback", *arms], rows), ""]
 
 
+def section_held_out(document: dict) -> list[str]:
+    """The lines of "Held-out seed": per size and algorithm, how many of the per-task differences that
+    exclude zero hold on the held-out seed's runs (:func:`legiq_torch.advise.run.replication`)."""
+    held = document.get("held_out")
+    if not held:
+        return ["## Held-out seed", "", "Not run (`held_out_seed` -1): no difference here was checked on other runs.", ""]
+    rows = [[r["algorithm"], r["size"], r["found"], r["same_sign"], r["replicated"]] for r in held["replication"]]
+    lines = ["## Held-out seed", "",
+             f"Every cell ran again with seed {held['seed']} (other runs, the same design). Of the per-task "
+             "differences from no feedback whose Welch 95% interval excludes zero on seed "
+             f"{document['args']['seed']} (the metrics of the tables above, every task and teacher): how many have "
+             "the same sign on the held-out seed, and how many of those exclude zero there too. A conclusion "
+             "below rests on the differences that hold.", ""]
+    lines += table(["algorithm", "size", "excluding zero", "same sign held out", "excluding zero held out"], rows)
+    turned = [(r["algorithm"], r["size"], t) for r in held["replication"] for t in r["turned"]]
+    lines += ["", f"**Turned sign on the held-out seed** ({len(turned)}): "
+              + ("; ".join(f"{a} {n} {t['task']} {t['arm']} {t['metric']} {t['difference']:+.3g} -> "
+                           f"{t['held_out_difference']:+.3g}" for a, n, t in turned) or "none") + ".", ""]
+    return lines
+
+
 def render_advise_report(document: dict) -> str:
     """``ADVISE.md`` of the Advise experiment's ``document`` (:func:`legiq_torch.advise.run.run`)."""
     args = document["args"]
@@ -112,6 +133,7 @@ def render_advise_report(document: dict) -> str:
         for algorithm in args["algorithms"]:
             lines += section_pooled(document, size, algorithm)
     lines += section_per_task(document)
+    lines += section_held_out(document)
     batches = ", ".join(f"{b['algorithm']} {b['size']}: {b['wall_seconds']:.0f} s wall, {b['cpu_seconds']:.0f} s CPU"
                         for b in document["batches"])
     load = ", ".join(f"{x:.1f}" for x in document["load_average"])

@@ -6,7 +6,8 @@ One batch per size and algorithm holds every task, arm and run (run ``r`` of arm
 experiment's (:func:`~legiq_torch.results.metrics.run_metrics`), their means with 95% Student-t
 intervals (:func:`~legiq_torch.results.statistics.summarize`) and each arm's difference from no
 feedback with Welch's interval (:func:`~legiq_torch.results.statistics.welch`), per task and over
-the tasks pooled.
+the tasks pooled. Every cell runs again on a held-out seed (``AdviseArgs.held_out_seed``), and
+:func:`replication` counts the differences that hold there.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +95,57 @@ def run_batch(args: AdviseArgs, size: int, algorithm: str) -> tuple[list[dict], 
     return cells, record
 
 
+def run_cells(args: AdviseArgs) -> tuple[list[dict], list[dict]]:
+    """Every batch of ``args`` (each size and algorithm, on ``args.seed``): the cells and the batches' records."""
+    cells, batches = [], []
+    for size in args.sizes:
+        for algorithm in args.algorithms:
+            batch_cells, record = run_batch(args, size, algorithm)
+            cells += batch_cells
+            batches.append({**record, "seed": args.seed})
+    return cells, batches
+
+
+def replication(cells: list[dict], held_out: list[dict]) -> list[dict]:
+    """Per size and algorithm: how many per-task differences from no feedback exclude zero on the main
+    seed (``found``), how many of those have the same sign on the held-out seed (``same_sign``), and how
+    many of those exclude zero there too (``replicated``); the ones whose sign turns are listed
+    (``turned``: task, arm, metric, both differences).
+
+    Examples:
+        >>> cell = lambda d, ci: {"task": "classic", "size": 5, "algorithm": "original", "arm": "C=1 L=1", "likelihood": 1,
+        ...                       "vs_no_feedback": {"reward_mean": {"difference": d, "ci95": ci}}}
+        >>> replication([cell(0.5, [0.2, 0.8])], [cell(0.1, [-0.1, 0.3])])[0]["same_sign"]
+        1
+    """
+    by_key = {(c["task"], c["size"], c["algorithm"], c["arm"]): c for c in held_out}
+    groups: dict[tuple[int, str], dict] = {}
+    for cell in cells:
+        if cell["task"] == POOLED or cell["likelihood"] == 0.0:  # the pooled cells; no feedback against itself
+            continue
+        row = groups.setdefault((cell["size"], cell["algorithm"]), {"size": cell["size"], "algorithm": cell["algorithm"],
+                                                                     "found": 0, "same_sign": 0, "replicated": 0,
+                                                                     "turned": []})
+        other = by_key[cell["task"], cell["size"], cell["algorithm"], cell["arm"]]["vs_no_feedback"]
+        for metric, main in cell["vs_no_feedback"].items():
+            if not _excludes_zero(main):
+                continue
+            again = other[metric]
+            row["found"] += 1
+            if (main["difference"] > 0) == (again["difference"] > 0):
+                row["same_sign"] += 1
+                row["replicated"] += _excludes_zero(again)
+            else:
+                row["turned"].append({"task": cell["task"], "arm": cell["arm"], "metric": metric,
+                                      "difference": main["difference"], "held_out_difference": again["difference"]})
+    return list(groups.values())
+
+
+def _excludes_zero(comparison: dict) -> bool:
+    low, high = comparison["ci95"]
+    return low > 0 or high < 0
+
+
 def _summary(values: np.ndarray) -> dict:
     """:func:`~legiq_torch.results.statistics.summarize` without the per-run values (the document stays small)."""
     summary = summarize(values)
@@ -105,12 +158,12 @@ def run(args: AdviseArgs) -> dict:
     ``results.json`` and ``ADVISE.md`` into it; returns the document."""
     resolved = args.resolved()
     began, began_cpu = time.perf_counter(), time.process_time()
-    cells, batches = [], []
-    for size in resolved.sizes:
-        for algorithm in resolved.algorithms:
-            batch_cells, record = run_batch(resolved, size, algorithm)
-            cells += batch_cells
-            batches.append(record)
+    cells, batches = run_cells(resolved)
+    held_out = None
+    if resolved.held_out_seed >= 0:
+        held_cells, held_batches = run_cells(replace(resolved, seed=resolved.held_out_seed, held_out_seed=-1))
+        batches += held_batches
+        held_out = {"seed": resolved.held_out_seed, "cells": held_cells, "replication": replication(cells, held_cells)}
     document = {
         "kind": "advise",
         "args": resolved.to_dict(),
@@ -119,6 +172,7 @@ def run(args: AdviseArgs) -> dict:
         "metrics": list(METRICS),
         "compared": list(COMPARED),
         "cells": cells,
+        "held_out": held_out,
         "batches": batches,
         "wall_seconds": time.perf_counter() - began,
         "cpu_seconds": time.process_time() - began_cpu,  # this process's CPU time: the cost, whatever else ran

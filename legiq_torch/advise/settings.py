@@ -45,6 +45,7 @@ class AdviseArgs:
     likelihoods: tuple[float, ...] = (0.01, 0.1, 1.0)  # L, the probability that the teacher labels a step
     runs: int = 30  # learning runs per task, size, algorithm and arm (95% intervals over them)
     seed: int = 0  # experiment seed, 0 <= seed < 2**32
+    held_out_seed: int = 1  # the seed every cell is run again with, to check each difference on other runs (-1: none)
     out: str = "reports/advise"  # output folder of results.json and ADVISE.md
     quick: bool = False  # the smoke run: classic 3, 4 runs, C 0.8 and 1, L 1 (seconds)
 
@@ -64,6 +65,10 @@ class AdviseArgs:
         check_integer("seed", self.seed, minimum=0)
         if self.seed >= 1 << 32:
             raise ValueError(f"seed: expected an integer in [0, 2**32), got {self.seed}")
+        check_integer("held_out_seed", self.held_out_seed, minimum=-1)
+        if self.held_out_seed == self.seed or self.held_out_seed >= 1 << 32:
+            raise ValueError(f"held_out_seed: expected -1 or an integer in [0, 2**32) other than seed {self.seed}, "
+                             f"got {self.held_out_seed}")
         for size in self.sizes:
             check_integer("sizes", size, minimum=2)
         for name in self.tasks:

@@ -8,7 +8,7 @@ import json
 import pytest
 import torch
 
-from legiq_torch.advise.run import COMPARED, METRICS, batch_layout, run, run_batch
+from legiq_torch.advise.run import COMPARED, METRICS, batch_layout, replication, run, run_batch
 from legiq_torch.advise.settings import AdviseArgs, Arm
 
 
@@ -41,7 +41,34 @@ def test_the_quick_run_writes_its_document_and_report(tmp_path):
     document = run(AdviseArgs(quick=True, out=str(tmp_path / "advise")))
     saved = json.loads((tmp_path / "advise" / "results.json").read_text())
     assert saved["kind"] == "advise" and len(saved["cells"]) == 2 * 3 * 2  # (classic + pooled) x 3 arms x 2 algorithms
-    assert [b["algorithm"] for b in saved["batches"]] == ["original", "modified"]
+    # each size and algorithm on the seed, then again on the held-out seed
+    assert [(b["algorithm"], b["seed"]) for b in saved["batches"]] == [("original", 0), ("modified", 0),
+                                                                      ("original", 1), ("modified", 1)]
+    held = saved["held_out"]
+    assert held["seed"] == 1 and len(held["cells"]) == len(saved["cells"]) and held["cells"] != saved["cells"]
+    assert [(r["algorithm"], r["size"]) for r in held["replication"]] == [("original", 3), ("modified", 3)]
+    assert all(r["found"] >= r["same_sign"] >= r["replicated"] for r in held["replication"])
     report = (tmp_path / "advise" / "ADVISE.md").read_text()
     assert "### original, size 3 (tasks pooled, 4 runs per arm)" in report
     assert f"Whole run {document['wall_seconds']:.0f} s wall, {document['cpu_seconds']:.0f} s CPU" in report
+    assert "## Held-out seed" in report and "Every cell ran again with seed 1" in report
+
+
+def test_replication_counts_the_differences_that_hold_on_the_held_out_seed():
+    def cell(task, arm, difference, ci95, likelihood=1.0):
+        return {"task": task, "size": 5, "algorithm": "original", "arm": arm, "likelihood": likelihood,
+                "vs_no_feedback": {"reward_mean": {"difference": difference, "ci95": ci95}}}
+
+    main = [cell("classic", "A", 0.5, [0.2, 0.8]),  # excludes zero: held out same sign, excludes zero: replicated
+            cell("behind", "A", 0.4, [0.1, 0.7]),  # excludes zero: held out same sign, includes zero
+            cell("between", "A", -0.3, [-0.5, -0.1]),  # excludes zero: held out turns positive
+            cell("classic", "B", 0.1, [-0.1, 0.3]),  # includes zero: not counted
+            cell("all", "A", 0.9, [0.5, 1.3]),  # the pooled cell: not counted
+            cell("classic", "none", 0.2, [0.1, 0.3], likelihood=0.0)]  # no feedback: not counted
+    held = [cell("classic", "A", 0.3, [0.1, 0.5]), cell("behind", "A", 0.1, [-0.1, 0.3]),
+            cell("between", "A", 0.2, [0.0, 0.4]), cell("classic", "B", -0.4, [-0.6, -0.2]),
+            cell("all", "A", 0.0, [-1.0, 1.0]), cell("classic", "none", 0.0, [0.0, 0.0], likelihood=0.0)]
+    (row,) = replication(main, held)
+    assert (row["found"], row["same_sign"], row["replicated"]) == (3, 2, 1)
+    assert row["turned"] == [{"task": "between", "arm": "A", "metric": "reward_mean", "difference": -0.3,
+                              "held_out_difference": 0.2}]

@@ -34,3 +34,9 @@ def test_a_bad_value_is_one_line(given, message):
     with pytest.raises(ValueError) as error:
         AdviseArgs(**given)
     assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_the_held_out_seed_must_differ_from_the_seed():
+    with pytest.raises(ValueError, match=r"^held_out_seed: expected -1 or an integer in \[0, 2\*\*32\) other than seed 3, got 3$"):
+        AdviseArgs(seed=3, held_out_seed=3)
+    assert AdviseArgs(held_out_seed=-1).held_out_seed == -1

@@ -22,6 +22,7 @@ nav:
       - Scaling: scaling.md
       - DQN: dqn.md
       - Advise: advise.md
+      - Observer study: observe.md
   - API reference:
       - api/index.md
       - core: api/core.md
@@ -36,6 +37,7 @@ nav:
       - deep: api/deep.md
       - study: api/study.md
       - advise: api/advise.md
+      - observe: api/observe.md
       - cli: api/cli.md
 # The guides link to files of the repository outside docs/ (../reports/REPORT.md, ../legiq_torch/...):
 # they resolve on GitHub and in a checkout, not in the site, so a link MkDocs cannot find is noted

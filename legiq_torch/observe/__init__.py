@@ -3,7 +3,8 @@
 Stimuli frozen from recorded learning episodes (:mod:`~legiq_torch.observe.stimuli`), a blinded,
 balanced design (:mod:`~legiq_torch.observe.design`), a database that loses nothing
 (:mod:`~legiq_torch.observe.storage`, :mod:`~legiq_torch.observe.migrations`), the web app
-(:mod:`~legiq_torch.observe.app`, :mod:`~legiq_torch.observe.study_routes`), simulated
+(:mod:`~legiq_torch.observe.app`, :mod:`~legiq_torch.observe.study_routes`), the teach mode in which a
+person gives an agent feedback live while it learns (:mod:`~legiq_torch.observe.teach_routes`), simulated
 Boltzmann-rational observers (:mod:`~legiq_torch.observe.observer_model`,
 :mod:`~legiq_torch.observe.simulated`), the analysis, the power analysis and ``STUDY.md``.
 """
@@ -21,11 +22,16 @@ _EXPORTS = {
     "database_url": "storage",
     "effect_estimates": "analysis",
     "estimate": "analysis",
+    "fraction_field": "answer_checks",
     "free_port": "server",
     "fresh_cells": "stimuli",
     "group_key": "design",
+    "integer_field": "answer_checks",
     "interval": "study_report",
+    "json_object": "answer_checks",
+    "LabelRefused": "teach_log",
     "layout_record": "stimuli",
+    "limited_body": "study_routes",
     "make_app": "app",
     "make_study_figures": "figures",
     "migrate": "migrations",
@@ -33,6 +39,9 @@ _EXPORTS = {
     "ObserverModel": "observer_model",
     "open_engine": "storage",
     "parse_answer": "answer_checks",
+    "parse_label": "teach_checks",
+    "parse_session": "teach_checks",
+    "parse_steps": "teach_checks",
     "participant_rng": "observer_model",
     "ParticipantBootstrap": "analysis",
     "phase_of": "stimuli",
@@ -56,7 +65,13 @@ _EXPORTS = {
     "study_results": "analysis",
     "StudyDesign": "design",
     "StudyPage": "study_routes",
+    "teach_routes": "teach_routes",
+    "TeachingSession": "teach_sessions",
+    "TeachLog": "teach_log",
+    "TeachPage": "teach_routes",
+    "TeachRefused": "teach_checks",
     "UnknownParticipant": "storage",
+    "UnknownSession": "teach_routes",
     "write_study_report": "study_report",
 }
 __all__ = sorted(_EXPORTS)

@@ -39,30 +39,38 @@ class BadAnswer(ValueError):
         self.status = status
 
 
-def _integer(body: dict, name: str, low: int, high: int) -> int:
+def integer_field(body: dict, name: str, low: int, high: int) -> int:
+    """``body[name]``, an integer in ``[low, high]``, or a :class:`BadAnswer` naming it."""
     value = body[name]
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise BadAnswer(f"{name}: expected an integer in [{low}, {high}], got {json.dumps(value)[:40]}")
     return value
 
 
-def _fraction(body: dict, name: str) -> float:
+def fraction_field(body: dict, name: str) -> float:
+    """``body[name]``, a number in ``[0, 1]``, as a float, or a :class:`BadAnswer` naming it."""
     value = body[name]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
         raise BadAnswer(f"{name}: expected a number in [0, 1], got {json.dumps(value)[:40]}")
     return float(value)
 
 
-def parse_answer(body: bytes, study: dict) -> dict:
-    """The answer in ``body`` as a dict of the storage's columns, or a :class:`BadAnswer`."""
+def json_object(body: bytes) -> dict:
+    """``body`` (at most ``MAX_BODY_BYTES``) parsed as a JSON object, or a :class:`BadAnswer` (413, 400)."""
     if len(body) > MAX_BODY_BYTES:
         raise BadAnswer(f"body: {len(body)} bytes, expected at most {MAX_BODY_BYTES}", status=413)
     try:
-        answer = json.loads(body)
+        parsed = json.loads(body)
     except (ValueError, UnicodeDecodeError):
         raise BadAnswer("body: expected a JSON object, got text that does not parse", status=400) from None
-    if not isinstance(answer, dict):
-        raise BadAnswer(f"body: expected a JSON object, got a {type(answer).__name__}", status=400)
+    if not isinstance(parsed, dict):
+        raise BadAnswer(f"body: expected a JSON object, got a {type(parsed).__name__}", status=400)
+    return parsed
+
+
+def parse_answer(body: bytes, study: dict) -> dict:
+    """The answer in ``body`` as a dict of the storage's columns, or a :class:`BadAnswer`."""
+    answer = json_object(body)
     stimulus = answer.get("stimulus")
     if not isinstance(stimulus, str) or not STIMULUS_ID.fullmatch(stimulus):
         raise BadAnswer(f"stimulus: expected an id of 1 to 32 lowercase letters, digits or '-', "
@@ -79,8 +87,8 @@ def parse_answer(body: bytes, study: dict) -> dict:
     if answer["mode"] not in MODES:
         raise BadAnswer(f"mode: expected one of {', '.join(MODES)}, got {json.dumps(answer['mode'])[:40]}")
     response = answer.get("response_ms")
-    return {"trial": _integer(answer, "trial", 0, 10_000), "step": _integer(answer, "step", 1, 10_000),
-            "stimulus": stimulus, "goal": _integer(answer, "goal", 0, goals - 1),
-            "confidence": _fraction(answer, "confidence"), "mode": answer["mode"],
-            "mode_confidence": _fraction(answer, "mode_confidence"),
-            "response_ms": None if response is None else _integer(answer, "response_ms", 0, _MAX_RESPONSE_MS)}
+    return {"trial": integer_field(answer, "trial", 0, 10_000), "step": integer_field(answer, "step", 1, 10_000),
+            "stimulus": stimulus, "goal": integer_field(answer, "goal", 0, goals - 1),
+            "confidence": fraction_field(answer, "confidence"), "mode": answer["mode"],
+            "mode_confidence": fraction_field(answer, "mode_confidence"),
+            "response_ms": None if response is None else integer_field(answer, "response_ms", 0, _MAX_RESPONSE_MS)}

@@ -1,8 +1,8 @@
 """The web app: one Starlette application over a study's storage, its pages each a list of routes.
 
-Each page is a function of the storage that returns its routes (the study page,
-:func:`~legiq_torch.observe.study_routes.study_routes`); another page (a teach mode) is one more
-such function in ``pages``, mounted under its own prefix.
+Each page is a function of the storage that returns its routes, mounted under its own prefix: the
+study page (:func:`~legiq_torch.observe.study_routes.study_routes`) at the root and the teach mode
+(:func:`~legiq_torch.observe.teach_routes.teach_routes`) at ``/teach``.
 
 Examples:
     >>> from legiq_torch.observe.storage import Storage
@@ -21,11 +21,14 @@ from starlette.routing import BaseRoute, Mount
 
 from legiq_torch.observe.storage import Storage
 from legiq_torch.observe.study_routes import study_routes
+from legiq_torch.observe.teach_routes import teach_routes
 
 Page = Callable[[Storage], list[BaseRoute]]
+# The pages of ``legiq observe serve``: (prefix, page).
+PAGES: tuple[tuple[str, Page], ...] = (("", study_routes), ("/teach", teach_routes))
 
 
-def make_app(storage: Storage, pages: Sequence[tuple[str, Page]] = (("", study_routes),)) -> Starlette:
+def make_app(storage: Storage, pages: Sequence[tuple[str, Page]] = PAGES) -> Starlette:
     """The app of ``pages``, each ``(prefix, routes of the storage)``; ``""`` mounts at the root."""
     routes: list[BaseRoute] = []
     for prefix, page in pages:

@@ -10,7 +10,10 @@ whatever the code defines now.
   question, keyed by participant, trial and step);
 * 2: how sure the participant is of the mode, ``mode_confidence`` (what makes the mode answers
   a graded score, for an AUC), and the answer's response time in the browser, ``response_ms``
-  (both ``NULL`` for answers of version 1).
+  (both ``NULL`` for answers of version 1);
+* 3: the teach mode's log (:mod:`legiq_torch.observe.teach_log`): its sessions (random id, task,
+  size, algorithm, seed, the consistency the agent assumes) and each label a person gave (keyed by
+  session and move: the move's episode, step, cell, action, the goal it was judged by, right or wrong).
 """
 
 from __future__ import annotations
@@ -39,8 +42,22 @@ def _version_two(connection: Connection) -> None:
     connection.execute(text("ALTER TABLE answers ADD COLUMN response_ms INTEGER"))
 
 
+def _version_three(connection: Connection) -> None:
+    schema = MetaData()
+    Table("teach_sessions", schema, Column("id", String(32), primary_key=True),
+          Column("task", String(32), nullable=False), Column("size", Integer, nullable=False),
+          Column("algorithm", String(16), nullable=False), Column("seed", Integer, nullable=False),
+          Column("consistency", Float, nullable=False), Column("started", Float, nullable=False))
+    Table("teach_labels", schema, Column("session", String(32), ForeignKey("teach_sessions.id"), nullable=False),
+          Column("move", Integer, nullable=False), Column("episode", Integer, nullable=False),
+          Column("step", Integer, nullable=False), Column("cell", Integer, nullable=False),
+          Column("action", Integer, nullable=False), Column("goal", Integer), Column("right", Integer, nullable=False),
+          Column("labelled", Float, nullable=False), PrimaryKeyConstraint("session", "move"))
+    schema.create_all(connection)
+
+
 # Version -> the migration that brings version - 1 to it.
-MIGRATIONS = {1: _version_one, 2: _version_two}
+MIGRATIONS = {1: _version_one, 2: _version_two, 3: _version_three}
 SCHEMA_VERSION = max(MIGRATIONS)
 
 _versions = MetaData()

@@ -36,7 +36,7 @@ def refused(status: int, message: str) -> JSONResponse:
     return JSONResponse({"error": message}, status_code=status)
 
 
-async def _limited_body(request: Request) -> bytes:
+async def limited_body(request: Request) -> bytes:
     """The request's body, or a :class:`BadAnswer` (413) once it passes ``MAX_BODY_BYTES``."""
     declared = request.headers.get("content-length", "0")
     if not declared.isdigit() or int(declared) > MAX_BODY_BYTES:
@@ -98,7 +98,7 @@ class StudyPage:
     async def answer(self, request: Request) -> JSONResponse:
         try:
             ident, number = await run_in_threadpool(self.participant, request)
-            given = parse_answer(await _limited_body(request), self.study)
+            given = parse_answer(await limited_body(request), self.study)
             count = await run_in_threadpool(self.storage.record, ident, self.plan(number), given)
         except UnknownParticipant as error:
             return refused(404, str(error))

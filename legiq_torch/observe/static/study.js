@@ -9,14 +9,6 @@ let current = null;   // the question shown
 let askedAt = 0;      // when it was shown (ms)
 let replay = null;    // {stimulus, shown} what the grid has replayed
 
-async function api(path, body) {
-  const response = await fetch(path, body === undefined ? {} :
-    {method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)});
-  const data = await response.json();
-  if (!response.ok) throw Object.assign(new Error(data.error || response.statusText), {status: response.status});
-  return data;
-}
-
 async function participant() {
   let id = localStorage.getItem(KEY);
   if (!id) {

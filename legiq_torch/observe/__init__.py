@@ -65,7 +65,6 @@ _EXPORTS = {
     "study_results": "analysis",
     "StudyDesign": "design",
     "StudyPage": "study_routes",
-    "teach_routes": "teach_routes",
     "TeachingSession": "teach_sessions",
     "TeachLog": "teach_log",
     "TeachPage": "teach_routes",

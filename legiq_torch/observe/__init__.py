@@ -31,7 +31,6 @@ _EXPORTS = {
     "json_object": "answer_checks",
     "LabelRefused": "teach_log",
     "layout_record": "stimuli",
-    "limited_body": "study_routes",
     "make_app": "app",
     "make_study_figures": "figures",
     "migrate": "migrations",

@@ -51,7 +51,7 @@ function drawAgent() {
     if (cell === state.cell) div.classList.add("robot");
     return div;
   }));
-  const target = state.target >= 0 && state.greedy.length > 1 ? ` · heading for ${LETTERS[state.target]}` : "";
+  const target = state.target >= 0 && state.step > 0 && state.greedy.length > 1 ? ` · heading for ${LETTERS[state.target]}` : "";
   $("status").textContent = state.done ? `Learned all ${state.episodes} episodes · ${state.labels} labels` :
     `Episode ${state.episode + 1} of ${state.episodes} · step ${state.step}${target} · ` +
     `${state.moves} moves · ${state.labels} labels`;

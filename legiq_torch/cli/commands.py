@@ -1,9 +1,9 @@
 """Console commands: ``legiq reproduce`` (the paper's experiment), ``legiq report`` (its figures and
 ``REPORT.md`` again from its ``results.json``), ``legiq compile`` (the compiled
 backend's kernels into numba's on-disk cache) and the ``legiq`` dispatcher, which also runs
-``legiq bench``, ``legiq dqn``, ``legiq scaling``, ``legiq advise`` and ``legiq observe`` (:mod:`legiq_torch.cli.bench_command`,
-:mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`, :mod:`legiq_torch.cli.advise_command`,
-:mod:`legiq_torch.cli.observe_command`).
+``legiq bench``, ``legiq dqn``, ``legiq scaling``, ``legiq advise`` and ``legiq observe``
+(:mod:`legiq_torch.cli.bench_command`, :mod:`legiq_torch.cli.dqn_command`, :mod:`legiq_torch.cli.scaling_command`,
+:mod:`legiq_torch.cli.advise_command`, :mod:`legiq_torch.cli.observe_command`).
 
 Bad arguments (the output folder and the device included) exit with status 2
 and a one-line error, before any work and before anything is written; the

@@ -94,7 +94,7 @@ def section_held_out(document: dict) -> list[str]:
              "below rests on the differences that hold.", ""]
     lines += table(["algorithm", "size", "excluding zero", "same sign held out", "excluding zero held out"], rows)
     turned = [(r["algorithm"], r["size"], t) for r in held["replication"] for t in r["turned"]]
-    lines += ["", f"**Turned sign on the held-out seed** ({len(turned)}): "
+    lines += ["", f"**Sign lost or turned on the held-out seed** ({len(turned)}): "
               + ("; ".join(f"{a} {n} {t['task']} {t['arm']} {t['metric']} {t['difference']:+.3g} -> "
                            f"{t['held_out_difference']:+.3g}" for a, n, t in turned) or "none") + ".", ""]
     return lines

@@ -14,8 +14,6 @@ Examples:
 from legiq_torch.core.exports import lazy_exports
 from legiq_torch.core.version import package_version
 
-__version__ = package_version()
-
 # Each name and the module (under legiq_torch) that defines it.
 _EXPORTS = {
     "CellFeatures": "envs.transforms",
@@ -43,4 +41,13 @@ _EXPORTS = {
     "parse_layout": "core.tasks",
 }
 __all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+_export, __dir__ = lazy_exports(__name__, _EXPORTS)
+
+
+def __getattr__(name: str) -> object:
+    """An export (:data:`_EXPORTS`) or ``__version__``, each read on first use: the version comes from the
+    installed distribution's metadata, whose reader (``importlib.metadata``) takes longer to import than
+    the rest of ``import legiq_torch``, which ``legiq --help`` pays."""
+    if name == "__version__":
+        return package_version()
+    return _export(name)

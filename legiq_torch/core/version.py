@@ -8,11 +8,11 @@ Examples:
 
 from __future__ import annotations
 
-from importlib import metadata
-
 
 def package_version() -> str:
     """The version of the ``legiq-torch`` distribution, ``"unknown"`` where none is installed."""
+    from importlib import metadata  # on use: 0.1 s to import, which the commands' --help would pay
+
     try:
         return metadata.version("legiq-torch")
     except metadata.PackageNotFoundError:

@@ -35,8 +35,6 @@ from typing import Sequence
 
 import numpy as np
 from scipy import stats
-from statsmodels.stats.multitest import multipletests
-from statsmodels.stats.weightstats import ttost_ind, ttost_paired
 
 NAN = math.nan
 Z95 = float(stats.norm.ppf(0.975))
@@ -242,6 +240,9 @@ def equivalence(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray
     if spread == 0.0:
         diff = float(np.mean(a) - np.mean(b))
         return {"margin": margin, "p": 0.0 if abs(diff) < margin else 1.0}
+    # statsmodels on use (it loads pandas, 0.6 s): the experiment's comparisons need neither it nor pandas
+    from statsmodels.stats.weightstats import ttost_ind, ttost_paired
+
     if pairs:
         p = ttost_paired(a, b, -margin, margin)[0]
     else:
@@ -256,6 +257,8 @@ def holm(pvalues: Sequence[float]) -> list[float]:
     out = np.full(p.shape, NAN)
     finite = ~np.isnan(p)
     if finite.any():
+        from statsmodels.stats.multitest import multipletests  # on use, as in equivalence
+
         # statsmodels' Holm ends with a full gc.collect(), which walks every live object
         # (0.3 s per call with a results document in memory); frozen objects are skipped.
         frozen_before = gc.get_freeze_count()

@@ -21,6 +21,7 @@ from legiq_torch.experiment.checkpoints import Checkpoints
 from legiq_torch.experiment.output_folders import verify_output, work_dir
 from legiq_torch.experiment.run import run_experiment, what_ran
 from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec
+from support_commands import answers_in_a_fresh_process
 from support_folders import FOREIGN, snapshot
 from support_results import edit_one_value
 
@@ -370,3 +371,21 @@ def test_python_m_runs_the_command(module):
                           env=env, timeout=60)
     assert done.returncode == 2
     assert done.stderr == "legiq reproduce: error: argument --runs: expected an integer >= 1, got 0\n"
+
+
+
+# Each --help and each bad flag: all answered before torch (or the version's reader) loads.
+ANSWERED_AT_ONCE = [["--help"], ["nope"], ["reproduce", "--help"], ["report", "--help"], ["bench", "--help"],
+                    ["dqn", "--help"], ["scaling", "--help"], ["compile", "--help"], ["reproduce", "--bogus"],
+                    ["reproduce", "--runs", "0"], ["bench", "--bogus"], ["scaling", "--bogus"], ["dqn", "--bogus"]]
+
+
+def test_every_help_and_bad_flag_answers_before_torch_or_importlib_metadata_loads():
+    answers, loaded = answers_in_a_fresh_process(ANSWERED_AT_ONCE)
+    assert loaded == []  # before: importlib.metadata, read at import for legiq_torch.__version__
+    for argv, (code, out, err, _) in zip(ANSWERED_AT_ONCE, answers, strict=True):
+        if "--help" in argv:
+            assert (code, err) == (0, "") and out.startswith("usage: legiq"), (argv, out, err)
+        else:  # the dispatcher's usage, or the command's one-line error
+            assert code == 2 and out == "" and err.count("\n") == 1, (argv, err)
+            assert err.startswith("usage: legiq" if argv == ["nope"] else f"legiq {argv[0]}: error: "), (argv, err)

@@ -3,17 +3,11 @@ the memory answer in one line, status 2, before torch loads; good flags reach th
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 from legiq_torch.cli import dqn_command
+from support_commands import answers_in_a_fresh_process
 
-ROOT = Path(__file__).resolve().parents[2]
 # Each bad flag (before: 20 to 34 lines of usage or a traceback, after 8 to 12 s of imports) and what the line says.
 BAD_FLAGS = [
     (["--seeds", "1"], "seeds: expected an integer >= 2, got 1"),
@@ -41,27 +35,12 @@ def test_every_bad_flag_answers_in_one_line_before_torch_loads(tmp_path):
     (tmp_path / "not-json").write_text("{oops")
     cases = BAD_FLAGS + [(["--out", str(tmp_path / "file")], f"--out: {tmp_path / 'file'} is a file; expected a folder"),
                          (["--tabular-reference", str(tmp_path / "not-json")], "is not a results document (not JSON: ")]
-    # One interpreter for every case (the first timed from before the import), then the modules it loaded.
-    probe = ("import contextlib, io, json, sys, time; began = time.perf_counter()\n"
-             "from legiq_torch.cli.commands import main\n"
-             "answers = []\n"
-             f"for argv in {[argv for argv, _ in cases]!r}:\n"
-             "    err = io.StringIO()\n"
-             "    with contextlib.redirect_stderr(err):\n"
-             "        try: code = main(['dqn', *argv])\n"
-             "        except SystemExit as stop: code = stop.code\n"
-             "    answers.append((code, err.getvalue(), time.perf_counter() - began)); began = time.perf_counter()\n"
-             "print(json.dumps({'answers': answers, 'loaded': sorted({m.split('.')[0] for m in sys.modules} & "
-             "{'torch', 'numpy', 'numba', 'torchrl', 'tensordict', 'matplotlib'})}))")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=120)
-    assert done.returncode == 0, done.stderr
-    found = json.loads(done.stdout)
-    assert found["loaded"] == []
-    for (argv, message), (code, err, _) in zip(cases, found["answers"], strict=True):
+    answers, loaded = answers_in_a_fresh_process([["dqn", *argv] for argv, _ in cases])
+    assert loaded == []
+    for (argv, message), (code, _, err, _) in zip(cases, answers, strict=True):
         assert code == 2 and err.count("\n") == 1 and err.startswith("legiq dqn: error: "), (argv, err)
         assert message in err, (argv, err)
-    assert found["answers"][0][2] < 1.0  # import and answer `--seeds 1`; about 0.2 s (torch alone takes seconds)
+    assert answers[0][3] < 1.0  # import and answer `--seeds 1`; about 0.2 s (torch alone takes seconds)
 
 
 class Started(Exception):

@@ -157,3 +157,22 @@ def test_the_relative_interval_is_the_delta_method_docs_metrics_md_states():
     assert out["relative_ci95"] == pytest.approx([-0.6623, 0.3159], abs=1e-4)
     docs = (Path(__file__).parents[2] / "docs" / "metrics.md").read_text()
     assert "ignoring the uncertainty" not in docs and "v_a / mean(a)² + v_b / mean(b)²" in docs
+
+
+def test_the_experiments_statistics_load_neither_statsmodels_nor_pandas():
+    # The experiment's comparisons (welch, paired, survival) need scipy alone; statsmodels (holm, equivalence:
+    # the report's) loads pandas, 0.6 s that `legiq reproduce --no-figures` paid before.
+    import json
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import json, sys; from legiq_torch.results import statistics as s\n"
+             "s.welch([1.0, 2.0, 3.0], [2.0, 3.0, 5.0]); s.paired([1.0, 2.0, 3.0], [2.0, 3.0, 5.0])\n"
+             "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules} & {'statsmodels', 'pandas'})))")
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(root)})
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout) == []
+    assert holm([0.01, 0.04])[0] == pytest.approx(0.02)  # and statsmodels still does Holm when asked

@@ -1,13 +1,15 @@
 """The learning loop's backends: which one runs (:mod:`~legiq_torch.backends.selection`, numba-free), the
 compiled step rule (:mod:`~legiq_torch.backends.cpu_kernel`, numba) and its CPU and CUDA launchers
-(:mod:`~legiq_torch.backends.cpu`, :mod:`~legiq_torch.backends.cuda`), and numba's environment checked before
-it loads (:mod:`~legiq_torch.backends.numba_environment`). Takes arrays, never a learner;
+(:mod:`~legiq_torch.backends.cpu`, :mod:`~legiq_torch.backends.cuda`), numba's environment checked before
+it loads (:mod:`~legiq_torch.backends.numba_environment`), and the bench's plain Q-learning speed anchor
+(:mod:`~legiq_torch.backends.bench_anchor`). Takes arrays, never a learner;
 imports only :mod:`legiq_torch.core`."""
 
 from legiq_torch.core.exports import lazy_exports
 
 # Each public name and the module that defines it, imported on first use.
 _EXPORTS = {
+    "anchor_q_learning": "bench_anchor",
     "as_arrays": "cpu_kernel",
     "cache_folder": "numba_environment",
     "check_numba_threads": "numba_environment",
@@ -15,6 +17,7 @@ _EXPORTS = {
     "compiled_unsupported": "selection",
     "cuda_available": "selection",
     "cuda_simulated": "selection",
+    "grid_moves": "bench_anchor",
     "over_threads": "cpu",
     "prepare_numba": "numba_environment",
     "repair_cache": "numba_environment",

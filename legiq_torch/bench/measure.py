@@ -60,6 +60,11 @@ class BenchSpec:
     torch_compile: bool = True  # also measure the rejected candidate: torch.compile of the batched step
     process_timing: bool = True  # also time the in-process reproductions as `legiq reproduce` processes
     jit_timing: bool = True  # also time the compiled backend's first compile in a fresh process (empty cache)
+    target_batches: tuple[int, ...] = (1024, 16384, 65536)  # B of the targets' rows, compiled and the anchor
+    target_memory_runs: int = 2000  # runs per task of the N = 9 experiment whose peak RSS is a target
+    target_large_size: int = 51  # N of the one-run row (loop and metrics)
+    process_repeats: int = 3  # each process timing of the targets: the fastest of this many
+    targets_only: bool = False  # only the targets' figures (bench.targets), not the sections above them
 
 
 QUICK = BenchSpec(
@@ -75,6 +80,10 @@ QUICK = BenchSpec(
     gpu_batches=(64,),
     process_timing=False,
     jit_timing=False,
+    target_batches=(64, 256),
+    target_memory_runs=10,
+    target_large_size=9,
+    process_repeats=1,
 )
 
 
@@ -91,15 +100,17 @@ def state_bytes_per_run(learner) -> int:
 
 
 def fast_loop_throughput(algorithm: str, task, batch: int, steps: int, device: str, backend: str = "torch",
-                         threads: int = 1) -> dict:
-    """Agent-steps/s of the fast loop over ``steps`` batched steps (paper config of the task's size)."""
+                         threads: int = 1, record: bool = False) -> dict:
+    """Agent-steps/s of the fast loop over ``steps`` batched steps (paper config of the task's size), without
+    the per-step records unless ``record``."""
     learner = make_learner(task, paper_config(algorithm, task.size), batch, seed=0, device=device)
-    result = learner.run(record=False, progress=False, max_batched_steps=steps, backend=backend, threads=threads)
+    result = learner.run(record=record, progress=False, max_batched_steps=steps, backend=backend, threads=threads)
     if learner.device.type == "cuda":
         torch.cuda.synchronize()
     return {
         "backend": f"{backend} x{threads}" if backend == "compiled" else backend,
         "algorithm": algorithm,
+        "record": record,
         "size": task.size,
         "batch": batch,
         "batched_steps": result.steps,
@@ -258,11 +269,15 @@ def run_bench(spec: BenchSpec, log=print) -> dict:
         warm_up_compiled()  # this process's throughput rows are warm
     out["import_seconds"] = import_seconds()
     log(f"import legiq_torch, fresh process: {out['import_seconds']:.2f} s")
-    for algorithm in ("original", "modified"):
-        _loop_rows(spec, algorithm, out, log)
     out["gpu"] = gpu_rows(spec, log)
     if "missing" in out["gpu"]:
         log(f"cuda backend: not measured: {out['gpu']['missing']}")
+    if spec.targets_only:
+        out["ratios"], out["peak_rss_bytes"] = ratios(out), _peak_rss_bytes()
+        out["load_average"].append(os.getloadavg()[0])
+        return out
+    for algorithm in ("original", "modified"):
+        _loop_rows(spec, algorithm, out, log)
     out["reproduction"] = reproduction_rows(spec, log)
     if spec.reference_reproduction:
         seconds, steps = reference_reproduction_seconds(spec.reproduction_runs)
@@ -356,9 +371,10 @@ def ratios(out: dict) -> list[tuple[str, float | None]]:
                 rows.append((f"modified {backend} / eager torch loop, classic 9, B={batch}",
                              fast["steps_per_second"] / eager["steps_per_second"]))
     for row in out.get("gpu", {}).get("rows", []):
-        if row["algorithm"] == "modified":
+        if row["algorithm"] == "modified" and "modified" in ref:
             rows.append((f"modified cuda (GPU) / plain Python (CPU), classic 9, B={row['batch']}",
                          row["steps_per_second"] / ref["modified"]))
+        if row["algorithm"] == "modified":
             eager = find_row(throughput, backend="torch", algorithm="modified", batch=row["batch"])
             if eager:
                 rows.append((f"modified cuda (GPU) / eager torch loop ({out['spec']['device']}), classic 9, "

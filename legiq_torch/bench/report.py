@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from legiq_torch.bench.measure import find_row
+from legiq_torch.bench.targets import anchor_ratios, target_rows
 from legiq_torch.report.bench_figures import plot_bench_throughput
 
 # The markers of the DQN run's section inside BENCH.md.
@@ -23,22 +23,66 @@ BENCH_BEGIN, BENCH_END = "<!-- dqn-run: written by scripts/dqn.py -->", "<!-- /d
 
 
 def write_bench_report(out: dict, folder: Path) -> Path:
-    """``BENCH.md`` and ``figures/bench_throughput.png`` in ``folder``."""
+    """``BENCH.md`` (and, when the learning loops' sections were measured, ``figures/bench_throughput.png``)
+    in ``folder``; the targets' figures (``out["targets"]``, :func:`~legiq_torch.bench.targets.measure_targets`)
+    come first."""
     folder.mkdir(parents=True, exist_ok=True)
-    plot_bench_throughput(out, folder / "figures" / "bench_throughput.png")
-    lines = _header(out) + _fast_loop_tables(out) + _gpu_table(out) + _other_path_tables(out)
-    lines += _reproduction_tables(out)
+    full = bool(out.get("throughput"))
+    targets = out["targets"]
+    lines = _header(out)
+    if targets is None:
+        lines += ["## Targets (issue 24)", "", "Not measured: numba is not installed (the 'compiled' extra).", ""]
+    else:
+        lines += _target_tables(targets, out.get("gpu", {"missing": "not run"}))
+    if full:
+        plot_bench_throughput(out, folder / "figures" / "bench_throughput.png")
+        lines += _fast_loop_tables(out)
+    lines += _gpu_table(out)
+    if full:
+        lines += _other_path_tables(out) + _reproduction_tables(out)
     lines += ["", "## Ratios (all measured in this run)", "", "| ratio | value |", "|---|---|"]
-    for name, value in out["ratios"]:
+    for name, value in (anchor_ratios(targets) if targets else []) + out["ratios"]:
         lines.append(f"| {name} | {value:.2f} |")
-    lines += _targets(out)
     lines += ["", f"Process peak RSS at the end: {out['peak_rss_bytes'] / 2**20:.0f} MiB.", "",
               "Timings measured by hand, apart from this script (the reproduction as a user times it): "
-              "[TIMINGS.md](TIMINGS.md).", "",
-              "![throughput](figures/bench_throughput.png)", ""]
+              "[TIMINGS.md](TIMINGS.md).", ""]
+    if full:
+        lines += ["![throughput](figures/bench_throughput.png)", ""]
     path = folder / "BENCH.md"
     path.write_text("\n".join(lines) + kept_dqn_section(path))
     return path
+
+
+def _target_tables(targets: dict, gpu: dict) -> list[str]:
+    """The targets of issue 24 beside this run's figures (the GPU's from ``gpu``, :func:`~legiq_torch.bench.measure.gpu_rows`),
+    then the compiled loops beside the anchor."""
+    lines = ["## Targets (issue 24; 2 CPU cores, one run)", "",
+             f"Compiled learners and the anchor on {targets['threads']} thread(s); the load average (1 min) after "
+             f"the targets' rows: {targets['environment']['loadavg']:.1f} on {targets['environment']['cpus']} cores.",
+             "", "| figure | target | this run | met |", "|---|---|---|---|"]
+    for row in target_rows(targets):
+        met = "-" if row["met"] is None else ("yes" if row["met"] else "**no**")
+        lines.append(f"| {row['name']} | {row['target']} | {row['value']} | {met} |")
+    if gpu.get("rows"):
+        best = max(gpu["rows"], key=lambda r: r["steps_per_second"])
+        lines.append(f"| one GPU ({gpu['device']}), cuda backend, classic 9 | >= 100 M agent-steps/s "
+                     f"| {best['steps_per_second'] / 1e6:.1f} M ({best['algorithm']}, B = {best['batch']:,}) "
+                     f"| {'yes' if best['steps_per_second'] >= 100e6 else '**no**'} |")
+    else:
+        lines.append(f"| one H100 (when a GPU is lent), cuda backend | >= 100 M agent-steps/s "
+                     f"| not measured: {gpu['missing']} | - |")
+    lines += ["", "## Compiled learners beside the anchor, classic 9", "",
+              "The anchor: plain tabular Q-learning (epsilon-greedy, one table per run, a lean per-run numba loop "
+              "over threads, `legiq_torch.backends.bench_anchor`), with the original algorithm's paper config and the "
+              "same steps per run as the learners' rows (`record=False` unless stated).", "",
+              "| loop | B | agent-steps/s | / anchor |", "|---|---|---|---|"]
+    anchors = {r["batch"]: r["steps_per_second"] for r in targets["anchor"]}
+    rows = targets["anchor"] + targets["loops"] + ([targets["record"]] if targets["record"] else [])
+    for r in sorted(rows, key=lambda r: (r["batch"], r["backend"].startswith("compiled"), r["algorithm"])):
+        label = f"{r['backend']} {r['algorithm']}" + (" record=True" if r.get("record") else "")
+        lines.append(f"| {label} | {r['batch']:,} | {r['steps_per_second']:,.0f} "
+                     f"| {r['steps_per_second'] / anchors[r['batch']]:.2f} |")
+    return lines
 
 
 def _header(out: dict) -> list[str]:
@@ -128,39 +172,3 @@ def kept_dqn_section(path: Path) -> str:
     if BENCH_BEGIN not in text or BENCH_END not in text:
         return ""
     return "\n" + BENCH_BEGIN + text.split(BENCH_BEGIN, 1)[1].split(BENCH_END, 1)[0] + BENCH_END + "\n"
-
-
-def _targets(out: dict) -> list[str]:
-    """The performance targets next to this run's figures (2 CPU cores)."""
-    rows = []
-    reproduction = min(out["reproduction"], key=lambda r: r["seconds"], default=None)
-    if reproduction:
-        rows.append((f"18 paper cells x {out['spec']['reproduction_runs']} runs in-process, metrics included",
-                     "<= 2 s", f"{reproduction['seconds']:.2f} s ({reproduction['backend']}, "
-                     f"{reproduction['workers']} worker(s); loops {reproduction['loop_seconds']:.2f} s)"))
-    processes = [r for r in out["reproduction"] if r["process_seconds"]]
-    if processes:
-        best = min(processes, key=lambda r: r["process_seconds"])
-        rows.append(("`legiq reproduce --no-ablation --no-controls --no-figures` as a process", "<= 8 s",
-                     f"{best['process_seconds']:.2f} s ({best['backend']}, warm numba cache)"))
-    large = [r for r in out["throughput"] if r["algorithm"] == "modified" and r["batch"] >= 1024]
-    if large:
-        best = max(large, key=lambda r: r["steps_per_second"])
-        reference = find_row(out["reference"], algorithm="modified")["steps_per_second"]
-        rows.append(("modified classic 9, B >= 1024", ">= 10 M agent-steps/s",
-                     f"{best['steps_per_second'] / 1e6:.2f} M ({best['backend']}, B={best['batch']})"))
-        rows.append(("same, against the plain-Python reference", ">= 50x",
-                     f"{best['steps_per_second'] / reference:.1f}x"))
-    gpu = out.get("gpu", {"missing": "not run"})
-    gpu_modified = [r for r in gpu.get("rows", []) if r["algorithm"] == "modified"]
-    if gpu_modified:
-        best = max(gpu_modified, key=lambda r: r["steps_per_second"])
-        gpu_value = f"{best['steps_per_second'] / 1e6:.1f} M ({gpu['device']}, B={best['batch']})"
-    else:
-        gpu_value = f"not measured: {gpu.get('missing', 'no modified row')}"
-    rows.append(("one H100, large B (modified classic 9, cuda backend)", ">= 100 M agent-steps/s", gpu_value))
-    per_run = {r["state_bytes_per_run"] for r in out["throughput"] if r["algorithm"] == "modified"}
-    rows.append(("memory per run (modified, classic 9)", "unchanged or lower",
-                 "the same tensors on every backend: " + ", ".join(f"{b} B" for b in sorted(per_run))))
-    lines = ["", "## Targets (2 CPU cores)", "", "| figure | target | this run |", "|---|---|---|"]
-    return lines + [f"| {name} | {target} | {value} |" for name, target, value in rows]

@@ -21,6 +21,9 @@ def main(argv: list[str] | None = None) -> int:
     """The command line (``legiq bench``, ``python scripts/bench.py --quick``)."""
     parser = Parser(prog="legiq bench", description="Benchmark the learners.")
     parser.add_argument("--quick", action="store_true", help="a small run for the tests")
+    parser.add_argument("--targets-only", action="store_true",
+                        help="only the performance targets' figures (the compiled learners beside the anchor, the "
+                             "18 cells, the processes, the memory, N = 51): a few minutes, not the whole bench")
     parser.add_argument("--out", type=Path, default=Path("reports"), help="folder of BENCH.md")
     parser.add_argument("--device", default="cpu", help="torch device")
     parser.add_argument("--backend", choices=BACKENDS, default="auto",
@@ -37,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     from legiq_torch.backends import selection  # deferred: loads torch
     from legiq_torch.bench.measure import QUICK, BenchSpec, run_bench  # deferred: loads the learners
     from legiq_torch.bench.report import write_bench_report  # deferred: loads matplotlib
+    from legiq_torch.bench.targets import measure_targets  # deferred: loads the learners, as measure
 
     try:
         check_device(args.device)
@@ -49,8 +53,10 @@ def main(argv: list[str] | None = None) -> int:
         backends = ("torch", selected) if selected != "torch" else ("torch",)
     else:
         backends = (selected,)
-    spec = BenchSpec(**{**spec.__dict__, "device": args.device, "backends": backends})
-    out = run_bench(spec)
+    spec = BenchSpec(**{**spec.__dict__, "device": args.device, "backends": backends, "targets_only": args.targets_only})
+    # First: the headline figures, on the machine as the run found it; they measure the compiled learners.
+    targets = measure_targets(spec) if selection.compiled_available() else None
+    out = {**run_bench(spec), "targets": targets}
     path = write_bench_report(out, args.out)
     print()
     for name, value in out["ratios"]:

@@ -21,6 +21,6 @@ def test_bench_quick_prints_every_section_and_writes_bench_md(tmp_path):
         assert needle in done.stdout, needle
     report = (tmp_path / "BENCH.md").read_text()
     for heading in ("## Fast loop, classic 9", "## Fast loop vs grid size", "## TorchRL", "## Plain-Python reference",
-                    "## Reproduction", "## Ratios"):
+                    "## Reproduction", "## Ratios", "## Targets (issue 24", "## Compiled learners beside the anchor"):
         assert heading in report
     assert (tmp_path / "figures" / "bench_throughput.png").stat().st_size > 1000

@@ -17,6 +17,7 @@ _EXPORTS = {
     "dqn": "commands",
     "field_docs": "arguments",
     "holds_a_study": "scaling_command",
+    "imports_frozen": "collector",
     "main": "bench_command",
     "report": "commands",
     "reproduce": "commands",

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from legiq_torch.backends.numba_environment import check_numba_threads
 from legiq_torch.cli.arguments import Parser, add_engine_arguments, add_overwrite_argument, check_device
+from legiq_torch.cli.collector import imports_frozen
 from legiq_torch.core.config import BACKENDS, LearnerConfig
 from legiq_torch.core.layout_files import PAPER_SIZES, PAPER_TASKS, LayoutError, layout_path
 from legiq_torch.core.options import add_option_arguments, options_from_arguments
@@ -135,10 +136,13 @@ def reproduce(argv: list[str] | None = None) -> int:
         check_reproduce_arguments(args)
     except ValueError as error:
         parser.error(str(error))
-    # torch, the learners and the experiment load only now, after the checks above (3 to 10 s here).
-    import torch
+    # torch, the learners and the experiment load only now, after the checks above (3 to 10 s here),
+    # with the collector paused, then frozen (imports_frozen: over a second less here).
+    with imports_frozen():
+        import torch
 
-    from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec  # deferred: loads torch and the learners
+        from legiq_torch.experiment.run import run_experiment  # deferred: loads torch, the learners and scipy
+        from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec  # deferred: as run_experiment
 
     options = options_from_arguments(args)
     try:
@@ -166,11 +170,13 @@ def reproduce(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)  # the batched step is overhead-bound; threads only contend
     raise_on_sigterm()
     with folder:
-        return _run_reproduce(parser, folder, Checkpoints(work_dir(folder.target), checkpoint_spec(spec)), spec, args)
+        return _run_reproduce(parser, folder, Checkpoints(work_dir(folder.target), checkpoint_spec(spec)), spec, args,
+                              run_experiment)
 
 
-def _run_reproduce(parser, folder, checkpoints, spec, args) -> int:
-    """The run of ``legiq reproduce`` into ``folder``, its spec's checkpoints held: the exit status."""
+def _run_reproduce(parser, folder, checkpoints, spec, args, run_experiment) -> int:
+    """The run of ``legiq reproduce`` into ``folder``, its spec's checkpoints held, by ``run_experiment``
+    (:func:`legiq_torch.experiment.run.run_experiment`): the exit status."""
     stale = remove_stale(checkpoints.folder.parent, keep=checkpoints.folder)
     if stale:
         sys.stderr.write(f"legiq reproduce: removed {len(stale)} stale work folder(s) of runs that never finished "
@@ -181,7 +187,7 @@ def _run_reproduce(parser, folder, checkpoints, spec, args) -> int:
         except OSError as error:
             parser.error(f"--out: cannot keep checkpoints in {checkpoints.folder} ({error.strerror})")
         try:
-            return _reproduce_into(folder, checkpoints, spec, args)
+            return _reproduce_into(folder, checkpoints, spec, args, run_experiment)
         except (NotEnoughMemory, ClusterUnreachable) as error:
             parser.error(str(error))
         except BrokenPipeError:  # stdout's reader went away: main says so
@@ -199,9 +205,7 @@ def _check_figure_layouts() -> None:
             raise LayoutError(f"{error} (the figures need it; --no-figures skips them)") from None
 
 
-def _reproduce_into(folder, checkpoints, spec, args) -> int:
-    from legiq_torch.experiment.run import run_experiment  # deferred: as the spec in reproduce
-
+def _reproduce_into(folder, checkpoints, spec, args, run_experiment) -> int:
     began = time.perf_counter()
     results = run_experiment(spec, progress=False if args.quiet else None, checkpoints=checkpoints,
                              resume=args.resume, notice=lambda line: print(line, file=sys.stderr))

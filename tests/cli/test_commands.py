@@ -389,3 +389,19 @@ def test_every_help_and_bad_flag_answers_before_torch_or_importlib_metadata_load
         else:  # the dispatcher's usage, or the command's one-line error
             assert code == 2 and out == "" and err.count("\n") == 1, (argv, err)
             assert err.startswith("usage: legiq" if argv == ["nope"] else f"legiq {argv[0]}: error: "), (argv, err)
+
+
+@pytest.mark.slow
+def test_reproduce_loads_torch_and_the_experiment_with_the_collector_paused_then_frozen(tmp_path):
+    # Before: the collector ran among torch's and scipy's imports and the experiment's collections walked
+    # every object they made (1.2 to 1.8 s of CPU of about 8 in the 18-cell reproduction here).
+    probe = ("import gc, sys\n"
+             "from legiq_torch.cli.commands import main\n"
+             f"status = main(['reproduce', '--runs', '1', '--sizes', '3', '--tasks', 'classic', '--no-ablation', "
+             f"'--no-controls', '--no-figures', '--quiet', '--out', {str(tmp_path / 'out')!r}])\n"
+             "print(status, gc.isenabled(), gc.get_freeze_count() > 10000)")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300,
+                          check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[-2] == "0 True True"

@@ -10,6 +10,7 @@ _EXPORTS = {
     "anchor_throughput": "targets",
     "cells_warm_seconds": "targets",
     "fast_loop_throughput": "measure",
+    "fastest": "targets",
     "find_row": "measure",
     "gpu_rows": "measure",
     "import_seconds": "measure",

@@ -63,7 +63,7 @@ class BenchSpec:
     target_batches: tuple[int, ...] = (1024, 16384, 65536)  # B of the targets' rows, compiled and the anchor
     target_memory_runs: int = 2000  # runs per task of the N = 9 experiment whose peak RSS is a target
     target_large_size: int = 51  # N of the one-run row (loop and metrics)
-    process_repeats: int = 3  # each process timing of the targets: the fastest of this many
+    target_repeats: int = 3  # each figure of the targets: the fastest of this many measurements
     targets_only: bool = False  # only the targets' figures (bench.targets), not the sections above them
 
 
@@ -83,7 +83,7 @@ QUICK = BenchSpec(
     target_batches=(64, 256),
     target_memory_runs=10,
     target_large_size=9,
-    process_repeats=1,
+    target_repeats=1,
 )
 
 

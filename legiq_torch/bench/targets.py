@@ -34,23 +34,35 @@ from legiq_torch.experiment.spec import ExperimentSpec, experiment_jobs
 HELP_COMMANDS = (("--help",), ("reproduce", "--help"), ("reproduce", "--bogus"))
 
 
-def anchor_throughput(task, batch: int, steps: int, threads: int) -> dict:
+def anchor_throughput(task, batch: int, steps: int, threads: int, repeats: int = 1) -> dict:
     """Agent-steps/s of the bench's anchor (plain Q-learning with the original algorithm's paper config of
-    ``task``'s size) over ``batch`` runs of ``steps`` steps each, the compiled learners' budget; its compile
-    is paid before the clock starts."""
+    ``task``'s size) over ``batch`` runs of ``steps`` steps each, the compiled learners' budget: the fastest
+    of ``repeats``; its compile is paid before the clock starts."""
     cfg = paper_config("original", task.size)
     moves = grid_moves(task.size, frozenset(task.walls))
 
-    def run(runs: int) -> tuple[int, float]:
+    def run(runs: int) -> dict:
         began = time.perf_counter()
         _, taken = anchor_q_learning(moves, tuple(task.goals), task.start, runs, cfg.episodes, cfg.max_steps,
                                      cfg.alpha, cfg.gamma, cfg.epsilon_start, cfg.decay, steps, 0, threads)
-        return int(taken.sum()), time.perf_counter() - began
+        seconds = time.perf_counter() - began
+        return {"backend": f"anchor x{threads}", "algorithm": "plain Q-learning", "size": task.size, "batch": runs,
+                "agent_steps": int(taken.sum()), "seconds": seconds, "steps_per_second": int(taken.sum()) / seconds}
 
     run(1)  # numba's compile, or its load from the cache
-    agent_steps, seconds = run(batch)
-    return {"backend": f"anchor x{threads}", "algorithm": "plain Q-learning", "size": task.size, "batch": batch,
-            "agent_steps": agent_steps, "seconds": seconds, "steps_per_second": agent_steps / seconds}
+    return fastest(lambda: run(batch), repeats)
+
+
+def fastest(measure, repeats: int) -> dict:
+    """The row of the fastest (least ``seconds``) of ``repeats`` calls of ``measure``: on a shared machine the
+    least disturbed one (the work is the same each time: the runs are deterministic).
+
+    Examples:
+        >>> times = iter([2.0, 0.5, 3.0])
+        >>> fastest(lambda: {"seconds": next(times)}, 3)
+        {'seconds': 0.5}
+    """
+    return min((measure() for _ in range(repeats)), key=lambda row: row["seconds"])
 
 
 def process_seconds(argv: list[str], repeats: int) -> float:
@@ -64,15 +76,19 @@ def process_seconds(argv: list[str], repeats: int) -> float:
     return best
 
 
-def cells_warm_seconds(runs: int) -> dict:
-    """The paper's 18 cells (``runs`` runs each, metrics included, compiled backend in this process) run
-    twice; the second, warm, run's wall time and its loops'."""
+def cells_warm_seconds(runs: int, repeats: int = 1) -> dict:
+    """The paper's 18 cells (``runs`` runs each, metrics included, compiled backend in this process): once to
+    warm up, then the fastest of ``repeats`` warm runs' wall time, and its loops'."""
     spec = ExperimentSpec(runs=runs, ablation=False, controls=False, backend="compiled", workers=1)
-    run_experiment(spec, progress=False)
-    began = time.perf_counter()
-    results = run_experiment(spec, progress=False)
-    return {"runs": runs, "seconds": time.perf_counter() - began,
-            "loop_seconds": sum(loop["wall_seconds"] for loop in results["loops"])}
+
+    def measure() -> dict:
+        began = time.perf_counter()
+        results = run_experiment(spec, progress=False)
+        return {"runs": runs, "seconds": time.perf_counter() - began,
+                "loop_seconds": sum(loop["wall_seconds"] for loop in results["loops"])}
+
+    measure()
+    return fastest(measure, repeats)
 
 
 # The probe of memory_row, run in a fresh process: the experiment's peak RSS (Linux reports KiB).
@@ -103,23 +119,19 @@ def memory_row(runs: int) -> dict:
     return {"runs": runs, **json.loads(done.stdout.strip().splitlines()[-1])}
 
 
-def one_large_run(size: int, repeats: int = 2) -> list[dict]:
+def one_large_run(size: int, repeats: int = 1) -> list[dict]:
     """One run of classic ``size`` per algorithm through :func:`~legiq_torch.experiment.run.run_size` (the
     learning loop, its metrics and the cell's summary): the fastest of ``repeats`` wall times, and its loop's."""
     spec = ExperimentSpec(runs=1, tasks=("classic",), sizes=(size,), ablation=False, controls=False,
                           backend="compiled", workers=1)
-    rows = []
-    for job_size, configurations in experiment_jobs(spec):
-        best = None
-        for _ in range(repeats):
-            began = time.perf_counter()
-            _, loop_seconds = run_size(spec, job_size, configurations, progress=False)
-            seconds = time.perf_counter() - began
-            if best is None or seconds < best["seconds"]:
-                best = {"algorithm": configurations[0].config.algorithm, "size": job_size, "seconds": seconds,
-                        "loop_seconds": loop_seconds}
-        rows.append(best)
-    return rows
+
+    def measure(job_size: int, configurations) -> dict:
+        began = time.perf_counter()
+        _, loop_seconds = run_size(spec, job_size, configurations, progress=False)
+        return {"algorithm": configurations[0].config.algorithm, "size": job_size,
+                "seconds": time.perf_counter() - began, "loop_seconds": loop_seconds}
+
+    return [fastest(lambda: measure(*job), repeats) for job in experiment_jobs(spec)]  # noqa: B023
 
 
 def measure_targets(spec, log=print) -> dict:
@@ -132,29 +144,30 @@ def measure_targets(spec, log=print) -> dict:
         fast_loop_throughput(algorithm, classic9, 2, 2, spec.device, "compiled", count, record=record)
     out: dict = {"threads": count, "loops": [], "anchor": []}
     for batch in spec.target_batches:
-        anchor = anchor_throughput(classic9, batch, spec.steps, count)
+        anchor = anchor_throughput(classic9, batch, spec.steps, count, spec.target_repeats)
         out["anchor"].append(anchor)
         log(f"anchor x{count} plain Q-learning N=9 B={batch:6d}: {anchor['steps_per_second'] / 1e6:8.2f} M steps/s")
         for algorithm in ("original", "modified"):
-            row = fast_loop_throughput(algorithm, classic9, batch, spec.steps, spec.device, "compiled", count)
+            row = fastest(lambda: fast_loop_throughput(algorithm, classic9, batch, spec.steps, spec.device,  # noqa: B023
+                                                       "compiled", count), spec.target_repeats)
             out["loops"].append(row)
             log(f"compiled x{count} {algorithm:8s} N=9 B={batch:6d}: {row['steps_per_second'] / 1e6:8.2f} M steps/s "
                 f"({row['steps_per_second'] / anchor['steps_per_second']:.2f}x the anchor)")
     batch = spec.target_batches[0]
-    out["record"] = fast_loop_throughput("modified", classic9, batch, spec.steps, spec.device, "compiled", count,
-                                         record=True)
+    out["record"] = fastest(lambda: fast_loop_throughput("modified", classic9, batch, spec.steps, spec.device,
+                                                         "compiled", count, record=True), spec.target_repeats)
     log(f"compiled x{count} modified N=9 B={batch:6d} record=True: "
         f"{out['record']['steps_per_second'] / 1e6:8.2f} M steps/s")
-    out["cells"] = cells_warm_seconds(spec.reproduction_runs)
+    out["cells"] = cells_warm_seconds(spec.reproduction_runs, spec.target_repeats)
     log(f"18 cells x {spec.reproduction_runs} runs in-process, warm: {out['cells']['seconds']:.2f} s "
         f"(loops {out['cells']['loop_seconds']:.2f} s)")
     python = [sys.executable]
-    out["import_torch_process_seconds"] = process_seconds([*python, "-c", "import torch"], spec.process_repeats)
+    out["import_torch_process_seconds"] = process_seconds([*python, "-c", "import torch"], spec.target_repeats)
     out["reproduce_process_seconds"] = min(reproduce_process_seconds(spec.reproduction_runs, "compiled")
-                                           for _ in range(spec.process_repeats))
+                                           for _ in range(spec.target_repeats))
     log(f"legiq reproduce --no-ablation --no-controls --no-figures as a process: "
         f"{out['reproduce_process_seconds']:.2f} s; python -c 'import torch': {out['import_torch_process_seconds']:.2f} s")
-    out["help_seconds"] = {" ".join(argv): process_seconds([*python, "-m", "legiq_torch.cli", *argv], spec.process_repeats)
+    out["help_seconds"] = {" ".join(argv): process_seconds([*python, "-m", "legiq_torch.cli", *argv], spec.target_repeats)
                            for argv in HELP_COMMANDS}
     for command, seconds in out["help_seconds"].items():
         log(f"legiq {command} as a process: {seconds:.2f} s")
@@ -162,7 +175,7 @@ def measure_targets(spec, log=print) -> dict:
     log(f"{spec.target_memory_runs}-run N=9 experiment, fresh process: peak RSS "
         f"{out['memory']['peak_rss_bytes'] / 2**30:.2f} GiB" if "peak_rss_bytes" in out["memory"]
         else f"{spec.target_memory_runs}-run N=9 experiment: {out['memory']['refused']}")
-    out["large"] = one_large_run(spec.target_large_size)
+    out["large"] = one_large_run(spec.target_large_size, spec.target_repeats)
     for row in out["large"]:
         log(f"one run N={row['size']} {row['algorithm']:8s}, loop + metrics: {row['seconds']:.3f} s "
             f"(loop {row['loop_seconds']:.3f} s)")

@@ -95,3 +95,15 @@ def test_the_cuda_backend_without_a_gpu_fails_naming_the_extra():
     learner = make_learner(paper_task("classic", 3), paper_config("original", 3), 2)
     with pytest.raises(ValueError, match="backend='cuda' needs numba's CUDA target"):
         learner.run(progress=False, backend="cuda")
+
+
+def test_the_gpu_check_script_parses_and_refuses_an_unknown_argument_in_one_line(tmp_path):
+    # scripts/gpu_check.sh, the device check (run on a GPU machine, or with --cpu-only anywhere: about 1.5 min
+    # here, not in the suite): bash parses it, and a wrong argument stops it before any work.
+    script = Path(__file__).resolve().parents[2] / "scripts" / "gpu_check.sh"
+    assert subprocess.run(["bash", "-n", str(script)], check=False).returncode == 0
+    done = subprocess.run(["bash", str(script), "--gpu"], capture_output=True, text=True, check=False,
+                          env={**os.environ, "OUT": str(tmp_path)})
+    assert (done.returncode, done.stdout) == (2, "")
+    assert done.stderr == "gpu_check.sh: unknown argument --gpu; expected --cpu-only or nothing\n"
+    assert list(tmp_path.iterdir()) == []  # nothing written

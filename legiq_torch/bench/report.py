@@ -82,7 +82,7 @@ def _target_tables(targets: dict, gpu: dict) -> list[str]:
         label = f"{r['backend']} {r['algorithm']}" + (" record=True" if r.get("record") else "")
         lines.append(f"| {label} | {r['batch']:,} | {r['steps_per_second']:,.0f} "
                      f"| {r['steps_per_second'] / anchors[r['batch']]:.2f} |")
-    return lines
+    return lines + [""]
 
 
 def _header(out: dict) -> list[str]:

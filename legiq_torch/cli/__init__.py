@@ -23,6 +23,7 @@ _EXPORTS = {
     "reproduce": "commands",
     "reproduce_parser": "commands",
     "scaling": "commands",
+    "thawed_after": "collector",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -2,15 +2,19 @@
 (every object they make survives, so each collection among them is wasted work), then every object alive
 frozen (the command's own collections skip them). Measured on ``legiq reproduce --no-ablation
 --no-controls --no-figures`` here: 1.2 to 1.8 s less CPU of about 8 s, the same peak memory.
+The dispatcher unfreezes them when the command ends (:func:`thawed_after`), so that a caller of
+``main`` in its own process (the tests) finds the collector as it was.
 
 Examples:
     >>> import gc
-    >>> with imports_frozen():
-    ...     gc.isenabled()
+    >>> with thawed_after():
+    ...     with imports_frozen():
+    ...         gc.isenabled()
+    ...     gc.isenabled(), gc.get_freeze_count() > 0
     False
-    >>> gc.isenabled(), gc.get_freeze_count() > 0
     (True, True)
-    >>> gc.unfreeze()
+    >>> gc.get_freeze_count()
+    0
 """
 
 from __future__ import annotations
@@ -30,3 +34,15 @@ def imports_frozen():
         if enabled:
             gc.enable()
     gc.freeze()
+
+
+@contextlib.contextmanager
+def thawed_after():
+    """Runs the block (a command), then unfreezes what it froze, unless objects were frozen before it (a
+    caller's own freeze stays as it is)."""
+    frozen_before = gc.get_freeze_count()
+    try:
+        yield
+    finally:
+        if not frozen_before:
+            gc.unfreeze()

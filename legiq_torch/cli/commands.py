@@ -32,7 +32,7 @@ from pathlib import Path
 
 from legiq_torch.backends.numba_environment import check_numba_threads
 from legiq_torch.cli.arguments import Parser, add_engine_arguments, add_overwrite_argument, check_device
-from legiq_torch.cli.collector import imports_frozen
+from legiq_torch.cli.collector import imports_frozen, thawed_after
 from legiq_torch.core.config import BACKENDS, LearnerConfig
 from legiq_torch.core.layout_files import PAPER_SIZES, PAPER_TASKS, LayoutError, layout_path
 from legiq_torch.core.options import add_option_arguments, options_from_arguments
@@ -347,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] not in commands:
         sys.stderr.write(usage)
         return 2
-    with _one_line_warnings():
+    with _one_line_warnings(), thawed_after():
         try:
             status = commands[argv[0]](argv[1:])
             sys.stdout.flush()  # a closed stdout shows here, not as the interpreter's exit traceback

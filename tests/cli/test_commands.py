@@ -395,13 +395,17 @@ def test_every_help_and_bad_flag_answers_before_torch_or_importlib_metadata_load
 def test_reproduce_loads_torch_and_the_experiment_with_the_collector_paused_then_frozen(tmp_path):
     # Before: the collector ran among torch's and scipy's imports and the experiment's collections walked
     # every object they made (1.2 to 1.8 s of CPU of about 8 in the 18-cell reproduction here).
+    # The command's own frozen objects are unfrozen when it ends (a caller of main finds the collector as it was).
     probe = ("import gc, sys\n"
-             "from legiq_torch.cli.commands import main\n"
-             f"status = main(['reproduce', '--runs', '1', '--sizes', '3', '--tasks', 'classic', '--no-ablation', "
+             "from legiq_torch.cli import commands\n"
+             "frozen = []\n"
+             "def run(*args, **kwargs): frozen.append(gc.get_freeze_count()); return 0\n"
+             "commands._reproduce_into = run\n"
+             f"status = commands.main(['reproduce', '--runs', '1', '--sizes', '3', '--tasks', 'classic', '--no-ablation', "
              f"'--no-controls', '--no-figures', '--quiet', '--out', {str(tmp_path / 'out')!r}])\n"
-             "print(status, gc.isenabled(), gc.get_freeze_count() > 10000)")
+             "print(status, gc.isenabled(), frozen[0] > 10000, gc.get_freeze_count())")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300,
                           check=False)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split("\n")[-2] == "0 True True"
+    assert done.stdout.split("\n")[-2] == "0 True True 0"

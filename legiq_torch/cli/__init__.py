@@ -19,12 +19,14 @@ _EXPORTS = {
     "dqn": "commands",
     "field_docs": "arguments",
     "holds_a_study": "scaling_command",
+    "imports_frozen": "collector",
     "main": "bench_command",
     "observe": "commands",
     "report": "commands",
     "reproduce": "commands",
     "reproduce_parser": "commands",
     "scaling": "commands",
+    "thawed_after": "collector",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -10,8 +10,11 @@ _EXPORTS = {
     "arm_cell": "report",
     "batch_layout": "run",
     "render_advise_report": "report",
+    "replication": "run",
     "run": "run",
     "run_batch": "run",
+    "run_cells": "run",
+    "section_held_out": "report",
     "section_per_task": "report",
     "section_pooled": "report",
 }

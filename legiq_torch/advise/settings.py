@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 
 from legiq_torch.core.config import ALGORITHMS
-from legiq_torch.core.layout_files import layout_path
+from legiq_torch.core.layout_files import check_grids
 from legiq_torch.core.options import check_integer, check_real
 
 
@@ -50,8 +50,9 @@ class AdviseArgs:
     quick: bool = False  # the smoke run: classic 3, 4 runs, C 0.8 and 1, L 1 (seconds)
 
     def __post_init__(self) -> None:
-        for name, values in (("tasks", self.tasks), ("sizes", self.sizes), ("algorithms", self.algorithms),
-                             ("consistencies", self.consistencies), ("likelihoods", self.likelihoods)):
+        check_grids(self.tasks, self.sizes)
+        for name, values in (("algorithms", self.algorithms), ("consistencies", self.consistencies),
+                             ("likelihoods", self.likelihoods)):
             if not values or len(set(values)) < len(values):
                 raise ValueError(f"{name}: expected one or more, each once, got {', '.join(map(str, values)) or 'none'}")
         unknown = [a for a in self.algorithms if a not in ALGORITHMS]
@@ -69,11 +70,6 @@ class AdviseArgs:
         if self.held_out_seed == self.seed or self.held_out_seed >= 1 << 32:
             raise ValueError(f"held_out_seed: expected -1 or an integer in [0, 2**32) other than seed {self.seed}, "
                              f"got {self.held_out_seed}")
-        for size in self.sizes:
-            check_integer("sizes", size, minimum=2)
-        for name in self.tasks:
-            for size in self.sizes:
-                layout_path(name, size)  # raises naming an unknown task or a missing layout
 
     def resolved(self) -> "AdviseArgs":
         """The args with ``quick``'s overrides applied."""

@@ -39,6 +39,7 @@ _EXPORTS = {
     "available_sizes": "layout_files",
     "begin_step": "step_rule",
     "bfs_distances": "tasks",
+    "check_grids": "layout_files",
     "check_integer": "options",
     "check_observer_temperature": "q_observer",
     "check_options": "options",

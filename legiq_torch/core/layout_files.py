@@ -20,6 +20,8 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from legiq_torch.core.options import check_integer
+
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
 
@@ -82,6 +84,25 @@ def layout_path(name: str, size: int) -> Traversable:
             raise LayoutError(f"unknown task {name!r}; expected one of {', '.join(names)}")
         raise LayoutError(f"{path}: no layout for task {name!r} at size {size}")
     return path
+
+
+def check_grids(tasks: tuple[str, ...], sizes: tuple[int, ...]) -> None:
+    """Raises a one-line ``ValueError`` unless each of ``tasks`` and ``sizes`` is given once (one or
+    more), every size is an integer of at least 2, and every task has a layout at every size.
+
+    Examples:
+        >>> check_grids(("classic",), (3, 3))
+        Traceback (most recent call last):
+        ValueError: sizes: expected one or more, each once, got 3, 3
+    """
+    for name, values in (("tasks", tasks), ("sizes", sizes)):
+        if not values or len(set(values)) < len(values):
+            raise ValueError(f"{name}: expected one or more, each once, got {', '.join(map(str, values)) or 'none'}")
+    for size in sizes:
+        check_integer("sizes", size, minimum=2)
+    for name in tasks:
+        for size in sizes:
+            layout_path(name, size)  # raises naming an unknown task or a missing layout
 
 
 def layout_rows(text: str) -> list[tuple[int, str]]:

@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 
 from legiq_torch.core.config import LearnerConfig, paper_config
-from legiq_torch.core.layout_files import layout_path
+from legiq_torch.core.layout_files import check_grids
 from legiq_torch.core.options import check_integer, check_real
 from legiq_torch.deep.arms import Arm, run_arms
 from legiq_torch.envs.feature_encodings import FEATURE_ENCODINGS
@@ -118,7 +118,7 @@ class DQNRunArgs:
         check_integer("seeds", self.seeds, minimum=2)
         for name in ("max_frames", "arms_per_training", "tabular_runs", "pareto_runs", "workers"):
             check_integer(name, getattr(self, name), minimum=0)
-        self._check_grids()
+        check_grids(self.tasks, self.sizes)
         if len(self.episodes) not in (1, len(self.sizes)):
             raise ValueError(f"episodes: expected one value or one per size ({len(self.sizes)}), got {self.episodes}")
         for value in self.episodes:
@@ -127,17 +127,6 @@ class DQNRunArgs:
             raise ValueError(f"pareto_weights: expected each beta once, got {self.pareto_weights}")
         for arm in self.arms():  # checks beta > 0 for the shaped arms, and every arm's options
             arm.config(LearnerConfig(q_temperature=self.q_temperature))
-
-    def _check_grids(self) -> None:
-        """Each task and size once, and a layout for every task at every size."""
-        for name, values in (("tasks", self.tasks), ("sizes", self.sizes)):
-            if not values or len(set(values)) < len(values):
-                raise ValueError(f"{name}: expected one or more, each once, got {', '.join(map(str, values)) or 'none'}")
-        for size in self.sizes:
-            check_integer("sizes", size, minimum=2)
-        for name in self.tasks:
-            for size in self.sizes:
-                layout_path(name, size)  # raises naming an unknown task or a missing layout
 
     def resolved(self) -> "DQNRunArgs":
         """The args with ``quick``'s overrides applied."""

@@ -1,5 +1,5 @@
 """The benchmark as a command (``legiq bench``, ``python scripts/bench.py``): the measurements of
-:func:`legiq_torch.bench.measure.run_bench` written into ``BENCH.md`` and a plot
+:func:`legiq_torch.bench.measure.run_bench` written into ``bench.json``, and from it ``BENCH.md`` and a plot
 (:func:`legiq_torch.bench.report.write_bench_report`), the ratios printed. ``--out`` and
 ``NUMBA_NUM_THREADS`` are checked before torch loads, the device and the backend after.
 
@@ -9,11 +9,13 @@ Examples:
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from legiq_torch.backends.numba_environment import check_numba_threads
 from legiq_torch.cli.arguments import Parser, check_device
 from legiq_torch.core.config import BACKENDS
+from legiq_torch.experiment.json_files import write_json_atomic
 from legiq_torch.experiment.output_folders import check_target
 
 
@@ -31,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         check_numba_threads()
-        check_target(args.out, {"BENCH.md": False, "figures": True}, swapped=False)
+        check_target(args.out, {"BENCH.md": False, "bench.json": False, "figures": True}, swapped=False)
     except ValueError as error:
         parser.error(str(error))
     # torch, the learners and matplotlib load only now, after the checks above (seconds).
@@ -56,7 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     spec = BenchSpec(**{**spec.__dict__, "device": args.device, "backends": backends, "targets_only": args.targets_only})
     # First: the headline figures, on the machine as the run found it; they measure the compiled learners.
     targets = measure_targets(spec) if selection.compiled_available() else None
-    out = {**run_bench(spec), "targets": targets}
+    write_json_atomic({**run_bench(spec), "targets": targets}, args.out / "bench.json")
+    # The report reads the document it wrote, as every report does: no figure but the document's.
+    out = json.loads((args.out / "bench.json").read_text())
     path = write_bench_report(out, args.out)
     print()
     for name, value in out["ratios"]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -20,6 +21,8 @@ def test_bench_quick_prints_every_section_and_writes_bench_md(tmp_path):
                    "modified fast loop / plain Python", "fast loop / env.rollout", "plain Python / batched"):
         assert needle in done.stdout, needle
     report = (tmp_path / "BENCH.md").read_text()
+    document = json.loads((tmp_path / "bench.json").read_text())  # BENCH.md is drawn from it
+    assert f"Process peak RSS at the end: {document['peak_rss_bytes'] / 2**20:.0f} MiB." in report
     for heading in ("## Fast loop, classic 9", "## Fast loop vs grid size", "## TorchRL", "## Plain-Python reference",
                     "## Reproduction", "## Ratios", "## Targets (issue 24", "## Compiled learners beside the anchor"):
         assert heading in report

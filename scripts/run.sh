@@ -37,7 +37,9 @@ fi
 cmd="${1:-reproduce}"
 shift || true
 case "$cmd" in
-    test) exec "$venv/bin/python" -m pytest -q "$@" ;;
+    # Two pytest-xdist workers (CI has 2 cores); --dist loadgroup keeps each xdist_group (a module whose
+    # tests share an expensive module fixture, the Ray tests) on one worker. -n 0 after it runs serially.
+    test) exec "$venv/bin/python" -m pytest -q -n 2 --dist loadgroup "$@" ;;
     reproduce) exec "$venv/bin/python" scripts/reproduce.py "$@" ;;
     bench) exec "$venv/bin/python" scripts/bench.py "$@" ;;
     *) echo "usage: bash scripts/run.sh {reproduce|test|bench} [args]" >&2; exit 2 ;;

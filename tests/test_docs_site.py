@@ -21,6 +21,9 @@ import griffe
 import pytest
 import yaml
 
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the module's built site.
+pytestmark = pytest.mark.xdist_group("docs_site")
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "legiq_torch"
 PACKAGES = sorted(p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file())

@@ -23,6 +23,9 @@ from pathlib import Path
 
 import pytest
 
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the module's built wheel.
+pytestmark = pytest.mark.xdist_group("packaging")
+
 ROOT = Path(__file__).resolve().parent.parent
 # What a source distribution holds; the rest of the checkout plays no part in a build.
 BUILD_INPUTS = ("pyproject.toml", "README.md", "LICENSE", "legiq_torch")

@@ -23,6 +23,9 @@ from legiq_torch.backends import numba_environment, selection
 from legiq_torch.backends.numba_environment import check_numba_threads, repair_cache, unreadable_cache_files
 from legiq_torch.cli.commands import main
 
+# One pytest-xdist worker runs them all (--dist loadgroup): the slow tests share the module's filled cache.
+pytestmark = pytest.mark.xdist_group("numba_environment")
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

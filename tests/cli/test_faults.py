@@ -27,7 +27,8 @@ import pytest
 from legiq_torch.experiment.output_folders import verify_output, work_dir
 from support_folders import FOREIGN, snapshot
 
-pytestmark = pytest.mark.slow
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the module's `earlier` run.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("faults")]
 SMALL = ["--runs", "2", "--sizes", "3", "--no-ablation", "--quiet", "--workers", "2"]
 CODE = "import sys; from legiq_torch.cli.commands import main; sys.exit(main())"
 # The run under test takes Ctrl-C as a terminal gives it (KeyboardInterrupt), even where the suite

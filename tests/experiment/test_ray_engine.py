@@ -33,6 +33,9 @@ from legiq_torch.experiment.run import run_experiment, what_ran
 from legiq_torch.experiment.spec import ExperimentSpec, checkpoint_spec, experiment_jobs
 from legiq_torch.experiment.ray_engine import ClusterUnreachable, RayEngine, connect_cluster, probe_cluster
 
+# One pytest-xdist worker runs them all (--dist loadgroup): one Ray instance at a time on the machine, the module's.
+pytestmark = pytest.mark.xdist_group("ray")
+
 ROOT = Path(__file__).resolve().parents[2]
 
 # Both algorithms at N = 3 with the controls and a decay sweep of 2 runs per
@@ -210,7 +213,9 @@ def test_a_signal_while_connecting_ends_the_run_at_once(listener, tmp_path, sign
     process.send_signal(signum)
     began = time.perf_counter()
     assert process.wait(timeout=30) == status
-    assert time.perf_counter() - began < 3
+    # Well under the greeting's 10 s: the signal ended the wait. 6 s, not 3: exiting a process that loaded torch
+    # and ray took 4.5 s at load average 7 (2 cores), which failed the suite there.
+    assert time.perf_counter() - began < 6
     assert len(process.stderr.read().strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
 

@@ -25,6 +25,9 @@ from legiq_torch.results.schema import SCHEMA, cell_id, find_cell, find_comparis
 from legiq_torch.results.statistics import paired, welch
 from support_results import edit_one_value, run_single_threaded
 
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the module's results and checkpoints.
+pytestmark = pytest.mark.xdist_group("run")
+
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = dict(runs=8, tasks=("classic", "between"), sizes=(3,), ablation=True, sweep_runs=4)
 LEGIBILITY = ("exploit_legibility_both_minus_one", "exploit_minus_explore_legibility", "mean_step_legibility",

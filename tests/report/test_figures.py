@@ -21,6 +21,9 @@ from legiq_torch.report.path_figures import least_and_most_legible_paths, path_l
 from legiq_torch.report.result_figures import plot_violins
 from support_results import run_single_threaded, small_results
 
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the module's results and figures.
+pytestmark = pytest.mark.xdist_group("figures")
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -16,6 +16,9 @@ from legiq_torch.report.rule_sets import PER_TABLE
 from legiq_torch.results.schema import main_comparison
 from support_results import small_results
 
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the module's results and report.
+pytestmark = pytest.mark.xdist_group("markdown")
+
 
 @pytest.fixture(scope="module")
 def results() -> dict:

@@ -151,6 +151,7 @@ def test_quick_script_writes_the_document_the_figures_and_the_report(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # with tests/experiment/test_ray_engine.py: one Ray instance at a time
 def test_ray_engine_runs_the_studys_jobs_to_the_same_cells():
     import ray  # the test extra installs it
 

@@ -243,12 +243,14 @@ def test_a_training_does_not_depend_on_what_drew_from_torch_before_it():
 
 @pytest.mark.slow
 def test_the_run_gives_the_same_cells_in_worker_processes_as_in_this_one(tmp_path):
+    # Smaller than --quick (2 seeds, 10 episodes, the 2x2's arms only), still three trainings for the workers.
     def cells(workers):
-        args = DQNRunArgs(quick=True, agents=("dqn",), arms_per_training=4, tabular_runs=0, workers=workers,
+        args = DQNRunArgs(tasks=("classic",), sizes=(3,), seeds=2, episodes=(10,), pareto_weights=(), paper_arm=False,
+                          agents=("dqn",), arms_per_training=3, tabular_runs=0, bench="", workers=workers,
                           progress=False, out=str(tmp_path / str(workers)), ablation=False, large_grids=False)
         document = run(args, SMALL)
         assert document["workers"] == workers
-        assert [c["networks"] for c in document["cells"]] == [12] * 4 + [6] * 2 + [3]  # arms 4 + 2, then dqn
+        assert [c["networks"] for c in document["cells"]] == [6] * 3 + [2] + [2]  # arms 3 + 1, then dqn
         timing = {"wall_seconds", "frames_per_second"}
         return json.dumps([{k: v for k, v in c.items() if k not in timing} for c in document["cells"]])  # nan == nan
 

@@ -48,3 +48,22 @@ def _single_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(previous)
+
+
+@pytest.fixture(scope="session")
+def small_report_results() -> dict:
+    """:func:`support_results.small_results`, run once for the report tests (tests/report/test_markdown.py and
+    test_figures.py, one xdist group so that one worker runs it)."""
+    from support_results import small_results  # deferred: the experiment's modules load only for these tests
+
+    return small_results()
+
+
+@pytest.fixture(scope="session")
+def small_report_figures(small_report_results, tmp_path_factory) -> tuple[Path, list[Path]]:
+    """``(folder, figures)``: the figures of :func:`small_report_results` drawn in this process (classic 5 in
+    detail, no animation) into ``folder/figures``, where a report written into ``folder`` links them."""
+    from legiq_torch.report.figures import make_figures  # deferred: matplotlib loads only for these tests
+
+    folder = tmp_path_factory.mktemp("reports")
+    return folder, make_figures(small_report_results, folder / "figures", detail_task=("classic", 5), animate=False)

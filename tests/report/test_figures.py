@@ -19,17 +19,18 @@ from legiq_torch.report.bench_figures import plot_bench_throughput
 from legiq_torch.report.figures import make_figures
 from legiq_torch.report.path_figures import least_and_most_legible_paths, path_legibility, shortest_paths
 from legiq_torch.report.result_figures import plot_violins
-from support_results import run_single_threaded, small_results
+from support_results import run_single_threaded
 
-# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the module's results and figures.
-pytestmark = pytest.mark.xdist_group("figures")
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the session's small results and
+# figures with test_markdown.py.
+pytestmark = pytest.mark.xdist_group("small_report")
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def results() -> dict:
-    return small_results()
+def results(small_report_results) -> dict:
+    return small_report_results
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +39,8 @@ def figures(results, tmp_path_factory) -> list[Path]:
 
 
 @pytest.mark.slow
-def test_figures_drawn_by_two_workers_are_those_drawn_by_one_byte_for_byte(results, figures, tmp_path):
-    serial = make_figures(results, tmp_path, detail_task=("classic", 5), animate=False)
+def test_figures_drawn_by_two_workers_are_those_drawn_by_one_byte_for_byte(figures, small_report_figures):
+    _, serial = small_report_figures  # drawn in this process, the same results (test_markdown.py's report links them)
     assert [p.name for p in serial] == [p.name for p in figures if p.suffix == ".png"]
     for one, two in zip(serial, figures):
         assert one.read_bytes() == two.read_bytes(), one.name

@@ -10,25 +10,23 @@ import pytest
 
 from legiq_torch.report import verdicts as v
 from legiq_torch.report.claims import evaluate_claims, holm_families, load_claims
-from legiq_torch.report.figures import make_figures
 from legiq_torch.report.markdown import render_report, write_report
 from legiq_torch.report.rule_sets import PER_TABLE
 from legiq_torch.results.schema import main_comparison
-from support_results import small_results
 
-# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the module's results and report.
-pytestmark = pytest.mark.xdist_group("markdown")
-
-
-@pytest.fixture(scope="module")
-def results() -> dict:
-    return small_results()
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the session's small results and
+# figures with test_figures.py.
+pytestmark = pytest.mark.xdist_group("small_report")
 
 
 @pytest.fixture(scope="module")
-def report(results, tmp_path_factory) -> tuple[str, list]:
-    out = tmp_path_factory.mktemp("reports")
-    figures = make_figures(results, out / "figures", detail_task=("classic", 5), animate=False)
+def results(small_report_results) -> dict:
+    return small_report_results
+
+
+@pytest.fixture(scope="module")
+def report(results, small_report_figures) -> tuple[str, list]:
+    out, figures = small_report_figures  # the figures test_figures.py compares with those of two workers
     path = write_report(results, out, figures)
     return path.read_text(), figures
 

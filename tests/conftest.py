@@ -61,9 +61,9 @@ def small_report_results() -> dict:
 
 @pytest.fixture(scope="session")
 def small_report_figures(small_report_results, tmp_path_factory) -> tuple[Path, list[Path]]:
-    """``(folder, figures)``: the figures of :func:`small_report_results` drawn in this process (classic 5 in
-    detail, no animation) into ``folder/figures``, where a report written into ``folder`` links them."""
+    """``(folder, figures)``: every figure of :func:`small_report_results` drawn in this process (classic 5 in
+    detail, its GIF included) into ``folder/figures``, where a report written into ``folder`` links them."""
     from legiq_torch.report.figures import make_figures  # deferred: matplotlib loads only for these tests
 
     folder = tmp_path_factory.mktemp("reports")
-    return folder, make_figures(small_report_results, folder / "figures", detail_task=("classic", 5), animate=False)
+    return folder, make_figures(small_report_results, folder / "figures", detail_task=("classic", 5))

@@ -40,13 +40,15 @@ def figures(results, tmp_path_factory) -> list[Path]:
 
 @pytest.mark.slow
 def test_figures_drawn_by_two_workers_are_those_drawn_by_one_byte_for_byte(figures, small_report_figures):
-    _, serial = small_report_figures  # drawn in this process, the same results (test_markdown.py's report links them)
-    assert [p.name for p in serial] == [p.name for p in figures if p.suffix == ".png"]
-    for one, two in zip(serial, figures):
+    # The serial ones are drawn in this process from the same results (test_markdown.py's report links them).
+    serial, drawn_by_two = ([p for p in paths if p.suffix == ".png"] for paths in (small_report_figures[1], figures))
+    assert [p.name for p in serial] == [p.name for p in drawn_by_two]
+    for one, two in zip(serial, drawn_by_two):
         assert one.read_bytes() == two.read_bytes(), one.name
 
 
-def test_make_figures_writes_every_figure_as_a_nonempty_file(figures):
+def test_make_figures_writes_every_figure_as_a_nonempty_file(small_report_figures):
+    _, figures = small_report_figures  # two workers draw the same files (the test above)
     names = {p.name for p in figures}
     expected = {"fig01_least_legible_optimal_path_classic_5.png", "fig03_05_layouts.png",
                 "fig06_exploit_legibility_both_minus_one.png", "fig07_exploit_minus_explore_legibility.png",

@@ -19,14 +19,18 @@ from legiq_torch.report.bench_figures import plot_bench_throughput
 from legiq_torch.report.figures import make_figures
 from legiq_torch.report.path_figures import least_and_most_legible_paths, path_legibility, shortest_paths
 from legiq_torch.report.result_figures import plot_violins
-from support_results import run_single_threaded, small_results
+from support_results import run_single_threaded
+
+# One pytest-xdist worker runs them all (--dist loadgroup): the tests share the session's small results and
+# figures with test_markdown.py.
+pytestmark = pytest.mark.xdist_group("small_report")
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def results() -> dict:
-    return small_results()
+def results(small_report_results) -> dict:
+    return small_report_results
 
 
 @pytest.fixture(scope="module")
@@ -35,14 +39,16 @@ def figures(results, tmp_path_factory) -> list[Path]:
 
 
 @pytest.mark.slow
-def test_figures_drawn_by_two_workers_are_those_drawn_by_one_byte_for_byte(results, figures, tmp_path):
-    serial = make_figures(results, tmp_path, detail_task=("classic", 5), animate=False)
-    assert [p.name for p in serial] == [p.name for p in figures if p.suffix == ".png"]
-    for one, two in zip(serial, figures):
+def test_figures_drawn_by_two_workers_are_those_drawn_by_one_byte_for_byte(figures, small_report_figures):
+    # The serial ones are drawn in this process from the same results (test_markdown.py's report links them).
+    serial, drawn_by_two = ([p for p in paths if p.suffix == ".png"] for paths in (small_report_figures[1], figures))
+    assert [p.name for p in serial] == [p.name for p in drawn_by_two]
+    for one, two in zip(serial, drawn_by_two):
         assert one.read_bytes() == two.read_bytes(), one.name
 
 
-def test_make_figures_writes_every_figure_as_a_nonempty_file(figures):
+def test_make_figures_writes_every_figure_as_a_nonempty_file(small_report_figures):
+    _, figures = small_report_figures  # two workers draw the same files (the test above)
     names = {p.name for p in figures}
     expected = {"fig01_least_legible_optimal_path_classic_5.png", "fig03_05_layouts.png",
                 "fig06_exploit_legibility_both_minus_one.png", "fig07_exploit_minus_explore_legibility.png",

@@ -37,7 +37,7 @@ began=$(date +%s)
 step() { echo; echo "== $1 ($(( $(date +%s) - began )) s)"; }
 
 step "1. venv"
-venv="${LEGIQ_GPU_VENV:-/tmp/legiq-gpu-venv}"
+venv="${LEGIQ_GPU_VENV:-$root/gpu-check/venv}"
 if [ ! -x "$venv/bin/python" ]; then
     "${PYTHON:-python3}" -m venv --system-site-packages "$venv"
 fi

@@ -39,7 +39,7 @@ def advise_main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)  # one core: the run's wall time in ADVISE.md is a one-core time
     document = run(args)
     for batch in document["batches"]:
-        print(f"{batch['algorithm']} {batch['size']}: {batch['runs']} runs, {batch['batched_steps']} batched steps "
+        print(f"{batch['algorithm']} {batch['size']} seed {batch['seed']}: {batch['runs']} runs, {batch['batched_steps']} batched steps "
               f"in {batch['wall_seconds']:.0f} s")
     print(f"whole run {document['wall_seconds']:.0f} s; wrote {Path(args.resolved().out) / 'results.json'}")
     return 0

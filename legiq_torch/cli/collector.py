@@ -7,6 +7,7 @@ The dispatcher unfreezes them when the command ends (:func:`thawed_after`), so t
 
 Examples:
     >>> import gc
+    >>> gc.unfreeze()  # a collector with nothing frozen, as a command's process starts
     >>> with thawed_after():
     ...     with imports_frozen():
     ...         gc.isenabled()

@@ -56,8 +56,11 @@ def test_help_and_bad_flags_answer_before_torch_loads(tmp_path):
 def test_the_quick_run_writes_into_out_and_prints_its_lines(tmp_path, capsys):
     assert advise_command.advise_main(["--quick", "--out", str(tmp_path / "advise")]) == 0
     printed = capsys.readouterr().out.splitlines()
-    assert printed[0].startswith("original 3: 12 runs, ") and printed[1].startswith("modified 3: 12 runs, ")
-    assert printed[2].endswith(f"wrote {tmp_path / 'advise' / 'results.json'}")
+    # each batch on the seed, then on the held-out seed
+    assert [line.split(":")[0] for line in printed[:4]] == ["original 3 seed 0", "modified 3 seed 0",
+                                                             "original 3 seed 1", "modified 3 seed 1"]
+    assert all(line.split(": ")[1].startswith("12 runs, ") for line in printed[:4])
+    assert printed[4].endswith(f"wrote {tmp_path / 'advise' / 'results.json'}")
     assert json.loads((tmp_path / "advise" / "results.json").read_text())["args"]["quick"] is True
 
 

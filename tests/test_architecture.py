@@ -21,7 +21,7 @@ PACKAGE = ROOT / "legiq_torch"
 LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
 PACKAGES = sorted(p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file())
 # The one long function the project keeps whole: the compiled step rule, one run's loop.
-LONG_FUNCTIONS = {("backends/cpu_kernel.py", "run_one")}
+LONG_FUNCTIONS = {("backends/cpu_kernel.py", "_learn_modified")}
 MODULE_LINES, FUNCTION_LINES = 450, 60
 
 

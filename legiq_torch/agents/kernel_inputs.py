@@ -27,23 +27,30 @@ from legiq_torch.core.grid import GOAL_REWARD
 from legiq_torch.core.legibility import TIE_TOLERANCE
 from legiq_torch.core.options import option
 from legiq_torch.core.stream_words import MASK32
-from legiq_torch.core.scores import UNKNOWN_DISTANCE, UNKNOWN_FEEDBACK
+from legiq_torch.core.scores import UNKNOWN_DISTANCE, UNKNOWN_FEEDBACK, log_prior_table
 
 _SOFTPLUS_THRESHOLD = 20.0  # torch's softplus returns x itself above it
+# The dimensions and dtypes of a tally's eight arrays (StepTally's fields, in order).
+_TALLY_DIMS = ((3, torch.float64), (3, torch.float64), (2, torch.int64), (2, torch.float64), (3, torch.float64),
+               (3, torch.float64), (2, torch.float64), (2, torch.float64))
 
 
-def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | None) -> tuple:
+def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | None,
+                     slots: torch.Tensor | None = None, tally: tuple | None = None) -> tuple:
     """``(tables, statics, flags, outputs)``: the compiled step rule's inputs for the runs of ``learner``.
 
     ``tables`` are the learner's state (its buffers: the kernel writes them in place),
-    ``statics`` its grids, streams, schedules, options and constants, ``flags``
-    ``(modified, relaxed, episodes, max_steps)``, ``outputs`` ``(record, ints, gains)``;
-    every tensor on the learner's device.
+    ``statics`` its grids, streams, schedules, options and constants (and the metrics' observer
+    posterior and prior), ``flags`` ``(modified, relaxed, episodes, max_steps)``, ``outputs``
+    ``(record, slots, ints, gains, streaming, tally)``; every tensor on the learner's device.
 
     Args:
         learner: a fresh :class:`~legiq_torch.agents.learners.TabularLearner`.
-        ints: ``[limit, B, len(RECORD_FIELDS)]`` int16/int32 buffer, or ``None`` (no records).
-        gains: ``[limit, B, G]`` float32 buffer, or ``None``.
+        ints: ``[limit, R, len(RECORD_FIELDS)]`` int16/int32 buffer of ``R`` recorded runs, or ``None``.
+        gains: ``[limit, R, G]`` float32 buffer, or ``None``.
+        slots: ``[B]`` each run's column of ``ints`` (-1: none); by default ``0 .. B - 1`` with ``ints``.
+        tally: the eight arrays of a :class:`~legiq_torch.results.metrics.StepTally` (float64 tensors,
+            ``goals`` int64) the kernel streams each taken step into, or ``None`` (no tally).
     """
     state, params, cfg, agent = learner.state, learner.params, learner.config, learner.agent
     tables = tuple(getattr(state, name) for name in (
@@ -83,10 +90,24 @@ def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | N
         constants,
         counts,
         *policy_options,
+        learner.params.observer_posterior.to(torch.float64),  # [T * S, G] the metrics' observer reading
+        log_prior_table(learner.params.num_goals, torch.float64, device),  # [G + 1] and the agent reading's prior
     )
+    flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
+    return tables, statics, flags, _outputs(batch, device, ints, gains, slots, tally)
+
+
+def _outputs(batch: int, device: torch.device, ints: torch.Tensor | None, gains: torch.Tensor | None,
+             slots: torch.Tensor | None, tally: tuple | None) -> tuple:
+    """:func:`kernel_arguments`' ``(record, slots, ints, gains, streaming, tally)``; a missing buffer
+    is a one-element stand-in, never written (not none: a GPU array view needs memory behind it)."""
     record = ints is not None
-    if not record:  # never written (one element, not none: a GPU array view needs memory behind it)
+    if slots is None:
+        slots = torch.arange(batch, device=device) if record else torch.full((batch,), -1, device=device)
+    if not record:
         ints = torch.zeros((1, 1, 1), dtype=torch.int16, device=device)
         gains = torch.zeros((1, 1, 1), dtype=torch.float32, device=device)
-    flags = (learner.modified, cfg.distances == "relaxed", cfg.episodes, cfg.max_steps)
-    return tables, statics, flags, (record, ints, gains)
+    streaming = tally is not None
+    if not streaming:
+        tally = tuple(torch.zeros((1,) * dims, dtype=kind, device=device) for dims, kind in _TALLY_DIMS)
+    return record, slots.to(device=device, dtype=torch.int64), ints, gains, streaming, tuple(tally)

@@ -1,4 +1,4 @@
-"""The compiled step rule (numba): :func:`run_one`, one learning run's whole loop, and its helpers.
+"""The compiled learning loops (numba): :func:`run_one`, one learning run's whole loop, each algorithm's own.
 
 The fast loop of :meth:`~legiq_torch.agents.learners.TabularLearner.run` steps all
 runs together, about 150 small torch ops per batched step; at the paper's
@@ -14,17 +14,23 @@ arrays: the tuple ``(tables, statics, flags, outputs)`` that
 :func:`legiq_torch.agents.kernel_inputs.kernel_arguments` gathers from a learner
 (its torch tensors, read and written in place), never the learner.
 
-It writes the same per-step records as the torch loop, with the same decisions:
+Each algorithm has its own loop, paying only for what its decisions read:
+
+* the original (:func:`_learn_original`) decides from ``Q`` alone, so its loop keeps ``Q`` and the
+  episode's path; the agent's model of the grid (feedback, visit clock, distances, known goals,
+  which its state and the metrics' agent reading hold) follows once per episode, step by step;
+* the modified (:func:`_learn_modified`) tracks that model at every step, since its scores read it.
+
+Once per episode (:func:`_end_episode`) each run writes its steps' records, where it keeps them
+(all runs, a few, or none), and adds them to its streamed metrics tally
+(:func:`~legiq_torch.backends.step_tally.tally_step`, the compiled metrics walk's own arithmetic),
+where on: the metrics without records. The decisions are those of the torch loop:
 
 * the counter-based streams of :mod:`legiq_torch.core.random_streams` (the draws
   of a run's step ``k`` are hashed from its key and ``k``, the run's clock, with
   the core's own :func:`~legiq_torch.core.stream_words.mix32_int`, compiled);
-* per-run epsilon schedules and per-run shaping options;
-* the tie rule of :func:`~legiq_torch.core.legibility.tie_break_argmax`
-  (``TIE_TOLERANCE``, largest key wins, the first on equal keys);
-* log-space legibility, the normalised score, both exploit scores (``"paper"``
-  and ``"policy"``) at any ``beta`` and ``tau``, both explore rules,
-  ``distances="paper"`` and ``"relaxed"``, both algorithms, any number of goals.
+* per-run epsilon schedules and per-run shaping options (:mod:`~legiq_torch.backends.step_scores`);
+* ``distances="paper"`` and ``"relaxed"``, both algorithms, any number of goals.
 
 Equivalence: in float64 the tables and records are bitwise equal to the torch
 loop's and to the plain-Python reference's (tested). Score arithmetic is done
@@ -34,6 +40,7 @@ in the last bit, far below ``TIE_TOLERANCE`` in float64. In float32 the
 tolerance is below the type's resolution, so a last-bit difference can flip a
 near-tie: float32 results are statistically equivalent to the torch loop's,
 not bitwise (tested: most runs identical, the rest within sampling noise).
+The streamed tally equals the compiled walk's over the same steps' records, bit for bit (tested).
 
 Importing this module imports numba (the ``compiled`` extra): the learners import
 it only when a compiled backend runs.
@@ -41,13 +48,12 @@ it only when a compiled backend runs.
 
 from __future__ import annotations
 
-import math
 import time
 
 from numba import njit
-from numba.core.extending import overload
 
-from legiq_torch.core.stream_words import MASK32, mix32_int
+from legiq_torch.backends.step_scores import larger, pick, rounded_product, score_actions, smaller, word
+from legiq_torch.backends.step_tally import tally_step
 from legiq_torch.core.tasks import NUM_ACTIONS
 
 
@@ -55,9 +61,9 @@ def as_arrays(arguments: tuple, as_array) -> tuple:
     """``arguments`` (``(tables, statics, flags, outputs)`` of torch tensors and flags) with each
     tensor mapped by ``as_array`` to a launcher's array type: ``Tensor.numpy`` on the CPU,
     ``numba.cuda.as_cuda_array`` on a GPU (views either way: the kernel writes the tables in place)."""
-    tables, statics, flags, (record, ints, gains) = arguments
+    tables, statics, flags, (record, slots, ints, gains, streaming, tally) = arguments
     return (tuple(map(as_array, tables)), tuple(map(as_array, statics)), flags,
-            (record, as_array(ints), as_array(gains)))
+            (record, as_array(slots), as_array(ints), as_array(gains), streaming, tuple(map(as_array, tally))))
 
 
 def run_kernel(arguments: tuple, limit: int, sync_every: int, as_array, launch) -> tuple[int, float]:
@@ -81,7 +87,7 @@ def run_kernel(arguments: tuple, limit: int, sync_every: int, as_array, launch) 
     """
     if NUM_ACTIONS != 4:
         raise NotImplementedError(f"the compiled kernel is written for 4 actions, got NUM_ACTIONS = {NUM_ACTIONS}")
-    tables, _, _, (record, _, _) = arguments
+    tables, _, _, (record, _, _, _, _, _) = arguments
     clock = tables[8]  # [B] the runs' clocks
     arrays = as_arrays(arguments, as_array)
     began = time.perf_counter()
@@ -93,177 +99,61 @@ def run_kernel(arguments: tuple, limit: int, sync_every: int, as_array, launch) 
     return steps, time.perf_counter() - began
 
 
-def rounded_product(a, b):
-    """``a * b`` rounded to the type, never fused with a following add (kernels only).
-
-    The CPU code generator never fuses without fast-math; the GPU's does unless told,
-    which would change the last bit of a Q update: :mod:`legiq_torch.backends.cuda`
-    overloads this with the round-to-nearest product intrinsics.
-    """
-    return a * b
-
-
-@overload(rounded_product, target="generic")
-def _rounded_product_generic(a, b):
-    return lambda a, b: a * b
-
-
-# max and min as Python's builtins define them (the first of equal values); numba's CUDA
-# target of numba 0.68 cannot type the two-argument builtins in a kernel.
-@njit(cache=True)
-def _larger(a, b):
-    return b if b > a else a
-
-@njit(cache=True)
-def _smaller(a, b):
-    return b if b < a else a
-
-# The streams' hash: the core's own function, compiled (on an int64 holding a 32-bit word, whose
-# products with the 32-bit multipliers fit in 64 bits).
-_mix32 = njit(cache=True, inline="always")(mix32_int)
-
 @njit(cache=True, inline="always")
-def _word(key, counter):
-    """Word ``counter`` (``k * slots + slot``) of the stream with ``key``, as :func:`draw_words`."""
-    return _mix32(_mix32(counter & MASK32) ^ key)
-
-@njit(cache=True, inline="always")
-def _softplus(x, threshold):
-    return x if x > threshold else math.log1p(math.exp(x))
-
-@njit(cache=True, inline="always")
-def _log_legibility(x, t, here, start, normalize, prior, distances, known, counts, zero, inf):
-    """``log L(x, E)`` of the cell ``x`` with ``D[E, x]`` known (target ``E = here``), as
-    :func:`legiq_torch.core.scores.legibility_inputs` scores it: the section 3 score, or with
-    ``normalize`` its share over the known goals."""
-    gain_target = distances[here, start] - distances[here, x]
-    if not normalize:
-        return (gain_target - counts[t + 1]) + prior
-    # -logsumexp over the usable goals of gain_g - gain_E, as torch.logsumexp computes it
-    top = -inf
-    for g in range(known.shape[0]):
-        if known[g] and distances[g, x] != inf:
-            top = _larger(top, (distances[g, start] - distances[g, x]) - gain_target)
-    total = zero
-    for g in range(known.shape[0]):
-        if known[g] and distances[g, x] != inf:
-            total += math.exp(((distances[g, start] - distances[g, x]) - gain_target) - top)
-    return -(math.log(total) + top)
-
-@njit(cache=True, inline="always")
-def _log_softmax(values, tau, scores):
-    """``scores`` ``[4]`` ``= log_softmax(values / tau)`` of ``values`` ``[4]``, as
-    :func:`legiq_torch.core.legibility.log_softmax` computes it: ``v - logsumexp(v)``, the
-    log-sum-exp folded left by ``logaddexp(x, y) = max(x, y) + log1p(exp(-|x - y|))``."""
-    for a in range(4):
-        scores[a] = values[a] / tau
-    total = scores[0]
-    for a in range(1, 4):
-        total = _larger(total, scores[a]) + math.log1p(math.exp(-abs(total - scores[a])))
-    for a in range(4):
-        scores[a] = scores[a] - total
-
-@njit(cache=True, inline="always")
-def _score_actions(s, t, goal, num_known, explore, modified, q, feedback, distances, known, start,
-                   log_prior, options, constants, counts, scores):
-    """The action scores (highest wins) of one run (its tables ``q [Gq, S, 4]``, ``feedback [S, 4]``,
-    ``distances [G, S]``, ``known [G]``) in cell ``s`` at episode step ``t``, into ``scores`` ``[4]``:
-    :func:`legiq_torch.core.scores.exploit_scores` or :func:`~legiq_torch.core.scores.explore_scores`
-    (modified), the epsilon-greedy rule (original). ``options`` are the run's ``(normalize,
-    paper_squash, times_q, min_goals, policy, uniform, beta, tau)``, the shaping options as
-    :func:`~legiq_torch.agents.kernel_inputs.kernel_arguments` encodes them."""
-    _, zero, _, _, _, far, unseen, threshold, _, inf = constants
-    normalize, paper_squash, times_q, min_goals, policy, uniform, beta, tau = options
-    if not modified or (explore and uniform):  # the original's rule; explore_rule="uniform" explores as it does
-        for a in range(4):
-            scores[a] = zero if explore else q[0, s, a]
-        return
-    prior = log_prior[num_known]
-    here = _larger(goal, 0)
-    shaped = not explore and num_known >= min_goals
-    if shaped and policy:
-        _log_softmax(q[here, s], tau, scores)
-    for a in range(4):
-        x = feedback[s, a]
-        computable = x >= 0 and distances[here, _larger(x, 0)] != inf and goal >= 0
-        legibility = zero
-        if computable:
-            legibility = _log_legibility(x, t, here, start, normalize, prior, distances, known, counts, zero, inf)
-        if explore:
-            if x < 0:
-                scores[a] = unseen
-            elif goal < 0:
-                scores[a] = zero
-            else:
-                scores[a] = -legibility if computable else far
-        elif shaped:
-            weighted = rounded_product(beta, legibility if computable else prior)  # beta * l_a
-            if policy:
-                scores[a] = scores[a] + weighted
-            else:
-                scaled = q[here, s, a] / tau
-                squashed = -_softplus(scaled if paper_squash else -scaled, threshold)
-                scores[a] = weighted + squashed if computable or times_q else weighted
-        else:
-            scores[a] = q[here, s, a] if num_known > 0 else zero
-
-@njit(cache=True, inline="always")
-def _pick(scores, tolerance, key, base):
-    """:func:`legiq_torch.core.legibility.tie_break_argmax`: the best of ``scores`` ``[4]``, ties within
-    ``tolerance`` to the largest key (words ``base + 1 .. base + 4`` of the stream)."""
-    floor = _larger(_larger(scores[0], scores[1]), _larger(scores[2], scores[3])) - tolerance
-    action, ties = 0, 0
-    for a in range(4):
-        if scores[a] >= floor:
-            action, ties = a, ties + 1
-    if ties > 1:  # the tie-break keys are hashed only when they decide
-        best = -1
-        for a in range(4):
-            if scores[a] >= floor:
-                word = _word(key, base + 1 + a)
-                if word > best:
-                    action, best = a, word
-    return action
-
-@njit(cache=True, inline="always")
-def _observe(s, action, next_cell, goal_id, clock, episode_start, modified, relaxed, q, feedback, distances,
-             known, visit_clock, constants, counts):
-    """Every table update of one run's step ``(s, action) -> next_cell`` at its ``clock``."""
-    num_tables, num_states, num_actions = q.shape[0], q.shape[1], q.shape[2]
-    num_goals = known.shape[0]
-    reward, zero, alpha, gamma, _, _, _, _, one, inf = constants
+def _learn_q(s, action, next_cell, goal_id, modified, q, constants):
+    """The Q update of one run's step ``(s, action) -> next_cell`` in its tables ``q [Gq, S, 4]``:
+    each goal's table (modified, rewarded for its own goal), the one table (original)."""
+    reward, zero, alpha, gamma = constants[0], constants[1], constants[2], constants[3]
     entered = goal_id >= 0
-    for g in range(num_tables):
+    for g in range(q.shape[0]):
         hit = goal_id == g if modified else entered
         next_best = zero
         if not entered:
             next_best = q[g, next_cell, 0]
-            for a in range(1, num_actions):
-                next_best = _larger(next_best, q[g, next_cell, a])
+            for a in range(1, 4):
+                next_best = larger(next_best, q[g, next_cell, a])
         current = q[g, s, action]
         learned = (reward if hit else zero) + rounded_product(gamma, next_best)
         q[g, s, action] = current + rounded_product(alpha, learned - current)
-    new_transition = feedback[s, action] < 0
-    feedback[s, action] = next_cell
-    visit_clock[s] = clock
-    if not relaxed:
-        for g in range(num_goals):
-            here = distances[g, s]
-            if known[g] and here != inf and distances[g, next_cell] == inf:
-                distances[g, next_cell] = here + one
-    if entered:
-        known[goal_id] = True
-        for x in range(num_states):
-            if x == next_cell:
-                left = counts[0]
-            elif visit_clock[x] >= episode_start:
-                left = counts[clock + 1 - visit_clock[x]]
-            else:
-                continue
+
+@njit(cache=True)
+def _track(first, last, first_clock, path, goal_index, offset, relaxed, feedback, distances, known, visit_clock, one,
+           inf, counts):
+    """The agent's model of the grid after steps ``first .. last - 1`` of the episode's ``path``
+    (``[steps, 4]``: cell, action, next cell, ...; step ``i`` at clock ``first_clock + i``), one step at
+    a time: the feedback table ``F``, the visit clock, the known goals and the distances ``D`` (forward
+    along each step, backward from an entered goal: :func:`_enter_goal`, or relaxed to the fixed point)."""
+    for i in range(first, last):
+        s, action, next_cell = path[i, 0], path[i, 1], path[i, 2]
+        goal_id = goal_index[offset + next_cell]
+        new_transition = feedback[s, action] < 0
+        feedback[s, action] = next_cell
+        visit_clock[s] = first_clock + i
+        if not relaxed:
+            for g in range(known.shape[0]):
+                here = distances[g, s]
+                if known[g] and here != inf and distances[g, next_cell] == inf:
+                    distances[g, next_cell] = here + one
+        if goal_id >= 0:
+            _enter_goal(goal_id, next_cell, first_clock + i, path, i + 1, distances, known, visit_clock, counts)
+        if relaxed and (new_transition or goal_id >= 0):
+            _relax(feedback, distances, known, one)
+
+@njit(cache=True)
+def _enter_goal(goal_id, next_cell, clock, path, steps, distances, known, visit_clock, counts):
+    """Goal ``goal_id`` entered (in ``next_cell``) at ``clock`` by the last of the episode's ``steps`` steps
+    in ``path``: known, and ``D[goal, x] = min(D[goal, x], the steps from x's last leaving to the goal)``
+    for every cell ``x`` the episode left."""
+    known[goal_id] = True
+    if counts[0] < distances[goal_id, next_cell]:
+        distances[goal_id, next_cell] = counts[0]
+    first_clock = clock + 1 - steps
+    for i in range(steps):
+        x = path[i, 0]
+        if visit_clock[x] == first_clock + i and x != next_cell:  # x's last leaving
+            left = counts[steps - i]
             if left < distances[goal_id, x]:
                 distances[goal_id, x] = left
-    if relaxed and (new_transition or entered):
-        _relax(feedback, distances, known, one)
 
 @njit(cache=True)
 def _relax(feedback, distances, known, one):
@@ -281,34 +171,127 @@ def _relax(feedback, distances, known, one):
                 for a in range(num_actions):
                     x = feedback[s, a]
                     if x >= 0:
-                        best = _smaller(best, distances[g, x] + one)
+                        best = smaller(best, distances[g, x] + one)
                 if best < distances[g, s]:
                     distances[g, s] = best
                     changed = True
 
 @njit(cache=True)
-def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen):
-    """Run ``b`` up to batched step ``limit``: to the end of its episodes when ``learning``,
-    else (records only) its frozen state's decisions from its clock on.
+def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, model, path, path_gains, grid,
+                 outputs, metrics):
+    """The end of one run's episode ``e`` (or of its steps so far): its ``steps`` taken steps, from
+    ``first_clock`` and episode step ``first_step`` (``path [steps, 4]``: cell, action, next cell,
+    explore; ``path_gains [steps, G]``: each step's legibility gains), into the run's records
+    (where it keeps them) and its streamed tally (where on).
 
-    The step rule of every backend that compiles it: the CPU loop of :mod:`legiq_torch.backends.cpu` and the
-    GPU kernel of :mod:`legiq_torch.backends.cuda` (numba compiles this one function for
-    either target). ``tables``, ``statics``, ``flags`` and ``outputs`` are
-    :func:`~legiq_torch.agents.kernel_inputs.kernel_arguments`' as the launcher's arrays;
-    ``scores`` ``[4]`` and ``frozen`` ``[2, 4]`` (a finished
-    run's exploit and explore scores) are scratch. The run's scalars live in locals for
-    the whole loop (written back at its end), so that the compiler need not reload them
-    after every table store. That is why it stays one function of about 70 lines, over the
-    project's 60: split into calls, the loop's state would pass through memory each step."""
+    ``model`` is the run's ``(feedback, distances, known, visit_clock, relaxed, constants, counts)``,
+    ``grid`` its ``(goal_index, offset, home)``, ``outputs`` its ``(slot, ints, gains, streaming, tally,
+    b)`` and ``metrics`` ``(posterior, normalize, log_prior)``. With ``replay`` (the original, which
+    learns from ``Q`` alone) the agent's model of the grid follows the episode here, step by step
+    as the modified loop tracks it while it learns, filling ``path_gains`` on the way; else
+    ``num_known`` is the episode's known goals."""
+    feedback, distances, known, visit_clock, relaxed, constants, counts = model
+    goal_index, offset, home = grid
+    slot, ints, gains, streaming, tally, b = outputs
+    posterior, normalize, agent_prior = metrics
+    num_goals, one, inf = known.shape[0], constants[8], constants[9]
+    if replay:
+        num_known = 0
+        for g in range(num_goals):
+            if known[g]:
+                num_known += 1
+        if slot >= 0 or streaming:  # each step's gains before its own update: the steps one at a time
+            for i in range(steps):
+                for g in range(num_goals):
+                    path_gains[i, g] = distances[g, home] - distances[g, path[i, 2]]
+                _track(i, i + 1, first_clock, path, goal_index, offset, relaxed, feedback, distances, known,
+                       visit_clock, one, inf, counts)
+        else:
+            _track(0, steps, first_clock, path, goal_index, offset, relaxed, feedback, distances, known, visit_clock,
+                   one, inf, counts)
+    if slot >= 0:
+        for i in range(steps):
+            row, next_cell = ints[first_clock + i, slot], path[i, 2]
+            row[0], row[1], row[2], row[3], row[4] = 1, e, first_step + i, path[i, 0], path[i, 1]
+            row[5], row[6], row[7], row[8], row[9] = path[i, 3], goal, num_known, next_cell, goal_index[offset + next_cell]
+            for g in range(num_goals):
+                gains[first_clock + i, slot, g] = path_gains[i, g]
+    if streaming:
+        gstar = goal_index[offset + path[steps - 1, 2]]  # the goal the episode ended in, -1 none
+        tally[2][b, e] = larger(tally[2][b, e], gstar)
+        tally[3][b, e] += steps
+        for i in range(steps):
+            next_cell = path[i, 2]
+            tally_step(tally, b, e, gstar, goal, offset + next_cell, next_cell, first_step + i + 1, path[i, 3],
+                       num_known, path_gains[i], posterior, normalize, agent_prior)
+
+@njit(cache=True, inline="always")
+def _scalars(constants):
+    """The constants as a tuple of scalars: kept in registers, never reloaded after a table store."""
+    return (constants[0], constants[1], constants[2], constants[3], constants[4], constants[5], constants[6],
+            constants[7], constants[8], constants[9])
+
+@njit(cache=True)
+def _learn_original(b, tables, statics, flags, outputs, limit, scratch):
+    """Run ``b`` of the original algorithm to the end of its episodes (or batched step ``limit``).
+
+    Its decisions read ``Q`` alone, so the loop keeps only ``Q`` and the episode's path; the
+    model of the grid the metrics read (feedback, visit clock, distances, known goals) follows
+    once per episode (:func:`_end_episode`). The run's scalars live in locals for the whole loop."""
+    q, feedback, distances, known, target, cell, step, episode, clock, episode_start, visit_clock = tables
+    transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows = statics[:7]
+    _, relaxed, episodes, max_steps = flags
+    scores, _, path, path_gains = scratch
+    slots = 5 + known.shape[1]
+    constants = _scalars(statics[12])
+    zero, tolerance = constants[1], constants[4]
+    q_b, key, home, offset, eps_row = q[b], keys[b], start[b], row_offset[b], epsilon_rows[b]
+    model = (feedback[b], distances[b], known[b], visit_clock[b], relaxed, constants, statics[13])
+    kept = (outputs[1][b], outputs[2], outputs[3], outputs[4], outputs[5], b)
+    grid, metrics = (goal_index, offset, home), (statics[18], statics[8][b], statics[19])
+    s, t, e, k, began, goal = cell[b], step[b], episode[b], clock[b], episode_start[b], target[b]
+    steps, first_step = 0, t
+    while k < limit and e < episodes:
+        explore = word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
+        for a in range(4):
+            scores[a] = zero if explore else q_b[0, s, a]
+        action = pick(scores, tolerance, key, k * slots)
+        next_cell = transitions[(offset + s) * 4 + action]
+        goal_id = goal_index[offset + next_cell]
+        path[steps, 0], path[steps, 1], path[steps, 2], path[steps, 3] = s, action, next_cell, explore
+        steps += 1
+        k += 1
+        _learn_q(s, action, next_cell, goal_id, False, q_b, constants)
+        if goal_id >= 0 or t + 1 >= max_steps:
+            _end_episode(steps, k - steps, first_step, e, goal, 0, True, model, path, path_gains, grid, kept,
+                         metrics)
+            e, t, began, s, steps, first_step = e + 1, 0, k, home, 0, 0
+        else:
+            t, s = t + 1, next_cell
+    if steps:
+        _end_episode(steps, k - steps, first_step, e, goal, 0, True, model, path, path_gains, grid, kept,
+                     metrics)
+    cell[b], step[b], episode[b], clock[b], episode_start[b] = s, t, e, k, began
+
+@njit(cache=True)
+def _learn_modified(b, tables, statics, flags, outputs, limit, scratch):
+    """Run ``b`` of the modified algorithm to the end of its episodes (or batched step ``limit``):
+    its scores read the agent's model of the grid, tracked at every step; the records and the
+    streamed tally are written once per episode (:func:`_end_episode`). The run's scalars live in
+    locals for the whole loop (written back at its end), so that the compiler need not reload
+    them after every table store: that is why it stays one function over the project's 60 lines."""
     q, feedback, distances, known, target, cell, step, episode, clock, episode_start, visit_clock = tables
     (transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows, log_prior, normalize, paper_squash,
-     times_q, min_goals, constants, counts, policy, uniform, weight, temperature) = statics
-    modified, relaxed, episodes, max_steps = flags
-    record, ints, gains = outputs
-    num_actions, num_goals = q.shape[3], known.shape[1]
-    slots = 1 + num_actions + num_goals
-    constants = (constants[0], constants[1], constants[2], constants[3], constants[4], constants[5],
-                 constants[6], constants[7], constants[8], constants[9])  # scalars: never reloaded
+     times_q, min_goals, constants, counts, policy, uniform, weight, temperature) = statics[:18]
+    _, relaxed, episodes, max_steps = flags
+    scores, _, path, path_gains = scratch
+    keep = outputs[1][b] >= 0 or outputs[4]  # this run's steps are recorded or tallied
+    model = (feedback[b], distances[b], known[b], visit_clock[b], relaxed, _scalars(constants), counts)
+    kept = (outputs[1][b], outputs[2], outputs[3], outputs[4], outputs[5], b)
+    grid, metrics = (goal_index, row_offset[b], start[b]), (statics[18], normalize[b], statics[19])
+    num_goals = known.shape[1]
+    slots = 5 + num_goals
+    constants = _scalars(constants)
     q_b, feedback_b, distances_b, known_b, visit_b = q[b], feedback[b], distances[b], known[b], visit_clock[b]
     key, home, offset, eps_row = keys[b], start[b], row_offset[b], epsilon_rows[b]
     options = (normalize[b], paper_squash[b], times_q[b], min_goals[b], policy[b], uniform[b], weight[b],
@@ -318,41 +301,96 @@ def run_one(b, tables, statics, flags, outputs, limit, learning, scores, frozen)
     for g in range(num_goals):
         if known_b[g]:
             num_known += 1
-    if not learning and k < limit:  # a finished run's scores are the same at every step
-        for which in range(2):
-            _score_actions(s, t, goal, num_known, which == 1, modified, q_b, feedback_b, distances_b, known_b,
-                           home, log_prior, options, constants, counts, frozen[which])
-    while k < limit and (e < episodes or not learning):
-        if modified and learning and t == 0:  # a new episode's target: the known goal with the largest key
+    steps, first_step = 0, t
+    while k < limit and e < episodes:
+        if t == 0:  # a new episode's target: the known goal with the largest key
             goal, best = -1, -1
             for g in range(num_goals):
                 if known_b[g]:
-                    word = _word(key, k * slots + 1 + num_actions + g)
-                    if word > best:
-                        goal, best = g, word
-        explore = _word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
-        if learning:
-            _score_actions(s, t, goal, num_known, explore, modified, q_b, feedback_b, distances_b, known_b,
-                           home, log_prior, options, constants, counts, scores)
-        action = _pick(scores if learning else frozen[int(explore)], constants[4], key, k * slots)
-        next_cell = transitions[(offset + s) * num_actions + action]
+                    drawn = word(key, k * slots + 5 + g)
+                    if drawn > best:
+                        goal, best = g, drawn
+        explore = word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
+        score_actions(s, t, goal, num_known, explore, True, q_b, feedback_b, distances_b, known_b, home, log_prior,
+                       options, constants, counts, scores)
+        action = pick(scores, constants[4], key, k * slots)
+        next_cell = transitions[(offset + s) * 4 + action]
         goal_id = goal_index[offset + next_cell]
-        if record:
-            row = ints[k, b]
-            row[0], row[1], row[2], row[3], row[4] = learning, e, t, s, action
-            row[5], row[6], row[7], row[8], row[9] = explore, goal, num_known, next_cell, goal_id
+        path[steps, 0], path[steps, 1], path[steps, 2], path[steps, 3] = s, action, next_cell, explore
+        if keep:
             for g in range(num_goals):
-                gains[k, b, g] = distances_b[g, home] - distances_b[g, next_cell]
+                path_gains[steps, g] = distances_b[g, home] - distances_b[g, next_cell]
+        steps += 1
         k += 1
-        if not learning:
-            continue
-        if goal_id >= 0 and not known_b[goal_id]:
-            num_known += 1
-        _observe(s, action, next_cell, goal_id, k - 1, began, modified, relaxed, q_b, feedback_b,
-                 distances_b, known_b, visit_b, constants, counts)
+        new_goal = goal_id >= 0 and not known_b[goal_id]
+        _learn_q(s, action, next_cell, goal_id, True, q_b, constants)
+        _track(steps - 1, steps, k - steps, path, goal_index, offset, relaxed, feedback_b, distances_b, known_b,
+               visit_b, constants[8], constants[9], counts)
         if goal_id >= 0 or t + 1 >= max_steps:
-            e, t, began, s = e + 1, 0, k, home
+            if keep:
+                _end_episode(steps, k - steps, first_step, e, goal, num_known, False, model, path, path_gains,
+                             grid, kept, metrics)
+            num_known += new_goal
+            e, t, began, s, steps, first_step = e + 1, 0, k, home, 0, 0
         else:
             t, s = t + 1, next_cell
-    if learning:
-        cell[b], step[b], episode[b], clock[b], episode_start[b], target[b] = s, t, e, k, began, goal
+    if steps and keep:
+        _end_episode(steps, k - steps, first_step, e, goal, num_known, False, model, path, path_gains, grid,
+                     kept, metrics)
+    cell[b], step[b], episode[b], clock[b], episode_start[b], target[b] = s, t, e, k, began, goal
+
+@njit(cache=True)
+def _record_frozen(b, tables, statics, flags, outputs, limit, scratch):
+    """The records of run ``b`` after its last episode, to batched step ``limit``: its frozen state's
+    decisions (its exploit and explore scores are the same at every step), as the torch loop
+    records a finished run's rows."""
+    q, feedback, distances, known, target, cell, step, episode, clock, _, _ = tables
+    transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows, log_prior = statics[:8]
+    constants, counts = _scalars(statics[12]), statics[13]
+    options = (statics[8][b], statics[9][b], statics[10][b], statics[11][b], statics[14][b], statics[15][b],
+               statics[16][b], statics[17][b])
+    modified = flags[0]
+    _, slots, ints, gains, _, _ = outputs
+    _, frozen, _, _ = scratch
+    slot, num_goals = slots[b], known.shape[1]
+    s, t, e, k, goal, key, home, offset = cell[b], step[b], episode[b], clock[b], target[b], keys[b], start[b], \
+        row_offset[b]
+    if slot < 0 or k >= limit:
+        return
+    num_known = 0
+    for g in range(num_goals):
+        if known[b, g]:
+            num_known += 1
+    for which in range(2):
+        score_actions(s, t, goal, num_known, which == 1, modified, q[b], feedback[b], distances[b], known[b], home,
+                       log_prior, options, constants, counts, frozen[which])
+    while k < limit:
+        explore = word(key, k * (5 + num_goals)) / 4294967296.0 < epsilon[epsilon_rows[b] + e]
+        action = pick(frozen[int(explore)], constants[4], key, k * (5 + num_goals))
+        next_cell = transitions[(offset + s) * 4 + action]
+        row = ints[k, slot]
+        row[0], row[1], row[2], row[3], row[4] = 0, e, t, s, action
+        row[5], row[6], row[7], row[8], row[9] = explore, goal, num_known, next_cell, goal_index[offset + next_cell]
+        for g in range(num_goals):
+            gains[k, slot, g] = distances[b, g, home] - distances[b, g, next_cell]
+        k += 1
+
+@njit(cache=True)
+def run_one(b, tables, statics, flags, outputs, limit, learning, scratch):
+    """Run ``b`` up to batched step ``limit``: to the end of its episodes when ``learning``
+    (:func:`_learn_modified` or :func:`_learn_original`, each algorithm's own loop), else its
+    records past its end (:func:`_record_frozen`).
+
+    The step rule of every backend that compiles it: the CPU loop of :mod:`legiq_torch.backends.cpu` and the
+    GPU kernel of :mod:`legiq_torch.backends.cuda` (numba compiles this one function for
+    either target). ``tables``, ``statics``, ``flags`` and ``outputs`` are
+    :func:`~legiq_torch.agents.kernel_inputs.kernel_arguments`' as the launcher's arrays;
+    ``scratch`` is the run's ``(scores [4], frozen [2, 4], path [max_steps, 4] int32,
+    path_gains [max_steps, G] float32)``: the step's scores, a finished run's exploit and explore
+    scores, and the episode's steps."""
+    if not learning:
+        _record_frozen(b, tables, statics, flags, outputs, limit, scratch)
+    elif flags[0]:
+        _learn_modified(b, tables, statics, flags, outputs, limit, scratch)
+    else:
+        _learn_original(b, tables, statics, flags, outputs, limit, scratch)

@@ -38,8 +38,9 @@ prepare_numba()  # before numba loads and the kernels are decorated: a bad NUMBA
 from numba import cuda, types  # noqa: E402
 from numba.core.extending import overload  # noqa: E402
 
-from legiq_torch.backends.cpu_kernel import rounded_product, run_kernel, run_one  # noqa: E402
+from legiq_torch.backends.cpu_kernel import run_kernel, run_one  # noqa: E402
 from legiq_torch.backends.selection import cuda_simulated  # noqa: E402
+from legiq_torch.backends.step_scores import rounded_product  # noqa: E402
 
 THREADS_PER_BLOCK = 64  # runs per block: one thread each
 
@@ -55,12 +56,13 @@ if not cuda_simulated():  # the simulator runs the CPU build, whose product is a
 @cuda.jit
 def _kernel(tables, statics, flags, outputs, launch):
     """:func:`~legiq_torch.backends.cpu_kernel.run_one` for run ``b``, this thread's. ``launch`` is
-    ``(limit, learning, scratch [B, 3, 4])``: a tuple, which reaches the kernel as it is
-    under the simulator too (a bare array would arrive there as a simulated device array)."""
-    limit, learning, scratch = launch
+    ``(limit, learning, scores [B, 3, 4], path [B, max_steps, 4], path_gains [B, max_steps, G])``: a
+    tuple, which reaches the kernel as it is under the simulator too (a bare array would arrive there
+    as a simulated device array)."""
+    limit, learning, scores, path, path_gains = launch
     b = cuda.grid(1)
-    if b < scratch.shape[0]:
-        run_one(b, tables, statics, flags, outputs, limit, learning, scratch[b, 0], scratch[b, 1:])
+    if b < scores.shape[0]:
+        run_one(b, tables, statics, flags, outputs, limit, learning, (scores[b, 0], scores[b, 1:], path[b], path_gains[b]))
 
 
 def run_cuda(arguments: tuple, limit: int, sync_every: int) -> tuple[int, float]:
@@ -84,11 +86,14 @@ def run_cuda(arguments: tuple, limit: int, sync_every: int) -> tuple[int, float]
         raise ValueError(f"backend='cuda': expected a learner on a CUDA device, got {str(q.device)!r}")
     as_array = cuda.as_cuda_array if on_gpu else torch.Tensor.numpy  # the simulator's device memory is the host's
     batch = q.shape[0]
-    scratch = as_array(torch.empty(batch, 3, 4, dtype=q.dtype, device=q.device))  # [B, 3, 4]
+    max_steps, num_goals = arguments[2][3], arguments[0][3].shape[1]
+    scratch = (as_array(torch.empty(batch, 3, 4, dtype=q.dtype, device=q.device)),  # [B, 3, 4] each run's scores
+               as_array(torch.empty(batch, max_steps, 4, dtype=torch.int32, device=q.device)),  # its episode's steps
+               as_array(torch.empty(batch, max_steps, num_goals, dtype=torch.float32, device=q.device)))  # and gains
     blocks = -(-batch // THREADS_PER_BLOCK)
 
     def launch(arrays, limit_: int, learning: bool) -> None:
-        _kernel[blocks, THREADS_PER_BLOCK](*arrays, (limit_, learning, scratch))
+        _kernel[blocks, THREADS_PER_BLOCK](*arrays, (limit_, learning, *scratch))
         cuda.synchronize()
 
     return run_kernel(arguments, limit, sync_every, as_array, launch)

@@ -19,7 +19,7 @@ import torch
 from legiq_torch import load_task, paper_task
 from legiq_torch.agents.kernel_inputs import kernel_arguments
 from legiq_torch.agents.learners import make_learner
-from legiq_torch.backends import cpu_kernel, selection
+from legiq_torch.backends import selection, step_scores
 from legiq_torch.backends.numba_environment import cache_folder
 from legiq_torch.backends.cpu import run_compiled
 from legiq_torch.core.config import paper_config
@@ -170,9 +170,9 @@ def test_compile_command_fills_the_cache_and_says_so(capsys):
 
 
 def test_the_kernels_hash_is_the_cores_mix32_int_compiled():
-    assert cpu_kernel._mix32.py_func is mix32_int  # one definition of the streams' hash
+    assert step_scores._mix32.py_func is mix32_int  # one definition of the streams' hash
     for word in (0, 1, 0x9E3779B9, 0xFFFFFFFF, 123456789):
-        assert cpu_kernel._mix32(word) == mix32_int(word)
+        assert step_scores._mix32(word) == mix32_int(word)
 
 
 def test_the_cpu_launcher_takes_the_kernels_arrays_and_returns_the_step_count():

@@ -38,6 +38,7 @@ _EXPORTS = {
     "kernel_arguments": "kernel_inputs",
     "load_collector_state": "checkpoints",
     "make_learner": "learners",
+    "recorded_runs": "learners",
     "make_policy": "policy_modules",
     "plain_state": "checkpoints",
     "require": "checks",

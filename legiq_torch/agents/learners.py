@@ -41,6 +41,7 @@ from legiq_torch.core.tasks import task_signature
 from legiq_torch.core.grid import GridParams, episode_end, goal_reward, goal_rewards, grid_step
 from legiq_torch.core.scores import ShapingOptions, legibility_gains
 from legiq_torch.core.progress import progress_bar
+from legiq_torch.results.metrics import StepTally, records_tally
 from legiq_torch.results.step_records import StepRecords
 from legiq_torch.core.step_rule import EpisodeContext, choose_action, learn
 from legiq_torch.core.tasks import Task
@@ -80,6 +81,8 @@ class LearningResult:
         steps: ``K``.
         agent_steps: steps actually taken, summed over runs.
         wall_seconds: the loop's wall time.
+        tally: with ``run(tally=True)``, the :class:`~legiq_torch.results.metrics.StepTally` of every
+            run's taken steps (what :func:`~legiq_torch.results.metrics.metrics_of_tally` reads), else ``None``.
     """
 
     state: AgentState
@@ -88,6 +91,7 @@ class LearningResult:
     steps: int
     agent_steps: int
     wall_seconds: float
+    tally: StepTally | None = None
 
 
 class TabularLearner(nn.Module):
@@ -178,13 +182,16 @@ class TabularLearner(nn.Module):
         max_batched_steps: int | None = None,
         backend: str = "torch",
         threads: int | None = None,
+        tally: bool = False,
     ) -> LearningResult:
         """Runs every run to the end of its episodes with the fast loop
         (or resumes it, from a learner that stopped early or was loaded from a
         ``state_dict``).
 
         Args:
-            record: keep the per-step records (``[K, B]`` buffers).
+            record: keep the per-step records: of every run (``True``, ``[K, B]``), of none
+                (``False``) or of the runs (batch indices) listed (``[K, R]``, their ``run`` column
+                the batch index).
             progress: show a tqdm bar; by default only on a terminal.
             sync_every: batched steps between checks that some run is still
                 learning (the loop's only host-device synchronisation); the
@@ -202,6 +209,9 @@ class TabularLearner(nn.Module):
             threads: the ``"compiled"`` backend's CPU threads (the runs are split
                 between them; the results do not depend on the count); by default
                 :func:`legiq_torch.backends.selection.threads`, every core numba sees.
+            tally: also tally every run's taken steps for the metrics (``result.tally``): streamed
+                by the compiled backends as they learn (no records needed; memory per run does not
+                grow with the steps), from every run's records after the torch loop.
 
         Raises:
             RuntimeError: every run has already completed its episodes.
@@ -219,22 +229,38 @@ class TabularLearner(nn.Module):
         if limit <= 0 or not bool((tables.episode < cfg.episodes).any()):
             raise RuntimeError("run: every run has already completed its episodes; make a new learner")
         selected = select_backend(backend, self.device, self.agent.options)
-        ints, gains = self._allocate_records(limit, selected) if record else (None, None)
+        recorded = recorded_runs(record, self.params.batch_size)  # [R] the runs whose records are kept
+        return self._learn(selected, recorded, tally, (first, limit, sync_every), progress, label, threads)
+
+    def _learn(self, selected: str, recorded: torch.Tensor, tally: bool, steps: tuple, progress: bool | None,
+               label: str | None, threads: int | None) -> LearningResult:
+        """:meth:`run` on backend ``selected`` from ``steps`` ``(first, limit, sync_every)``, keeping the
+        ``recorded`` runs' records and, with ``tally``, every run's tally."""
+        cfg, (first, limit, sync_every) = self.config, steps
+        from_records = tally and selected == "torch"  # the torch loop's tally: a walk over every run's records
+        kept = torch.arange(self.params.batch_size) if from_records else recorded
+        ints, gains = self._allocate_records(limit, selected, len(kept)) if len(kept) else (None, None)
+        streamed = StepTally.zeros(self.params.batch_size, cfg.episodes, self.params.num_states) \
+            if tally and not from_records else None
         if selected == "torch":
             k, wall = self._run_torch_loop(ints, gains, first, limit, sync_every, progress, label)
         else:
-            k, wall = self._run_compiled_loop(selected, ints, gains, first, limit, sync_every, threads)
-        records = StepRecords.from_buffers(ints[:k], gains[:k], RECORD_FIELDS) if record else None
-        return LearningResult(self.state, records, cfg.episodes, k, int(tables.clock.sum()), wall)
+            k, wall = self._run_compiled_loop(selected, (ints, gains, kept, streamed), first, limit, sync_every,
+                                              threads)
+        records = StepRecords.from_buffers(ints[:k], gains[:k], RECORD_FIELDS, kept) if len(kept) else None
+        if from_records:
+            streamed = records_tally(records, self.params, cfg.episodes, self.agent.options.normalize)
+            records = None if not len(recorded) else records if len(recorded) == len(kept) else records[:, recorded]
+        return LearningResult(self.state, records, cfg.episodes, k, int(self.agent.clock.sum()), wall, streamed)
 
-    def _allocate_records(self, limit: int, selected: str) -> tuple[torch.Tensor, torch.Tensor]:
-        """The record buffers of :meth:`run` on backend ``selected``: ``ints`` ``[limit, B,
-        len(RECORD_FIELDS)]`` (int16 where every field fits, else int32) and ``gains`` ``[limit, B, G]`` float32."""
+    def _allocate_records(self, limit: int, selected: str, runs: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The record buffers of :meth:`run` on backend ``selected`` for ``runs`` runs: ``ints`` ``[limit, runs,
+        len(RECORD_FIELDS)]`` (int16 where every field fits, else int32) and ``gains`` ``[limit, runs, G]`` float32."""
         grid, cfg = self.params, self.config
         # Every field fits 16 bits while cells, episodes and steps stay below 2**15.
         small = max(grid.num_states, cfg.episodes, cfg.max_steps) < 1 << 15
         dtype = torch.int16 if small else torch.int32
-        shapes = [(limit, grid.batch_size, len(RECORD_FIELDS)), (limit, grid.batch_size, grid.num_goals)]
+        shapes = [(limit, runs, len(RECORD_FIELDS)), (limit, runs, grid.num_goals)]
         # [K, B] views either way; the CPU kernel writes one run's steps at a time, so each run's
         # steps lie together in memory there, and each batched step's elsewhere (one row per step)
         order = (1, 0, 2) if selected == "compiled" else (0, 1, 2)
@@ -242,15 +268,21 @@ class TabularLearner(nn.Module):
                        for shape, kind in zip(shapes, (dtype, torch.float32)))
         return ints, gains
 
-    def _run_compiled_loop(self, selected: str, ints: torch.Tensor | None, gains: torch.Tensor | None, first: int,
-                           limit: int, sync_every: int, threads: int | None) -> tuple[int, float]:
-        """:meth:`run` on the compiled backend ``selected`` (``"compiled"`` or ``"cuda"``): ``(K, wall_seconds)``."""
+    def _run_compiled_loop(self, selected: str, outputs: tuple, first: int, limit: int, sync_every: int,
+                           threads: int | None) -> tuple[int, float]:
+        """:meth:`run` on the compiled backend ``selected`` (``"compiled"`` or ``"cuda"``), writing ``outputs``
+        (``(ints, gains, kept, tally)``: the record buffers of the ``kept`` runs, the tally or ``None``):
+        ``(K, wall_seconds)``."""
         if first:
             raise ValueError(f"backend: the {selected} loop starts fresh learners only; resume with backend='torch'")
         unsupported = compiled_unsupported(self.agent.options)
         if unsupported:
             raise ValueError(f"backend: {unsupported}; use backend='torch'")
-        arguments = kernel_arguments(self, ints, gains)
+        ints, gains, kept, tally = outputs
+        slots = torch.full((self.params.batch_size,), -1, dtype=torch.int64)
+        slots[kept] = torch.arange(len(kept))
+        arrays = None if tally is None else [torch.from_numpy(a).to(self.device) for a in tally.arrays()]
+        arguments = kernel_arguments(self, ints, gains, slots.to(self.device), arrays)
         if selected == "compiled":
             from legiq_torch.backends.cpu import run_compiled  # deferred: loads numba, which the torch loop never does
 
@@ -259,6 +291,9 @@ class TabularLearner(nn.Module):
             from legiq_torch.backends.cuda import run_cuda  # deferred: loads numba and numba.cuda (0.1 s more)
 
             k, wall = run_cuda(arguments, limit, sync_every)
+        if arrays is not None and self.device.type != "cpu":  # on the CPU the kernel wrote the tally's own arrays
+            for mine, written in zip(tally.arrays(), arrays):
+                mine[...] = written.cpu().numpy()
         self.agent.decision_step.fill_(k)
         return k, wall
 
@@ -372,6 +407,21 @@ class LegibleQLearner(TabularLearner):
     """The paper's modified algorithm (:class:`~legiq_torch.agents.tabular_agent.LegibleAgent`) with the fast loop."""
 
     algorithm = "modified"
+
+
+def recorded_runs(record: bool | Sequence[int], batch: int) -> torch.Tensor:
+    """``[R]`` the batch indices whose records :meth:`TabularLearner.run` keeps for its ``record``.
+
+    Examples:
+        >>> recorded_runs(True, 3).tolist(), recorded_runs(False, 3).tolist(), recorded_runs([2, 0], 3).tolist()
+        ([0, 1, 2], [], [0, 2])
+    """
+    if isinstance(record, bool):
+        return torch.arange(batch) if record else torch.zeros(0, dtype=torch.int64)
+    runs = sorted({int(r) for r in record})
+    if runs and not 0 <= runs[0] <= runs[-1] < batch:
+        raise ValueError(f"record: expected run indices in 0 .. {batch - 1}, got {list(record)!r}")
+    return torch.tensor(runs, dtype=torch.int64)
 
 
 def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLearner:

@@ -41,10 +41,12 @@ def _rounded_product_generic(a, b):
 # target of numba 0.68 cannot type the two-argument builtins in a kernel.
 @njit(cache=True)
 def larger(a, b):
+    """``max(a, b)`` as Python's builtin: ``a`` where they are equal."""
     return b if b > a else a
 
 @njit(cache=True)
 def smaller(a, b):
+    """``min(a, b)`` as Python's builtin: ``a`` where they are equal."""
     return b if b < a else a
 
 # The streams' hash: the core's own function, compiled (on an int64 holding a 32-bit word, whose

@@ -41,6 +41,7 @@ _EXPORTS = {
     "loop_identity": "run",
     "loop_label": "run",
     "loop_peak_bytes": "run",
+    "trajectory_runs": "run",
     "loop_run_ids": "run",
     "probe_cluster": "ray_engine",
     "raise_on_sigterm": "local_engine",

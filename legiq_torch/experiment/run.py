@@ -41,7 +41,7 @@ from legiq_torch.experiment.local_engine import available_bytes, fit_workers, ru
 from legiq_torch.experiment.ray_engine import RayEngine
 from legiq_torch.experiment.run_ids import run_id, task_indices
 from legiq_torch.experiment.spec import WHERE_IT_RAN, Configuration, ExperimentSpec, Job, experiment_jobs
-from legiq_torch.results.metrics import run_episodes, run_metrics
+from legiq_torch.results.metrics import metrics_of_tally, run_episodes
 from legiq_torch.results.result_cells import cell_values, summarize_cell
 from legiq_torch.results.schema import ROLES as ROLE_ORDER
 from legiq_torch.results.schema import SCHEMA, cell_id
@@ -64,18 +64,36 @@ def run_size(spec: ExperimentSpec, size: int, configurations: list[Configuration
     shaping = ShapingOptions.per_run([ShapingOptions(**c.config.shaping()) for c in per_run], spec.device)
     learner = make_learner(tasks, config, len(per_run), seed=spec.seed, run_ids=run_ids, task_id=task_id,
                            device=spec.device, shaping=shaping, decays=[c.config.decay for c in per_run])
-    result = learner.run(progress=progress, label=f"{config.algorithm} N={size} x{len(configurations)}",
-                         backend=spec.backend)
+    shown = trajectory_runs(configurations, len(tasks))
+    result = learner.run(record=shown, tally=True, progress=progress, backend=spec.backend,
+                         label=f"{config.algorithm} N={size} x{len(configurations)}")
     state_bytes = sum(getattr(learner.state, f.name).nbytes for f in fields(learner.state)
                       if isinstance(getattr(learner.state, f.name), torch.Tensor)) / len(per_run)
     cells, first = [], 0
-    for c in configurations:  # the metrics of one configuration at a time bound the memory
+    for c in configurations:
         width = c.runs * len(tasks)
-        metrics = run_metrics(result.records[:, first : first + width], learner.params, config.episodes,
-                              shaping.normalize)
+        metrics = metrics_of_tally(result.tally.columns(first, first + width), learner.params, config.episodes)
         cells += _cells_of(spec, size, c, metrics, first, learner, result.records, state_bytes)
         first += width
     return cells, result.wall_seconds
+
+
+def trajectory_runs(configurations: list[Configuration], tasks: int) -> list[int]:
+    """The batch indices of the runs whose trajectories the cells show (the first run of each task of
+    each main configuration), the only runs whose step records a loop keeps.
+
+    Examples:
+        >>> from legiq_torch.core.config import paper_config
+        >>> main, other = (Configuration(paper_config("original", 3), runs=4, role=role) for role in ("main", "control"))
+        >>> trajectory_runs([other, main], 2)
+        [8, 12]
+    """
+    shown, first = [], 0
+    for c in configurations:
+        if c.role == "main":
+            shown += [first + i * c.runs for i in range(tasks)]
+        first += c.runs * tasks
+    return shown
 
 
 def loop_run_ids(spec: ExperimentSpec, size: int, configurations: list[Configuration]) -> list[int]:
@@ -125,7 +143,8 @@ def _cells_of(spec: ExperimentSpec, size: int, c: Configuration, metrics: dict, 
         }
         if c.role == "main":
             cell["sums"]["q"] = learner.state.q[cols].to(torch.float64).sum(dim=0).tolist()
-            cell["trajectory"] = _early_and_late(run_episodes(records, cols.start))
+            column = records["run"][0].tolist().index(cols.start)  # the run's column among the recorded ones
+            cell["trajectory"] = _early_and_late(run_episodes(records, column))
         cells.append(summarize_cell(cell))
     return cells
 
@@ -194,8 +213,8 @@ def _run_job(spec: ExperimentSpec, job: Job, progress: bool | None = False) -> t
 # working copies). Measured at N = 9 with the vectorised tally (the metrics
 # without numba): 2.8 to 2.9 (classic, 300 runs); 2.8 for the modified loop of
 # 2000 runs x 3 tasks (8.8 GiB over the worker's base against a 3.1 GiB
-# buffer: 1.5 MiB per run). The compiled walk copies no steps, so with numba
-# this is an upper bound.
+# buffer: 1.5 MiB per run). The torch loop keeps every run's records for the
+# tally; the compiled loops stream it and keep a few runs' records only.
 METRICS_PEAK = 3.0
 
 
@@ -206,7 +225,12 @@ def loop_peak_bytes(spec: ExperimentSpec, job: Job) -> int:
     steps = config.episodes * config.max_steps  # the record buffer's rows
     itemsize = 2 if max(size * size, config.episodes, config.max_steps) < 1 << 15 else 4  # as the learner packs them
     per_step = sum(len(RECORD_FIELDS) * itemsize + 4 * layout_task(name, size).num_goals for name in spec.tasks)
-    return int(METRICS_PEAK * steps * per_step * sum(c.runs for c in configurations))
+    runs = sum(c.runs for c in configurations)
+    if loop_backend(spec, job) == "torch":
+        return int(METRICS_PEAK * steps * per_step * runs)
+    tally = 8 * (30 + 4 * config.episodes + 6 * size * size)  # a run's StepTally: sums, episodes, grids
+    shown = len(trajectory_runs(configurations, 1))  # the recorded runs per task
+    return int(METRICS_PEAK * steps * per_step * shown + tally * runs * len(spec.tasks))
 
 
 def loop_backend(spec: ExperimentSpec, job: Job) -> str:

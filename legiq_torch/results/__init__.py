@@ -33,6 +33,7 @@ _EXPORTS = {
     "paired": "statistics",
     "ratio_of_estimates": "statistics",
     "run_episodes": "metrics",
+    "records_tally": "metrics",
     "run_metrics": "metrics",
     "short": "result_cells",
     "step_legibility": "metrics",

@@ -156,6 +156,31 @@ class StepTally:
     episode_sums: np.ndarray
     episode_counts: np.ndarray
 
+    @classmethod
+    def zeros(cls, runs: int, episodes: int, states: int) -> "StepTally":
+        """The tally of no step of ``runs`` runs (goals -1: none entered)."""
+        sums = (len(READINGS), len(MASKS), runs)
+        return cls(np.zeros(sums), np.zeros(sums), np.full((runs, episodes), -1, dtype=np.int64),
+                   np.zeros((runs, episodes)), np.zeros((2, runs, states)), np.zeros((4, runs, states)),
+                   np.zeros((runs, episodes)), np.zeros((runs, episodes)))
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The eight arrays in field order (the order the compiled loop and walk write them)."""
+        return (self.sums, self.counts, self.goals, self.episode_steps, self.grid_sums, self.grid_counts,
+                self.episode_sums, self.episode_counts)
+
+    def columns(self, first: int, last: int) -> "StepTally":
+        """The tally of runs ``first .. last - 1`` (views).
+
+        Examples:
+            >>> StepTally.zeros(4, 2, 3).columns(1, 3).grid_counts.shape
+            (4, 2, 3)
+        """
+        runs = slice(first, last)
+        return StepTally(self.sums[..., runs], self.counts[..., runs], self.goals[runs], self.episode_steps[runs],
+                         self.grid_sums[:, runs], self.grid_counts[:, runs], self.episode_sums[runs],
+                         self.episode_counts[runs])
+
 
 # The step masks of each reading's sums: exploit with every goal known, exploit with one goal known,
 # exploit, explore, every step.
@@ -210,13 +235,8 @@ def compiled_tally(records: Records, params: GridParams, episodes: int, normaliz
     per_run = (normalize.cpu() if isinstance(normalize, torch.Tensor) else torch.tensor(bool(normalize)).expand(total))
     statics = (params.observer_posterior.cpu().to(torch.float64).numpy(), params.row_offset.cpu().numpy(),
                per_run.to(torch.bool).contiguous().numpy(), log_prior_table(num_goals, torch.float64).numpy())
-    tally = StepTally(np.zeros((len(READINGS), len(MASKS), runs)), np.zeros((len(READINGS), len(MASKS), runs)),
-                      np.full((runs, episodes), -1, dtype=np.int64), np.zeros((runs, episodes)),
-                      np.zeros((2, runs, num_states)), np.zeros((4, runs, num_states)), np.zeros((runs, episodes)),
-                      np.zeros((runs, episodes)))
-    outputs = (tally.sums, tally.counts, tally.goals, tally.episode_steps, tally.grid_sums, tally.grid_counts,
-               tally.episode_sums, tally.episode_counts)
-    walk_over_threads(runs, tuple(columns), gains, statics, outputs)
+    tally = StepTally.zeros(runs, episodes, num_states)
+    walk_over_threads(runs, tuple(columns), gains, statics, tally.arrays())
     return tally
 
 
@@ -271,6 +291,13 @@ def run_metrics(
         (steps entering each cell) and ``legibility_exploit``,
         ``legibility_explore`` (their summed observer legibility).
     """
+    return metrics_of_tally(records_tally(records, params, episodes, normalize), params, episodes)
+
+
+def records_tally(records: Records, params: GridParams, episodes: int,
+                  normalize: bool | torch.Tensor = False) -> StepTally:
+    """The :class:`StepTally` of ``records`` (as :func:`run_metrics` takes them): :func:`compiled_tally`
+    where numba imports, else :func:`vectorized_tally`."""
     runs = records.batch_size[1]
     first = int(records["run"][0, 0])
     if isinstance(normalize, torch.Tensor):
@@ -278,12 +305,10 @@ def run_metrics(
         if bool((mine == mine[0]).all()):
             normalize = bool(mine[0])  # one option for every run here: the agent's score computed once, not both ways
     if compiled_available():
-        tally = compiled_tally(records, params, episodes, normalize)
-    else:
-        steps = taken_steps(records)
-        steps["column"] = steps["run"].long() - first  # the run's column in ``records``
-        tally = vectorized_tally(steps, params, runs, episodes, normalize)
-    return metrics_of_tally(tally, params, episodes)
+        return compiled_tally(records, params, episodes, normalize)
+    steps = taken_steps(records)
+    steps["column"] = steps["run"].long() - first  # the run's column in ``records``
+    return vectorized_tally(steps, params, runs, episodes, normalize)
 
 
 def metrics_of_tally(tally: StepTally, params: GridParams, episodes: int) -> dict[str, np.ndarray]:

@@ -51,11 +51,13 @@ class StepRecords(Mapping):
         self._batch_dims = batch_dims
 
     @classmethod
-    def from_buffers(cls, ints: torch.Tensor, gains: torch.Tensor, fields: tuple[str, ...]) -> "StepRecords":
+    def from_buffers(cls, ints: torch.Tensor, gains: torch.Tensor, fields: tuple[str, ...],
+                     runs: torch.Tensor | None = None) -> "StepRecords":
         """The records of ``ints`` ``[K, B, len(fields)]`` and ``gains`` ``[K, B, G]``, with ``reward``
-        and ``run`` (the batch column) added."""
+        and ``run`` (each column's run: ``runs`` ``[B]``, by default the column's own index) added."""
         written = {name: ints[..., i] for i, name in enumerate(fields)}
-        run = torch.arange(ints.shape[1], device=ints.device).expand(ints.shape[:2])
+        runs = torch.arange(ints.shape[1]) if runs is None else runs
+        run = runs.to(ints.device).expand(ints.shape[:2])
         return cls(written, {"legibility_gain": gains, "run": run})
 
     def written(self, name: str) -> torch.Tensor:

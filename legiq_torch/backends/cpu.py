@@ -80,6 +80,6 @@ def _runs(first, last, tables, statics, flags, outputs, limit, learning):
     """:func:`~legiq_torch.backends.cpu_kernel.run_one` for runs ``first .. last - 1``: one CPU thread's share."""
     scores = np.empty((3, 4), tables[0].dtype)  # run_one's scores and frozen scores
     path = np.empty((flags[3], 4), np.int32)  # [max_steps, 4] an episode's steps
-    path_gains = np.empty((flags[3], tables[3].shape[1]), np.float32)  # [max_steps, G] and their gains
+    path_gains = np.empty((flags[3], 1, tables[3].shape[1]), np.float32)  # [max_steps, 1, G] and their gains
     for b in range(first, last):
         run_one(b, tables, statics, flags, outputs, limit, learning, (scores[0], scores[1:], path, path_gains))

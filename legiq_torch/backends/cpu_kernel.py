@@ -42,6 +42,11 @@ near-tie: float32 results are statistically equivalent to the torch loop's,
 not bitwise (tested: most runs identical, the rest within sampling noise).
 The streamed tally equals the compiled walk's over the same steps' records, bit for bit (tested).
 
+The kernels compile without numba's reference counting (``_nrt=False``): they allocate nothing
+(the launchers pass every array, scratch included), and the counted references of the arrays they
+view and pass cost most of a step (classic 9 on one core: the original 6 -> 39 M agent-steps per
+CPU second, the modified 3 -> 15 M, with the per-algorithm loops; measured).
+
 Importing this module imports numba (the ``compiled`` extra): the learners import
 it only when a compiled backend runs.
 """
@@ -99,7 +104,7 @@ def run_kernel(arguments: tuple, limit: int, sync_every: int, as_array, launch) 
     return steps, time.perf_counter() - began
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _learn_q(s, action, next_cell, goal_id, modified, q, constants):
     """The Q update of one run's step ``(s, action) -> next_cell`` in its tables ``q [Gq, S, 4]``:
     each goal's table (modified, rewarded for its own goal), the one table (original)."""
@@ -116,7 +121,7 @@ def _learn_q(s, action, next_cell, goal_id, modified, q, constants):
         learned = (reward if hit else zero) + rounded_product(gamma, next_best)
         q[g, s, action] = current + rounded_product(alpha, learned - current)
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _track(first, last, first_clock, path, goal_index, offset, relaxed, feedback, distances, known, visit_clock, one,
            inf, counts):
     """The agent's model of the grid after steps ``first .. last - 1`` of the episode's ``path``
@@ -139,7 +144,7 @@ def _track(first, last, first_clock, path, goal_index, offset, relaxed, feedback
         if relaxed and (new_transition or goal_id >= 0):
             _relax(feedback, distances, known, one)
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _enter_goal(goal_id, next_cell, clock, path, steps, distances, known, visit_clock, counts):
     """Goal ``goal_id`` entered (in ``next_cell``) at ``clock`` by the last of the episode's ``steps`` steps
     in ``path``: known, and ``D[goal, x] = min(D[goal, x], the steps from x's last leaving to the goal)``
@@ -155,7 +160,7 @@ def _enter_goal(goal_id, next_cell, clock, path, steps, distances, known, visit_
             if left < distances[goal_id, x]:
                 distances[goal_id, x] = left
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _relax(feedback, distances, known, one):
     """``D[g, s] = min(D[g, s], 1 + min_a D[g, F[s, a]])`` to the fixed point (any sweep
     order reaches the same one: the least path length plus ``D`` at the path's end)."""
@@ -176,12 +181,12 @@ def _relax(feedback, distances, known, one):
                     distances[g, s] = best
                     changed = True
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, model, path, path_gains, grid,
                  outputs, metrics):
     """The end of one run's episode ``e`` (or of its steps so far): its ``steps`` taken steps, from
     ``first_clock`` and episode step ``first_step`` (``path [steps, 4]``: cell, action, next cell,
-    explore; ``path_gains [steps, G]``: each step's legibility gains), into the run's records
+    explore; ``path_gains [steps, 1, G]``: each step's legibility gains), into the run's records
     (where it keeps them) and its streamed tally (where on).
 
     ``model`` is the run's ``(feedback, distances, known, visit_clock, relaxed, constants, counts)``,
@@ -203,7 +208,7 @@ def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, mod
         if slot >= 0 or streaming:  # each step's gains before its own update: the steps one at a time
             for i in range(steps):
                 for g in range(num_goals):
-                    path_gains[i, g] = distances[g, home] - distances[g, path[i, 2]]
+                    path_gains[i, 0, g] = distances[g, home] - distances[g, path[i, 2]]
                 _track(i, i + 1, first_clock, path, goal_index, offset, relaxed, feedback, distances, known,
                        visit_clock, one, inf, counts)
         else:
@@ -215,23 +220,25 @@ def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, mod
             row[0], row[1], row[2], row[3], row[4] = 1, e, first_step + i, path[i, 0], path[i, 1]
             row[5], row[6], row[7], row[8], row[9] = path[i, 3], goal, num_known, next_cell, goal_index[offset + next_cell]
             for g in range(num_goals):
-                gains[first_clock + i, slot, g] = path_gains[i, g]
+                gains[first_clock + i, slot, g] = path_gains[i, 0, g]
     if streaming:
         gstar = goal_index[offset + path[steps - 1, 2]]  # the goal the episode ended in, -1 none
-        tally[2][b, e] = larger(tally[2][b, e], gstar)
-        tally[3][b, e] += steps
+        sums, counts, goals, episode_steps, grid_sums, grid_counts, episode_sums, episode_counts = tally
+        goals[b, e] = larger(goals[b, e], gstar)
+        episode_steps[b, e] += steps
         for i in range(steps):
             next_cell = path[i, 2]
-            tally_step(tally, b, e, gstar, goal, offset + next_cell, next_cell, first_step + i + 1, path[i, 3],
-                       num_known, path_gains[i], posterior, normalize, agent_prior)
+            tally_step(sums, counts, grid_sums, grid_counts, episode_sums, episode_counts, b, e, gstar, goal,
+                       offset + next_cell, next_cell, first_step + i + 1, path[i, 3], num_known, path_gains, i, 0,
+                       posterior, normalize, agent_prior)
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _scalars(constants):
     """The constants as a tuple of scalars: kept in registers, never reloaded after a table store."""
     return (constants[0], constants[1], constants[2], constants[3], constants[4], constants[5], constants[6],
             constants[7], constants[8], constants[9])
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _learn_original(b, tables, statics, flags, outputs, limit, scratch):
     """Run ``b`` of the original algorithm to the end of its episodes (or batched step ``limit``).
 
@@ -273,7 +280,7 @@ def _learn_original(b, tables, statics, flags, outputs, limit, scratch):
                      metrics)
     cell[b], step[b], episode[b], clock[b], episode_start[b] = s, t, e, k, began
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _learn_modified(b, tables, statics, flags, outputs, limit, scratch):
     """Run ``b`` of the modified algorithm to the end of its episodes (or batched step ``limit``):
     its scores read the agent's model of the grid, tracked at every step; the records and the
@@ -319,7 +326,7 @@ def _learn_modified(b, tables, statics, flags, outputs, limit, scratch):
         path[steps, 0], path[steps, 1], path[steps, 2], path[steps, 3] = s, action, next_cell, explore
         if keep:
             for g in range(num_goals):
-                path_gains[steps, g] = distances_b[g, home] - distances_b[g, next_cell]
+                path_gains[steps, 0, g] = distances_b[g, home] - distances_b[g, next_cell]
         steps += 1
         k += 1
         new_goal = goal_id >= 0 and not known_b[goal_id]
@@ -339,7 +346,7 @@ def _learn_modified(b, tables, statics, flags, outputs, limit, scratch):
                      kept, metrics)
     cell[b], step[b], episode[b], clock[b], episode_start[b], target[b] = s, t, e, k, began, goal
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _record_frozen(b, tables, statics, flags, outputs, limit, scratch):
     """The records of run ``b`` after its last episode, to batched step ``limit``: its frozen state's
     decisions (its exploit and explore scores are the same at every step), as the torch loop
@@ -375,7 +382,7 @@ def _record_frozen(b, tables, statics, flags, outputs, limit, scratch):
             gains[k, slot, g] = distances[b, g, home] - distances[b, g, next_cell]
         k += 1
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def run_one(b, tables, statics, flags, outputs, limit, learning, scratch):
     """Run ``b`` up to batched step ``limit``: to the end of its episodes when ``learning``
     (:func:`_learn_modified` or :func:`_learn_original`, each algorithm's own loop), else its
@@ -386,7 +393,7 @@ def run_one(b, tables, statics, flags, outputs, limit, learning, scratch):
     either target). ``tables``, ``statics``, ``flags`` and ``outputs`` are
     :func:`~legiq_torch.agents.kernel_inputs.kernel_arguments`' as the launcher's arrays;
     ``scratch`` is the run's ``(scores [4], frozen [2, 4], path [max_steps, 4] int32,
-    path_gains [max_steps, G] float32)``: the step's scores, a finished run's exploit and explore
+    path_gains [max_steps, 1, G] float32)``: the step's scores, a finished run's exploit and explore
     scores, and the episode's steps."""
     if not learning:
         _record_frozen(b, tables, statics, flags, outputs, limit, scratch)

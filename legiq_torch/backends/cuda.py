@@ -56,7 +56,7 @@ if not cuda_simulated():  # the simulator runs the CPU build, whose product is a
 @cuda.jit
 def _kernel(tables, statics, flags, outputs, launch):
     """:func:`~legiq_torch.backends.cpu_kernel.run_one` for run ``b``, this thread's. ``launch`` is
-    ``(limit, learning, scores [B, 3, 4], path [B, max_steps, 4], path_gains [B, max_steps, G])``: a
+    ``(limit, learning, scores [B, 3, 4], path [B, max_steps, 4], path_gains [B, max_steps, 1, G])``: a
     tuple, which reaches the kernel as it is under the simulator too (a bare array would arrive there
     as a simulated device array)."""
     limit, learning, scores, path, path_gains = launch
@@ -89,7 +89,7 @@ def run_cuda(arguments: tuple, limit: int, sync_every: int) -> tuple[int, float]
     max_steps, num_goals = arguments[2][3], arguments[0][3].shape[1]
     scratch = (as_array(torch.empty(batch, 3, 4, dtype=q.dtype, device=q.device)),  # [B, 3, 4] each run's scores
                as_array(torch.empty(batch, max_steps, 4, dtype=torch.int32, device=q.device)),  # its episode's steps
-               as_array(torch.empty(batch, max_steps, num_goals, dtype=torch.float32, device=q.device)))  # and gains
+               as_array(torch.empty(batch, max_steps, 1, num_goals, dtype=torch.float32, device=q.device)))  # and gains
     blocks = -(-batch // THREADS_PER_BLOCK)
 
     def launch(arrays, limit_: int, learning: bool) -> None:

@@ -26,7 +26,7 @@ def walk_over_threads(runs: int, columns: tuple, gains: np.ndarray, statics: tup
     over_threads(runs, threads(), lambda first, last: walk_records(first, last, *columns, gains, *statics, *outputs))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def walk_records(first, last, active, episode, step, next_cell, explore, known, target, entered, run, gains,
                    posterior, row_offset, normalize, log_prior, sums, counts, goals, episode_steps,
                    grid_sums, grid_counts, episode_sums, episode_counts):
@@ -34,7 +34,6 @@ def walk_records(first, last, active, episode, step, next_cell, explore, known, 
     goals, then its steps added in step order by :func:`~legiq_torch.backends.step_tally.tally_step` (the
     compiled loop writes each run's steps together, :meth:`~legiq_torch.agents.learners.TabularLearner.run`)."""
     num_steps = active.shape[0]
-    tally = (sums, counts, goals, episode_steps, grid_sums, grid_counts, episode_sums, episode_counts)
     for c in range(first, last):
         for k in range(num_steps):
             if active[k, c]:
@@ -47,6 +46,7 @@ def walk_records(first, last, active, episode, step, next_cell, explore, known, 
             if active[k, c]:
                 e = episode[k, c]
                 b = run[k, c]
-                tally_step(tally, c, e, goals[c, e], target[k, c], row_offset[b] + next_cell[k, c], next_cell[k, c],
-                           step[k, c] + 1, explore[k, c], known[k, c], gains[k, c], posterior, normalize[b],
+                tally_step(sums, counts, grid_sums, grid_counts, episode_sums, episode_counts, c, e, goals[c, e],
+                           target[k, c], row_offset[b] + next_cell[k, c], next_cell[k, c],
+                           step[k, c] + 1, explore[k, c], known[k, c], gains, k, c, posterior, normalize[b],
                            log_prior)

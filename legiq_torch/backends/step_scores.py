@@ -39,12 +39,12 @@ def _rounded_product_generic(a, b):
 
 # max and min as Python's builtins define them (the first of equal values); numba's CUDA
 # target of numba 0.68 cannot type the two-argument builtins in a kernel.
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def larger(a, b):
     """``max(a, b)`` as Python's builtin: ``a`` where they are equal."""
     return b if b > a else a
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def smaller(a, b):
     """``min(a, b)`` as Python's builtin: ``a`` where they are equal."""
     return b if b < a else a
@@ -53,16 +53,16 @@ def smaller(a, b):
 # products with the 32-bit multipliers fit in 64 bits).
 _mix32 = njit(cache=True, inline="always")(mix32_int)
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def word(key, counter):
     """Word ``counter`` (``k * slots + slot``) of the stream with ``key``, as :func:`draw_words`."""
     return _mix32(_mix32(counter & MASK32) ^ key)
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _softplus(x, threshold):
     return x if x > threshold else math.log1p(math.exp(x))
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _log_legibility(x, t, here, start, normalize, prior, distances, known, counts, zero, inf):
     """``log L(x, E)`` of the cell ``x`` with ``D[E, x]`` known (target ``E = here``), as
     :func:`legiq_torch.core.scores.legibility_inputs` scores it: the section 3 score, or with
@@ -81,7 +81,7 @@ def _log_legibility(x, t, here, start, normalize, prior, distances, known, count
             total += math.exp(((distances[g, start] - distances[g, x]) - gain_target) - top)
     return -(math.log(total) + top)
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def _log_softmax(values, tau, scores):
     """``scores`` ``[4]`` ``= log_softmax(values / tau)`` of ``values`` ``[4]``, as
     :func:`legiq_torch.core.legibility.log_softmax` computes it: ``v - logsumexp(v)``, the
@@ -94,7 +94,7 @@ def _log_softmax(values, tau, scores):
     for a in range(4):
         scores[a] = scores[a] - total
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def score_actions(s, t, goal, num_known, explore, modified, q, feedback, distances, known, start,
                    log_prior, options, constants, counts, scores):
     """The action scores (highest wins) of one run (its tables ``q [Gq, S, 4]``, ``feedback [S, 4]``,
@@ -138,7 +138,7 @@ def score_actions(s, t, goal, num_known, explore, modified, q, feedback, distanc
         else:
             scores[a] = q[here, s, a] if num_known > 0 else zero
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def pick(scores, tolerance, key, base):
     """:func:`legiq_torch.core.legibility.tie_break_argmax`: the best of ``scores`` ``[4]``, ties within
     ``tolerance`` to the largest key (words ``base + 1 .. base + 4`` of the stream)."""

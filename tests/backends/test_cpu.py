@@ -158,7 +158,8 @@ def test_the_warm_up_compiles_every_kernel_signature_an_experiment_runs():
             "print(before, [len(cpu._runs.signatures), len(metrics_walk.walk_records.signatures)])")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stdout.split("\n")[-2] == "[1, 1] [1, 1]"
+    # two learning-loop signatures (with a few runs' records, an experiment's; without, the bench's), one walk
+    assert done.stdout.split("\n")[-2] == "[2, 1] [2, 1]"
 
 
 def test_compile_command_fills_the_cache_and_says_so(capsys):

@@ -218,17 +218,18 @@ def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, mod
         for i in range(steps):
             row, next_cell = ints[first_clock + i, slot], path[i, 2]
             row[0], row[1], row[2], row[3], row[4] = 1, e, first_step + i, path[i, 0], path[i, 1]
-            row[5], row[6], row[7], row[8], row[9] = path[i, 3], goal, num_known, next_cell, goal_index[offset + next_cell]
+            row[5], row[6], row[7], row[8] = path[i, 3], goal, num_known, next_cell
+            row[9] = goal_index[offset + next_cell]
             for g in range(num_goals):
                 gains[first_clock + i, slot, g] = path_gains[i, 0, g]
     if streaming:
         gstar = goal_index[offset + path[steps - 1, 2]]  # the goal the episode ended in, -1 none
-        sums, counts, goals, episode_steps, grid_sums, grid_counts, episode_sums, episode_counts = tally
+        sums, tallied, goals, episode_steps, grid_sums, grid_counts, episode_sums, episode_counts = tally
         goals[b, e] = larger(goals[b, e], gstar)
         episode_steps[b, e] += steps
         for i in range(steps):
             next_cell = path[i, 2]
-            tally_step(sums, counts, grid_sums, grid_counts, episode_sums, episode_counts, b, e, gstar, goal,
+            tally_step(sums, tallied, grid_sums, grid_counts, episode_sums, episode_counts, b, e, gstar, goal,
                        offset + next_cell, next_cell, first_step + i + 1, path[i, 3], num_known, path_gains, i, 0,
                        posterior, normalize, agent_prior)
 

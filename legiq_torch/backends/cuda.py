@@ -62,7 +62,8 @@ def _kernel(tables, statics, flags, outputs, launch):
     limit, learning, scores, path, path_gains = launch
     b = cuda.grid(1)
     if b < scores.shape[0]:
-        run_one(b, tables, statics, flags, outputs, limit, learning, (scores[b, 0], scores[b, 1:], path[b], path_gains[b]))
+        run_one(b, tables, statics, flags, outputs, limit, learning,
+                (scores[b, 0], scores[b, 1:], path[b], path_gains[b]))
 
 
 def run_cuda(arguments: tuple, limit: int, sync_every: int) -> tuple[int, float]:

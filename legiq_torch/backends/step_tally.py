@@ -69,7 +69,8 @@ def tally_step(sums, counts, grid_sums, grid_counts, episode_sums, episode_count
     """Adds one taken step of column ``c`` (episode ``e``, which ended in goal ``gstar``, -1 none) to
     the tally's arrays: the step entered ``cell`` (row ``row`` of ``posterior`` ``[cells of every grid, G]``,
     float64) at episode step ``steps_next - 1``, with the episode's ``target`` goal (-1 none),
-    ``explore``, ``known`` goals and the step's ``gains[k, column]`` (:func:`agent_score`); ``normalize`` and ``log_prior``
+    ``explore``, ``known`` goals and the step's ``gains[k, column]`` (:func:`agent_score`); ``normalize``
+    and ``log_prior``
     ``[G + 1]`` (float64) are the agent's score's."""
     num_goals = posterior.shape[1]
     ended = gstar >= 0

@@ -84,7 +84,7 @@ def trajectory_runs(configurations: list[Configuration], tasks: int) -> list[int
 
     Examples:
         >>> from legiq_torch.core.config import paper_config
-        >>> main, other = (Configuration(paper_config("original", 3), runs=4, role=role) for role in ("main", "control"))
+        >>> main, other = (Configuration(paper_config("original", 3), runs=4, role=r) for r in ("main", "control"))
         >>> trajectory_runs([other, main], 2)
         [8, 12]
     """

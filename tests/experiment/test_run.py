@@ -18,7 +18,7 @@ from legiq_torch.backends import selection
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.scores import ShapingOptions
 from legiq_torch.experiment.checkpoints import Checkpoints
-from legiq_torch.experiment.run import loop_backend, loop_identity, run_experiment, run_size, what_ran
+from legiq_torch.experiment.run import loop_backend, loop_identity, loop_peak_bytes, run_experiment, run_size, what_ran
 from legiq_torch.experiment.spec import DECAY_SWEEP, Configuration, ExperimentSpec, checkpoint_spec, experiment_jobs
 from legiq_torch.results.result_cells import merge_cells
 from legiq_torch.results.schema import SCHEMA, cell_id, find_cell, find_comparison
@@ -294,3 +294,30 @@ def test_each_loop_records_the_backend_that_ran_it(small_results, monkeypatch):
         assert {loop_backend(spec, job) for job in experiment_jobs(spec)} == {"torch"}
     assert {loop_backend(ExperimentSpec(**{**spec.__dict__, "options": {}, "backend": "torch"}), job)
             for job in experiment_jobs(spec)} == {"torch"}
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not selection.compiled_available(), reason="the streamed tally is the compiled loops'")
+def test_the_2000_run_modified_loop_at_n9_peaks_below_1_5_gb():
+    # Issue 24: with the metrics from the step records, this loop (2000 runs x 3 tasks) peaked at 4 to 9.6 GB;
+    # streamed, only the trajectory runs keep records, so memory per run no longer grows with its steps.
+    code = ("import resource; from legiq_torch.experiment.run import run_size; "
+            "from legiq_torch.experiment.spec import ExperimentSpec, experiment_jobs; "
+            "spec = ExperimentSpec(runs=2000, sizes=(9,), ablation=False, controls=False); "
+            "size, configurations = [j for j in experiment_jobs(spec) if j[1][0].config.algorithm == 'modified'][0]; "
+            "cells, _ = run_size(spec, size, configurations, False); "
+            "print(len(cells), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    cells, peak = map(int, done.stdout.split())
+    assert cells == 3 and peak <= 1.5e9, peak
+
+
+@pytest.mark.skipif(not selection.compiled_available(), reason="the torch loop keeps every run's records")
+def test_an_experiments_loop_keeps_the_records_of_its_trajectory_runs_only():
+    spec = ExperimentSpec(runs=3, tasks=("classic", "behind"), sizes=(3,), ablation=False, controls=False)
+    size, configurations = experiment_jobs(spec)[0]
+    estimate = loop_peak_bytes(spec, (size, configurations))
+    doubled = loop_peak_bytes(spec, (size, [Configuration(c.config, c.variant, 6, c.role) for c in configurations]))
+    per_run_tally = 8 * (30 + 4 * 50 + 6 * 9)  # a run's StepTally at N = 3 (50 episodes)
+    assert doubled - estimate == 3 * 2 * per_run_tally  # three more runs of each task: their tallies, no records

@@ -39,6 +39,7 @@ _EXPORTS = {
     "kernel_arguments": "kernel_inputs",
     "load_collector_state": "checkpoints",
     "make_learner": "learners",
+    "recorded_runs": "learners",
     "make_policy": "policy_modules",
     "per_run_rates": "advised_learners",
     "plain_state": "checkpoints",

@@ -19,7 +19,7 @@ import torch
 from legiq_torch import load_task, paper_task
 from legiq_torch.agents.kernel_inputs import kernel_arguments
 from legiq_torch.agents.learners import make_learner
-from legiq_torch.backends import cpu_kernel, selection
+from legiq_torch.backends import selection, step_scores
 from legiq_torch.backends.numba_environment import cache_folder
 from legiq_torch.backends.cpu import run_compiled
 from legiq_torch.core.config import paper_config
@@ -158,7 +158,8 @@ def test_the_warm_up_compiles_every_kernel_signature_an_experiment_runs():
             "print(before, [len(cpu._runs.signatures), len(metrics_walk.walk_records.signatures)])")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stdout.split("\n")[-2] == "[1, 1] [1, 1]"
+    # two learning-loop signatures (with a few runs' records, an experiment's; without, the bench's), one walk
+    assert done.stdout.split("\n")[-2] == "[2, 1] [2, 1]"
 
 
 def test_compile_command_fills_the_cache_and_says_so(capsys):
@@ -170,9 +171,9 @@ def test_compile_command_fills_the_cache_and_says_so(capsys):
 
 
 def test_the_kernels_hash_is_the_cores_mix32_int_compiled():
-    assert cpu_kernel._mix32.py_func is mix32_int  # one definition of the streams' hash
+    assert step_scores._mix32.py_func is mix32_int  # one definition of the streams' hash
     for word in (0, 1, 0x9E3779B9, 0xFFFFFFFF, 123456789):
-        assert cpu_kernel._mix32(word) == mix32_int(word)
+        assert step_scores._mix32(word) == mix32_int(word)
 
 
 def test_the_cpu_launcher_takes_the_kernels_arrays_and_returns_the_step_count():

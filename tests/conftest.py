@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import pytest
@@ -19,6 +20,8 @@ S...
 G...
 ....
 """
+
+_database_numbers = itertools.count()  # names the databases of the fixture database, one per test
 
 
 @pytest.fixture
@@ -67,3 +70,25 @@ def small_report_figures(small_report_results, tmp_path_factory) -> tuple[Path, 
 
     folder = tmp_path_factory.mktemp("reports")
     return folder, make_figures(small_report_results, folder / "figures", detail_task=("classic", 5))
+
+
+@pytest.fixture(scope="session")
+def postgres_server_url():
+    """One throwaway PostgreSQL server for the session (:func:`support_postgres.postgres_server`): its URL
+    without a database. Where PostgreSQL is missing the tests that need it fail, naming the package."""
+    from support_postgres import postgres_server  # deferred: only the tests of a database start it
+
+    with postgres_server() as url:
+        yield url
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database(request, tmp_path) -> str:
+    """A new empty database of each backend the study's storage supports: a SQLite file's path, or a
+    ``postgresql+psycopg://`` URL of a database of its own on the session's server."""
+    if request.param == "sqlite":
+        return str(tmp_path / "study.db")
+    from support_postgres import create_database  # deferred: as postgres_server_url
+
+    server = request.getfixturevalue("postgres_server_url")
+    return create_database(server, f"test_{next(_database_numbers)}")

@@ -5,8 +5,8 @@ from legiq_torch.observe.migrations import SCHEMA_VERSION, current_version, migr
 from legiq_torch.observe.storage import Storage, open_engine
 
 
-def test_a_new_database_is_migrated_to_the_current_version(tmp_path):
-    engine = open_engine(tmp_path / "new.db")
+def test_a_new_database_is_migrated_to_the_current_version(database):
+    engine = open_engine(database)
     assert current_version(engine) == 0
     assert migrate(engine) == 0 and current_version(engine) == SCHEMA_VERSION == 3
     assert migrate(engine) == 3  # nothing left to do
@@ -14,23 +14,22 @@ def test_a_new_database_is_migrated_to_the_current_version(tmp_path):
     assert {"mode_confidence", "response_ms"} <= columns
 
 
-def test_a_version_one_database_keeps_its_answers_through_the_migration(tmp_path):
-    path = tmp_path / "old.db"
-    engine = open_engine(path)
+def test_a_version_one_database_keeps_its_answers_through_the_migration(database):
+    engine = open_engine(database)
     migrate(engine, target=1)
     with engine.begin() as connection:
         connection.execute(text("INSERT INTO participants VALUES ('00000000000000aa', 0, 1.0)"))
         connection.execute(text("INSERT INTO answers VALUES ('00000000000000aa', 0, 1, 's000', 1, 0.5, 'explore', 2.0)"))
     assert current_version(engine) == 1
-    rows = Storage(path).answer_rows()  # opening migrates
+    rows = Storage(database).answer_rows()  # opening migrates
     assert current_version(engine) == 3
     assert rows == [{"participant": "00000000000000aa", "number": 0, "trial": 0, "step": 1, "stimulus": "s000",
                      "goal": 1, "confidence": 0.5, "mode": "explore", "mode_confidence": None, "answered": 2.0,
                      "response_ms": None}]
 
 
-def test_a_database_of_a_later_version_is_refused(tmp_path):
-    engine = open_engine(tmp_path / "later.db")
+def test_a_database_of_a_later_version_is_refused(database):
+    engine = open_engine(database)
     migrate(engine)
     with engine.begin() as connection:
         connection.execute(text("UPDATE schema_version SET version = 9"))

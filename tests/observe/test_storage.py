@@ -29,16 +29,16 @@ def test_sqlite_runs_in_wal_mode_with_full_sync(tmp_path):
         assert connection.execute(text("PRAGMA synchronous")).scalar() == 2  # FULL
 
 
-def test_a_database_holds_one_study(tmp_path):
-    storage = stored_study(tmp_path / "s.db")
+def test_a_database_holds_one_study(database):
+    with pytest.raises(ValueError, match="holds no study"):
+        Storage(database).study()
+    storage = stored_study(database)
     with pytest.raises(ValueError, match="already holds a study"):
         storage.create(storage.study(), storage.design())
-    with pytest.raises(ValueError, match="holds no study"):
-        Storage(tmp_path / "empty.db").study()
 
 
-def test_participants_are_random_ids_numbered_in_joining_order(tmp_path):
-    storage = stored_study(tmp_path / "s.db")
+def test_participants_are_random_ids_numbered_in_joining_order(database):
+    storage = stored_study(database)
     (a, na), (b, nb) = storage.join(), storage.join()
     assert (na, nb) == (0, 1) and a != b and len(a) == 16 and int(a, 16) >= 0
     assert storage.participant_number(b) == 1
@@ -46,8 +46,8 @@ def test_participants_are_random_ids_numbered_in_joining_order(tmp_path):
         storage.participant_number("0" * 16)
 
 
-def test_an_answer_is_written_once_and_only_for_the_question_shown(tmp_path):
-    storage = stored_study(tmp_path / "s.db")
+def test_an_answer_is_written_once_and_only_for_the_question_shown(database):
+    storage = stored_study(database)
     ident, _ = storage.join()
     with pytest.raises(AnswerRefused, match="trial 1 step 2 of stimulus s005: not the question shown; the next "
                                             "question is trial 0 step 1 of stimulus s003") as refused:
@@ -64,8 +64,8 @@ def test_an_answer_is_written_once_and_only_for_the_question_shown(tmp_path):
     assert [(r["trial"], r["step"], r["goal"], r["response_ms"]) for r in rows] == [(0, 1, 0, 1200), (1, 2, 0, 1200)]
 
 
-def test_concurrent_submissions_of_one_answer_write_one_row(tmp_path):
-    storage = stored_study(tmp_path / "s.db")
+def test_concurrent_submissions_of_one_answer_write_one_row(database):
+    storage = stored_study(database)
     ident, _ = storage.join()
     outcomes, barrier = [], threading.Barrier(4)
 
@@ -85,8 +85,8 @@ def test_concurrent_submissions_of_one_answer_write_one_row(tmp_path):
     assert storage.answered(ident) == 1
 
 
-def test_simulations_are_recorded_in_order(tmp_path):
-    storage = stored_study(tmp_path / "s.db")
+def test_simulations_are_recorded_in_order(database):
+    storage = stored_study(database)
     assert storage.simulations() == []
     storage.add_simulation({"participants": 2})
     storage.add_simulation({"participants": 3})

@@ -13,7 +13,10 @@ whatever the code defines now.
   (both ``NULL`` for answers of version 1);
 * 3: the teach mode's log (:mod:`legiq_torch.observe.teach_log`): its sessions (random id, task,
   size, algorithm, seed, the consistency the agent assumes) and each label a person gave (keyed by
-  session and move: the move's episode, step, cell, action, the goal it was judged by, right or wrong).
+  session and move: the move's episode, step, cell, action, the goal it was judged by, right or wrong);
+* 4: a teach session's ``seed`` as a 64-bit integer, since the checks allow seeds up to ``2**32 - 1``
+  (:data:`legiq_torch.observe.teach_checks.MAX_SEED`) and PostgreSQL's ``INTEGER`` holds 32 bits; SQLite's
+  ``INTEGER`` holds 64 bits already, so there it changes nothing.
 """
 
 from __future__ import annotations
@@ -56,8 +59,13 @@ def _version_three(connection: Connection) -> None:
     schema.create_all(connection)
 
 
+def _version_four(connection: Connection) -> None:
+    if connection.dialect.name != "sqlite":  # SQLite has no ALTER COLUMN, and needs none
+        connection.execute(text("ALTER TABLE teach_sessions ALTER COLUMN seed TYPE BIGINT"))
+
+
 # Version -> the migration that brings version - 1 to it.
-MIGRATIONS = {1: _version_one, 2: _version_two, 3: _version_three}
+MIGRATIONS = {1: _version_one, 2: _version_two, 3: _version_three, 4: _version_four}
 SCHEMA_VERSION = max(MIGRATIONS)
 
 _versions = MetaData()

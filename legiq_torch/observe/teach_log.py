@@ -2,8 +2,8 @@
 
 A session's row is written when it starts, each label in its own transaction before the learner
 takes it (:mod:`legiq_torch.observe.teach_routes`), so the log holds what a person taught even
-when the server's sessions, which live in its memory, are gone. The tables are schema version 3
-(:mod:`legiq_torch.observe.migrations`).
+when the server's sessions, which live in its memory, are gone. The tables are schema version 3,
+the seed 64 bits from version 4 (:mod:`legiq_torch.observe.migrations`).
 
 Examples:
     >>> from legiq_torch.observe.storage import Storage
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 
-from sqlalchemy import Column, Float, ForeignKey, Integer, MetaData, PrimaryKeyConstraint, String, Table, func, select
+from sqlalchemy import BigInteger, Column, Float, ForeignKey, Integer, MetaData, PrimaryKeyConstraint, String, Table, func, select
 from sqlalchemy.exc import IntegrityError
 
 from legiq_torch.observe.storage import Storage
@@ -30,7 +30,7 @@ from legiq_torch.observe.storage import Storage
 _schema = MetaData()
 teach_sessions = Table("teach_sessions", _schema, Column("id", String(32), primary_key=True),
                        Column("task", String(32)), Column("size", Integer), Column("algorithm", String(16)),
-                       Column("seed", Integer), Column("consistency", Float), Column("started", Float))
+                       Column("seed", BigInteger), Column("consistency", Float), Column("started", Float))
 teach_labels = Table("teach_labels", _schema, Column("session", String(32), ForeignKey("teach_sessions.id")),
                      Column("move", Integer), Column("episode", Integer), Column("step", Integer),
                      Column("cell", Integer), Column("action", Integer), Column("goal", Integer),

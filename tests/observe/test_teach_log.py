@@ -1,9 +1,10 @@
 """The teach log: a session's row, one transaction per label, a second label of a move refused."""
 
 import pytest
-from sqlalchemy import inspect
+from sqlalchemy import inspect, text
 
 from legiq_torch.observe.storage import Storage
+from legiq_torch.observe.teach_checks import MAX_SEED
 from legiq_torch.observe.teach_log import LabelRefused, TeachLog
 
 SETTINGS = {"task": "classic", "size": 3, "algorithm": "modified", "seed": 3, "consistency": 0.9}
@@ -28,3 +29,11 @@ def test_a_second_label_of_a_move_is_refused_and_writes_nothing(database):
     with pytest.raises(LabelRefused, match=r"^move 4: already labelled \(a move is labelled once\)$"):
         log.record("00000000000000aa", {**LABEL, "right": False})
     assert [r["right"] for r in log.labels("00000000000000aa")] == [True]
+
+
+def test_a_session_keeps_the_largest_seed_the_checks_allow(database):
+    # MAX_SEED = 2**32 - 1 = 4294967295 needs more than PostgreSQL's 32-bit INTEGER (at most 2147483647).
+    log = TeachLog(Storage(database))
+    log.start("00000000000000ab", {**SETTINGS, "seed": MAX_SEED})
+    with log.engine.connect() as connection:
+        assert connection.execute(text("SELECT seed FROM teach_sessions")).scalar_one() == 4294967295

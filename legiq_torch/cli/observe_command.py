@@ -106,6 +106,7 @@ def _check(args: argparse.Namespace) -> None:
 def _create(args: argparse.Namespace, storage) -> str:
     # deferred: the stimuli load torch and the learners
     from legiq_torch.observe import StudyDesign, fresh_cells, results_cells, study_document
+    from legiq_torch.observe.storage import shown_database  # deferred: as SQLAlchemy
 
     if args.runs is None:
         cells, source = results_cells(args.results, args.tasks, args.sizes), {"from": str(args.source)}
@@ -116,7 +117,7 @@ def _create(args: argparse.Namespace, storage) -> str:
     design = StudyDesign(per_group=args.per_group, pauses=args.pauses)
     design.check(study)
     storage.create(study, design.to_dict())
-    return f"created the study in {args.db}: {len(study['stimuli'])} stimuli, {len(design.plan(study, 0))} questions each"
+    return f"created the study in {shown_database(args.db)}: {len(study['stimuli'])} stimuli, {len(design.plan(study, 0))} questions each"
 
 
 def _simulate(args: argparse.Namespace, storage) -> str:
@@ -169,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     from sqlalchemy.exc import SQLAlchemyError  # deferred: SQLAlchemy, after the checks
 
-    from legiq_torch.observe.storage import Storage  # deferred: as SQLAlchemy
+    from legiq_torch.observe.storage import Storage, shown_database  # deferred: as SQLAlchemy
 
     try:
         storage = Storage(args.db)
@@ -182,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             # deferred: the web stack, for serve and simulate only
             from legiq_torch.observe import make_app, serve
 
-            print(f"legiq observe: serving {args.db} on http://{args.host}:{args.port}/", file=sys.stderr)
+            print(f"legiq observe: serving {shown_database(args.db)} on http://{args.host}:{args.port}/", file=sys.stderr)
             serve(make_app(storage), args.host, args.port)
             return 0
         if args.command == "export":

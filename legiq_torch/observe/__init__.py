@@ -56,6 +56,7 @@ _EXPORTS = {
     "results_cells": "stimuli",
     "serve": "server",
     "served": "server",
+    "shown_database": "storage",
     "simulate_participant": "simulated",
     "simulate_study": "simulated",
     "SimulatedStudies": "power",

@@ -1,8 +1,8 @@
 """The study's database (SQLAlchemy Core): the frozen study, the participants and their answers.
 
-Any SQLAlchemy URL works (``postgresql://...`` for a study shared on a server); a plain path is
-a SQLite file, the embedded default, opened in WAL mode with ``synchronous=FULL`` and a busy
-timeout, so readers never block the writer and a committed answer survives a killed server.
+Any SQLAlchemy URL works (``postgresql+psycopg://...`` for a study shared on a server, with the
+``postgres`` extra's driver); a plain path is a SQLite file, the embedded default, opened in WAL
+mode with ``synchronous=FULL`` and a busy timeout, so readers never block the writer and a committed answer survives a killed server.
 Every answer is one transaction that checks it against the participant's plan and writes it, or
 writes nothing. Opening a database migrates it to the current schema
 (:mod:`legiq_torch.observe.migrations`).
@@ -70,6 +70,12 @@ def database_url(where: str | Path) -> str:
     return text
 
 
+def shown_database(where: str | Path) -> str:
+    """``where`` to print: a path as given, a URL with its password masked (``***``)."""
+    text = str(where)
+    return make_url(database_url(text)).render_as_string(hide_password=True) if "://" in text else text
+
+
 def _sqlite_pragmas(connection, _record) -> None:
     cursor = connection.cursor()
     cursor.execute("PRAGMA journal_mode=WAL")
@@ -82,7 +88,11 @@ def _sqlite_pragmas(connection, _record) -> None:
 def open_engine(where: str | Path) -> Engine:
     """A SQLAlchemy engine on ``where`` (:func:`database_url`), SQLite in WAL mode."""
     url = database_url(where)
-    engine = create_engine(url)
+    try:
+        engine = create_engine(url)
+    except ImportError as error:  # the URL names a driver that is not installed
+        raise ValueError(f"--db: {make_url(url).drivername}: the database driver is missing ({error}); for "
+                         "postgresql+psycopg:// pip install 'legiq_torch[postgres]'") from None
     if engine.dialect.name == "sqlite":
         event.listen(engine, "connect", _sqlite_pragmas)
     return engine

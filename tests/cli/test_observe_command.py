@@ -10,6 +10,7 @@ import pytest
 from legiq_torch.cli.commands import main
 from legiq_torch.observe.storage import Storage
 from support_observe import tiny_cells
+from support_postgres import create_database
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -72,3 +73,15 @@ def test_create_simulate_export_and_report_a_study(tmp_path, capsys):
     assert document["answers"] == 48 and document["simulations"][0]["seed"] == 4
     assert (report / "answers.csv").read_text() == (tmp_path / "answers.csv").read_text()
     assert len(Storage(db).answer_rows()) == 48
+
+
+def test_a_study_on_postgresql_is_created_answered_over_http_and_exported(postgres_server_url, tmp_path, capsys):
+    results, db = tmp_path / "results.json", create_database(postgres_server_url, "cli_study")
+    results.write_text(json.dumps({"cells": tiny_cells()}))
+    code, out, err = _legiq(capsys, "create", "--db", db, "--from", results, "--per-group", 1, "--pauses", 1)
+    assert code == 0 and out == f"created the study in {db}: 8 stimuli, 4 questions each\n", err
+    code, out, _ = _legiq(capsys, "simulate", "--db", db, "--participants", 2, "--seed", 4)
+    assert (code, out) == (0, "2 simulated participants gave 8 answers\n")
+    code, out, _ = _legiq(capsys, "export", "--db", db, "--out", tmp_path / "answers.csv")
+    assert (code, out) == (0, f"wrote {tmp_path / 'answers.csv'}: 8 answers\n")
+    assert [row["number"] for row in csv.DictReader((tmp_path / "answers.csv").open())] == ["0"] * 4 + ["1"] * 4

@@ -4,7 +4,8 @@ import pytest
 from sqlalchemy import text
 
 from legiq_torch.observe.design import Question
-from legiq_torch.observe.storage import AnswerRefused, Storage, UnknownParticipant, database_url
+from legiq_torch.observe.storage import (AnswerRefused, Storage, UnknownParticipant, database_url, open_engine,
+                                         shown_database)
 from support_observe import stored_study
 
 PLAN = [Question(0, "s003", 1), Question(1, "s005", 2)]
@@ -20,6 +21,14 @@ def test_a_path_is_a_sqlite_file_and_a_url_is_kept(tmp_path):
     assert database_url("postgresql://user@localhost/study") == "postgresql://user@localhost/study"
     with pytest.raises(ValueError, match="neither a file path nor a SQLAlchemy URL"):
         database_url("no such://thing")
+
+
+def test_a_url_is_shown_without_its_password_and_a_missing_driver_is_named(tmp_path):
+    assert shown_database("postgresql+psycopg://study:secret@db.lab/study") == "postgresql+psycopg://study:***@db.lab/study"
+    assert shown_database(tmp_path / "a.db") == str(tmp_path / "a.db")
+    with pytest.raises(ValueError, match=r"^--db: mysql\+mysqldb: the database driver is missing \(No module named "
+                                         r"'MySQLdb'\); for postgresql\+psycopg:// pip install 'legiq_torch\[postgres\]'$"):
+        open_engine("mysql+mysqldb://study@db.lab/study")
 
 
 def test_sqlite_runs_in_wal_mode_with_full_sync(tmp_path):
@@ -91,3 +100,14 @@ def test_simulations_are_recorded_in_order(database):
     storage.add_simulation({"participants": 2})
     storage.add_simulation({"participants": 3})
     assert storage.simulations() == [{"participants": 2}, {"participants": 3}]
+
+
+def test_a_participant_resumes_from_a_new_connection(database):
+    first = stored_study(database)
+    ident, _ = first.join()
+    first.record(ident, PLAN, _answer(PLAN[0]))
+    first.engine.dispose()  # the server stopped: its connections are gone
+    again = Storage(database)
+    assert (again.participant_number(ident), again.answered(ident)) == (0, 1)  # resumes at PLAN[1]
+    assert again.record(ident, PLAN, _answer(PLAN[1], goal=1)) == 2
+    assert [(r["trial"], r["goal"]) for r in again.answer_rows()] == [(0, 0), (1, 1)]

@@ -2,8 +2,8 @@
 (every object they make survives, so each collection among them is wasted work), then every object alive
 frozen (the command's own collections skip them). Measured on ``legiq reproduce --no-ablation
 --no-controls --no-figures`` here: 1.2 to 1.8 s less CPU of about 8 s, the same peak memory.
-The dispatcher unfreezes them when the command ends (:func:`thawed_after`), so that a caller of
-``main`` in its own process (the tests) finds the collector as it was.
+The command unfreezes them when it ends (:func:`thawed_after`), so that a caller of it in its own
+process (the tests) finds the collector as it was.
 
 Examples:
     >>> import gc

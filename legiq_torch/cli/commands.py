@@ -130,7 +130,16 @@ def check_reproduce_arguments(args: argparse.Namespace) -> None:
 
 
 def reproduce(argv: list[str] | None = None) -> int:
-    """``legiq reproduce``: runs the experiment, writes results.json, figures and REPORT.md."""
+    """``legiq reproduce``: runs the experiment, writes results.json, figures and REPORT.md.
+
+    What its imports froze (:func:`~legiq_torch.cli.collector.imports_frozen`) is unfrozen when it ends,
+    so that a caller in its own process (the tests) finds the collector as it was."""
+    with thawed_after():
+        return _reproduce(argv)
+
+
+def _reproduce(argv: list[str] | None) -> int:
+    """The body of :func:`reproduce`."""
     parser = reproduce_parser()
     args = parser.parse_args(argv)
     try:
@@ -363,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] not in commands:
         sys.stderr.write(usage)
         return 2
-    with _one_line_warnings(), thawed_after():
+    with _one_line_warnings():
         try:
             status = commands[argv[0]](argv[1:])
             sys.stdout.flush()  # a closed stdout shows here, not as the interpreter's exit traceback

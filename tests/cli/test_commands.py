@@ -66,8 +66,9 @@ def test_help_exits_0_and_a_missing_command_exits_2(legiq):
         (["--workers", "-1"], "--workers: expected an integer >= 0, got -1"),
         (["--device", "meta"], "--device: cannot use 'meta'"),
         (["--device", "nonsense"], "device: expected a torch device such as 'cpu' or 'cuda', got 'nonsense'"),
-        # 10**6 runs x 3 tasks at N = 3 need about 300 GB of records: refused, not a raw 75 GB allocation.
-        (["--runs", str(10**6)], "not enough memory: the largest loop"),
+        # 10**6 runs x 3 tasks at N = 51 need about 450 GiB of tables and tallies (records are kept for the
+        # trajectory runs alone, so N = 3 now fits in 6 GiB): refused, not a raw allocation.
+        (["--sizes", "51", "--runs", str(10**6)], "not enough memory: the largest loop"),
     ],
 )
 def test_reproduce_refuses_bad_arguments_in_one_line_with_status_2(legiq, tmp_path, args, message):
@@ -401,11 +402,14 @@ def test_reproduce_loads_torch_and_the_experiment_with_the_collector_paused_then
              "frozen = []\n"
              "def run(*args, **kwargs): frozen.append(gc.get_freeze_count()); return 0\n"
              "commands._reproduce_into = run\n"
-             f"status = commands.main(['reproduce', '--runs', '1', '--sizes', '3', '--tasks', 'classic', '--no-ablation', "
-             f"'--no-controls', '--no-figures', '--quiet', '--out', {str(tmp_path / 'out')!r}])\n"
-             "print(status, gc.isenabled(), frozen[0] > 10000, gc.get_freeze_count())")
+             f"argv = ['--runs', '1', '--sizes', '3', '--tasks', 'classic', '--no-ablation', '--no-controls', "
+             f"'--no-figures', '--quiet', '--out', {str(tmp_path / 'out')!r}]\n"
+             "status = commands.main(['reproduce', *argv])\n"
+             "print(status, gc.isenabled(), frozen[0] > 10000, gc.get_freeze_count())\n"
+             "status = commands.reproduce(argv + ['--overwrite'])  # called directly, as the Ray tests do: thawed too\n"
+             "print(status, gc.isenabled(), frozen[1] > 10000, gc.get_freeze_count())")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300,
                           check=False)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split("\n")[-2] == "0 True True 0"
+    assert done.stdout.split("\n")[-3:-1] == ["0 True True 0", "0 True True 0"]

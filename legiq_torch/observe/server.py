@@ -36,7 +36,9 @@ def serve(app, host: str = LOCALHOST, port: int = 8000) -> None:
 def served(app, host: str = LOCALHOST, timeout: float = 10.0) -> Iterator[str]:
     """``app`` served in a thread on a free port of ``host`` while the block runs: its base URL."""
     port = free_port(host)
-    server = uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="warning"))
+    # log_config None: uvicorn's own (logging.config.dictConfig) would close every logging handler of
+    # this process, whose logging is its caller's, not the server's.
+    server = uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="warning", log_config=None))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     deadline = time.monotonic() + timeout

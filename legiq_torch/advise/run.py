@@ -113,9 +113,9 @@ def replication(cells: list[dict], held_out: list[dict]) -> list[dict]:
     (``turned``: task, arm, metric, both differences).
 
     Examples:
-        >>> cell = lambda d, ci: {"task": "classic", "size": 5, "algorithm": "original", "arm": "C=1 L=1", "likelihood": 1,
-        ...                       "vs_no_feedback": {"reward_mean": {"difference": d, "ci95": ci}}}
-        >>> replication([cell(0.5, [0.2, 0.8])], [cell(0.1, [-0.1, 0.3])])[0]["same_sign"]
+        >>> cell = lambda d, out: {"task": "classic", "size": 5, "algorithm": "original", "arm": "C=1 L=1",
+        ...                        "likelihood": 1, "vs_no_feedback": {"reward_mean": {"difference": d, "excludes_zero": out}}}
+        >>> replication([cell(0.5, True)], [cell(0.1, False)])[0]["same_sign"]
         1
     """
     by_key = {(c["task"], c["size"], c["algorithm"], c["arm"]): c for c in held_out}
@@ -128,22 +128,17 @@ def replication(cells: list[dict], held_out: list[dict]) -> list[dict]:
                                                                      "turned": []})
         other = by_key[cell["task"], cell["size"], cell["algorithm"], cell["arm"]]["vs_no_feedback"]
         for metric, main in cell["vs_no_feedback"].items():
-            if not _excludes_zero(main):
+            if not main["excludes_zero"]:
                 continue
             again = other[metric]
             row["found"] += 1
             if (main["difference"] > 0) == (again["difference"] > 0):
                 row["same_sign"] += 1
-                row["replicated"] += _excludes_zero(again)
+                row["replicated"] += again["excludes_zero"]
             else:
                 row["turned"].append({"task": cell["task"], "arm": cell["arm"], "metric": metric,
                                       "difference": main["difference"], "held_out_difference": again["difference"]})
     return list(groups.values())
-
-
-def _excludes_zero(comparison: dict) -> bool:
-    low, high = comparison["ci95"]
-    return low > 0 or high < 0
 
 
 def _summary(values: np.ndarray) -> dict:

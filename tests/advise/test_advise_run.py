@@ -55,9 +55,10 @@ def test_the_quick_run_writes_its_document_and_report(tmp_path):
 
 
 def test_replication_counts_the_differences_that_hold_on_the_held_out_seed():
-    def cell(task, arm, difference, ci95, likelihood=1.0):
+    def cell(task, arm, difference, ci95, likelihood=1.0):  # as welch gives them: excludes_zero from ci95
         return {"task": task, "size": 5, "algorithm": "original", "arm": arm, "likelihood": likelihood,
-                "vs_no_feedback": {"reward_mean": {"difference": difference, "ci95": ci95}}}
+                "vs_no_feedback": {"reward_mean": {"difference": difference, "ci95": ci95,
+                                                   "excludes_zero": ci95[0] > 0 or ci95[1] < 0}}}
 
     main = [cell("classic", "A", 0.5, [0.2, 0.8]),  # excludes zero: held out same sign, excludes zero: replicated
             cell("behind", "A", 0.4, [0.1, 0.7]),  # excludes zero: held out same sign, includes zero

@@ -267,8 +267,7 @@ def search_section(selection: list[dict], held_out: list[dict], readings: list[d
     noise floor (:func:`bootstrap_distances` of the defaults' reading, observer score, held out);
     per claim the held-out agreement (:func:`claim_agreement`); the claims no reading agrees with,
     split into those some reading moves and those none does (and those the search's cells cannot decide);
-    and the decay axis (the defaults'
-    options at every :func:`decay_settings`, held out)."""
+    and the decay axis (the defaults' options at every :func:`decay_settings`, held out)."""
     chosen = score_readings(selection, readings, tasks, sizes, progress=progress, label="readings (selection)")
     reported = score_readings(held_out, readings, tasks, sizes, progress=progress, label="readings (held out)")
     pairs = sorted(zip(chosen, reported), key=lambda pair: rank_key(pair[0]))
@@ -277,8 +276,9 @@ def search_section(selection: list[dict], held_out: list[dict], readings: list[d
     default = next(k for k, (a, _) in enumerate(pairs) if a["reading"] == readings[0] and a["score"] == "observer")
     floor = bootstrap_distances(held_out, readings[0], "observer", resamples, seed)
     agreement = claim_agreement(reported)
-    decays = []
-    for setting in decay_settings():
+    # the paper's decays are the first setting, already scored with every reading
+    decays = [{**PAPER_DECAYS, "score": r["score"], **_summary(r)} for r in reported if r["reading"] == readings[0]]
+    for setting in decay_settings()[1:]:
         rows = score_readings(held_out, [readings[0]], tasks, sizes, setting, progress=False)
         decays += [{**setting, "score": r["score"], **_summary(r)} for r in rows]
     return {

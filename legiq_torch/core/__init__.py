@@ -91,6 +91,7 @@ _EXPORTS = {
     "mix32": "random_streams",
     "mix32_int": "stream_words",
     "move_log_legibility": "scores",
+    "move_table": "tasks",
     "needed_state_bytes": "tables",
     "optimal_actions": "advice",
     "optimal_probability": "advice",

@@ -86,10 +86,7 @@ class Task:
 
     def transitions(self) -> torch.Tensor:
         """``[S, A]`` int64 table of next cells."""
-        return torch.tensor(
-            [[self.next_cell(s, a) for a in range(NUM_ACTIONS)] for s in range(self.num_states)],
-            dtype=torch.int64,
-        )
+        return move_table(self.size, self.walls)
 
     def observer_posterior(self) -> torch.Tensor:
         """``[S, G]`` observer legibility ``P(g | start -> s)`` (docs/algorithms.md section 5).
@@ -122,6 +119,23 @@ def _next_cell(size: int, walls: frozenset[int], cell: int, action: int) -> int:
     return nr * size + nc
 
 
+def move_table(size: int, walls: frozenset[int]) -> torch.Tensor:
+    """``[S, A]`` int64: the cell each action leads to from each cell, :func:`_next_cell`'s rule for all
+    cells at once (in place off the grid or into a wall).
+
+    Examples:
+        >>> move_table(2, frozenset({3})).tolist()  # cells 0 1 / 2 #; actions up, down, left, right
+        [[0, 2, 0, 1], [1, 1, 0, 1], [0, 2, 2, 2], [1, 3, 2, 3]]
+    """
+    cells = torch.arange(size * size)
+    offsets = torch.tensor(ACTION_OFFSETS)  # [A, 2] row and column offsets
+    rows, cols = (cells // size)[:, None] + offsets[:, 0], (cells % size)[:, None] + offsets[:, 1]  # [S, A]
+    inside = (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
+    moved = torch.where(inside, rows * size + cols, cells[:, None])
+    blocked = torch.isin(moved, torch.tensor(sorted(walls), dtype=torch.int64))
+    return torch.where(blocked, cells[:, None], moved)
+
+
 def bfs_distances(size: int, goals: tuple[int, ...], walls: frozenset[int]) -> torch.Tensor:
     """Exact shortest-path steps ``[G, S]`` from every cell to every goal."""
     num_states = size * size
@@ -129,6 +143,7 @@ def bfs_distances(size: int, goals: tuple[int, ...], walls: frozenset[int]) -> t
     # outward from the goal over free cells gives the steps from each cell to it.
     # Entering any goal ends the episode, so no path passes through another
     # goal: those cells stay at inf (the agent standing there intended them).
+    moves = move_table(size, walls).tolist()  # [S][A]
     rows = []
     for goal in goals:
         dist = [math.inf] * num_states
@@ -136,8 +151,7 @@ def bfs_distances(size: int, goals: tuple[int, ...], walls: frozenset[int]) -> t
         queue = deque([goal])
         while queue:
             cell = queue.popleft()
-            for action in range(NUM_ACTIONS):
-                nxt = _next_cell(size, walls, cell, action)
+            for nxt in moves[cell]:
                 if dist[nxt] == math.inf and nxt not in goals:
                     dist[nxt] = dist[cell] + 1.0
                     queue.append(nxt)

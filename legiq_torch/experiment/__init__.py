@@ -9,7 +9,6 @@ _EXPORTS = {
     "Checkpoints": "checkpoints",
     "ClusterUnreachable": "ray_engine",
     "Configuration": "spec",
-    "early_and_late": "run",
     "ExperimentSpec": "spec",
     "Interrupted": "local_engine",
     "NotEnoughMemory": "local_engine",

@@ -41,7 +41,7 @@ from legiq_torch.experiment.local_engine import available_bytes, fit_workers, ru
 from legiq_torch.experiment.ray_engine import RayEngine
 from legiq_torch.experiment.run_ids import run_id, task_indices
 from legiq_torch.experiment.spec import WHERE_IT_RAN, Configuration, ExperimentSpec, Job, experiment_jobs
-from legiq_torch.results.metrics import metrics_of_tally, run_episodes
+from legiq_torch.results.metrics import TRAJECTORY_EPISODES, metrics_of_tally, run_episodes
 from legiq_torch.results.result_cells import cell_values, summarize_cell
 from legiq_torch.results.schema import ROLES as ROLE_ORDER
 from legiq_torch.results.schema import SCHEMA, cell_id
@@ -144,15 +144,9 @@ def _cells_of(spec: ExperimentSpec, size: int, c: Configuration, metrics: dict, 
         if c.role == "main":
             cell["sums"]["q"] = learner.state.q[cols].to(torch.float64).sum(dim=0).tolist()
             column = records["run"][0].tolist().index(cols.start)  # the run's column among the recorded ones
-            cell["trajectory"] = early_and_late(run_episodes(records, column))
+            cell["trajectory"] = run_episodes(records, column, shown=TRAJECTORY_EPISODES)
         cells.append(summarize_cell(cell))
     return cells
-
-
-def early_and_late(episodes: list[dict], shown: int = 3) -> list[dict]:
-    """The first and the last ``shown`` episodes that ended in a goal."""
-    ended = [e for e in episodes if e["goal"] >= 0]
-    return ended[:shown] + ended[shown:][-shown:]
 
 
 

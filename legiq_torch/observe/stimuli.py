@@ -34,8 +34,7 @@ import torch
 from legiq_torch.agents.learners import make_learner
 from legiq_torch.core.config import paper_config
 from legiq_torch.core.tasks import Task, layout_task
-from legiq_torch.experiment.run import early_and_late
-from legiq_torch.results.metrics import run_episodes, taken_steps
+from legiq_torch.results.metrics import TRAJECTORY_EPISODES, run_episodes, taken_steps
 
 STUDY_KIND = "legiq-observe-study"
 STUDY_SCHEMA = 1
@@ -126,7 +125,7 @@ def fresh_cells(runs: int, tasks: list[str], sizes: list[int], seed: int) -> lis
                 for run in range(runs):
                     steps = taken_steps(records[:, run : run + 1])
                     known = dict(zip(steps["episode"].tolist(), steps["known_goals"].tolist()))
-                    episodes = [{**e, "known_goals": known[e["episode"]]} for e in run_episodes(records, run)]
+                    shown = run_episodes(records, run, shown=TRAJECTORY_EPISODES)
                     cells.append({"task": name, "size": size, "algorithm": algorithm, "episodes": config.episodes,
-                                  "run": run, "trajectory": early_and_late(episodes)})
+                                  "run": run, "trajectory": [{**e, "known_goals": known[e["episode"]]} for e in shown]})
     return cells

@@ -55,17 +55,19 @@ LEGIBILITY_METRICS = (
     "explore_legibility",
 )
 
+TRAJECTORY_EPISODES = 3  # a cell's trajectory: the first and the last 3 episodes that ended in a goal
 # The record fields the metrics read.
 _FIELDS = ("run", "episode", "step", "cell", "explore", "known_goals", "target_goal", "next_cell", "goal_entered",
            "legibility_gain")
 
 
-def taken_steps(records: Records) -> dict[str, torch.Tensor]:
-    """The ``[N]`` steps actually taken (``records["active"]``), flattened across runs: a field name
-    to its ``[N]`` column (``[N, G]`` for ``legibility_gain``)."""
+def taken_steps(records: Records, fields: tuple[str, ...] = _FIELDS) -> dict[str, torch.Tensor]:
+    """The ``[N]`` steps actually taken (``records["active"]``), flattened across runs: each of the
+    ``fields`` (the ones the metrics read by default) to its ``[N]`` column (``[N, G]`` for
+    ``legibility_gain``)."""
     records = records.cpu()
     taken = records["active"].flatten().nonzero().squeeze(1)
-    return {key: records[key].flatten(0, 1).index_select(0, taken) for key in _FIELDS}
+    return {key: records[key].flatten(0, 1).index_select(0, taken) for key in fields}
 
 
 def episode_goals(steps: dict[str, torch.Tensor], runs: int, episodes: int) -> torch.Tensor:
@@ -363,19 +365,28 @@ def metrics_of_tally(tally: StepTally, params: GridParams, episodes: int) -> dic
     return out
 
 
-def run_episodes(records: Records, run: int) -> list[dict]:
+def run_episodes(records: Records, run: int, shown: int | None = None) -> list[dict]:
     """The episodes of batch column ``run`` of ``records``: per episode
     ``episode``, ``cells`` (its first cell, then each cell entered), ``explore``
-    (a flag per move) and ``goal`` (-1 none)."""
-    mine = taken_steps(records[:, run : run + 1])
+    (a flag per move) and ``goal`` (-1 none). With ``shown`` (at least 1), only the first and
+    the last ``shown`` of the episodes that ended in a goal (a trajectory figure's; an N = 51 run
+    has thousands of episodes, and their lists cost more than its metrics)."""
+    mine = taken_steps(records[:, run : run + 1], ("episode", "cell", "next_cell", "explore", "goal_entered"))
     episode = mine["episode"].numpy()
+    if not episode.size:
+        return []
     order = np.argsort(episode, kind="stable")  # [N] each episode's steps together, in step order
-    cell, entered = mine["cell"].numpy()[order], mine["next_cell"].numpy()[order]
+    episode, cell, entered = episode[order], mine["cell"].numpy()[order], mine["next_cell"].numpy()[order]
     explore, goal = mine["explore"].numpy()[order], mine["goal_entered"].numpy()[order]
-    starts = np.flatnonzero(np.diff(episode[order], prepend=-1))  # each episode's first step
-    out = []
-    for lo, hi in zip(starts, [*starts[1:], order.size]):
-        reached = goal[lo:hi][goal[lo:hi] >= 0]
-        out.append({"episode": int(episode[order[lo]]), "cells": [int(cell[lo]), *entered[lo:hi].tolist()],
-                    "explore": explore[lo:hi].tolist(), "goal": int(reached[-1]) if reached.size else -1})
-    return out
+    starts = np.flatnonzero(np.diff(episode, prepend=-1))  # [E] each episode's first step
+    ends = np.append(starts[1:], order.size)
+    entry = np.maximum.reduceat(np.where(goal >= 0, np.arange(goal.size), -1), starts)  # [E] its last goal entry
+    ended_in = np.where(entry >= 0, goal[np.maximum(entry, 0)], -1)  # [E] the goal it entered last, -1 none
+    chosen = range(starts.size)
+    if shown is not None:
+        ended = np.flatnonzero(ended_in >= 0).tolist()
+        chosen = ended[:shown] + ended[shown:][-shown:]
+    firsts, lasts, goals = starts.tolist(), ends.tolist(), ended_in.tolist()
+    numbers, first_cells = episode[starts].tolist(), cell[starts].tolist()
+    return [{"episode": numbers[i], "cells": [first_cells[i], *entered[firsts[i]:lasts[i]].tolist()],
+             "explore": explore[firsts[i]:lasts[i]].tolist(), "goal": goals[i]} for i in chosen]

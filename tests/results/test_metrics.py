@@ -176,6 +176,18 @@ def test_run_episodes_lists_each_episode_from_its_first_cell():
     assert episodes[0]["explore"] == [True, True, True]
 
 
+def test_run_episodes_shown_keeps_the_first_and_last_episodes_that_ended_in_a_goal():
+    learner = make_learner(paper_task("classic", 5), paper_config("original", 5, episodes=40), 3, seed=2)
+    records = learner.run(progress=False).records
+    for run in range(3):
+        every = run_episodes(records, run)
+        ended = [e for e in every if e["goal"] >= 0]  # episodes 0 .. 39, most of them ending in a goal
+        assert len(ended) > 8
+        assert run_episodes(records, run, shown=3) == ended[:3] + ended[-3:]
+        assert run_episodes(records, run, shown=1) == [ended[0], ended[-1]]
+        assert run_episodes(records, run, shown=len(ended)) == ended  # no episode twice
+
+
 @pytest.mark.parametrize("backend", ["torch", "compiled"])  # [K, B] rows in memory, or each run's steps together
 @pytest.mark.parametrize("layouts", [("classic_5", "behind_5"), ("ring3goals_5",), ("edge4goals_5",)])
 def test_compiled_walk_and_vectorized_tally_give_the_same_metrics_on_a_learners_records(

@@ -105,21 +105,18 @@ def run_kernel(arguments: tuple, limit: int, sync_every: int, as_array, launch) 
 
 
 @njit(cache=True, inline="always", _nrt=False)
-def _learn_q(s, action, next_cell, goal_id, modified, q, constants):
-    """The Q update of one run's step ``(s, action) -> next_cell`` in its tables ``q [Gq, S, 4]``:
-    each goal's table (modified, rewarded for its own goal), the one table (original)."""
+def _learn_q(q, g, s, action, next_cell, hit, entered, constants):
+    """The Q update of table ``g`` of ``q [Gq, S, 4]`` for the step ``(s, action) -> next_cell``: rewarded
+    where ``hit`` (its goal entered: any goal for the original's one table, its own for each of the
+    modified's), no bootstrap once a goal is ``entered``."""
     reward, zero, alpha, gamma = constants[0], constants[1], constants[2], constants[3]
-    entered = goal_id >= 0
-    for g in range(q.shape[0]):
-        hit = goal_id == g if modified else entered
-        next_best = zero
-        if not entered:
-            next_best = q[g, next_cell, 0]
-            for a in range(1, 4):
-                next_best = larger(next_best, q[g, next_cell, a])
-        current = q[g, s, action]
-        learned = (reward if hit else zero) + rounded_product(gamma, next_best)
-        q[g, s, action] = current + rounded_product(alpha, learned - current)
+    next_best = zero
+    if not entered:
+        next_best = larger(larger(larger(q[g, next_cell, 0], q[g, next_cell, 1]), q[g, next_cell, 2]),
+                           q[g, next_cell, 3])
+    current = q[g, s, action]
+    learned = (reward if hit else zero) + rounded_product(gamma, next_best)
+    q[g, s, action] = current + rounded_product(alpha, learned - current)
 
 @njit(cache=True, _nrt=False)
 def _track(first, last, first_clock, path, goal_index, offset, relaxed, feedback, distances, known, visit_clock, one,
@@ -241,45 +238,59 @@ def _scalars(constants):
 
 @njit(cache=True, _nrt=False)
 def _learn_original(b, tables, statics, flags, outputs, limit, scratch):
-    """Run ``b`` of the original algorithm to the end of its episodes (or batched step ``limit``).
-
-    Its decisions read ``Q`` alone, so the loop keeps only ``Q`` and the episode's path; the
-    model of the grid the metrics read (feedback, visit clock, distances, known goals) follows
-    once per episode (:func:`_end_episode`). The run's scalars live in locals for the whole loop."""
+    """Run ``b`` of the original algorithm to the end of its episodes (or batched step ``limit``): an
+    episode at a time (:func:`_original_episode`), each followed by its end (:func:`_end_episode`):
+    the model of the grid the metrics read (feedback, visit clock, distances, known goals), its
+    records and its tally."""
     q, feedback, distances, known, target, cell, step, episode, clock, episode_start, visit_clock = tables
     transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows = statics[:7]
     _, relaxed, episodes, max_steps = flags
-    scores, _, path, path_gains = scratch
+    _, _, path, path_gains = scratch
     slots = 5 + known.shape[1]
     constants = _scalars(statics[12])
-    zero, tolerance = constants[1], constants[4]
-    q_b, key, home, offset, eps_row = q[b], keys[b], start[b], row_offset[b], epsilon_rows[b]
+    table, key, home, offset, eps_row = q[b], keys[b], start[b], row_offset[b], epsilon_rows[b]
     model = (feedback[b], distances[b], known[b], visit_clock[b], relaxed, constants, statics[13])
     kept = (outputs[1][b], outputs[2], outputs[3], outputs[4], outputs[5], b)
     grid, metrics = (goal_index, offset, home), (statics[18], statics[8][b], statics[19])
     s, t, e, k, began, goal = cell[b], step[b], episode[b], clock[b], episode_start[b], target[b]
-    steps, first_step = 0, t
     while k < limit and e < episodes:
-        explore = word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
-        for a in range(4):
-            scores[a] = zero if explore else q_b[0, s, a]
-        action = pick(scores, tolerance, key, k * slots)
+        first_step = t
+        steps, s, t, k, ended = _original_episode(table, transitions, goal_index, offset, key, slots,
+                                                  epsilon[eps_row + e], s, t, k, limit, max_steps, constants, path)
+        _end_episode(steps, k - steps, first_step, e, goal, 0, True, model, path, path_gains, grid, kept, metrics)
+        if ended:
+            e, t, began, s = e + 1, 0, k, home
+    cell[b], step[b], episode[b], clock[b], episode_start[b] = s, t, e, k, began
+
+@njit(cache=True, _nrt=False)
+def _original_episode(table, transitions, goal_index, offset, key, slots, epsilon, s, t, k, limit, max_steps,
+                      constants, path):
+    """The steps of the original algorithm from cell ``s`` at episode step ``t`` and clock ``k`` (its
+    one table ``[1, S, 4]``, the episode's ``epsilon``) into ``path`` (``[steps, 4]``: cell, action, next
+    cell, explore), to the episode's end or clock ``limit``: ``(steps, s, t, k, ended)``, the cell
+    and step where it stopped if not ``ended``.
+
+    Its own function of scalars and one-dimensional arrays, so that the compiler keeps the run's state
+    in registers (classic 9: 31 -> 47 M agent-steps per CPU second without the episode's end, measured)."""
+    zero, tolerance = constants[1], constants[4]
+    steps = 0
+    while k < limit:
+        base = k * slots
+        if word(key, base) / 4294967296.0 < epsilon:  # explore: every action ties
+            explore, action = True, pick(zero, zero, zero, zero, tolerance, key, base)
+        else:
+            explore, action = False, pick(table[0, s, 0], table[0, s, 1], table[0, s, 2], table[0, s, 3], tolerance, key,
+                                          base)
         next_cell = transitions[(offset + s) * 4 + action]
         goal_id = goal_index[offset + next_cell]
         path[steps, 0], path[steps, 1], path[steps, 2], path[steps, 3] = s, action, next_cell, explore
         steps += 1
         k += 1
-        _learn_q(s, action, next_cell, goal_id, False, q_b, constants)
+        _learn_q(table, 0, s, action, next_cell, goal_id >= 0, goal_id >= 0, constants)
         if goal_id >= 0 or t + 1 >= max_steps:
-            _end_episode(steps, k - steps, first_step, e, goal, 0, True, model, path, path_gains, grid, kept,
-                         metrics)
-            e, t, began, s, steps, first_step = e + 1, 0, k, home, 0, 0
-        else:
-            t, s = t + 1, next_cell
-    if steps:
-        _end_episode(steps, k - steps, first_step, e, goal, 0, True, model, path, path_gains, grid, kept,
-                     metrics)
-    cell[b], step[b], episode[b], clock[b], episode_start[b] = s, t, e, k, began
+            return steps, s, t, k, True
+        t, s = t + 1, next_cell
+    return steps, s, t, k, False
 
 @njit(cache=True, _nrt=False)
 def _learn_modified(b, tables, statics, flags, outputs, limit, scratch):
@@ -321,7 +332,7 @@ def _learn_modified(b, tables, statics, flags, outputs, limit, scratch):
         explore = word(key, k * slots) / 4294967296.0 < epsilon[eps_row + e]
         score_actions(s, t, goal, num_known, explore, True, q_b, feedback_b, distances_b, known_b, home, log_prior,
                        options, constants, counts, scores)
-        action = pick(scores, constants[4], key, k * slots)
+        action = pick(scores[0], scores[1], scores[2], scores[3], constants[4], key, k * slots)
         next_cell = transitions[(offset + s) * 4 + action]
         goal_id = goal_index[offset + next_cell]
         path[steps, 0], path[steps, 1], path[steps, 2], path[steps, 3] = s, action, next_cell, explore
@@ -331,7 +342,8 @@ def _learn_modified(b, tables, statics, flags, outputs, limit, scratch):
         steps += 1
         k += 1
         new_goal = goal_id >= 0 and not known_b[goal_id]
-        _learn_q(s, action, next_cell, goal_id, True, q_b, constants)
+        for g in range(num_goals):  # each goal's table, rewarded for its own goal
+            _learn_q(q_b, g, s, action, next_cell, goal_id == g, goal_id >= 0, constants)
         _track(steps - 1, steps, k - steps, path, goal_index, offset, relaxed, feedback_b, distances_b, known_b,
                visit_b, constants[8], constants[9], counts)
         if goal_id >= 0 or t + 1 >= max_steps:
@@ -374,7 +386,8 @@ def _record_frozen(b, tables, statics, flags, outputs, limit, scratch):
                        log_prior, options, constants, counts, frozen[which])
     while k < limit:
         explore = word(key, k * (5 + num_goals)) / 4294967296.0 < epsilon[epsilon_rows[b] + e]
-        action = pick(frozen[int(explore)], constants[4], key, k * (5 + num_goals))
+        chosen = frozen[int(explore)]
+        action = pick(chosen[0], chosen[1], chosen[2], chosen[3], constants[4], key, k * (5 + num_goals))
         next_cell = transitions[(offset + s) * 4 + action]
         row = ints[k, slot]
         row[0], row[1], row[2], row[3], row[4] = 0, e, t, s, action

@@ -139,19 +139,25 @@ def score_actions(s, t, goal, num_known, explore, modified, q, feedback, distanc
             scores[a] = q[here, s, a] if num_known > 0 else zero
 
 @njit(cache=True, inline="always", _nrt=False)
-def pick(scores, tolerance, key, base):
-    """:func:`legiq_torch.core.legibility.tie_break_argmax`: the best of ``scores`` ``[4]``, ties within
-    ``tolerance`` to the largest key (words ``base + 1 .. base + 4`` of the stream)."""
-    floor = larger(larger(scores[0], scores[1]), larger(scores[2], scores[3])) - tolerance
-    action, ties = 0, 0
-    for a in range(4):
-        if scores[a] >= floor:
-            action, ties = a, ties + 1
-    if ties > 1:  # the tie-break keys are hashed only when they decide
+def pick(score0, score1, score2, score3, tolerance, key, base):
+    """:func:`legiq_torch.core.legibility.tie_break_argmax`: the best of the four actions' scores, ties
+    within ``tolerance`` to the largest key (words ``base + 1 .. base + 4`` of the stream). Scalars, not an
+    array: they stay in registers."""
+    floor = larger(larger(score0, score1), larger(score2, score3)) - tolerance
+    tied0, tied1, tied2, tied3 = score0 >= floor, score1 >= floor, score2 >= floor, score3 >= floor
+    action = 3 if tied3 else (2 if tied2 else (1 if tied1 else 0))  # the one within tolerance, if one
+    if int(tied0) + int(tied1) + int(tied2) + int(tied3) > 1:  # the tie-break keys are hashed only when they decide
         best = -1
-        for a in range(4):
-            if scores[a] >= floor:
-                drawn = word(key, base + 1 + a)
-                if drawn > best:
-                    action, best = a, drawn
+        if tied0:
+            best, action = word(key, base + 1), 0
+        if tied1:
+            drawn = word(key, base + 2)
+            if drawn > best:
+                best, action = drawn, 1
+        if tied2:
+            drawn = word(key, base + 3)
+            if drawn > best:
+                best, action = drawn, 2
+        if tied3 and word(key, base + 4) > best:
+            action = 3
     return action

@@ -42,7 +42,7 @@ def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | N
     ``tables`` are the learner's state (its buffers: the kernel writes them in place),
     ``statics`` its grids, streams, schedules, options and constants (and the metrics' observer
     posterior and prior), ``flags`` ``(modified, relaxed, episodes, max_steps)``, ``outputs``
-    ``(record, slots, ints, gains, streaming, tally)``; every tensor on the learner's device.
+    ``(record, slots, ints, gains, streaming, tally, run_major)``; every tensor on the learner's device.
 
     Args:
         learner: a fresh :class:`~legiq_torch.agents.learners.TabularLearner`.
@@ -99,15 +99,27 @@ def kernel_arguments(learner, ints: torch.Tensor | None, gains: torch.Tensor | N
 
 def _outputs(batch: int, device: torch.device, ints: torch.Tensor | None, gains: torch.Tensor | None,
              slots: torch.Tensor | None, tally: tuple | None) -> tuple:
-    """:func:`kernel_arguments`' ``(record, slots, ints, gains, streaming, tally)``; a missing buffer
-    is a one-element stand-in, never written (not none: a GPU array view needs memory behind it)."""
-    record = ints is not None
+    """:func:`kernel_arguments`' ``(record, slots, ints, gains, streaming, tally, run_major)``; a missing buffer
+    is a one-element stand-in, never written (not none: a GPU array view needs memory behind it).
+
+    The record buffers reach the kernel as their contiguous storage: ``[R, limit, ...]`` where the runs'
+    steps lie together (``run_major``, the CPU's), else ``[limit, R, ...]``. So real buffers and stand-ins
+    have one array type, and numba compiles one kernel for a learner's runs with records and without
+    (the ``[limit, R]`` views of run-major storage, typed as non-contiguous, made it compile twice)."""
+    record, run_major = ints is not None, False
     if slots is None:
         slots = torch.arange(batch, device=device) if record else torch.full((batch,), -1, device=device)
-    if not record:
+    if record:
+        run_major = ints.stride(1) > ints.stride(0)
+        if run_major:
+            ints, gains = ints.transpose(0, 1), gains.transpose(0, 1)
+        if not (ints.is_contiguous() and gains.is_contiguous()):
+            raise ValueError("kernel_arguments: expected record buffers laid out [limit, R, ...] or [R, limit, ...], "
+                             f"got strides {tuple(ints.stride())} and {tuple(gains.stride())}")
+    else:
         ints = torch.zeros((1, 1, 1), dtype=torch.int16, device=device)
         gains = torch.zeros((1, 1, 1), dtype=torch.float32, device=device)
     streaming = tally is not None
     if not streaming:
         tally = tuple(torch.zeros((1,) * dims, dtype=kind, device=device) for dims, kind in _TALLY_DIMS)
-    return record, slots.to(device=device, dtype=torch.int64), ints, gains, streaming, tuple(tally)
+    return record, slots.to(device=device, dtype=torch.int64), ints, gains, streaming, tuple(tally), run_major

@@ -66,9 +66,10 @@ def as_arrays(arguments: tuple, as_array) -> tuple:
     """``arguments`` (``(tables, statics, flags, outputs)`` of torch tensors and flags) with each
     tensor mapped by ``as_array`` to a launcher's array type: ``Tensor.numpy`` on the CPU,
     ``numba.cuda.as_cuda_array`` on a GPU (views either way: the kernel writes the tables in place)."""
-    tables, statics, flags, (record, slots, ints, gains, streaming, tally) = arguments
+    tables, statics, flags, (record, slots, ints, gains, streaming, tally, run_major) = arguments
     return (tuple(map(as_array, tables)), tuple(map(as_array, statics)), flags,
-            (record, as_array(slots), as_array(ints), as_array(gains), streaming, tuple(map(as_array, tally))))
+            (record, as_array(slots), as_array(ints), as_array(gains), streaming, tuple(map(as_array, tally)),
+             run_major))
 
 
 def run_kernel(arguments: tuple, limit: int, sync_every: int, as_array, launch) -> tuple[int, float]:
@@ -92,7 +93,7 @@ def run_kernel(arguments: tuple, limit: int, sync_every: int, as_array, launch) 
     """
     if NUM_ACTIONS != 4:
         raise NotImplementedError(f"the compiled kernel is written for 4 actions, got NUM_ACTIONS = {NUM_ACTIONS}")
-    tables, _, _, (record, _, _, _, _, _) = arguments
+    tables, _, _, (record, *_) = arguments
     clock = tables[8]  # [B] the runs' clocks
     arrays = as_arrays(arguments, as_array)
     began = time.perf_counter()
@@ -187,14 +188,14 @@ def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, mod
     (where it keeps them) and its streamed tally (where on).
 
     ``model`` is the run's ``(feedback, distances, known, visit_clock, relaxed, constants, counts)``,
-    ``grid`` its ``(goal_index, offset, home)``, ``outputs`` its ``(slot, ints, gains, streaming, tally,
+    ``grid`` its ``(goal_index, offset, home)``, ``outputs`` its ``(slot, ints, gains, streaming, tally, run_major,
     b)`` and ``metrics`` ``(posterior, normalize, log_prior)``. With ``replay`` (the original, which
     learns from ``Q`` alone) the agent's model of the grid follows the episode here, step by step
     as the modified loop tracks it while it learns, filling ``path_gains`` on the way; else
     ``num_known`` is the episode's known goals."""
     feedback, distances, known, visit_clock, relaxed, constants, counts = model
     goal_index, offset, home = grid
-    slot, ints, gains, streaming, tally, b = outputs
+    slot, ints, gains, streaming, tally, run_major, b = outputs
     posterior, normalize, agent_prior = metrics
     num_goals, one, inf = known.shape[0], constants[8], constants[9]
     if replay:
@@ -213,12 +214,13 @@ def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, mod
                    one, inf, counts)
     if slot >= 0:
         for i in range(steps):
-            row, next_cell = ints[first_clock + i, slot], path[i, 2]
+            row, next_cell = _record_row(ints, first_clock + i, slot, run_major), path[i, 2]
             row[0], row[1], row[2], row[3], row[4] = 1, e, first_step + i, path[i, 0], path[i, 1]
             row[5], row[6], row[7], row[8] = path[i, 3], goal, num_known, next_cell
             row[9] = goal_index[offset + next_cell]
+            row_gains = _record_row(gains, first_clock + i, slot, run_major)
             for g in range(num_goals):
-                gains[first_clock + i, slot, g] = path_gains[i, 0, g]
+                row_gains[g] = path_gains[i, 0, g]
     if streaming:
         gstar = goal_index[offset + path[steps - 1, 2]]  # the goal the episode ended in, -1 none
         sums, tallied, goals, episode_steps, grid_sums, grid_counts, episode_sums, episode_counts = tally
@@ -229,6 +231,13 @@ def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, mod
             tally_step(sums, tallied, grid_sums, grid_counts, episode_sums, episode_counts, b, e, gstar, goal,
                        offset + next_cell, next_cell, first_step + i + 1, path[i, 3], num_known, path_gains, i, 0,
                        posterior, normalize, agent_prior)
+
+@njit(cache=True, inline="always", _nrt=False)
+def _record_row(buffer, k, slot, run_major):
+    """The row of a record buffer (``ints`` or ``gains``, as :func:`~legiq_torch.agents.kernel_inputs.kernel_arguments`
+    passes them) for batched step ``k`` of recorded run ``slot``: ``[R, limit, ...]`` where ``run_major``,
+    else ``[limit, R, ...]``."""
+    return buffer[slot, k] if run_major else buffer[k, slot]
 
 @njit(cache=True, inline="always", _nrt=False)
 def _scalars(constants):
@@ -250,7 +259,7 @@ def _learn_original(b, tables, statics, flags, outputs, limit, scratch):
     constants = _scalars(statics[12])
     table, key, home, offset, eps_row = q[b], keys[b], start[b], row_offset[b], epsilon_rows[b]
     model = (feedback[b], distances[b], known[b], visit_clock[b], relaxed, constants, statics[13])
-    kept = (outputs[1][b], outputs[2], outputs[3], outputs[4], outputs[5], b)
+    kept = (outputs[1][b], outputs[2], outputs[3], outputs[4], outputs[5], outputs[6], b)
     grid, metrics = (goal_index, offset, home), (statics[18], statics[8][b], statics[19])
     s, t, e, k, began, goal = cell[b], step[b], episode[b], clock[b], episode_start[b], target[b]
     while k < limit and e < episodes:
@@ -306,7 +315,7 @@ def _learn_modified(b, tables, statics, flags, outputs, limit, scratch):
     scores, _, path, path_gains = scratch
     keep = outputs[1][b] >= 0 or outputs[4]  # this run's steps are recorded or tallied
     model = (feedback[b], distances[b], known[b], visit_clock[b], relaxed, _scalars(constants), counts)
-    kept = (outputs[1][b], outputs[2], outputs[3], outputs[4], outputs[5], b)
+    kept = (outputs[1][b], outputs[2], outputs[3], outputs[4], outputs[5], outputs[6], b)
     grid, metrics = (goal_index, row_offset[b], start[b]), (statics[18], normalize[b], statics[19])
     num_goals = known.shape[1]
     slots = 5 + num_goals
@@ -370,7 +379,7 @@ def _record_frozen(b, tables, statics, flags, outputs, limit, scratch):
     options = (statics[8][b], statics[9][b], statics[10][b], statics[11][b], statics[14][b], statics[15][b],
                statics[16][b], statics[17][b])
     modified = flags[0]
-    _, slots, ints, gains, _, _ = outputs
+    _, slots, ints, gains, _, _, run_major = outputs
     _, frozen, _, _ = scratch
     slot, num_goals = slots[b], known.shape[1]
     s, t, e, k, goal, key, home, offset = cell[b], step[b], episode[b], clock[b], target[b], keys[b], start[b], \
@@ -389,11 +398,11 @@ def _record_frozen(b, tables, statics, flags, outputs, limit, scratch):
         chosen = frozen[int(explore)]
         action = pick(chosen[0], chosen[1], chosen[2], chosen[3], constants[4], key, k * (5 + num_goals))
         next_cell = transitions[(offset + s) * 4 + action]
-        row = ints[k, slot]
+        row, row_gains = _record_row(ints, k, slot, run_major), _record_row(gains, k, slot, run_major)
         row[0], row[1], row[2], row[3], row[4] = 0, e, t, s, action
         row[5], row[6], row[7], row[8], row[9] = explore, goal, num_known, next_cell, goal_index[offset + next_cell]
         for g in range(num_goals):
-            gains[k, slot, g] = distances[b, g, home] - distances[b, g, next_cell]
+            row_gains[g] = distances[b, g, home] - distances[b, g, next_cell]
         k += 1
 
 @njit(cache=True, _nrt=False)

@@ -158,8 +158,27 @@ def test_the_warm_up_compiles_every_kernel_signature_an_experiment_runs():
             "print(before, [len(cpu._runs.signatures), len(metrics_walk.walk_records.signatures)])")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    # two learning-loop signatures (with a few runs' records, an experiment's; without, the bench's), one walk
-    assert done.stdout.split("\n")[-2] == "[2, 1] [2, 1]"
+    # one learning-loop signature (with a few runs' records, an experiment's, and without, the bench's), one walk
+    assert done.stdout.split("\n")[-2] == "[1, 1] [1, 1]"
+
+
+@pytest.mark.parametrize("recorded", [[0], [1, 2], [0, 1, 2, 3]])
+def test_a_learner_with_records_and_without_gives_the_kernel_one_array_type(recorded):
+    # numba compiles the kernel once per argument types: the records' [K, R] views of run-major storage were
+    # typed non-contiguous, the stand-ins of a run without records contiguous, and the kernel compiled twice
+    from numba import typeof
+
+    from legiq_torch.agents.kernel_inputs import kernel_arguments
+    from legiq_torch.backends.cpu_kernel import as_arrays
+
+    learner = make_learner(paper_task("classic", 3), paper_config("original", 3), 4)
+    ints, gains = learner._allocate_records(10, "compiled", len(recorded))
+    slots = torch.full((4,), -1, dtype=torch.int64)
+    slots[recorded] = torch.arange(len(recorded))
+    with_records = as_arrays(kernel_arguments(learner, ints, gains, slots), torch.Tensor.numpy)
+    without = as_arrays(kernel_arguments(learner, None, None), torch.Tensor.numpy)
+    assert with_records[3][6]  # run-major: each recorded run's steps together
+    assert typeof(with_records[3]) == typeof(without[3])
 
 
 def test_compile_command_fills_the_cache_and_says_so(capsys):

@@ -18,7 +18,7 @@ imports numba (the ``compiled`` extra).
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+import threading
 
 import numpy as np
 import torch
@@ -58,7 +58,11 @@ def run_compiled(arguments: tuple, limit: int, sync_every: int, threads: int | N
 
 def over_threads(items: int, count: int, work) -> None:
     """``work(first, last)`` over ``range(items)`` split into ``count`` contiguous shares (at most one
-    per item), each on its own Python thread; ``work`` is a compiled kernel that releases the GIL.
+    per item): the first on the calling thread, each other on a Python thread of its own; ``work`` is a
+    compiled kernel that releases the GIL. A worker's exception is raised here once every share is done.
+
+    The calling thread's own share needs no thread start: a pool's threads, each waiting for the GIL the
+    caller held, began their shares up to 3 ms late (B = 1,024 on classic 9: a third of the loop).
 
     Examples:
         >>> shares = []
@@ -68,11 +72,24 @@ def over_threads(items: int, count: int, work) -> None:
     """
     count = max(1, min(count, items))
     bounds = [items * i // count for i in range(count + 1)]
-    if count == 1:
-        work(0, items)
-        return
-    with ThreadPoolExecutor(count) as pool:
-        list(pool.map(lambda i: work(bounds[i], bounds[i + 1]), range(count)))
+    errors: list[BaseException] = []
+
+    def share(i: int) -> None:
+        try:
+            work(bounds[i], bounds[i + 1])
+        except BaseException as error:  # noqa: BLE001 -- raised on the calling thread below
+            errors.append(error)
+
+    workers = [threading.Thread(target=share, args=(i,), daemon=True) for i in range(1, count)]
+    for worker in workers:
+        worker.start()
+    try:
+        work(bounds[0], bounds[1])
+    finally:
+        for worker in workers:
+            worker.join()
+    if errors:
+        raise errors[0]
 
 
 @njit(cache=True, nogil=True)

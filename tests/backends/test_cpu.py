@@ -204,3 +204,22 @@ def test_the_cpu_launcher_takes_the_kernels_arrays_and_returns_the_step_count():
     steps, _ = run_compiled(kernel_arguments(learner, None, None), limit=cfg.episodes * cfg.max_steps, sync_every=64)
     assert steps == result.steps and int(learner.agent.decision_step) == 0
     assert torch.equal(learner.state.q, reference.state.q) and torch.equal(learner.state.clock, reference.state.clock)
+
+
+def test_over_threads_gives_the_calling_thread_the_first_share_and_raises_a_workers_error():
+    import threading
+
+    from legiq_torch.backends.cpu import over_threads
+
+    seen = []
+    over_threads(10, 3, lambda first, last: seen.append((first, last, threading.current_thread())))
+    assert sorted(s[:2] for s in seen) == [(0, 3), (3, 6), (6, 10)]
+    assert [s[2] for s in seen if s[0] == 0] == [threading.current_thread()]  # no thread started for it
+    assert len({s[2] for s in seen}) == 3
+
+    def fail_late(first, last):
+        if first:
+            raise RuntimeError(f"share {first}")
+
+    with pytest.raises(RuntimeError, match="share 5"):
+        over_threads(10, 2, fail_late)

@@ -189,9 +189,9 @@ def reproduce_process_seconds(runs: int, backend: str) -> float:
     process, import and workers included."""
     with tempfile.TemporaryDirectory() as out:
         began = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import sys; from legiq_torch.cli.commands import main; sys.exit(main())",
-                        "reproduce", "--runs", str(runs), "--no-ablation", "--no-controls", "--no-figures", "--quiet",
-                        "--out", out, "--backend", backend], check=True, capture_output=True)
+        subprocess.run([sys.executable, "-m", "legiq_torch.cli", "reproduce", "--runs", str(runs), "--no-ablation",
+                        "--no-controls", "--no-figures", "--quiet", "--out", out, "--backend", backend], check=True,
+                       capture_output=True)
         return time.perf_counter() - began
 
 

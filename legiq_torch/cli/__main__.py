@@ -1,7 +1,5 @@
-"""``python -m legiq_torch.cli reproduce ...``: the ``legiq`` command (:func:`legiq_torch.cli.commands.main`)."""
+"""``python -m legiq_torch.cli reproduce ...``: the ``legiq`` command (:func:`legiq_torch.cli.process_end.legiq`)."""
 
-import sys
+from legiq_torch.cli.process_end import legiq
 
-from legiq_torch.cli.commands import main
-
-sys.exit(main())
+legiq()

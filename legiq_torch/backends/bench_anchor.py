@@ -3,7 +3,8 @@ the project's kernels, so that ``legiq bench`` can say how far the compiled lear
 arithmetic of Q-learning alone costs on the same machine in the same minute.
 
 One Q table ``[S, A]`` per run, epsilon-greedy (``epsilon_e = epsilon_start * exp(-decay * e)``, ties to the
-first action), ``+10`` and the episode's end on entering any goal, the one-step update
+first action, or with ``random_ties`` to one of the tied actions drawn uniformly, as the paper's Q-learning
+breaks them), ``+10`` and the episode's end on entering any goal, the one-step update
 ``Q[s, a] += alpha * (r + gamma * max_a' Q[s', a'] - Q[s, a])`` (no bootstrap from a goal), and nothing
 else: no feedback, distances, visit clock or records. Each run is one loop over its episodes and steps
 on a thread's share of the runs (:func:`~legiq_torch.backends.cpu.over_threads`), its random numbers
@@ -49,10 +50,11 @@ def grid_moves(size: int, walls: frozenset[int]) -> np.ndarray:
 
 def anchor_q_learning(moves: np.ndarray, goals: tuple[int, ...], start: int, runs: int, episodes: int,
                       max_steps: int, alpha: float, gamma: float, epsilon_start: float, decay: float,
-                      step_limit: int, seed: int, threads: int) -> tuple[np.ndarray, np.ndarray]:
+                      step_limit: int, seed: int, threads: int, random_ties: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``runs`` independent learning runs of plain Q-learning on the grid of ``moves`` (:func:`grid_moves`),
     each stopped after ``episodes`` episodes of at most ``max_steps`` steps, or after ``step_limit`` steps
-    in all (the bench gives it the compiled learners' budget), split over ``threads`` threads.
+    in all (the bench gives it the compiled learners' budget), split over ``threads`` threads; the greedy
+    action's ties to the first action, or with ``random_ties`` to a uniform draw among them.
 
     Returns:
         ``(q [runs, S, A] float32, steps [runs] int64)``: each run's final table and the steps it took.
@@ -65,12 +67,13 @@ def anchor_q_learning(moves: np.ndarray, goals: tuple[int, ...], start: int, run
     steps = np.zeros(runs, np.int64)
     over_threads(runs, threads, lambda first, last: _anchor_runs(
         first, last, moves, is_goal, start, max_steps, np.float32(alpha), np.float32(gamma), epsilon,
-        step_limit, np.uint64(seed), q, steps))
+        step_limit, np.uint64(seed), random_ties, q, steps))
     return q, steps
 
 
 @njit(cache=True, nogil=True)
-def _anchor_runs(first, last, moves, is_goal, start, max_steps, alpha, gamma, epsilon, step_limit, seed, q, steps):
+def _anchor_runs(first, last, moves, is_goal, start, max_steps, alpha, gamma, epsilon, step_limit, seed, random_ties,
+                 q, steps):
     """Runs ``first .. last - 1`` of :func:`anchor_q_learning`, one thread's share; writes ``q`` and ``steps``."""
     actions = moves.shape[1]
     reward = np.float32(ANCHOR_REWARD)
@@ -87,11 +90,28 @@ def _anchor_runs(first, last, moves, is_goal, start, max_steps, alpha, gamma, ep
                 if _uniform(state) < epsilon[e]:
                     state = _xorshift(state)
                     action = min(int(_uniform(state) * actions), actions - 1)
-                else:
+                elif not random_ties:
                     action = 0
                     for a in range(1, actions):
                         if table[cell, a] > table[cell, action]:
                             action = a
+                else:
+                    action, ties = 0, 1
+                    for a in range(1, actions):
+                        if table[cell, a] > table[cell, action]:
+                            action, ties = a, 1
+                        elif table[cell, a] == table[cell, action]:
+                            ties += 1
+                    if ties > 1:  # the j-th of the tied actions, j uniform
+                        state = _xorshift(state)
+                        j = min(int(_uniform(state) * ties), ties - 1)
+                        best = table[cell, action]
+                        for a in range(actions):
+                            if table[cell, a] == best:
+                                if j == 0:
+                                    action = a
+                                    break
+                                j -= 1
                 after = moves[cell, action]
                 taken += 1
                 if is_goal[after]:

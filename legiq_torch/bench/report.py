@@ -74,10 +74,13 @@ def _target_tables(targets: dict, gpu: dict) -> list[str]:
     lines += ["", "## Compiled learners beside the anchor, classic 9", "",
               "The anchor: plain tabular Q-learning (epsilon-greedy, one table per run, a lean per-run numba loop "
               "over threads, `legiq_torch.backends.bench_anchor`), with the original algorithm's paper config and the "
-              "same steps per run as the learners' rows (`record=False` unless stated).", "",
+              "same steps per run as the learners' rows (`record=False` unless stated); its greedy ties go to the "
+              "first action, and in its second row (random ties) to a uniform draw among the tied actions, as the "
+              "paper's Q-learning and the learners break them.", "",
               "| loop | B | agent-steps/s | / anchor |", "|---|---|---|---|"]
     anchors = {r["batch"]: r["steps_per_second"] for r in targets["anchor"]}
-    rows = targets["anchor"] + targets["loops"] + ([targets["record"]] if targets["record"] else [])
+    rows = (targets["anchor"] + targets.get("anchor_random_ties", []) + targets["loops"]
+            + ([targets["record"]] if targets["record"] else []))
     for r in sorted(rows, key=lambda r: (r["batch"], r["backend"].startswith("compiled"), r["algorithm"])):
         label = f"{r['backend']} {r['algorithm']}" + (" record=True" if r.get("record") else "")
         lines.append(f"| {label} | {r['batch']:,} | {r['steps_per_second']:,.0f} "

@@ -34,19 +34,21 @@ from legiq_torch.experiment.spec import ExperimentSpec, experiment_jobs
 HELP_COMMANDS = (("--help",), ("reproduce", "--help"), ("reproduce", "--bogus"))
 
 
-def anchor_throughput(task, batch: int, steps: int, threads: int, repeats: int = 1) -> dict:
+def anchor_throughput(task, batch: int, steps: int, threads: int, repeats: int = 1, random_ties: bool = False) -> dict:
     """Agent-steps/s of the bench's anchor (plain Q-learning with the original algorithm's paper config of
-    ``task``'s size) over ``batch`` runs of ``steps`` steps each, the compiled learners' budget: the fastest
-    of ``repeats``; its compile is paid before the clock starts."""
+    ``task``'s size; greedy ties to the first action, or drawn with ``random_ties``) over ``batch`` runs of
+    ``steps`` steps each, the compiled learners' budget: the fastest of ``repeats``; its compile is paid before
+    the clock starts."""
     cfg = paper_config("original", task.size)
     moves = grid_moves(task.size, frozenset(task.walls))
 
     def run(runs: int) -> dict:
         began = time.perf_counter()
         _, taken = anchor_q_learning(moves, tuple(task.goals), task.start, runs, cfg.episodes, cfg.max_steps,
-                                     cfg.alpha, cfg.gamma, cfg.epsilon_start, cfg.decay, steps, 0, threads)
+                                     cfg.alpha, cfg.gamma, cfg.epsilon_start, cfg.decay, steps, 0, threads, random_ties)
         seconds = time.perf_counter() - began
-        return {"backend": f"anchor x{threads}", "algorithm": "plain Q-learning", "size": task.size, "batch": runs,
+        algorithm = "plain Q-learning, random ties" if random_ties else "plain Q-learning"
+        return {"backend": f"anchor x{threads}", "algorithm": algorithm, "size": task.size, "batch": runs,
                 "agent_steps": int(taken.sum()), "seconds": seconds, "steps_per_second": int(taken.sum()) / seconds}
 
     run(1)  # numba's compile, or its load from the cache
@@ -142,11 +144,14 @@ def measure_targets(spec, log=print) -> dict:
     for algorithm, record in (("original", False), ("modified", False), ("modified", True)):
         # each variant's first call, on 2 runs: a kernel variant the warm-up did not load loads here
         fast_loop_throughput(algorithm, classic9, 2, 2, spec.device, "compiled", count, record=record)
-    out: dict = {"threads": count, "loops": [], "anchor": []}
+    out: dict = {"threads": count, "loops": [], "anchor": [], "anchor_random_ties": []}
     for batch in spec.target_batches:
         anchor = anchor_throughput(classic9, batch, spec.steps, count, spec.target_repeats)
         out["anchor"].append(anchor)
-        log(f"anchor x{count} plain Q-learning N=9 B={batch:6d}: {anchor['steps_per_second'] / 1e6:8.2f} M steps/s")
+        drawn = anchor_throughput(classic9, batch, spec.steps, count, spec.target_repeats, random_ties=True)
+        out["anchor_random_ties"].append(drawn)
+        log(f"anchor x{count} plain Q-learning N=9 B={batch:6d}: {anchor['steps_per_second'] / 1e6:8.2f} M steps/s; "
+            f"with random ties {drawn['steps_per_second'] / 1e6:8.2f} M")
         for algorithm in ("original", "modified"):
             row = fastest(lambda: fast_loop_throughput(algorithm, classic9, batch, spec.steps, spec.device,  # noqa: B023
                                                        "compiled", count), spec.target_repeats)
@@ -192,10 +197,13 @@ def target_rows(targets: dict) -> list[dict]:
         rows.append({"name": name, "target": target, "value": value, "met": met})
 
     anchors = {r["batch"]: r["steps_per_second"] for r in targets["anchor"]}
+    drawn = {r["batch"]: r["steps_per_second"] for r in targets.get("anchor_random_ties", [])}
     for row in (r for r in targets["loops"] if r["algorithm"] == "original"):
         ratio = row["steps_per_second"] / anchors[row["batch"]]
+        beside = f" ({row['steps_per_second'] / drawn[row['batch']]:.2f}x with random ties)" if drawn else ""
         add(f"original classic 9, B = {row['batch']:,}, {row['backend']}", ">= 60 M agent-steps/s and >= 0.5x the anchor",
-            f"{row['steps_per_second'] / 1e6:.1f} M, {ratio:.2f}x", row["steps_per_second"] >= 60e6 and ratio >= 0.5)
+            f"{row['steps_per_second'] / 1e6:.1f} M, {ratio:.2f}x{beside}",
+            row["steps_per_second"] >= 60e6 and ratio >= 0.5)
     for row in (r for r in targets["loops"] if r["algorithm"] == "modified" and r["batch"] <= 16384):
         add(f"modified classic 9, B = {row['batch']:,}, {row['backend']}", ">= 20 M agent-steps/s",
             f"{row['steps_per_second'] / 1e6:.1f} M", row["steps_per_second"] >= 20e6)
@@ -221,12 +229,17 @@ def target_rows(targets: dict) -> list[dict]:
 
 
 def anchor_ratios(targets: dict) -> list[tuple[str, float]]:
-    """Each compiled learner's agent-steps/s over the anchor's at the same B, and recording's cost."""
+    """Each compiled learner's agent-steps/s over the anchor's at the same B (and the anchor's with random
+    ties, where measured), and recording's cost."""
     rows = []
     for row in targets["loops"]:
         anchor = find_row(targets["anchor"], batch=row["batch"])
         rows.append((f"{row['algorithm']} {row['backend']} / the anchor (plain Q-learning), classic 9, B={row['batch']}",
                      row["steps_per_second"] / anchor["steps_per_second"]))
+        if targets.get("anchor_random_ties"):
+            drawn = find_row(targets["anchor_random_ties"], batch=row["batch"])
+            rows.append((f"{row['algorithm']} {row['backend']} / the anchor with random ties, classic 9, "
+                         f"B={row['batch']}", row["steps_per_second"] / drawn["steps_per_second"]))
     unrecorded = find_row(targets["loops"], algorithm="modified", batch=targets["record"]["batch"]) \
         if targets["record"] else None
     if unrecorded:

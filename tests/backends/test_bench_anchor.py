@@ -52,3 +52,20 @@ def test_exploring_runs_are_deterministic_whatever_the_thread_count_and_stop_at_
     assert one[0][:, 20 - 5, 1].max() > 0  # a goal was found from above it (down into 20) and learnt
     _, capped = anchor_q_learning(moves, (20, 24), 2, runs=9, step_limit=37, threads=2, **args)
     assert capped.tolist() == [37] * 9
+
+
+def test_random_ties_draw_among_the_tied_actions_and_leave_a_strict_best_alone():
+    # 1 x 3 row, start 1 (the middle), goals 0 and 2; epsilon 0, so every move is greedy. From zero tables
+    # every action ties: right (1 -> 2) and left (1 -> 0) enter a goal, down and up stay. With ties to the
+    # first action every run goes right at once; with random ties the runs spread over the four actions, and
+    # an action once rewarded (Q = 5 > 0) is then taken for good.
+    moves = np.array([[1, 0, 0, 0], [2, 1, 0, 1], [2, 2, 1, 2]], np.int32)  # right, down, left, up on 1 x 3
+    args = dict(episodes=4, max_steps=3, alpha=0.5, gamma=0.9, epsilon_start=0.0, decay=0.0, step_limit=NO_LIMIT,
+                seed=5, threads=1)
+    first, _ = anchor_q_learning(moves, (0, 2), 1, runs=64, **args)
+    assert (first[:, 1, 0] == 5.0 + 2.5 + 1.25 + 0.625).all() and (first[:, 1, 1:] == 0).all()
+    drawn, steps = anchor_q_learning(moves, (0, 2), 1, runs=64, random_ties=True, **args)
+    rewarded = drawn[:, 1] > 0  # [runs, 4] the actions that entered a goal
+    assert rewarded[:, 0].any() and rewarded[:, 2].any()  # some runs went right, others left
+    assert (rewarded.sum(axis=1) == 1).all()  # once rewarded, the strict best is kept
+    assert (steps >= 4).all() and (steps > 4).any()  # some first episodes stayed put a step or more first

@@ -53,6 +53,18 @@ def test_the_anchor_ratios_and_recordings_cost():
     assert ratios["modified record=True / record=False, B=1024"] == pytest.approx(0.8)  # 15.2 / 19
 
 
+def test_the_anchor_with_random_ties_is_reported_beside_the_target_and_does_not_decide_it():
+    drawn = {"backend": "anchor x2", "algorithm": "plain Q-learning, random ties", "batch": 1024,
+             "steps_per_second": 80e6}
+    targets = {**_targets(), "loops": [{**_targets()["loops"][0], "steps_per_second": 45e6}],
+               "anchor_random_ties": [drawn]}
+    row = {r["name"]: r for r in target_rows(targets)}["original classic 9, B = 1,024, compiled x2"]
+    # 45 / 100 = 0.45x the anchor: not met, though 45 / 80 = 0.56x the anchor with random ties
+    assert row["value"] == "45.0 M, 0.45x (0.56x with random ties)" and row["met"] is False
+    ratios = dict(anchor_ratios(targets))
+    assert ratios["original compiled x2 / the anchor with random ties, classic 9, B=1024"] == pytest.approx(0.5625)
+
+
 def test_a_refused_memory_case_is_a_target_not_met():
     targets = {**_targets(), "memory": {"runs": 2000, "refused": "not enough memory: ..."}}
     row = {r["name"]: r for r in target_rows(targets)}["the 2000-run N = 9 case"]

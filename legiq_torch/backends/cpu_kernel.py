@@ -119,7 +119,7 @@ def _learn_q(q, g, s, action, next_cell, hit, entered, constants):
     learned = (reward if hit else zero) + rounded_product(gamma, next_best)
     q[g, s, action] = current + rounded_product(alpha, learned - current)
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always", _nrt=False)
 def _track(first, last, first_clock, path, goal_index, offset, relaxed, feedback, distances, known, visit_clock, one,
            inf, counts):
     """The agent's model of the grid after steps ``first .. last - 1`` of the episode's ``path``

@@ -17,7 +17,7 @@ def warm_up_compiled(dtype: str = "float32") -> None:
     tables: both algorithms' learning loop with records and a streamed tally, and without records, and
     the metrics' walk over records, with the array types of an experiment's batches (several runs and
     steps, so that the record columns are strided as there). ``legiq compile`` calls it; the first
-    compile takes about 6 s.
+    compile takes about 20 s.
 
     Examples:
         >>> warm_up_compiled()  # from the cache after the first time

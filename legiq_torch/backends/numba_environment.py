@@ -14,7 +14,7 @@ per process, which makes these:
   :mod:`~legiq_torch.backends.selection` asks it too before it imports numba);
 * a cache file numba cannot read (:func:`unreadable_cache_files`): moved aside into a folder
   ``corrupt-<time>-<pid>`` of the cache folder (:func:`repair_cache`) with one warning; numba compiles
-  that kernel anew (about 6 s for all of them) and writes it back;
+  that kernel anew (about 20 s for all of them) and writes it back;
 * no writable place for the cache: numba caches into a fresh private folder for this process (and the
   worker processes it starts), with one warning.
 
@@ -144,7 +144,7 @@ def _private_cache(reason: str) -> None:
     os.environ["NUMBA_CACHE_DIR"] = private
     atexit.register(shutil.rmtree, private, True)
     warnings.warn(f"numba's cache has no writable place ({reason}); the compiled kernels compile into "
-                  f"{private} for this process (about 6 s; set NUMBA_CACHE_DIR to a writable folder to keep them)",
+                  f"{private} for this process (about 20 s; set NUMBA_CACHE_DIR to a writable folder to keep them)",
                   UserWarning, stacklevel=3)
 
 
@@ -172,5 +172,5 @@ def prepare_numba() -> None:
     if repaired is not None:
         aside, moved = repaired
         warnings.warn(f"numba's cache: {moved} unreadable file(s) of the compiled kernels moved aside to {aside}; "
-                      "the kernels compile anew (about 6 s) and are cached again", UserWarning, stacklevel=3)
+                      "the kernels compile anew (about 20 s) and are cached again", UserWarning, stacklevel=3)
     _prepared = True

@@ -337,7 +337,7 @@ def compile_kernels(argv: list[str]) -> int:
     """``legiq compile``: :func:`legiq_torch.agents.compile_cache.warm_up_compiled`, so that the first run of the
     compiled backend after an install does not pay numba's compile (the set-up script runs it)."""
     parser = Parser(prog="legiq compile", description="Compiles the compiled backend's numba kernels (the learning "
-                    "loop and the metrics' walk) into numba's on-disk cache, once per install (about 6 s); "
+                    "loop and the metrics' walk) into numba's on-disk cache, once per install (about 20 s); "
                     "cache files numba cannot read are moved aside first and compiled anew.")
     parser.parse_args(argv)
     try:

@@ -29,7 +29,7 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     "$venv/bin/python" -m pip install -q --upgrade pip
     "$venv/bin/python" -m pip install -q "torch==2.13.0" ${LEGIQ_TORCH_INDEX:+--index-url "$LEGIQ_TORCH_INDEX"}
     "$venv/bin/python" -m pip install -q -e ".[test]"
-    # numba compiles the compiled backend's kernels once into its on-disk cache (about 6 s), here
+    # numba compiles the compiled backend's kernels once into its on-disk cache (about 20 s), here
     # rather than in the first reproduction
     "$venv/bin/legiq" compile
     echo "$want" > "$stamp"

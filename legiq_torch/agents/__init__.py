@@ -1,7 +1,7 @@
 """The tabular agents: their learning state as an ``nn.Module``, the TorchRL policy modules (those reading the
 agent's tables, and the pure scoring modules), the Q-observer's modules, the update, the agents' env
 transforms, the checkpoints of TorchRL runs, the fast-loop learners (and the one shaped by human feedback),
-the compiled backends' inputs from a learner and the warm-up that fills numba's cache."""
+what a fast-loop run records, the compiled backends' inputs from a learner and the warm-up that fills numba's cache."""
 
 from legiq_torch.core.exports import lazy_exports
 
@@ -39,7 +39,8 @@ _EXPORTS = {
     "kernel_arguments": "kernel_inputs",
     "load_collector_state": "checkpoints",
     "make_learner": "learners",
-    "recorded_runs": "learners",
+    "record_buffers": "record_buffers",
+    "recorded_runs": "record_buffers",
     "make_policy": "policy_modules",
     "per_run_rates": "advised_learners",
     "plain_state": "checkpoints",

@@ -33,6 +33,7 @@ import torch
 from torch import nn
 
 from legiq_torch.agents.kernel_inputs import kernel_arguments
+from legiq_torch.agents.record_buffers import RECORD_FIELDS, record_buffers, recorded_runs
 from legiq_torch.agents.tabular_agent import TabularAgent, agent_class
 from legiq_torch.backends.selection import compiled_unsupported, select_backend, thread_count
 from legiq_torch.core.tables import AgentState, mark_visit
@@ -51,20 +52,6 @@ if TYPE_CHECKING:
     from torchrl.envs import EnvBase
 
     from legiq_torch.agents.policy_modules import AgentPolicy
-
-# Integer per-step record fields, in the column order of the packed buffer.
-RECORD_FIELDS = (
-    "active",  # the run took this step (False once it finished its episodes)
-    "episode",  # episode index, 0-based
-    "step",  # step within the episode, 0-based
-    "cell",  # cell before the step
-    "action",
-    "explore",  # 1 if the step explored
-    "target_goal",  # the episode's target goal, -1 none (always -1 for the original)
-    "known_goals",  # number of goals known at the step (constant within an episode)
-    "next_cell",  # cell after the move
-    "goal_entered",  # goal entered, -1 none (reward is 10 exactly when >= 0)
-)
 
 
 @dataclass
@@ -111,6 +98,10 @@ class TabularLearner(nn.Module):
             that differ only in ``normalize``, ``q_squash``, ``unknown_score`` and ``min_goals``.
         decays: ``[B]`` per-run epsilon decay rates replacing ``config.decay``
             (so that one batch sweeps the exploration schedule).
+
+    The original learns from ``Q`` alone: its model of the grid (``feedback``, ``distances``, ``known``,
+    ``visit_clock``), read by the records and the tally only, is left as it was by a :meth:`run` with
+    neither (on every backend; ``model_tracked`` turns false, and records or a tally of it are refused after).
     """
 
     algorithm: str = ""
@@ -152,10 +143,20 @@ class TabularLearner(nn.Module):
         self.register_buffer("step", torch.zeros(runs, **long))
         self.register_buffer("episode_start", torch.zeros(runs, **long))
         self.register_buffer("visit_clock", torch.full((runs, self.params.num_states), -1, **long))
+        # False once a run of the original kept neither records nor a tally (its model of the grid went untracked)
+        self.register_buffer("model_tracked", torch.ones((), dtype=torch.bool, device=self.device))
 
     @property
     def modified(self) -> bool:
         return self.agent.modified
+
+    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                              error_msgs) -> None:
+        """``nn.Module``'s hook of ``load_state_dict``: a state saved before ``model_tracked`` was kept
+        tracked its model (every run did then)."""
+        state_dict.setdefault(prefix + "model_tracked", torch.ones((), dtype=torch.bool))
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                                      error_msgs)
 
     @property
     def state(self) -> AgentState:
@@ -214,7 +215,8 @@ class TabularLearner(nn.Module):
                 grow with the steps), from every run's records after the torch loop.
 
         Raises:
-            RuntimeError: every run has already completed its episodes.
+            RuntimeError: every run has already completed its episodes, or records or a tally are
+                asked of an original whose model an earlier run left untracked.
             ValueError: an unknown backend, or one that cannot run here or resume.
         """
         if isinstance(sync_every, bool) or not isinstance(sync_every, int) or sync_every < 1:
@@ -236,10 +238,18 @@ class TabularLearner(nn.Module):
                label: str | None, threads: int | None) -> LearningResult:
         """:meth:`run` on backend ``selected`` from ``steps`` ``(first, limit, sync_every)``, keeping the
         ``recorded`` runs' records and, with ``tally``, every run's tally."""
+        read = bool(len(recorded)) or tally  # whether anything reads the model of the grid
+        if read and not bool(self.model_tracked):
+            raise RuntimeError("run: an earlier run of this original kept neither records nor a tally, so its "
+                               "model of the grid (feedback, distances, known goals) was not tracked and records "
+                               "or a tally would read a stale one; make a new learner")
+        if not (read or self.modified):
+            self.model_tracked.fill_(False)
         cfg, (first, limit, sync_every) = self.config, steps
         from_records = tally and selected == "torch"  # the torch loop's tally: a walk over every run's records
         kept = torch.arange(self.params.batch_size) if from_records else recorded
-        ints, gains = self._allocate_records(limit, selected, len(kept)) if len(kept) else (None, None)
+        ints, gains = record_buffers(self.params, self.config, limit, selected == "compiled", len(kept)) \
+            if len(kept) else (None, None)
         streamed = StepTally.zeros(self.params.batch_size, cfg.episodes, self.params.num_states) \
             if tally and not from_records else None
         if selected == "torch":
@@ -252,21 +262,6 @@ class TabularLearner(nn.Module):
             streamed = records_tally(records, self.params, cfg.episodes, self.agent.options.normalize)
             records = None if not len(recorded) else records if len(recorded) == len(kept) else records[:, recorded]
         return LearningResult(self.state, records, cfg.episodes, k, int(self.agent.clock.sum()), wall, streamed)
-
-    def _allocate_records(self, limit: int, selected: str, runs: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """The record buffers of :meth:`run` on backend ``selected`` for ``runs`` runs: ``ints`` ``[limit, runs,
-        len(RECORD_FIELDS)]`` (int16 where every field fits, else int32) and ``gains`` ``[limit, runs, G]`` float32."""
-        grid, cfg = self.params, self.config
-        # Every field fits 16 bits while cells, episodes and steps stay below 2**15.
-        small = max(grid.num_states, cfg.episodes, cfg.max_steps) < 1 << 15
-        dtype = torch.int16 if small else torch.int32
-        shapes = [(limit, runs, len(RECORD_FIELDS)), (limit, runs, grid.num_goals)]
-        # [K, B] views either way; the CPU kernel writes one run's steps at a time, so each run's
-        # steps lie together in memory there, and each batched step's elsewhere (one row per step)
-        order = (1, 0, 2) if selected == "compiled" else (0, 1, 2)
-        ints, gains = (torch.empty([shape[i] for i in order], dtype=kind, device=self.device).permute(*order)
-                       for shape, kind in zip(shapes, (dtype, torch.float32)))
-        return ints, gains
 
     def _run_compiled_loop(self, selected: str, outputs: tuple, first: int, limit: int, sync_every: int,
                            threads: int | None) -> tuple[int, float]:
@@ -308,6 +303,7 @@ class TabularLearner(nn.Module):
         start = grid.start
         start_cells = params.index.goal_cells + start[:, None]  # [B, G] flat offsets of D[b, g, S'_b]
         target, cell, step, episode_start = self.target, self.cell, self.step, self.episode_start
+        tracked = self.modified or ints is not None  # the original's model: where records or a tally read it
         k = 0
         while k < limit:
             if (first + k) % sync_every == 0:  # global checkpoints: a resumed run stops where a whole one does
@@ -326,7 +322,7 @@ class TabularLearner(nn.Module):
                     dim=1,
                 )
             cell, step, episode_start = self.learn_and_advance(
-                params, tables, (cell, step, episode_start), action, next_cell, goal_id, active
+                params, tables, (cell, step, episode_start), action, next_cell, goal_id, active, tracked
             )
             k += 1
         bar.close()
@@ -343,11 +339,12 @@ class TabularLearner(nn.Module):
         :class:`~legiq_torch.agents.advised_learners.AdvisedLearner` shapes it by advice)."""
         return choose_action(params, tables, context, cell, step, self.agent.draws(k))
 
-    def learn_and_advance(self, params, tables, where, action, next_cell, goal_id, active):
+    def learn_and_advance(self, params, tables, where, action, next_cell, goal_id, active, model: bool = True):
         """One transition of every run, as the fast loop applies it: the episode's
         end (:func:`~legiq_torch.core.grid.episode_end`), the path, the agent's
-        :func:`~legiq_torch.core.step_rule.learn`, and the grid's side (a new episode
-        where one ended; the TorchRL path resets the env instead).
+        :func:`~legiq_torch.core.step_rule.learn` (with its ``model`` of the grid, or the original's
+        ``Q`` alone), and the grid's side (a new episode where one ended; the TorchRL path resets the
+        env instead).
 
         ``where`` is ``(cell, step, episode_start)`` ``[B]`` before the move; returns them after.
         """
@@ -355,10 +352,11 @@ class TabularLearner(nn.Module):
         terminated, truncated = episode_end(goal_id, step + 1, self.config.max_steps)
         done = terminated | truncated
         visits = self.visit_clock
-        mark_visit(visits, cell, tables.clock, active)
+        if model:
+            mark_visit(visits, cell, tables.clock, active)
         rewards = goal_rewards(goal_id, self.params.num_goals) if self.modified else goal_reward(goal_id)
         path = (visits, tables.clock, episode_start)
-        ended = learn(params, tables, cell, action, next_cell, goal_id, rewards, terminated, done, path, active)
+        ended = learn(params, tables, cell, action, next_cell, goal_id, rewards, terminated, done, path, active, model)
         step = torch.where(ended, 0, step + active)
         episode_start = torch.where(ended, tables.clock, episode_start)
         cell = torch.where(ended, self.params.start, torch.where(active, next_cell, cell))
@@ -414,21 +412,6 @@ class LegibleQLearner(TabularLearner):
     """The paper's modified algorithm (:class:`~legiq_torch.agents.tabular_agent.LegibleAgent`) with the fast loop."""
 
     algorithm = "modified"
-
-
-def recorded_runs(record: bool | Sequence[int], batch: int) -> torch.Tensor:
-    """``[R]`` the batch indices whose records :meth:`TabularLearner.run` keeps for its ``record``.
-
-    Examples:
-        >>> recorded_runs(True, 3).tolist(), recorded_runs(False, 3).tolist(), recorded_runs([2, 0], 3).tolist()
-        ([0, 1, 2], [], [0, 2])
-    """
-    if isinstance(record, bool):
-        return torch.arange(batch) if record else torch.zeros(0, dtype=torch.int64)
-    runs = sorted({int(r) for r in record})
-    if runs and not 0 <= runs[0] <= runs[-1] < batch:
-        raise ValueError(f"record: expected run indices in 0 .. {batch - 1}, got {list(record)!r}")
-    return torch.tensor(runs, dtype=torch.int64)
 
 
 def make_learner(tasks, config: LearnerConfig, runs: int, **kwargs) -> TabularLearner:

@@ -192,7 +192,7 @@ def _end_episode(steps, first_clock, first_step, e, goal, num_known, replay, mod
     b)`` and ``metrics`` ``(posterior, normalize, log_prior)``. With ``replay`` (the original, which
     learns from ``Q`` alone) the agent's model of the grid follows the episode here, step by step
     as the modified loop tracks it while it learns, filling ``path_gains`` on the way; else
-    ``num_known`` is the episode's known goals."""
+    ``num_known`` is the episode's known goals (and the original's untracked model is left alone)."""
     feedback, distances, known, visit_clock, relaxed, constants, counts = model
     goal_index, offset, home = grid
     slot, ints, gains, streaming, tally, run_major, b = outputs
@@ -250,7 +250,9 @@ def _learn_original(b, tables, statics, flags, outputs, limit, scratch):
     """Run ``b`` of the original algorithm to the end of its episodes (or batched step ``limit``): an
     episode at a time (:func:`_original_episode`), each followed by its end (:func:`_end_episode`):
     the model of the grid the metrics read (feedback, visit clock, distances, known goals), its
-    records and its tally."""
+    records and its tally. The original learns from ``Q`` alone, so where the launch keeps neither
+    records nor a tally nothing reads the model, and it is not tracked (as the torch loop skips it:
+    :meth:`~legiq_torch.agents.learners.TabularLearner.run`)."""
     q, feedback, distances, known, target, cell, step, episode, clock, episode_start, visit_clock = tables
     transitions, goal_index, start, row_offset, keys, epsilon, epsilon_rows = statics[:7]
     _, relaxed, episodes, max_steps = flags
@@ -261,12 +263,13 @@ def _learn_original(b, tables, statics, flags, outputs, limit, scratch):
     model = (feedback[b], distances[b], known[b], visit_clock[b], relaxed, constants, statics[13])
     kept = (outputs[1][b], outputs[2], outputs[3], outputs[4], outputs[5], outputs[6], b)
     grid, metrics = (goal_index, offset, home), (statics[18], statics[8][b], statics[19])
+    tracked = outputs[0] or outputs[4]  # records or a tally read the model; else only Q is learned
     s, t, e, k, began, goal = cell[b], step[b], episode[b], clock[b], episode_start[b], target[b]
     while k < limit and e < episodes:
         first_step = t
         steps, s, t, k, ended = _original_episode(table, transitions, goal_index, offset, key, slots,
                                                   epsilon[eps_row + e], s, t, k, limit, max_steps, constants, path)
-        _end_episode(steps, k - steps, first_step, e, goal, 0, True, model, path, path_gains, grid, kept, metrics)
+        _end_episode(steps, k - steps, first_step, e, goal, 0, tracked, model, path, path_gains, grid, kept, metrics)
         if ended:
             e, t, began, s = e + 1, 0, k, home
     cell[b], step[b], episode[b], clock[b], episode_start[b] = s, t, e, k, began

@@ -209,6 +209,7 @@ def learn(
     done: torch.Tensor,
     path: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
     active: torch.Tensor | None = None,
+    model: bool = True,
 ) -> torch.Tensor:
     """Applies one batched transition ``(cell, action) -> next_cell`` to the tables.
 
@@ -226,14 +227,21 @@ def learn(
             :mod:`legiq_torch.core.tables`).
         active: ``[B]`` the runs still learning, when the caller has them
             (:func:`active_runs`).
+        model: also track the agent's model of the grid (``F``, ``D``, the known goals). The modified
+            algorithm learns from it; the original learns from ``Q`` alone, and its fast loop leaves
+            the model out where no records or tally read it.
 
     Returns:
         ``[B]`` bool, the runs whose episode ended at this step (and that learned from it).
     """
+    if not model and params.modified:
+        raise ValueError("model: the modified algorithm learns from its model of the grid, got model=False")
     index = params.index
     active = active_runs(params, tables) if active is None else active
     goal_hit = goal_id[:, None] == index.goal_range  # [B, G]
     update_q_tables(tables.q, cell, action, next_cell, table_reward, terminated, active, params.alpha, params.gamma, index)
+    if not model:
+        return _advance(tables, done, active)
     new_transition = record_feedback(tables.feedback, cell, action, next_cell, active, index)
     visits, stamp, first_stamp = path
     propagate_distances(
@@ -242,6 +250,12 @@ def learn(
     )
     if params.relaxed:
         relax_distances(tables.distances, tables.feedback, new_transition | (terminated & active), index)
+    return _advance(tables, done, active)
+
+
+def _advance(tables: Tables, done: torch.Tensor, active: torch.Tensor) -> torch.Tensor:
+    """The counters after a transition: each ``active`` run's clock, and its episode where it is ``done``;
+    ``[B]`` bool, the runs whose episode ended."""
     ended = done & active
     tables.clock.add_(active)
     tables.episode.add_(ended)

@@ -27,7 +27,8 @@ from typing import Callable
 import numpy as np
 import torch
 
-from legiq_torch.agents.learners import RECORD_FIELDS, make_learner
+from legiq_torch.agents.learners import make_learner
+from legiq_torch.agents.record_buffers import RECORD_FIELDS
 from legiq_torch.backends.selection import select_backend, set_threads
 from legiq_torch.core.config import ALGORITHMS
 from legiq_torch.core.progress import progress_bar

@@ -2,7 +2,7 @@
 
 :meth:`~legiq_torch.agents.learners.TabularLearner.run` writes every run's steps
 into two buffers, ``ints`` ``[K, B, F]`` (the fields of
-:data:`~legiq_torch.agents.learners.RECORD_FIELDS`) and ``gains`` ``[K, B, G]``;
+:data:`~legiq_torch.agents.record_buffers.RECORD_FIELDS`) and ``gains`` ``[K, B, G]``;
 :class:`StepRecords` names their columns (views; the two flags and the reward
 are made on first use) and slices them together, as a ``TensorDict`` of batch size
 ``[K, B]`` would, without importing tensordict (about a second of a

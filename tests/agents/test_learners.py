@@ -16,7 +16,8 @@ from legiq_torch import LayoutError, Task, paper_task, parse_layout
 from support import ANY_GOALS, bfs_over_known, goals_task
 from legiq_torch.core.tables import AgentState
 from legiq_torch.core.config import LearnerConfig, paper_config
-from legiq_torch.agents.learners import RECORD_FIELDS, LegibleQLearner, OriginalQLearner, make_learner
+from legiq_torch.agents.learners import LegibleQLearner, OriginalQLearner, make_learner
+from legiq_torch.agents.record_buffers import RECORD_FIELDS
 from legiq_torch.backends import selection
 from legiq_torch.core.scores import ShapingOptions
 
@@ -155,7 +156,7 @@ def test_relaxed_distances_equal_the_true_distances_once_every_move_is_known():
     cfg = LearnerConfig(algorithm="original", episodes=150, max_steps=25, epsilon_start=1.0, decay=0.0,
                         dtype="float64", distances="relaxed")
     learner = OriginalQLearner(task, cfg, runs=6, seed=4)
-    learner.run(record=False, progress=False)
+    learner.run(record=False, tally=True, progress=False)  # the tally reads (so tracks) the original's model
     free = _non_goal(task)
     assert (learner.state.feedback[:, free] >= 0).all()
     assert learner.state.known.all()
@@ -175,7 +176,7 @@ def test_paper_distances_are_upper_bounds_that_relaxation_tightens():
     states = {}
     for mode in ("paper", "relaxed"):
         learner = OriginalQLearner(task, _cfg("original", 5, episodes=30, distances=mode), runs=8, seed=6)
-        learner.run(record=False, progress=False)
+        learner.run(record=False, tally=True, progress=False)  # the tally reads (so tracks) the model
         states[mode] = learner.state
     free = _non_goal(task)
     both = torch.isfinite(states["paper"].distances) & torch.isfinite(states["relaxed"].distances) & free
@@ -418,8 +419,73 @@ def test_state_dict_holds_the_tables_counters_and_episode_context():
     keys = set(learner.state_dict())
     expected = {"agent." + n for n in ("q", "feedback", "distances", "known", "episode", "clock", "decision_step",
                                        "run_ids", "task_signature")}  # the runs' tasks, checked when a state is loaded
-    expected |= {"target", "cell", "step", "episode_start", "visit_clock"}
+    expected |= {"target", "cell", "step", "episode_start", "visit_clock", "model_tracked"}
     assert keys == expected
+
+
+def test_a_state_saved_without_model_tracked_loads_as_tracked():
+    learner = make_learner(paper_task("classic", 3), _cfg("original", 3), 2)
+    saved = learner.state_dict()
+    del saved["model_tracked"]  # a state saved before the flag was kept
+    learner.model_tracked.fill_(False)
+    learner.load_state_dict(saved)
+    assert bool(learner.model_tracked)
+
+
+# --------------------------------------------------------------------------- the original's model of the grid
+
+_MODEL_FIELDS = ("feedback", "distances", "known", "visit_clock")
+
+
+@pytest.mark.parametrize("backend", ["torch", "compiled"])
+def test_an_original_run_without_records_or_tally_learns_q_alone_and_leaves_its_model_as_it_was(backend):
+    # The original learns from Q alone; with neither records nor a tally nothing reads its model of the grid
+    # (F, D, known goals, visit clock), so no backend tracks it: those tables keep a fresh learner's values
+    # (-1, inf, False, -1), while Q, the counters and the episode context are those of a run that tracks it.
+    task, cfg = paper_task("between", 5), _cfg("original", 5, episodes=30)
+    lean, full = (make_learner(task, cfg, 4, seed=6) for _ in range(2))
+    lean.run(record=False, progress=False, backend=backend)
+    full.run(record=False, tally=True, progress=False, backend=backend)
+    fresh = make_learner(task, cfg, 4, seed=6)
+    for name in _MODEL_FIELDS:
+        assert torch.equal(getattr(lean.state, name), getattr(fresh.state, name)), name
+    assert bool(full.agent.known.all()) and not bool(lean.model_tracked) and bool(full.model_tracked)
+    for name in set(STATE_FIELDS) - set(_MODEL_FIELDS):
+        assert torch.equal(getattr(lean.state, name), getattr(full.state, name)), name
+
+
+def test_an_untracked_original_model_is_the_same_on_the_torch_and_compiled_loops():
+    task, cfg = paper_task("classic", 5), _cfg("original", 5, episodes=25)
+    torch_loop, compiled = (make_learner(task, cfg, 3, seed=2) for _ in range(2))
+    torch_loop.run(record=False, progress=False, backend="torch")
+    compiled.run(record=False, progress=False, backend="compiled")
+    for name in STATE_FIELDS:
+        assert torch.equal(getattr(torch_loop.state, name), getattr(compiled.state, name)), name
+
+
+@pytest.mark.parametrize("asked", [dict(record=True), dict(record=[1]), dict(record=False, tally=True)])
+def test_records_or_a_tally_after_an_untracked_original_run_are_refused(asked):
+    learner = make_learner(paper_task("classic", 3), _cfg("original", 3, episodes=20), 2, seed=1)
+    learner.run(record=False, progress=False, max_batched_steps=30)
+    with pytest.raises(RuntimeError, match="model of the grid .* was not tracked"):
+        learner.run(progress=False, **asked)
+    learner.run(record=False, progress=False)  # learning on without them is fine
+
+
+def test_a_modified_run_without_records_or_tally_still_tracks_its_model():
+    learner = make_learner(paper_task("classic", 3), _cfg("modified", 3), 2, seed=1)
+    learner.run(record=False, progress=False)
+    assert bool(learner.model_tracked) and bool(learner.agent.known.any())
+
+
+def test_the_modified_step_rule_refuses_to_learn_without_its_model():
+    from legiq_torch.core.step_rule import learn
+
+    learner = make_learner(paper_task("classic", 3), _cfg("modified", 3), 1)
+    zeros = torch.zeros(1, dtype=torch.int64)
+    with pytest.raises(ValueError, match="model=False"):
+        learn(learner.agent.step_params(), learner.agent.tables(), zeros, zeros, zeros, zeros - 1,
+              torch.zeros(1, 2), zeros.bool(), zeros.bool(), (learner.visit_clock, zeros, zeros), model=False)
 
 
 # --------------------------------------------------------------------------- epsilon schedule

@@ -79,9 +79,10 @@ def test_online_rollout_learns_the_same_tables_and_actions_as_the_fast_loop(algo
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_collector_batches_then_update_learn_the_fast_loops_tables(algorithm):
     # One env step per collector batch, the update after each batch: the same online
-    # learning as the fast loop, with acting and learning apart.
+    # learning as the fast loop, with acting and learning apart. The update always tracks the
+    # agent's model of the grid, the fast loop where records or a tally read it (the original's).
     fast = small_learner(algorithm)
-    fast.run(record=False, progress=False)
+    fast.run(record=False, tally=True, progress=False)
     learner = small_learner(algorithm)
     agent = learner.agent
     collector = Collector(learner.make_env(online_update=False), agent.policy(), frames_per_batch=4,

@@ -169,10 +169,11 @@ def test_a_learner_with_records_and_without_gives_the_kernel_one_array_type(reco
     from numba import typeof
 
     from legiq_torch.agents.kernel_inputs import kernel_arguments
+    from legiq_torch.agents.record_buffers import record_buffers
     from legiq_torch.backends.cpu_kernel import as_arrays
 
     learner = make_learner(paper_task("classic", 3), paper_config("original", 3), 4)
-    ints, gains = learner._allocate_records(10, "compiled", len(recorded))
+    ints, gains = record_buffers(learner.params, learner.config, 10, True, len(recorded))
     slots = torch.full((4,), -1, dtype=torch.int64)
     slots[recorded] = torch.arange(len(recorded))
     with_records = as_arrays(kernel_arguments(learner, ints, gains, slots), torch.Tensor.numpy)

@@ -6,7 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from legiq_torch.agents.learners import RECORD_FIELDS
+from legiq_torch.agents.record_buffers import RECORD_FIELDS
 from legiq_torch.results.step_records import StepRecords
 
 

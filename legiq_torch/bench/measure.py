@@ -64,6 +64,7 @@ class BenchSpec:
     target_memory_runs: int = 2000  # runs per task of the N = 9 experiment whose peak RSS is a target
     target_large_size: int = 51  # N of the one-run row (loop and metrics)
     target_repeats: int = 3  # each figure of the targets: the fastest of this many measurements
+    target_seconds: float = 2.0  # and the loops beside the anchor: more rounds in turn while they took less
     targets_only: bool = False  # only the targets' figures (bench.targets), not the sections above them
 
 
@@ -84,6 +85,7 @@ QUICK = BenchSpec(
     target_memory_runs=10,
     target_large_size=9,
     target_repeats=1,
+    target_seconds=0.0,
 )
 
 

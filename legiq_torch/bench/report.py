@@ -76,7 +76,10 @@ def _target_tables(targets: dict, gpu: dict) -> list[str]:
               "over threads, `legiq_torch.backends.bench_anchor`), with the original algorithm's paper config and the "
               "same steps per run as the learners' rows (`record=False` unless stated); its greedy ties go to the "
               "first action, and in its second row (random ties) to a uniform draw among the tied actions, as the "
-              "paper's Q-learning and the learners break them.", "",
+              "paper's Q-learning and the learners break them. At each B the four loops are measured in turn, "
+              "round after round (at least the spec's repeats, more while the rounds took under its target "
+              "seconds), and each row is its loop's fastest: the original learns without records or a tally, "
+              "so it does not track its model of the grid.", "",
               "| loop | B | agent-steps/s | / anchor |", "|---|---|---|---|"]
     anchors = {r["batch"]: r["steps_per_second"] for r in targets["anchor"]}
     rows = (targets["anchor"] + targets.get("anchor_random_ties", []) + targets["loops"]

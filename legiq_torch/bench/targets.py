@@ -67,6 +67,30 @@ def fastest(measure, repeats: int) -> dict:
     return min((measure() for _ in range(repeats)), key=lambda row: row["seconds"])
 
 
+def fastest_in_turn(measures: dict, repeats: int, seconds: float = 0.0, most: int = 25) -> dict:
+    """The fastest row of each of ``measures`` (name: a call returning a row with ``seconds``) over rounds
+    that call each once in turn, so that all of them meet the machine's same moments: ``repeats`` rounds,
+    and more while the rounds took under ``seconds`` in all (at most ``most`` rounds). A figure of a few
+    milliseconds (B = 1,024) then gets as many tries as a disturbed machine needs, its rivals as many.
+
+    Examples:
+        >>> times = {"a": iter([2.0, 0.5, 3.0]), "b": iter([1.0, 4.0, 0.25])}
+        >>> best = fastest_in_turn({name: lambda name=name: {"seconds": next(times[name])} for name in times}, 3)
+        >>> best["a"]["seconds"], best["b"]["seconds"]
+        (0.5, 0.25)
+    """
+    best: dict = {}
+    spent, rounds = 0.0, 0
+    while rounds < repeats or (spent < seconds and rounds < most):
+        began = time.perf_counter()
+        for name, measure in measures.items():
+            row = measure()
+            if name not in best or row["seconds"] < best[name]["seconds"]:
+                best[name] = row
+        spent, rounds = spent + time.perf_counter() - began, rounds + 1
+    return best
+
+
 def process_seconds(argv: list[str], repeats: int) -> float:
     """The fastest of ``repeats`` wall times of the process ``argv`` (its exit status ignored: a bad flag's
     is 2)."""
@@ -146,15 +170,20 @@ def measure_targets(spec, log=print) -> dict:
         fast_loop_throughput(algorithm, classic9, 2, 2, spec.device, "compiled", count, record=record)
     out: dict = {"threads": count, "loops": [], "anchor": [], "anchor_random_ties": []}
     for batch in spec.target_batches:
-        anchor = anchor_throughput(classic9, batch, spec.steps, count, spec.target_repeats)
+        rows = fastest_in_turn({
+            "anchor": lambda: anchor_throughput(classic9, batch, spec.steps, count),  # noqa: B023
+            "anchor_random_ties": lambda: anchor_throughput(classic9, batch, spec.steps, count,  # noqa: B023
+                                                            random_ties=True),
+            **{algorithm: lambda algorithm=algorithm: fast_loop_throughput(
+                algorithm, classic9, batch, spec.steps, spec.device, "compiled", count)  # noqa: B023
+               for algorithm in ("original", "modified")}}, spec.target_repeats, spec.target_seconds)
+        anchor, drawn = rows["anchor"], rows["anchor_random_ties"]
         out["anchor"].append(anchor)
-        drawn = anchor_throughput(classic9, batch, spec.steps, count, spec.target_repeats, random_ties=True)
         out["anchor_random_ties"].append(drawn)
         log(f"anchor x{count} plain Q-learning N=9 B={batch:6d}: {anchor['steps_per_second'] / 1e6:8.2f} M steps/s; "
             f"with random ties {drawn['steps_per_second'] / 1e6:8.2f} M")
         for algorithm in ("original", "modified"):
-            row = fastest(lambda: fast_loop_throughput(algorithm, classic9, batch, spec.steps, spec.device,  # noqa: B023
-                                                       "compiled", count), spec.target_repeats)
+            row = rows[algorithm]
             out["loops"].append(row)
             log(f"compiled x{count} {algorithm:8s} N=9 B={batch:6d}: {row['steps_per_second'] / 1e6:8.2f} M steps/s "
                 f"({row['steps_per_second'] / anchor['steps_per_second']:.2f}x the anchor)")

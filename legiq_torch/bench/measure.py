@@ -102,17 +102,19 @@ def state_bytes_per_run(learner) -> int:
 
 
 def fast_loop_throughput(algorithm: str, task, batch: int, steps: int, device: str, backend: str = "torch",
-                         threads: int = 1, record: bool = False) -> dict:
+                         threads: int = 1, record: bool = False, tally: bool = False) -> dict:
     """Agent-steps/s of the fast loop over ``steps`` batched steps (paper config of the task's size), without
-    the per-step records unless ``record``."""
+    the per-step records unless ``record`` and the metrics' tally unless ``tally``."""
     learner = make_learner(task, paper_config(algorithm, task.size), batch, seed=0, device=device)
-    result = learner.run(record=record, progress=False, max_batched_steps=steps, backend=backend, threads=threads)
+    result = learner.run(record=record, tally=tally, progress=False, max_batched_steps=steps, backend=backend,
+                         threads=threads)
     if learner.device.type == "cuda":
         torch.cuda.synchronize()
     return {
         "backend": f"{backend} x{threads}" if backend == "compiled" else backend,
         "algorithm": algorithm,
         "record": record,
+        "tally": tally,
         "size": task.size,
         "batch": batch,
         "batched_steps": result.steps,

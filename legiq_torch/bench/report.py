@@ -79,13 +79,15 @@ def _target_tables(targets: dict, gpu: dict) -> list[str]:
               "paper's Q-learning and the learners break them. At each B the four loops are measured in turn, "
               "round after round (at least the spec's repeats, more while the rounds took under its target "
               "seconds), and each row is its loop's fastest: the original learns without records or a tally, "
-              "so it does not track its model of the grid.", "",
+              "so it does not track its model of the grid; its tally=True row (the model tracked and the "
+              "metrics streamed, as the experiment runs it) is the fastest of the repeats.", "",
               "| loop | B | agent-steps/s | / anchor |", "|---|---|---|---|"]
     anchors = {r["batch"]: r["steps_per_second"] for r in targets["anchor"]}
     rows = (targets["anchor"] + targets.get("anchor_random_ties", []) + targets["loops"]
-            + ([targets["record"]] if targets["record"] else []))
+            + ([targets["record"]] if targets["record"] else []) + ([targets["tally"]] if targets.get("tally") else []))
     for r in sorted(rows, key=lambda r: (r["batch"], r["backend"].startswith("compiled"), r["algorithm"])):
-        label = f"{r['backend']} {r['algorithm']}" + (" record=True" if r.get("record") else "")
+        label = (f"{r['backend']} {r['algorithm']}" + (" record=True" if r.get("record") else "")
+                 + (" tally=True" if r.get("tally") else ""))
         lines.append(f"| {label} | {r['batch']:,} | {r['steps_per_second']:,.0f} "
                      f"| {r['steps_per_second'] / anchors[r['batch']]:.2f} |")
     return lines + [""]

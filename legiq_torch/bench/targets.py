@@ -165,9 +165,10 @@ def measure_targets(spec, log=print) -> dict:
     ``reproduction_runs``); ``log`` gets a line per figure."""
     warm_up_compiled()  # the rows below are warm: numba's compile (or its cache load) is paid here
     classic9, count = paper_task("classic", 9), selection.threads()
-    for algorithm, record in (("original", False), ("modified", False), ("modified", True)):
+    for algorithm, record, tally in (("original", False, False), ("modified", False, False), ("modified", True, False),
+                                     ("original", False, True)):
         # each variant's first call, on 2 runs: a kernel variant the warm-up did not load loads here
-        fast_loop_throughput(algorithm, classic9, 2, 2, spec.device, "compiled", count, record=record)
+        fast_loop_throughput(algorithm, classic9, 2, 2, spec.device, "compiled", count, record=record, tally=tally)
     out: dict = {"threads": count, "loops": [], "anchor": [], "anchor_random_ties": []}
     for batch in spec.target_batches:
         rows = fastest_in_turn({
@@ -192,6 +193,11 @@ def measure_targets(spec, log=print) -> dict:
                                                          "compiled", count, record=True), spec.target_repeats)
     log(f"compiled x{count} modified N=9 B={batch:6d} record=True: "
         f"{out['record']['steps_per_second'] / 1e6:8.2f} M steps/s")
+    # the original as the experiment runs it: its model of the grid tracked, the metrics' tally streamed
+    out["tally"] = fastest(lambda: fast_loop_throughput("original", classic9, batch, spec.steps, spec.device,
+                                                        "compiled", count, tally=True), spec.target_repeats)
+    log(f"compiled x{count} original N=9 B={batch:6d} tally=True: "
+        f"{out['tally']['steps_per_second'] / 1e6:8.2f} M steps/s")
     out["cells"] = cells_warm_seconds(spec.reproduction_runs, spec.target_repeats)
     log(f"18 cells x {spec.reproduction_runs} runs in-process, warm: {out['cells']['seconds']:.2f} s "
         f"(loops {out['cells']['loop_seconds']:.2f} s)")
@@ -259,7 +265,7 @@ def target_rows(targets: dict) -> list[dict]:
 
 def anchor_ratios(targets: dict) -> list[tuple[str, float]]:
     """Each compiled learner's agent-steps/s over the anchor's at the same B (and the anchor's with random
-    ties, where measured), and recording's cost."""
+    ties, where measured), and what recording and the tally cost."""
     rows = []
     for row in targets["loops"]:
         anchor = find_row(targets["anchor"], batch=row["batch"])
@@ -274,4 +280,9 @@ def anchor_ratios(targets: dict) -> list[tuple[str, float]]:
     if unrecorded:
         rows.append((f"modified record=True / record=False, B={unrecorded['batch']}",
                      targets["record"]["steps_per_second"] / unrecorded["steps_per_second"]))
+    untallied = find_row(targets["loops"], algorithm="original", batch=targets["tally"]["batch"]) \
+        if targets.get("tally") else None
+    if untallied:
+        rows.append((f"original tally=True (its model tracked) / without, B={untallied['batch']}",
+                     targets["tally"]["steps_per_second"] / untallied["steps_per_second"]))
     return rows

@@ -15,15 +15,16 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _targets() -> dict:
-    def loop(algorithm, batch, speed, record=False):
+    def loop(algorithm, batch, speed, record=False, tally=False):
         return {"backend": "compiled x2", "algorithm": algorithm, "batch": batch, "steps_per_second": speed,
-                "record": record}
+                "record": record, "tally": tally}
 
     return {
         "threads": 2, "environment": {"cpus": 2, "loadavg": 1.0},
         "anchor": [{"backend": "anchor x2", "algorithm": "plain Q-learning", "batch": 1024, "steps_per_second": 100e6}],
         "loops": [loop("original", 1024, 60e6), loop("modified", 1024, 19e6)],
         "record": loop("modified", 1024, 15.2e6, record=True),
+        "tally": loop("original", 1024, 36e6, tally=True),
         "cells": {"runs": 150, "seconds": 0.8, "loop_seconds": 0.5},
         "import_torch_process_seconds": 2.5, "reproduce_process_seconds": 4.1,
         "help_seconds": {"--help": 0.2, "reproduce --bogus": 0.6},
@@ -51,6 +52,7 @@ def test_the_anchor_ratios_and_recordings_cost():
     assert ratios["original compiled x2 / the anchor (plain Q-learning), classic 9, B=1024"] == pytest.approx(0.6)
     assert ratios["modified compiled x2 / the anchor (plain Q-learning), classic 9, B=1024"] == pytest.approx(0.19)
     assert ratios["modified record=True / record=False, B=1024"] == pytest.approx(0.8)  # 15.2 / 19
+    assert ratios["original tally=True (its model tracked) / without, B=1024"] == pytest.approx(0.6)  # 36 / 60
 
 
 def test_the_anchor_with_random_ties_is_reported_beside_the_target_and_does_not_decide_it():
@@ -76,10 +78,11 @@ def test_bench_quick_targets_only_writes_the_targets_and_the_anchor(tmp_path):
     done = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench.py"), "--quick", "--targets-only",
                            "--out", str(tmp_path)], capture_output=True, text=True, timeout=900, check=False)
     assert done.returncode == 0, done.stderr
-    for needle in ("anchor x", "record=True", "18 cells", "as a process", "peak RSS", "one run N=9"):
+    for needle in ("anchor x", "record=True", "tally=True", "18 cells", "as a process", "peak RSS", "one run N=9"):
         assert needle in done.stdout, needle
     report = (tmp_path / "BENCH.md").read_text()
     for heading in ("## Targets (issue 24", "## Compiled learners beside the anchor", "## Ratios"):
         assert heading in report
     assert "| anchor x" in report and "/ the anchor (plain Q-learning)" in report
+    assert "| compiled x" in report and "original tally=True |" in report
     assert "## Fast loop, classic 9" not in report  # the sections of the whole bench are not measured

@@ -20,6 +20,7 @@ Examples:
 from __future__ import annotations
 
 import hashlib
+import functools
 import math
 import os
 import stat
@@ -137,7 +138,14 @@ def move_table(size: int, walls: frozenset[int]) -> torch.Tensor:
 
 
 def bfs_distances(size: int, goals: tuple[int, ...], walls: frozenset[int]) -> torch.Tensor:
-    """Exact shortest-path steps ``[G, S]`` from every cell to every goal."""
+    """Exact shortest-path steps ``[G, S]`` from every cell to every goal (a copy of the grid's, which is
+    computed once per process: a plain BFS over N = 51 took 3-6 ms of every one-run cell)."""
+    return _bfs(size, tuple(goals), frozenset(walls)).clone()
+
+
+@functools.lru_cache(maxsize=256)
+def _bfs(size: int, goals: tuple[int, ...], walls: frozenset[int]) -> torch.Tensor:
+    """:func:`bfs_distances`, computed."""
     num_states = size * size
     # Moves are symmetric on a grid (off-grid and walls only ever block), so BFS
     # outward from the goal over free cells gives the steps from each cell to it.

@@ -11,6 +11,7 @@ _EXPORTS = {
     "cells_warm_seconds": "targets",
     "fast_loop_throughput": "measure",
     "fastest": "targets",
+    "fastest_in_turn": "targets",
     "find_row": "measure",
     "gpu_rows": "measure",
     "import_seconds": "measure",

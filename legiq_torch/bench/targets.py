@@ -160,6 +160,17 @@ def one_large_run(size: int, repeats: int = 1) -> list[dict]:
     return [fastest(lambda: measure(*job), repeats) for job in experiment_jobs(spec)]  # noqa: B023
 
 
+def _beside_the_anchor(spec, task, batch: int, count: int) -> dict:
+    """The anchor's rows (ties first, random ties) and the two learners' (``record=False``) on ``task`` at ``batch``
+    runs and ``count`` threads, measured in turn (:func:`fastest_in_turn`)."""
+    measures = {"anchor": lambda: anchor_throughput(task, batch, spec.steps, count),
+                "anchor_random_ties": lambda: anchor_throughput(task, batch, spec.steps, count, random_ties=True)}
+    for algorithm in ("original", "modified"):
+        measures[algorithm] = lambda algorithm=algorithm: fast_loop_throughput(algorithm, task, batch, spec.steps,
+                                                                               spec.device, "compiled", count)
+    return fastest_in_turn(measures, spec.target_repeats, spec.target_seconds)
+
+
 def measure_targets(spec, log=print) -> dict:
     """Every figure of the targets for the bench spec ``spec`` (its ``target_*`` fields, ``steps``, ``device``,
     ``reproduction_runs``); ``log`` gets a line per figure."""
@@ -171,13 +182,7 @@ def measure_targets(spec, log=print) -> dict:
         fast_loop_throughput(algorithm, classic9, 2, 2, spec.device, "compiled", count, record=record, tally=tally)
     out: dict = {"threads": count, "loops": [], "anchor": [], "anchor_random_ties": []}
     for batch in spec.target_batches:
-        rows = fastest_in_turn({
-            "anchor": lambda: anchor_throughput(classic9, batch, spec.steps, count),  # noqa: B023
-            "anchor_random_ties": lambda: anchor_throughput(classic9, batch, spec.steps, count,  # noqa: B023
-                                                            random_ties=True),
-            **{algorithm: lambda algorithm=algorithm: fast_loop_throughput(
-                algorithm, classic9, batch, spec.steps, spec.device, "compiled", count)  # noqa: B023
-               for algorithm in ("original", "modified")}}, spec.target_repeats, spec.target_seconds)
+        rows = _beside_the_anchor(spec, classic9, batch, count)
         anchor, drawn = rows["anchor"], rows["anchor_random_ties"]
         out["anchor"].append(anchor)
         out["anchor_random_ties"].append(drawn)

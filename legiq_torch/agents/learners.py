@@ -101,7 +101,8 @@ class TabularLearner(nn.Module):
 
     The original learns from ``Q`` alone: its model of the grid (``feedback``, ``distances``, ``known``,
     ``visit_clock``), read by the records and the tally only, is left as it was by a :meth:`run` with
-    neither (on every backend; ``model_tracked`` turns false, and records or a tally of it are refused after).
+    neither (on every backend; ``agent.model_tracked`` turns false, and whatever would read or learn on from
+    that model after is refused: records, a tally, online updates, :meth:`observe`).
     """
 
     algorithm: str = ""
@@ -143,20 +144,10 @@ class TabularLearner(nn.Module):
         self.register_buffer("step", torch.zeros(runs, **long))
         self.register_buffer("episode_start", torch.zeros(runs, **long))
         self.register_buffer("visit_clock", torch.full((runs, self.params.num_states), -1, **long))
-        # False once a run of the original kept neither records nor a tally (its model of the grid went untracked)
-        self.register_buffer("model_tracked", torch.ones((), dtype=torch.bool, device=self.device))
 
     @property
     def modified(self) -> bool:
         return self.agent.modified
-
-    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
-                              error_msgs) -> None:
-        """``nn.Module``'s hook of ``load_state_dict``: a state saved before ``model_tracked`` was kept
-        tracked its model (every run did then)."""
-        state_dict.setdefault(prefix + "model_tracked", torch.ones((), dtype=torch.bool))
-        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
-                                      error_msgs)
 
     @property
     def state(self) -> AgentState:
@@ -236,15 +227,23 @@ class TabularLearner(nn.Module):
 
     def _learn(self, selected: str, recorded: torch.Tensor, tally: bool, steps: tuple, progress: bool | None,
                label: str | None, threads: int | None) -> LearningResult:
-        """:meth:`run` on backend ``selected`` from ``steps`` ``(first, limit, sync_every)``, keeping the
-        ``recorded`` runs' records and, with ``tally``, every run's tally."""
+        """:meth:`run` on backend ``selected`` (:meth:`_run_loop`), refused where records or a tally would read
+        an untracked model of the grid; ``agent.model_tracked`` turns false once the original takes a step
+        without them."""
         read = bool(len(recorded)) or tally  # whether anything reads the model of the grid
-        if read and not bool(self.model_tracked):
-            raise RuntimeError("run: an earlier run of this original kept neither records nor a tally, so its "
-                               "model of the grid (feedback, distances, known goals) was not tracked and records "
-                               "or a tally would read a stale one; make a new learner")
-        if not (read or self.modified):
-            self.model_tracked.fill_(False)
+        if read:
+            self.agent.require_tracked_model("run(record=..., tally=...)")
+        clock = int(self.agent.clock.sum())
+        try:
+            return self._run_loop(selected, recorded, tally, steps, progress, label, threads)
+        finally:
+            if not (read or self.modified) and int(self.agent.clock.sum()) != clock:  # steps without the model
+                self.agent.model_tracked.fill_(False)
+
+    def _run_loop(self, selected: str, recorded: torch.Tensor, tally: bool, steps: tuple, progress: bool | None,
+                  label: str | None, threads: int | None) -> LearningResult:
+        """The loop of backend ``selected`` from ``steps`` ``(first, limit, sync_every)``, keeping the
+        ``recorded`` runs' records and, with ``tally``, every run's tally."""
         cfg, (first, limit, sync_every) = self.config, steps
         from_records = tally and selected == "torch"  # the torch loop's tally: a walk over every run's records
         kept = torch.arange(self.params.batch_size) if from_records else recorded
@@ -253,7 +252,7 @@ class TabularLearner(nn.Module):
         streamed = StepTally.zeros(self.params.batch_size, cfg.episodes, self.params.num_states) \
             if tally and not from_records else None
         if selected == "torch":
-            k, wall = self._run_torch_loop(ints, gains, first, limit, sync_every, progress, label)
+            k, wall = self._run_torch_loop((ints, gains, kept), first, limit, sync_every, progress, label)
         else:
             k, wall = self._run_compiled_loop(selected, (ints, gains, kept, streamed), first, limit, sync_every,
                                               threads)
@@ -292,11 +291,13 @@ class TabularLearner(nn.Module):
         self.agent.decision_step.fill_(k)
         return k, wall
 
-    def _run_torch_loop(self, ints: torch.Tensor | None, gains: torch.Tensor | None, first: int, limit: int,
-                        sync_every: int, progress: bool | None, label: str | None) -> tuple[int, float]:
-        """:meth:`run`'s torch loop from batched step ``first``, at most ``limit`` steps, recording into
-        ``ints`` and ``gains`` unless they are ``None``: ``(K, wall_seconds)``."""
-        agent, grid, cfg = self.agent, self.params, self.config
+    def _run_torch_loop(self, outputs: tuple, first: int, limit: int, sync_every: int, progress: bool | None,
+                        label: str | None) -> tuple[int, float]:
+        """:meth:`run`'s torch loop from batched step ``first``, at most ``limit`` steps, recording the ``kept``
+        runs of ``outputs`` ``(ints, gains, kept)`` (``[limit, R, ...]``) unless ``ints`` is ``None``:
+        ``(K, wall_seconds)``."""
+        (ints, gains, kept), agent, grid, cfg = outputs, self.agent, self.params, self.config
+        rows = slice(None) if len(kept) == grid.batch_size else kept  # the kept runs of a [B, ...] step
         params, tables = agent.step_params(), agent.tables()
         bar = progress_bar(limit, progress, label or f"{cfg.algorithm} x{grid.batch_size}")
         began = time.perf_counter()
@@ -315,12 +316,12 @@ class TabularLearner(nn.Module):
             target, action, active = context.target, decision.action, decision.active
             next_cell, goal_id = grid_step(grid, cell, action)
             if ints is not None:
-                gains[k] = legibility_gains(tables.distances, start_cells, next_cell, params.index)
+                gains[k] = legibility_gains(tables.distances, start_cells, next_cell, params.index)[rows]
                 ints[k] = torch.stack(
                     [active.long(), tables.episode, step, cell, action, decision.explore.long(), target,
                      decision.num_known, next_cell, goal_id],
                     dim=1,
-                )
+                )[rows]
             cell, step, episode_start = self.learn_and_advance(
                 params, tables, (cell, step, episode_start), action, next_cell, goal_id, active, tracked
             )
@@ -366,6 +367,7 @@ class TabularLearner(nn.Module):
         """Applies one given transition of every run from its current cell, as
         :meth:`run` does after its own choice (for tests and hand-driven runs)."""
         agent = self.agent
+        agent.require_tracked_model("observe", learning=True)
         active = agent.episode < self.config.episodes
         where = (self.cell, self.step, self.episode_start)
         after = self.learn_and_advance(agent.step_params(), agent.tables(), where, action, next_cell, goal_id, active)

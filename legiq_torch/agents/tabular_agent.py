@@ -102,9 +102,8 @@ class TabularAgent(nn.Module):
     ) -> None:
         super().__init__()
         if self.algorithm and config.algorithm != self.algorithm:
-            raise ValueError(
-                f"algorithm: {type(self).__name__} runs {self.algorithm!r}, got a config for {config.algorithm!r}"
-            )
+            raise ValueError(f"algorithm: {type(self).__name__} runs {self.algorithm!r}, "
+                             f"got a config for {config.algorithm!r}")
         self.batch_shape = torch.Size([batch_shape] if isinstance(batch_shape, int) else batch_shape)
         runs = self.batch_shape.numel()
         if runs < 1:
@@ -114,8 +113,7 @@ class TabularAgent(nn.Module):
         self.config = config
         self.modified = config.algorithm == "modified"
         self.num_states, self.num_goals, self.seed = num_states, num_goals, seed
-        device = torch.device(device)
-        dtype = getattr(torch, config.dtype)
+        device, dtype = torch.device(device), getattr(torch, config.dtype)
         num_tables = num_goals if self.modified else 1
         long = dict(dtype=torch.int64, device=device)
         self.register_buffer("q", torch.zeros(runs, num_tables, num_states, NUM_ACTIONS, dtype=dtype, device=device))
@@ -125,6 +123,8 @@ class TabularAgent(nn.Module):
         self.register_buffer("episode", torch.zeros(runs, **long))
         self.register_buffer("clock", torch.zeros(runs, **long))
         self.register_buffer("decision_step", torch.zeros((), **long))
+        # false once the original's model of the grid went untracked (require_tracked_model)
+        self.register_buffer("model_tracked", torch.ones((), dtype=torch.bool, device=device))
         run_ids = torch.arange(runs) if run_ids is None else torch.as_tensor(run_ids, dtype=torch.int64).flatten()
         if run_ids.shape != (runs,):
             raise ValueError(f"run_ids: expected {runs} entries, got shape {tuple(run_ids.shape)}")
@@ -237,11 +237,30 @@ class TabularAgent(nn.Module):
             goal_keys=(self.num_goals - 1 - torch.arange(self.num_goals, device=device)).expand(runs, -1),
         )
 
+    def require_tracked_model(self, what: str, learning: bool = False) -> None:
+        """Raises where ``what`` would read, or (``learning``: a run not yet finished) learn on from, a model of
+        the grid an earlier run left untracked (:attr:`model_tracked` turns false once a fast-loop run of the
+        original keeps neither records nor a tally: its feedback, distances and known goals, which only those
+        read, are then left as they were). Finished runs learn no more, so they may act and be updated.
+
+        Raises:
+            RuntimeError: :attr:`model_tracked` is false.
+        """
+        if not bool(self.model_tracked) and not (learning and bool(self.finished.all())):
+            raise RuntimeError(f"{what}: an earlier run of this original kept neither records nor a tally, so its "
+                               "model of the grid (feedback, distances, known goals) was not tracked and "
+                               f"{what} would read a stale one; make a new learner")
+
     def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
                               error_msgs) -> None:
         """``nn.Module``'s hook of ``load_state_dict`` (of this agent, or of a learner holding it): a one-line
         ``ValueError`` for a saved table of another shape (another size, goal count, algorithm or run count)
-        or runs of other tasks (their ``task_signature``); a side without signatures is not checked."""
+        or runs of other tasks (their ``task_signature``); a side without signatures is not checked. A whole
+        state saved before ``model_tracked`` was kept tracked its model (every run did then); a partial one
+        leaves the flag as it is."""
+        saved = [name for name in self._buffers if name not in self._non_persistent_buffers_set]
+        if all(prefix + name in state_dict for name in saved if name not in ("model_tracked", "task_signature")):
+            state_dict.setdefault(prefix + "model_tracked", torch.ones((), dtype=torch.bool))
         for name, buffer in self._buffers.items():
             saved = state_dict.get(prefix + name)
             if buffer is not None and isinstance(saved, torch.Tensor) and saved.shape != buffer.shape:

@@ -89,8 +89,10 @@ class TabularUpdate:
             )
 
     def learn_step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
-        """Learns from one step: ``tensordict`` before it, ``next_tensordict`` after."""
+        """Learns from one step: ``tensordict`` before it, ``next_tensordict`` after (refused where a run still
+        learning would go on from a model of the grid an earlier run left untracked)."""
         agent = self.agent
+        agent.require_tracked_model("the update", learning=True)
         runs = agent.runs
         root = {key: _get(tensordict, key, "") for key in _ROOT_KEYS}
         after = {key: _get(next_tensordict, key, "next") for key in _NEXT_KEYS}

@@ -123,7 +123,7 @@ def test_relaxed_distances_are_a_fixed_point_no_longer_than_the_known_graphs_pat
     learners = {}
     for mode in ("paper", "relaxed"):
         learners[mode] = OriginalQLearner(task, _cfg("original", size, distances=mode), runs=6, seed=3)
-        learners[mode].run(record=False, progress=False)
+        learners[mode].run(record=False, tally=True, progress=False)  # the tally reads (so tracks) the model
     relaxed, paper = learners["relaxed"].state, learners["paper"].state
     assert torch.equal(relaxed.feedback, paper.feedback) and torch.equal(relaxed.known, paper.known)
     free = _non_goal(task)
@@ -281,10 +281,10 @@ def test_finished_runs_state_does_not_depend_on_their_batch(algorithm):
     cfg = _cfg(algorithm, 3, episodes=10)
     task = paper_task("classic", 3)
     batch = make_learner(task, cfg, 16, seed=1)
-    batch.run(record=False, progress=False)
+    batch.run(record=False, tally=True, progress=False)  # the tally: the original's model tracked too
     for i in range(16):
         single = make_learner(task, cfg, 1, seed=1, run_ids=[i])
-        single.run(record=False, progress=False)
+        single.run(record=False, tally=True, progress=False)
         for name in STATE_FIELDS:
             assert torch.equal(getattr(batch.state, name)[i : i + 1], getattr(single.state, name)), (i, name)
 
@@ -419,17 +419,38 @@ def test_state_dict_holds_the_tables_counters_and_episode_context():
     keys = set(learner.state_dict())
     expected = {"agent." + n for n in ("q", "feedback", "distances", "known", "episode", "clock", "decision_step",
                                        "run_ids", "task_signature")}  # the runs' tasks, checked when a state is loaded
-    expected |= {"target", "cell", "step", "episode_start", "visit_clock", "model_tracked"}
+    expected |= {"agent.model_tracked", "target", "cell", "step", "episode_start", "visit_clock"}
     assert keys == expected
 
 
 def test_a_state_saved_without_model_tracked_loads_as_tracked():
     learner = make_learner(paper_task("classic", 3), _cfg("original", 3), 2)
     saved = learner.state_dict()
-    del saved["model_tracked"]  # a state saved before the flag was kept
-    learner.model_tracked.fill_(False)
+    del saved["agent.model_tracked"]  # a state saved before the flag was kept
+    learner.agent.model_tracked.fill_(False)
     learner.load_state_dict(saved)
-    assert bool(learner.model_tracked)
+    assert bool(learner.agent.model_tracked)
+
+
+def _untracked(algorithm="original", episodes=20, runs=2):
+    learner = make_learner(paper_task("classic", 3), _cfg(algorithm, 3, episodes=episodes), runs, seed=1)
+    learner.run(record=False, progress=False, max_batched_steps=30)
+    return learner
+
+
+def test_an_untracked_flag_travels_with_the_learners_and_the_agents_state_and_a_partial_load_keeps_it():
+    untracked = _untracked()
+    for load in (lambda fresh: fresh.load_state_dict(untracked.state_dict()),
+                 lambda fresh: fresh.agent.load_state_dict(untracked.agent.state_dict())):
+        fresh = _untracked(runs=2)
+        fresh.agent.model_tracked.fill_(True)
+        load(fresh)
+        assert not bool(fresh.agent.model_tracked)
+        with pytest.raises(RuntimeError, match="was not tracked"):
+            fresh.run(progress=False)
+    fresh = _untracked()
+    fresh.load_state_dict({"agent.q": fresh.agent.q.clone()}, strict=False)  # a partial load: the flag stays
+    assert not bool(fresh.agent.model_tracked)
 
 
 # --------------------------------------------------------------------------- the original's model of the grid
@@ -449,7 +470,7 @@ def test_an_original_run_without_records_or_tally_learns_q_alone_and_leaves_its_
     fresh = make_learner(task, cfg, 4, seed=6)
     for name in _MODEL_FIELDS:
         assert torch.equal(getattr(lean.state, name), getattr(fresh.state, name)), name
-    assert bool(full.agent.known.all()) and not bool(lean.model_tracked) and bool(full.model_tracked)
+    assert bool(full.agent.known.all()) and not bool(lean.agent.model_tracked) and bool(full.agent.model_tracked)
     for name in set(STATE_FIELDS) - set(_MODEL_FIELDS):
         assert torch.equal(getattr(lean.state, name), getattr(full.state, name)), name
 
@@ -465,17 +486,53 @@ def test_an_untracked_original_model_is_the_same_on_the_torch_and_compiled_loops
 
 @pytest.mark.parametrize("asked", [dict(record=True), dict(record=[1]), dict(record=False, tally=True)])
 def test_records_or_a_tally_after_an_untracked_original_run_are_refused(asked):
-    learner = make_learner(paper_task("classic", 3), _cfg("original", 3, episodes=20), 2, seed=1)
-    learner.run(record=False, progress=False, max_batched_steps=30)
+    learner = _untracked()
     with pytest.raises(RuntimeError, match="model of the grid .* was not tracked"):
         learner.run(progress=False, **asked)
     learner.run(record=False, progress=False)  # learning on without them is fine
 
 
+def test_learning_on_from_an_untracked_model_is_refused_and_acting_or_finished_runs_are_not():
+    learner = _untracked()
+    zeros = torch.zeros(2, dtype=torch.int64)
+    for learn_on in (learner.run_rollout, lambda: learner.observe(zeros, zeros + 1, zeros - 1)):
+        with pytest.raises(RuntimeError, match="was not tracked"):
+            learn_on()
+    rollout = learner.make_env(online_update=False).rollout(5, learner.policy(), break_when_any_done=False)
+    assert rollout.batch_size == torch.Size([2, 5])  # the trained Q acts; nothing reads the model
+    with pytest.raises(RuntimeError, match="the update: .* was not tracked"):
+        learner.agent.update(rollout)
+    learner.run(record=False, progress=False)  # every run finished: it learns no more, so the update may run
+    learner.agent.update(learner.make_env().rollout(5, learner.policy(), break_when_any_done=False))
+
+
+def test_a_refused_run_leaves_the_model_tracked():
+    learner = make_learner(paper_task("classic", 3), _cfg("original", 3, episodes=20), 2, seed=1)
+    learner.run(record=True, progress=False, max_batched_steps=10)
+    with pytest.raises(ValueError, match="starts fresh learners only"):
+        learner.run(record=False, progress=False, backend="compiled")
+    assert bool(learner.agent.model_tracked)
+    learner.run(record=True, progress=False)
+
+
+@pytest.mark.parametrize("backend", ["torch", "compiled"])
+def test_records_of_some_runs_track_every_runs_model_and_keep_those_runs_rows(backend):
+    # record=[2, 0] keeps the rows of runs 0 and 2 (in batch order), and the model of all four runs is tracked,
+    # as record=True tracks it; the torch loop keeps the rows of the listed runs only (it wrote all four before)
+    task, cfg = paper_task("classic", 5), _cfg("original", 5, episodes=15)
+    some, every = (make_learner(task, cfg, 4, seed=3) for _ in range(2))
+    part = some.run(record=[2, 0], progress=False, backend=backend)
+    whole = every.run(record=True, progress=False, backend=backend)
+    for name in STATE_FIELDS:
+        assert torch.equal(getattr(some.state, name), getattr(every.state, name)), name
+    for key in RECORD_FIELDS:
+        assert torch.equal(part.records[key], whole.records[key][:, [0, 2]]), key
+
+
 def test_a_modified_run_without_records_or_tally_still_tracks_its_model():
     learner = make_learner(paper_task("classic", 3), _cfg("modified", 3), 2, seed=1)
     learner.run(record=False, progress=False)
-    assert bool(learner.model_tracked) and bool(learner.agent.known.any())
+    assert bool(learner.agent.model_tracked) and bool(learner.agent.known.any())
 
 
 def test_the_modified_step_rule_refuses_to_learn_without_its_model():
@@ -528,11 +585,11 @@ def test_per_run_decays_equal_separate_batches_with_each_decay(algorithm):
     task, decays = paper_task("classic", 3), [0.0, 0.3, 0.0, 0.3]
     cfg = _cfg(algorithm, 3, episodes=12)
     mixed = make_learner(task, cfg, 4, seed=3, decays=decays)
-    mixed.run(record=False, progress=False)
+    mixed.run(record=False, tally=True, progress=False)  # the tally: the original's model tracked too
     for decay in (0.0, 0.3):
         ids = [i for i, d in enumerate(decays) if d == decay]
         alone = make_learner(task, cfg.replace(decay=decay), len(ids), seed=3, run_ids=ids)
-        alone.run(record=False, progress=False)
+        alone.run(record=False, tally=True, progress=False)
         for name in LEARNED_FIELDS:
             assert torch.equal(getattr(mixed.state, name)[ids], getattr(alone.state, name)), (decay, name)
 

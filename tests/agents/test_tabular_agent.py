@@ -61,7 +61,7 @@ def test_check_env_specs_passes_with_the_agents_transforms_and_changes_no_table(
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_an_evaluation_rollout_explores_on_no_step_and_leaves_every_table_unchanged(algorithm, mode):
     learner = small_learner(algorithm, runs=6, episodes=30)
-    learner.run(record=False, progress=False)  # trained tables, both goals known
+    learner.run(record=False, tally=True, progress=False)  # trained tables, both goals known (the tally tracks them)
     agent = learner.agent
     before = {k: v.clone() for k, v in agent.state_dict().items()}
     env = learner.make_env(online_update=False)
@@ -139,7 +139,7 @@ def test_policy_state_dict_holds_the_agents_tables_once():
     env, agent = agent_env("modified")
     keys = set(agent.policy().state_dict())
     assert keys == {f"agent.{k}" for k in ("q", "feedback", "distances", "known", "episode", "clock",
-                                            "decision_step", "run_ids", "task_signature")}
+                                            "decision_step", "model_tracked", "run_ids", "task_signature")}
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)

@@ -139,6 +139,7 @@ class TabularUpdate:
                 it with the transitions and pass it.
         """
         agent, shape = self.agent, transitions.batch_size
+        agent.require_tracked_model("learn_transitions", learning=True)  # F learns on from the model too
         runs, params, device = agent.runs, agent.step_params(), agent.q.device
         run = _transition_runs(run, shape, agent.batch_shape).to(device)
         flat = transitions.reshape(-1)

@@ -18,6 +18,7 @@ from legiq_torch.core.tables import AgentState
 from legiq_torch.core.config import LearnerConfig, paper_config
 from legiq_torch.agents.learners import LegibleQLearner, OriginalQLearner, make_learner
 from legiq_torch.agents.record_buffers import RECORD_FIELDS
+from legiq_torch.agents.update import TabularUpdate
 from legiq_torch.backends import selection
 from legiq_torch.core.scores import ShapingOptions
 
@@ -502,6 +503,8 @@ def test_learning_on_from_an_untracked_model_is_refused_and_acting_or_finished_r
     assert rollout.batch_size == torch.Size([2, 5])  # the trained Q acts; nothing reads the model
     with pytest.raises(RuntimeError, match="the update: .* was not tracked"):
         learner.agent.update(rollout)
+    with pytest.raises(RuntimeError, match="learn_transitions: .* was not tracked"):
+        TabularUpdate(learner.agent).learn_transitions(rollout)
     learner.run(record=False, progress=False)  # every run finished: it learns no more, so the update may run
     learner.agent.update(learner.make_env().rollout(5, learner.policy(), break_when_any_done=False))
 

@@ -258,8 +258,8 @@ class TabularAgent(nn.Module):
         or runs of other tasks (their ``task_signature``); a side without signatures is not checked. A whole
         state saved before ``model_tracked`` was kept tracked its model (every run did then); a partial one
         leaves the flag as it is."""
-        saved = [name for name in self._buffers if name not in self._non_persistent_buffers_set]
-        if all(prefix + name in state_dict for name in saved if name not in ("model_tracked", "task_signature")):
+        persistent = [name for name in self._buffers if name not in self._non_persistent_buffers_set]
+        if all(prefix + name in state_dict for name in persistent if name not in ("model_tracked", "task_signature")):
             state_dict.setdefault(prefix + "model_tracked", torch.ones((), dtype=torch.bool))
         for name, buffer in self._buffers.items():
             saved = state_dict.get(prefix + name)

@@ -123,7 +123,7 @@ def fresh_cells(runs: int, tasks: list[str], sizes: list[int], seed: int) -> lis
                 config = paper_config(algorithm, size)
                 records = make_learner(task, config, runs, seed=seed).run(progress=False).records
                 for run in range(runs):
-                    steps = taken_steps(records[:, run : run + 1])
+                    steps = taken_steps(records[:, run : run + 1], ("episode", "known_goals"))
                     known = dict(zip(steps["episode"].tolist(), steps["known_goals"].tolist()))
                     shown = run_episodes(records, run, shown=TRAJECTORY_EPISODES)
                     cells.append({"task": name, "size": size, "algorithm": algorithm, "episodes": config.episodes,

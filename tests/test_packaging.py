@@ -146,7 +146,9 @@ def test_installed_wheel_is_imported_and_reads_its_layouts(wheel_venv, clean_env
 def test_installed_console_script_reproduces_a_tiny_experiment(wheel_venv, clean_env, tmp_path):
     out = tmp_path / "out"
     command = [str(_venv_script(wheel_venv, "legiq")), "reproduce", "--runs", "2", "--sizes", "3"]
-    options = ["--no-ablation", "--no-controls", "--workers", "1", "--quiet", "--out", str(out)]  # one process
+    # One process, on the torch loop: the wheel's copy of the kernels would compile afresh (about 20 s), and
+    # the compiled backend's cache has tests of its own (tests/backends/test_numba_environment.py).
+    options = ["--no-ablation", "--no-controls", "--workers", "1", "--backend", "torch", "--quiet", "--out", str(out)]
     result = _run(command + options, cwd=tmp_path, env=clean_env)
     assert result.returncode == 0, result.stdout + result.stderr
     document = json.loads((out / "results.json").read_text())

@@ -54,6 +54,8 @@ class BenchSpec:
     reference_runs: int = 10  # runs of the plain-Python reference on classic 9
     reproduction_runs: int = 150  # runs per cell of the timed reproduction (150: the default)
     reference_reproduction: bool = True  # also time the reference on the same 18 cells
+    reproduction_backends: tuple[str, ...] = ("torch", "compiled")  # backends of the timed reproductions
+    reproduction_workers: int = 2  # worker processes of the timed reproductions (the compiled one also in-process)
     device: str = "cpu"  # torch device of the learners
     backends: tuple[str, ...] = ("torch", "compiled")  # learning loops measured side by side
     gpu_batches: tuple[int, ...] = (1024, 16384, 65536, 262144)  # B of the cuda backend on classic 9, if a GPU
@@ -77,6 +79,8 @@ QUICK = BenchSpec(
     rollout_steps=20,
     reference_runs=2,
     reproduction_runs=2,
+    reproduction_backends=("compiled",),
+    reproduction_workers=1,
     torch_compile=False,
     gpu_batches=(64,),
     process_timing=False,
@@ -325,11 +329,14 @@ def _loop_rows(spec: BenchSpec, algorithm: str, out: dict, log) -> None:
 
 
 def reproduction_rows(spec: BenchSpec, log=print) -> list[dict]:
-    """The paper's 18 cells (``spec.reproduction_runs`` runs each, metrics included) timed with each backend
-    (the compiled one also in 2 workers); the rows without workers are also timed as a ``legiq reproduce`` process."""
+    """The paper's 18 cells (``spec.reproduction_runs`` runs each, metrics included) timed with each of
+    ``spec.reproduction_backends`` in ``spec.reproduction_workers`` worker processes (the compiled one also in-process); each backend's
+    first row is also timed as a ``legiq reproduce`` process."""
     rows = []
-    for backend in spec.backends:
-        for workers in (0, 2) if backend == "compiled" else (0,):  # compiled: 0 means in-process
+    pool = spec.reproduction_workers
+    for backend in spec.reproduction_backends:
+        counts = ((0, pool) if pool > 1 else (0,)) if backend == "compiled" else (pool,)  # 0: in-process
+        for workers in counts:
             began = time.perf_counter()
             experiment = ExperimentSpec(runs=spec.reproduction_runs, ablation=False, controls=False, device=spec.device,
                                         backend=backend, workers=workers)
@@ -338,7 +345,7 @@ def reproduction_rows(spec: BenchSpec, log=print) -> list[dict]:
                    "loop_seconds": sum(loop["wall_seconds"] for loop in results["loops"]),
                    "agent_steps": sum(c["agent_steps"] for c in results["cells"]),
                    "process_seconds": reproduce_process_seconds(spec.reproduction_runs, backend)
-                   if workers == 0 and spec.process_timing else None}
+                   if workers == counts[0] and spec.process_timing else None}
             rows.append(row)
             log(f"reproduction {backend} (18 cells x {spec.reproduction_runs} runs, metrics included, "
                 f"{row['workers']} worker(s)): {row['seconds']:.2f} s"

@@ -3,7 +3,7 @@ comparisons, equivalence tests, multiplicity control and survival estimates.
 
 Everything here works on plain per-run values (``nan`` where a run has none)
 and returns JSON-ready dicts; the field's libraries do the work (scipy.stats,
-statsmodels):
+statsmodels), Holm's adjustment aside:
 
 * :func:`summarize`: mean with a Student-t interval, median, quartiles;
 * :func:`welch` (independent groups) and :func:`paired` (runs that share their
@@ -28,7 +28,6 @@ Examples:
 from __future__ import annotations
 
 import functools
-import gc
 import math
 import warnings
 from typing import Sequence
@@ -251,23 +250,22 @@ def equivalence(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarray
 
 
 def holm(pvalues: Sequence[float]) -> list[float]:
-    """Holm-adjusted p-values (statsmodels ``multipletests(method="holm")``);
-    nan entries stay nan and are not counted in the family."""
+    """Holm-adjusted p-values, as statsmodels' ``multipletests(method="holm")`` computes them (bit for bit,
+    tested): the ``m`` finite p-values sorted, the ``i``-th smallest times ``m - i`` (``i`` from 0), a running
+    maximum, at most 1; nan entries stay nan and are not counted in the family.
+
+    numpy alone: statsmodels' Holm ends with a full ``gc.collect()``, and loads pandas.
+
+    Examples:
+        >>> holm([0.01, 0.04, 0.03, 0.005])  # 0.005 * 4, 0.01 * 3, 0.03 * 2, max(0.06, 0.04 * 1)
+        [0.03, 0.06, 0.06, 0.02]
+    """
     p = np.asarray(pvalues, dtype=np.float64)
     out = np.full(p.shape, NAN)
-    finite = ~np.isnan(p)
-    if finite.any():
-        from statsmodels.stats.multitest import multipletests  # on use, as in equivalence
-
-        # statsmodels' Holm ends with a full gc.collect(), which walks every live object
-        # (0.3 s per call with a results document in memory); frozen objects are skipped.
-        frozen_before = gc.get_freeze_count()
-        gc.freeze()
-        try:
-            out[finite] = multipletests(p[finite], method="holm")[1]
-        finally:
-            if not frozen_before:  # a caller's own frozen objects stay frozen
-                gc.unfreeze()
+    finite = np.flatnonzero(~np.isnan(p))
+    order = finite[np.argsort(p[finite])]  # [m] the finite entries, smallest first
+    adjusted = np.maximum.accumulate(p[order] * np.arange(order.size, 0, -1))  # [m] ties: the same value, any order
+    out[order] = np.minimum(adjusted, 1.0)
     return out.tolist()
 
 

@@ -210,7 +210,8 @@ def test_two_writers_on_one_folder_leave_one_whole_run(out):
     # One writes figures and REPORT.md, the other results.json only: whichever swaps in last,
     # the folder holds exactly its files (no REPORT.md of the other next to its results.json).
     foreign = beside_the_run(out)
-    first, second = start(out, "--seed", "1"), start(out, "--seed", "2", "--no-figures")
+    # One process each (the last --workers wins): the race is between the two writers, not their workers.
+    first, second = start(out, "--seed", "1", "--workers", "1"), start(out, "--seed", "2", "--no-figures", "--workers", "1")
     for process in (first, second):
         _, stderr = process.communicate(timeout=TIMEOUT)
         assert process.returncode == 0, stderr

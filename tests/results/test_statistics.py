@@ -22,17 +22,26 @@ def test_holm_matches_the_textbook_example_of_four_hypotheses():
     assert [p < 0.05 for p in adjusted] == [True, False, False, True]
 
 
-def test_holm_leaves_the_garbage_collector_as_it_found_it():
-    assert gc.get_freeze_count() == 0
-    holm([0.01, 0.04])
-    assert gc.get_freeze_count() == 0  # nothing left frozen
-    gc.freeze()  # a caller that froze its own objects keeps them frozen
-    try:
-        frozen = gc.get_freeze_count()
-        holm([0.01, 0.04])
-        assert gc.get_freeze_count() >= frozen > 0
-    finally:
-        gc.unfreeze()
+def test_holm_leaves_the_garbage_collector_alone(monkeypatch):
+    # statsmodels' Holm ends with a full gc.collect(); the freeze around it cost more than the collect it
+    # spared: gc.get_freeze_count() walks every frozen object (35 ms a call in a reproduction's process, 250,000
+    # objects frozen; a report calls holm about 200 times). Before: AttributeError from the first gc call.
+    for name in ("collect", "freeze", "unfreeze", "get_freeze_count"):
+        monkeypatch.delattr(gc, name)
+    assert holm([0.01, 0.04]) == [0.02, 0.04]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_holm_equals_statsmodels_bit_for_bit_with_ties_and_nan(seed):
+    from statsmodels.stats.multitest import multipletests
+
+    rng = np.random.default_rng(seed)
+    p = rng.choice([0.001, 0.01, 0.02, 0.3, 0.5, 0.9], size=12) * rng.choice([1.0, 1.0, 0.5], size=12)
+    p[rng.choice(12, size=3, replace=False)] = math.nan
+    finite = ~np.isnan(p)
+    expected = np.full(12, math.nan)
+    expected[finite] = multipletests(p[finite], method="holm")[1]
+    assert np.array_equal(np.array(holm(p.tolist())), expected, equal_nan=True)
 
 
 def test_holm_leaves_nan_out_of_the_family():
@@ -169,10 +178,10 @@ def test_the_experiments_statistics_load_neither_statsmodels_nor_pandas():
 
     probe = ("import json, sys; from legiq_torch.results import statistics as s\n"
              "s.welch([1.0, 2.0, 3.0], [2.0, 3.0, 5.0]); s.paired([1.0, 2.0, 3.0], [2.0, 3.0, 5.0])\n"
+             "s.holm([0.01, 0.04])\n"
              "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules} & {'statsmodels', 'pandas'})))")
     root = Path(__file__).resolve().parents[2]
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
                           env={**os.environ, "PYTHONPATH": str(root)})
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout) == []
-    assert holm([0.01, 0.04])[0] == pytest.approx(0.02)  # and statsmodels still does Holm when asked

@@ -125,7 +125,9 @@ def _legiq(cache: Path, *args: str, **env: str) -> subprocess.CompletedProcess:
 
 
 def _damage(cache: Path, suffix: str, how) -> int:
-    files = sorted(cache.rglob(f"*.{suffix}"))
+    # The launcher's files only (cpu._runs, which numba loads first): the run fails on them as on any other
+    # kernel's, and rebuilding it alone takes 3 s where every kernel takes 20 s.
+    files = sorted(cache.rglob(f"cpu._runs-*.{suffix}"))
     for path in files:
         path.write_bytes(how(path.read_bytes()))
     return len(files)
@@ -145,20 +147,22 @@ SMALL_RUN = ["reproduce", "--runs", "2", "--sizes", "3", "--tasks", "classic", "
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("suffix, how, command", [
-    ("nbi", lambda data: data[:20], ["compile"]),  # before: UnpicklingError: pickle data was truncated
-    ("nbc", lambda data: b"garbage\n", SMALL_RUN),  # before: ValueError: invalid literal for int() with base 10
+@pytest.mark.parametrize("suffix, how, command, moved", [
+    # before: UnpicklingError: pickle data was truncated. A bad index goes aside with its data.
+    ("nbi", lambda data: data[:20], ["compile"], [".nbc", ".nbi"]),
+    ("nbc", lambda data: b"garbage\n", SMALL_RUN, [".nbc"]),  # before: ValueError: invalid literal for int() with base 10
 ], ids=["truncated indexes, legiq compile", "garbage data, a run"])
-def test_a_corrupt_cache_is_moved_aside_and_rebuilt(filled_cache, tmp_path, suffix, how, command):
+def test_a_corrupt_cache_is_moved_aside_and_rebuilt(filled_cache, tmp_path, suffix, how, command, moved):
     cache = tmp_path / "cache"
     subprocess.run(["cp", "-r", str(filled_cache), str(cache)], check=True)
-    assert _damage(cache, suffix, how) >= 5
+    assert _damage(cache, suffix, how) == 1
     done = _legiq(cache, *command, *(["--out", str(tmp_path / "out")] if command == SMALL_RUN else []))
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stderr.count("\n") == 1 and "unreadable file(s) of the compiled kernels moved aside" in done.stderr
     (folder,) = [p for p in cache.iterdir() if p.name.startswith("backends_")]
-    assert unreadable_cache_files(folder) == [] and len(list(folder.glob("*.nbi"))) >= 5  # rebuilt, readable
-    assert len(list(folder.glob("corrupt-*/*.nb?"))) >= 5  # what was moved aside
+    assert unreadable_cache_files(folder) == [] and len(list(folder.glob("cpu._runs-*.nbi"))) == 1  # rebuilt
+    aside = list(folder.glob("corrupt-*/*.nb?"))
+    assert sorted(p.suffix for p in aside) == moved and all(p.name.startswith("cpu._runs-") for p in aside)
 
 
 @pytest.mark.slow

@@ -172,5 +172,6 @@ def prepare_numba() -> None:
     if repaired is not None:
         aside, moved = repaired
         warnings.warn(f"numba's cache: {moved} unreadable file(s) of the compiled kernels moved aside to {aside}; "
-                      "those kernels compile anew (all of them: about 20 s) and are cached again", UserWarning, stacklevel=3)
+                      "those kernels compile anew (all of them: about 20 s) and are cached again", UserWarning,
+                      stacklevel=3)
     _prepared = True

@@ -55,7 +55,7 @@ class BenchSpec:
     reproduction_runs: int = 150  # runs per cell of the timed reproduction (150: the default)
     reference_reproduction: bool = True  # also time the reference on the same 18 cells
     reproduction_backends: tuple[str, ...] = ("torch", "compiled")  # backends of the timed reproductions
-    reproduction_workers: int = 2  # worker processes of the timed reproductions (the compiled one also in-process)
+    reproduction_workers: int = 2  # worker processes of the timed reproductions (compiled: also in-process)
     device: str = "cpu"  # torch device of the learners
     backends: tuple[str, ...] = ("torch", "compiled")  # learning loops measured side by side
     gpu_batches: tuple[int, ...] = (1024, 16384, 65536, 262144)  # B of the cuda backend on classic 9, if a GPU
@@ -330,8 +330,8 @@ def _loop_rows(spec: BenchSpec, algorithm: str, out: dict, log) -> None:
 
 def reproduction_rows(spec: BenchSpec, log=print) -> list[dict]:
     """The paper's 18 cells (``spec.reproduction_runs`` runs each, metrics included) timed with each of
-    ``spec.reproduction_backends`` in ``spec.reproduction_workers`` worker processes (the compiled one also in-process); each backend's
-    first row is also timed as a ``legiq reproduce`` process."""
+    ``spec.reproduction_backends`` in ``spec.reproduction_workers`` worker processes (the compiled one also
+    in-process); each backend's first row is also timed as a ``legiq reproduce`` process."""
     rows = []
     pool = spec.reproduction_workers
     for backend in spec.reproduction_backends:

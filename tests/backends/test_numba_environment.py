@@ -150,7 +150,8 @@ SMALL_RUN = ["reproduce", "--runs", "2", "--sizes", "3", "--tasks", "classic", "
 @pytest.mark.parametrize("suffix, how, command, moved", [
     # before: UnpicklingError: pickle data was truncated. A bad index goes aside with its data.
     ("nbi", lambda data: data[:20], ["compile"], [".nbc", ".nbi"]),
-    ("nbc", lambda data: b"garbage\n", SMALL_RUN, [".nbc"]),  # before: ValueError: invalid literal for int() with base 10
+    # before: ValueError: invalid literal for int() with base 10
+    ("nbc", lambda data: b"garbage\n", SMALL_RUN, [".nbc"]),
 ], ids=["truncated indexes, legiq compile", "garbage data, a run"])
 def test_a_corrupt_cache_is_moved_aside_and_rebuilt(filled_cache, tmp_path, suffix, how, command, moved):
     cache = tmp_path / "cache"

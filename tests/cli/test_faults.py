@@ -211,7 +211,8 @@ def test_two_writers_on_one_folder_leave_one_whole_run(out):
     # the folder holds exactly its files (no REPORT.md of the other next to its results.json).
     foreign = beside_the_run(out)
     # One process each (the last --workers wins): the race is between the two writers, not their workers.
-    first, second = start(out, "--seed", "1", "--workers", "1"), start(out, "--seed", "2", "--no-figures", "--workers", "1")
+    first = start(out, "--seed", "1", "--workers", "1")
+    second = start(out, "--seed", "2", "--no-figures", "--workers", "1")
     for process in (first, second):
         _, stderr = process.communicate(timeout=TIMEOUT)
         assert process.returncode == 0, stderr

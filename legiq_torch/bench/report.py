@@ -58,7 +58,9 @@ def _target_tables(targets: dict, gpu: dict) -> list[str]:
     then the compiled loops beside the anchor."""
     lines = ["## Targets (issue 24; 2 CPU cores, one run)", "",
              f"Compiled learners and the anchor on {targets['threads']} thread(s); the load average (1 min) after "
-             f"the targets' rows: {targets['environment']['loadavg']:.1f} on {targets['environment']['cpus']} cores.",
+             f"the targets' rows: {targets['environment']['loadavg']:.1f} on {targets['environment']['cpus']} cores. "
+             "Each figure is the fastest of the spec's repeats; the two N = 51 runs are measured in turn, as the "
+             "loops beside the anchor are (more rounds while they took under the spec's target seconds).",
              "", "| figure | target | this run | met |", "|---|---|---|---|"]
     for row in target_rows(targets):
         met = "-" if row["met"] is None else ("yes" if row["met"] else "**no**")

@@ -145,9 +145,10 @@ def memory_row(runs: int) -> dict:
     return {"runs": runs, **json.loads(done.stdout.strip().splitlines()[-1])}
 
 
-def one_large_run(size: int, repeats: int = 1) -> list[dict]:
+def one_large_run(size: int, repeats: int = 1, seconds: float = 0.0) -> list[dict]:
     """One run of classic ``size`` per algorithm through :func:`~legiq_torch.experiment.run.run_size` (the
-    learning loop, its metrics and the cell's summary): the fastest of ``repeats`` wall times, and its loop's."""
+    learning loop, its metrics and the cell's summary): the fastest wall time, and its loop's, of the two
+    measured in turn (:func:`fastest_in_turn`: ``repeats`` rounds, more while they took under ``seconds``)."""
     spec = ExperimentSpec(runs=1, tasks=("classic",), sizes=(size,), ablation=False, controls=False,
                           backend="compiled", workers=1)
 
@@ -157,7 +158,9 @@ def one_large_run(size: int, repeats: int = 1) -> list[dict]:
         return {"algorithm": configurations[0].config.algorithm, "size": job_size,
                 "seconds": time.perf_counter() - began, "loop_seconds": loop_seconds}
 
-    return [fastest(lambda: measure(*job), repeats) for job in experiment_jobs(spec)]  # noqa: B023
+    jobs = experiment_jobs(spec)
+    best = fastest_in_turn({i: lambda job=job: measure(*job) for i, job in enumerate(jobs)}, repeats, seconds)
+    return [best[i] for i in range(len(jobs))]
 
 
 def _beside_the_anchor(spec, task, batch: int, count: int) -> dict:
@@ -220,7 +223,7 @@ def measure_targets(spec, log=print) -> dict:
     log(f"{spec.target_memory_runs}-run N=9 experiment, fresh process: peak RSS "
         f"{out['memory']['peak_rss_bytes'] / 2**30:.2f} GiB" if "peak_rss_bytes" in out["memory"]
         else f"{spec.target_memory_runs}-run N=9 experiment: {out['memory']['refused']}")
-    out["large"] = one_large_run(spec.target_large_size, spec.target_repeats)
+    out["large"] = one_large_run(spec.target_large_size, spec.target_repeats, spec.target_seconds)
     for row in out["large"]:
         log(f"one run N={row['size']} {row['algorithm']:8s}, loop + metrics: {row['seconds']:.3f} s "
             f"(loop {row['loop_seconds']:.3f} s)")

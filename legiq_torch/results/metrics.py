@@ -370,23 +370,34 @@ def run_episodes(records: Records, run: int, shown: int | None = None) -> list[d
     ``episode``, ``cells`` (its first cell, then each cell entered), ``explore``
     (a flag per move) and ``goal`` (-1 none). With ``shown`` (at least 1), only the first and
     the last ``shown`` of the episodes that ended in a goal (a trajectory figure's; an N = 51 run
-    has thousands of episodes, and their lists cost more than its metrics)."""
-    mine = taken_steps(records[:, run : run + 1], ("episode", "cell", "next_cell", "explore", "goal_entered"))
-    episode = mine["episode"].numpy()
+    has thousands of episodes, and their lists cost more than its metrics): the cells and flags
+    are then read for those episodes' steps alone."""
+    column = records[:, run : run + 1].cpu()
+    taken = column["active"].flatten().nonzero().squeeze(1)  # [N] the taken steps' rows
+
+    def read(key: str, rows: torch.Tensor) -> np.ndarray:
+        return column[key].flatten(0, 1).index_select(0, rows).numpy()
+
+    episode = read("episode", taken)
     if not episode.size:
         return []
     order = np.argsort(episode, kind="stable")  # [N] each episode's steps together, in step order
-    episode, cell, entered = episode[order], mine["cell"].numpy()[order], mine["next_cell"].numpy()[order]
-    explore, goal = mine["explore"].numpy()[order], mine["goal_entered"].numpy()[order]
+    episode, goal = episode[order], read("goal_entered", taken)[order]
     starts = np.flatnonzero(np.diff(episode, prepend=-1))  # [E] each episode's first step
     ends = np.append(starts[1:], order.size)
     entry = np.maximum.reduceat(np.where(goal >= 0, np.arange(goal.size), -1), starts)  # [E] its last goal entry
     ended_in = np.where(entry >= 0, goal[np.maximum(entry, 0)], -1)  # [E] the goal it entered last, -1 none
-    chosen = range(starts.size)
+    chosen = list(range(starts.size))
     if shown is not None:
         ended = np.flatnonzero(ended_in >= 0).tolist()
         chosen = ended[:shown] + ended[shown:][-shown:]
-    firsts, lasts, goals = starts.tolist(), ends.tolist(), ended_in.tolist()
-    numbers, first_cells = episode[starts].tolist(), cell[starts].tolist()
-    return [{"episode": numbers[i], "cells": [first_cells[i], *entered[firsts[i]:lasts[i]].tolist()],
-             "explore": explore[firsts[i]:lasts[i]].tolist(), "goal": goals[i]} for i in chosen]
+    spans = [order[starts[i]:ends[i]] for i in chosen]  # each chosen episode's steps among the taken ones
+    rows = taken[torch.from_numpy(np.concatenate(spans))] if spans else taken[:0]
+    cell, entered, explore = (read(key, rows).tolist() for key in ("cell", "next_cell", "explore"))
+    out, first = [], 0
+    for i, span in zip(chosen, spans):
+        last = first + span.size
+        out.append({"episode": int(episode[starts[i]]), "cells": [cell[first], *entered[first:last]],
+                    "explore": explore[first:last], "goal": int(ended_in[i])})
+        first = last
+    return out

@@ -36,13 +36,20 @@ def short(values) -> list:
     ``results.json`` small); other arrays as they are.
 
     Examples:
-        >>> short(np.array([1 / 3, 2.0])), short(np.array([1, 2]))
-        ([0.3333333, 2.0], [1, 2])
+        >>> short(np.array([1 / 3, 2.0])), short(np.array([1, 2])), short(np.array([12345678.0, -0.0, np.nan]))
+        ([0.3333333, 2.0], [1, 2], [12345680.0, -0.0, nan])
     """
     array = np.asarray(values)
     if array.dtype.kind != "f":
         return array.tolist()
-    return [float(f"{x:.7g}") for x in array.ravel().tolist()] if array.ndim == 1 else [short(a) for a in array]
+    if array.ndim != 1:
+        return [short(a) for a in array]
+    out = array.tolist()
+    # a whole number under 10^7 is its own 7 significant digits (a visit count, an unvisited cell's 0): only the
+    # others are rounded through their text (an N = 51 cell's grids hold 6 x 2,601 values, most of them 0)
+    for i in np.flatnonzero((array != np.trunc(array)) | ~(np.abs(array) < 1e7)).tolist():
+        out[i] = float(f"{out[i]:.7g}")
+    return out
 
 
 def cell_values(per_run: dict[str, np.ndarray], cols: slice) -> tuple[dict[str, list], dict[str, list]]:

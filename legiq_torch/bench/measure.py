@@ -54,8 +54,8 @@ class BenchSpec:
     reference_runs: int = 10  # runs of the plain-Python reference on classic 9
     reproduction_runs: int = 150  # runs per cell of the timed reproduction (150: the default)
     reference_reproduction: bool = True  # also time the reference on the same 18 cells
-    reproduction_backends: tuple[str, ...] = ("torch", "compiled")  # backends of the timed reproductions
-    reproduction_workers: int = 2  # worker processes of the timed reproductions (compiled: also in-process)
+    torch_reproduction: bool = True  # time the reproduction on the torch loop too, where another backend is measured
+    reproduction_workers: int = 2  # the compiled reproduction also in this many worker processes (under 2: not)
     device: str = "cpu"  # torch device of the learners
     backends: tuple[str, ...] = ("torch", "compiled")  # learning loops measured side by side
     gpu_batches: tuple[int, ...] = (1024, 16384, 65536, 262144)  # B of the cuda backend on classic 9, if a GPU
@@ -79,7 +79,7 @@ QUICK = BenchSpec(
     rollout_steps=20,
     reference_runs=2,
     reproduction_runs=2,
-    reproduction_backends=("compiled",),
+    torch_reproduction=False,
     reproduction_workers=1,
     torch_compile=False,
     gpu_batches=(64,),
@@ -329,14 +329,16 @@ def _loop_rows(spec: BenchSpec, algorithm: str, out: dict, log) -> None:
 
 
 def reproduction_rows(spec: BenchSpec, log=print) -> list[dict]:
-    """The paper's 18 cells (``spec.reproduction_runs`` runs each, metrics included) timed with each of
-    ``spec.reproduction_backends`` in ``spec.reproduction_workers`` worker processes (the compiled one also
-    in-process); each backend's first row is also timed as a ``legiq reproduce`` process."""
+    """The paper's 18 cells (``spec.reproduction_runs`` runs each, metrics included) timed with each backend
+    (the torch loop unless ``spec.torch_reproduction`` is off and another is measured; the compiled one also
+    in ``spec.reproduction_workers`` workers); the rows with the default workers are also timed as a
+    ``legiq reproduce`` process."""
     rows = []
-    pool = spec.reproduction_workers
-    for backend in spec.reproduction_backends:
-        counts = ((0, pool) if pool > 1 else (0,)) if backend == "compiled" else (pool,)  # 0: in-process
-        for workers in counts:
+    for backend in spec.backends:
+        if backend == "torch" and len(spec.backends) > 1 and not spec.torch_reproduction:
+            continue
+        pool = spec.reproduction_workers
+        for workers in (0, pool) if backend == "compiled" and pool > 1 else (0,):  # 0: in-process (compiled)
             began = time.perf_counter()
             experiment = ExperimentSpec(runs=spec.reproduction_runs, ablation=False, controls=False, device=spec.device,
                                         backend=backend, workers=workers)
@@ -345,7 +347,7 @@ def reproduction_rows(spec: BenchSpec, log=print) -> list[dict]:
                    "loop_seconds": sum(loop["wall_seconds"] for loop in results["loops"]),
                    "agent_steps": sum(c["agent_steps"] for c in results["cells"]),
                    "process_seconds": reproduce_process_seconds(spec.reproduction_runs, backend)
-                   if workers == counts[0] and spec.process_timing else None}
+                   if workers == 0 and spec.process_timing else None}
             rows.append(row)
             log(f"reproduction {backend} (18 cells x {spec.reproduction_runs} runs, metrics included, "
                 f"{row['workers']} worker(s)): {row['seconds']:.2f} s"

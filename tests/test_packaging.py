@@ -143,6 +143,21 @@ def test_installed_wheel_is_imported_and_reads_its_layouts(wheel_venv, clean_env
 
 
 @pytest.mark.slow
+def test_installed_wheel_selects_its_compiled_backend_and_caches_beside_it(wheel_venv, clean_env, tmp_path):
+    # The compiled kernels ship in the wheel and numba's cache lands beside them (its `__pycache__`), without
+    # compiling them here (about 20 s; tests/backends/test_numba_environment.py compiles them).
+    probe = ("from legiq_torch.backends import selection; print(selection.select_backend('auto', 'cpu')); "
+             "import legiq_torch.backends.cpu; from legiq_torch.backends.numba_environment import cache_folder; "
+             "print(cache_folder())")
+    env = {k: v for k, v in clean_env.items() if k != "NUMBA_CACHE_DIR"}  # numba's own choice of folder
+    result = _run([str(_venv_python(wheel_venv)), "-c", probe], cwd=tmp_path, env=env)
+    assert result.returncode == 0, result.stderr
+    backend, cache = result.stdout.strip().splitlines()
+    assert backend == "compiled"
+    assert Path(cache).resolve().is_relative_to(wheel_venv.resolve()), cache
+
+
+@pytest.mark.slow
 def test_installed_console_script_reproduces_a_tiny_experiment(wheel_venv, clean_env, tmp_path):
     out = tmp_path / "out"
     command = [str(_venv_script(wheel_venv, "legiq")), "reproduce", "--runs", "2", "--sizes", "3"]

@@ -161,7 +161,8 @@ def test_a_corrupt_cache_is_moved_aside_and_rebuilt(filled_cache, tmp_path, suff
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stderr.count("\n") == 1 and "unreadable file(s) of the compiled kernels moved aside" in done.stderr
     (folder,) = [p for p in cache.iterdir() if p.name.startswith("backends_")]
-    assert unreadable_cache_files(folder) == [] and len(list(folder.glob("cpu._runs-*.nbi"))) == 1  # rebuilt
+    assert unreadable_cache_files(folder) == []  # and rebuilt: the launcher's index and its data again
+    assert [len(list(folder.glob(f"cpu._runs-*.{kind}"))) for kind in ("nbi", "nbc")] == [1, 1]
     aside = list(folder.glob("corrupt-*/*.nb?"))
     assert sorted(p.suffix for p in aside) == moved and all(p.name.startswith("cpu._runs-") for p in aside)
 

@@ -26,5 +26,5 @@ def test_short_is_each_value_through_its_7_digit_text(dtype):
     assert [math.copysign(1, x) for x in got] == [math.copysign(1, x) for x in expected]  # -0.0 kept
     assert np.array_equal(np.array(got), np.array(expected), equal_nan=True)
     rows = values.reshape(4, -1)  # a 2-d array: a list of its rows' lists
-    assert np.array_equal(np.array(short(rows)), np.array([short(row) for row in rows]), equal_nan=True)
+    assert np.array_equal(np.array(short(rows)), np.array([_by_text(row) for row in rows]), equal_nan=True)
     assert short(np.array([10_000_001.0, 12_345_678.0])) == [10_000_000.0, 12_345_680.0]

@@ -66,8 +66,18 @@ def taken_steps(records: Records, fields: tuple[str, ...] = _FIELDS) -> dict[str
     ``fields`` (the ones the metrics read by default) to its ``[N]`` column (``[N, G]`` for
     ``legibility_gain``)."""
     records = records.cpu()
-    taken = records["active"].flatten().nonzero().squeeze(1)
-    return {key: records[key].flatten(0, 1).index_select(0, taken) for key in fields}
+    taken = _taken_rows(records)
+    return {key: _rows_of(records, key, taken) for key in fields}
+
+
+def _taken_rows(records: Records) -> torch.Tensor:
+    """``[N]`` the rows of the taken steps (``records["active"]``) among the ``[K * B]`` flattened records."""
+    return records["active"].flatten().nonzero().squeeze(1)
+
+
+def _rows_of(records: Records, key: str, rows: torch.Tensor) -> torch.Tensor:
+    """Field ``key`` of the flattened records at ``rows`` ``[N]``: ``[N]`` (``[N, G]`` for ``legibility_gain``)."""
+    return records[key].flatten(0, 1).index_select(0, rows)
 
 
 def episode_goals(steps: dict[str, torch.Tensor], runs: int, episodes: int) -> torch.Tensor:
@@ -373,10 +383,10 @@ def run_episodes(records: Records, run: int, shown: int | None = None) -> list[d
     has thousands of episodes, and their lists cost more than its metrics): the cells and flags
     are then read for those episodes' steps alone."""
     column = records[:, run : run + 1].cpu()
-    taken = column["active"].flatten().nonzero().squeeze(1)  # [N] the taken steps' rows
+    taken = _taken_rows(column)  # [N]
 
     def read(key: str, rows: torch.Tensor) -> np.ndarray:
-        return column[key].flatten(0, 1).index_select(0, rows).numpy()
+        return _rows_of(column, key, rows).numpy()
 
     episode = read("episode", taken)
     if not episode.size:

@@ -333,11 +333,10 @@ def reproduction_rows(spec: BenchSpec, log=print) -> list[dict]:
     (the torch loop unless ``spec.torch_reproduction`` is off and another is measured; the compiled one also
     in ``spec.reproduction_workers`` workers); the rows with the default workers are also timed as a
     ``legiq reproduce`` process."""
-    rows = []
+    rows, pool = [], spec.reproduction_workers
     for backend in spec.backends:
         if backend == "torch" and len(spec.backends) > 1 and not spec.torch_reproduction:
             continue
-        pool = spec.reproduction_workers
         for workers in (0, pool) if backend == "compiled" and pool > 1 else (0,):  # 0: in-process (compiled)
             began = time.perf_counter()
             experiment = ExperimentSpec(runs=spec.reproduction_runs, ablation=False, controls=False, device=spec.device,

@@ -19,8 +19,8 @@ Examples:
 
 from __future__ import annotations
 
-import hashlib
 import functools
+import hashlib
 import math
 import os
 import stat
